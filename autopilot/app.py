@@ -1,0 +1,128 @@
+"""The autopilot process: the controller end of the simulator link.
+
+It sends HEARTBEAT at 1 Hz (wall clock) until the plant starts, then answers every HIL_SENSOR
+with exactly one HIL_ACTUATOR_CONTROLS echoing its ``time_usec`` (DESIGN.md). Its clock is the
+plant's ``time_usec``; a repeated step is answered from cache; an older step is ignored. Later
+heartbeats go out once per simulated second inside the reply datagram, so a lockstep run's
+traffic depends on simulated time only.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from autopilot.controller import CONTROL_COLUMNS, HsmoController
+from autopilot.estimator import Estimator
+from autopilot.trajectory import Trajectory
+from mavlink_link.codec import ActuatorCommand, encode_actuators, heartbeat
+from mavlink_link.lockstep import ReplyCache
+from mavlink_link.udp import Address, UdpEndpoint
+
+HEARTBEAT_PERIOD_USEC = 1_000_000
+
+
+@dataclass
+class AutopilotConfig:
+    plant: Address = ("127.0.0.1", 4560)
+    bind_host: str = "127.0.0.1"
+    bind_port: int = 0  # 0: any free port (the plant answers whoever sent the first HEARTBEAT)
+    armed: bool = True
+    log_dir: Path | None = None
+    idle_exit: float = 0.0  # exit after this many wall seconds without HIL_SENSOR (0: never)
+
+
+class Autopilot:
+    def __init__(
+        self,
+        controller: HsmoController,
+        trajectory: Trajectory,
+        estimator: Estimator,
+        config: AutopilotConfig,
+    ) -> None:
+        self.controller = controller
+        self.trajectory = trajectory
+        self.estimator = estimator
+        self.config = config
+        self.cache = ReplyCache()
+        self.steps = 0
+        self.ignored_old = 0
+        self._rows: list[tuple[float, ...]] = []
+        self._pending_sensor: int | None = None
+        self._next_heartbeat_usec = 0
+        self._last_answered: int = -1
+        self._running = True
+
+    def run(self) -> None:
+        cfg = self.config
+        endpoint = UdpEndpoint(cfg.bind_host, cfg.bind_port, system_id=1, component_id=1)
+        self.endpoint = endpoint
+        print(f"autopilot: udp {endpoint.address[0]}:{endpoint.address[1]} -> plant "
+              f"{cfg.plant[0]}:{cfg.plant[1]}", file=sys.stderr, flush=True)
+        last_wall_heartbeat = 0.0
+        last_sensor_wall = time.monotonic()
+        try:
+            while self._running:
+                now = time.monotonic()
+                if self.steps == 0 and now - last_wall_heartbeat >= 1.0:
+                    endpoint.send_message(heartbeat(), cfg.plant)
+                    last_wall_heartbeat = now
+                if not endpoint.wait(0.2):
+                    if cfg.idle_exit and self.steps and now - last_sensor_wall > cfg.idle_exit:
+                        break
+                    continue
+                for msg, address in endpoint.receive():
+                    self.estimator.handle(msg)
+                    if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HIL_SENSOR:
+                        last_sensor_wall = time.monotonic()
+                        self._on_sensor(msg.time_usec, address)
+                if self._pending_sensor is not None:
+                    self._on_sensor(self._pending_sensor, cfg.plant)
+        finally:
+            endpoint.close()
+            if cfg.log_dir:
+                self.write_log(cfg.log_dir / "autopilot.csv")
+
+    def stop(self) -> None:
+        self._running = False
+
+    def _on_sensor(self, time_usec: int, address: Address) -> None:
+        cached = self.cache.lookup(time_usec)
+        if cached is not None:
+            self.endpoint.send(cached, address)
+            return
+        if time_usec <= self._last_answered:
+            self.ignored_old += 1
+            return
+        state = self.estimator.estimate(time_usec)
+        if state is None:  # this step's state has not arrived (yet): wait, the plant re-sends
+            self._pending_sensor = time_usec
+            return
+        self._pending_sensor = None
+        t = time_usec * 1e-6
+        out = self.controller.update(t, state, self.trajectory.sample(t))
+        w_max = self.controller.vehicle.max_rotor_speed
+        reply = encode_actuators(ActuatorCommand(
+            time_usec, tuple(w / w_max for w in out.rotor_speeds),  # type: ignore[arg-type]
+            armed=self.config.armed, lockstep=True,
+        )).pack(self.endpoint.link)
+        self.cache.store(time_usec, reply)
+        datagram = reply
+        if time_usec >= self._next_heartbeat_usec:
+            datagram = reply + heartbeat().pack(self.endpoint.link)
+            self._next_heartbeat_usec = time_usec + HEARTBEAT_PERIOD_USEC
+        self.endpoint.send(datagram, address)
+        self._last_answered = time_usec
+        self.steps += 1
+        self._rows.append(out.log_row)
+
+    def write_log(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        data = np.array(self._rows, dtype=float).reshape(-1, len(CONTROL_COLUMNS))
+        np.savetxt(path, data, fmt="%.10g", delimiter=",", header=",".join(CONTROL_COLUMNS),
+                   comments="")

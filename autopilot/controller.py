@@ -1,0 +1,158 @@
+"""The full control chain of Zhao et al. (2020), one ``update(t, state, setpoint)`` per tick.
+
+estimate -> setpoint -> position HSMOs (Eq. 11-13) and CNDI (Eq. 21) -> attitude reference and
+lift (Eq. 7) -> attitude HSMOs (Eq. 17-19) and CNTSM (Eq. 22-24) -> rotor speeds (Eq. 25),
+limited to [0, omega_max].
+
+``composite=False`` gives the paper's "traditional" baseline (Section 4.1): the same loops
+without the disturbance estimates F_hat and D_hat, with the attitude-error rate from a plain
+backward-difference differentiator (the paper used MATLAB's derivative block). The observers
+still run, so their estimates are logged for comparison, but the baseline does not use them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from autopilot.attitude_control import (
+    body_torque,
+    cntsm_virtual_torque,
+    known_dynamics,
+    virtual_torque,
+)
+from autopilot.estimator import VehicleEstimate
+from autopilot.gains import Gains
+from autopilot.hsmo import Hsmo
+from autopilot.mixer import allocate
+from autopilot.position_control import attitude_reference, cndi_acceleration, thrust_acceleration
+from autopilot.trajectory import Setpoint
+from mavlink_link.frames import Vector3, wrap_pi
+from mavlink_link.vehicle import VehicleParams, rotor_wrench
+
+CONTROL_COLUMNS = (
+    "t xd yd zd psid vxd vyd vzd axd ayd azd a_xu a_yu a_zu phid thetad U_L_cmd "
+    "tau_x_cmd tau_y_cmd tau_z_cmd w1_cmd w2_cmd w3_cmd w4_cmd Fdx_hat Fdy_hat Fdz_hat "
+    "e_phi e_theta e_psi edot_phi_hat edot_theta_hat edot_psi_hat DA1_hat DA2_hat DA3_hat "
+    "sigma1 sigma2 sigma3"
+).split()
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    rotor_speeds: tuple[float, float, float, float]  # rad/s, within [0, omega_max]
+    log_row: tuple[float, ...]  # values for CONTROL_COLUMNS
+
+
+class HsmoController:
+    """Composite HSMO controller (or the traditional baseline) for one vehicle model."""
+
+    def __init__(self, vehicle: VehicleParams, gains: Gains, composite: bool = True) -> None:
+        self.vehicle = vehicle
+        self.composite = composite
+        self.position_observers = [Hsmo(g, input_level=1) for g in gains.l_po]
+        self.attitude_observers = [Hsmo(g, input_level=2) for g in gains.l_ao]
+        self.gains = gains
+        self._last_t: float | None = None
+        self._last_error: Vector3 | None = None
+        self._yaw_unwrapped: float | None = None
+        # (measurement, known input) per observer from the last tick, integrated at this one
+        self._pending: list[tuple[Hsmo, float, float]] = []
+
+    @property
+    def gains(self) -> Gains:
+        return self._gains
+
+    @gains.setter
+    def gains(self, gains: Gains) -> None:
+        """Change gains between ticks (takes effect on the next update), observers kept."""
+        self._gains = gains
+        for obs, g in zip(self.position_observers, gains.l_po, strict=True):
+            obs.set_gain(g)
+        for obs, g in zip(self.attitude_observers, gains.l_ao, strict=True):
+            obs.set_gain(g)
+
+    def _continuous_yaw(self, yaw: float) -> float:
+        """Measured yaw unwrapped over time, so e_psi never jumps by 2 pi."""
+        if self._yaw_unwrapped is None:
+            self._yaw_unwrapped = yaw
+        else:
+            self._yaw_unwrapped += wrap_pi(yaw - self._yaw_unwrapped)
+        return self._yaw_unwrapped
+
+    def _advance_observers(self, dt: float) -> None:
+        """Explicit Euler over the last interval, measurement and input from its start."""
+        if dt > 0:
+            for obs, y, u in self._pending:
+                obs.update(y, u, dt)
+        else:
+            for obs, y, _ in self._pending:
+                if not obs.initialised:
+                    obs.reset(y)
+
+    def update(self, t: float, state: VehicleEstimate, sp: Setpoint) -> ControlOutput:
+        v, g = self.vehicle, self._gains
+        dt = 0.0 if self._last_t is None else t - self._last_t
+        self._advance_observers(dt)
+        roll, pitch, yaw_wrapped = state.euler
+        yaw = self._continuous_yaw(yaw_wrapped)
+
+        # Position loop: Eq. 21 with the HSMO estimates F_hat = m z2 (Eq. 11-13).
+        e_p = tuple(p - pd for p, pd in zip(state.position, sp.position, strict=True))
+        e_v = tuple(vv - vd for vv, vd in zip(state.velocity, sp.velocity, strict=True))
+        f_hat = tuple(v.mass * obs.z2 for obs in self.position_observers)
+        f_used = f_hat if self.composite else (0.0, 0.0, 0.0)
+        a_u = cndi_acceleration(e_p, e_v, state.velocity, sp.acceleration, f_used, g.k_p1,
+                                g.k_p2, v.mass, v.drag_coefficient)
+        # Eq. 7: attitude reference and total lift (with the measured heading).
+        roll_d, pitch_d, lift = attitude_reference(a_u, yaw_wrapped, v.mass, v.gravity)
+
+        # Attitude loop: errors, HSMO estimates (Eq. 17-19), CNTSM (Eq. 22-23), Eq. 24.
+        e_att = (roll - roll_d, pitch - pitch_d, yaw - sp.yaw)
+        if self.composite:
+            e_dot = tuple(obs.z2 for obs in self.attitude_observers)
+            d_hat = tuple(obs.z3 for obs in self.attitude_observers)
+        else:
+            prev = self._last_error
+            e_dot = ((0.0, 0.0, 0.0) if prev is None or dt <= 0 else
+                     tuple((e - ep) / dt for e, ep in zip(e_att, prev, strict=True)))
+            d_hat = (0.0, 0.0, 0.0)
+        f_a = known_dynamics(roll, pitch, state.angular_rate, v.inertia)
+        virtual, sigma = [], []
+        for i in range(3):
+            tau_i, s_i = cntsm_virtual_torque(e_att[i], e_dot[i], f_a[i], d_hat[i], g.c[i],
+                                              g.m[i], g.n[i], g.k[i])
+            virtual.append(tau_i)
+            sigma.append(s_i)
+        torque = body_torque(virtual, roll, pitch, v.inertia)
+
+        # Eq. 25 with rotor limits, then what the limited rotors really apply (Eq. 1).
+        omega = allocate(v, lift, *torque)
+        lift_applied, *torque_applied = rotor_wrench(v, omega)
+        a_applied = thrust_acceleration(roll, pitch, yaw_wrapped, lift_applied, v.mass, v.gravity)
+        virtual_applied = virtual_torque(torque_applied, roll, pitch, v.inertia)
+
+        # Observer inputs over the coming interval (Eq. 11-13, 17-19): the virtual controls as
+        # commanded (the paper: the observers then estimate the lumped disturbance, attitude-loop
+        # lag included) or as the limited rotors really apply them at the measured attitude.
+        if g.observer_input == "commanded":
+            a_obs, virtual_obs = a_u, virtual
+        else:
+            a_obs, virtual_obs = a_applied, virtual_applied
+        self._pending = [
+            (obs, state.velocity[i], -v.drag_coefficient / v.mass * state.velocity[i]
+             + a_obs[i])
+            for i, obs in enumerate(self.position_observers)
+        ] + [
+            (obs, e_att[i], virtual_obs[i] + f_a[i])
+            for i, obs in enumerate(self.attitude_observers)
+        ]
+        self._last_t = t
+        self._last_error = e_att  # type: ignore[assignment]
+
+        row = (
+            t, *sp.position, sp.yaw, *sp.velocity, *sp.acceleration, *a_u, roll_d, pitch_d,
+            lift, *torque, *omega, *f_hat, *e_att,
+            *(obs.z2 for obs in self.attitude_observers),
+            *(obs.z3 for obs in self.attitude_observers), *sigma,
+        )
+        return ControlOutput(omega, row)  # type: ignore[arg-type]

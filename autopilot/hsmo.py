@@ -1,0 +1,69 @@
+"""High-order sliding mode observers (HSMO), Eq. 11-13 and Eq. 17-19 of Zhao et al. (2020).
+
+Both are Levant's (2003) second-order robust exact differentiator with a known input added:
+
+    v1 = -3 L^(1/3) |z1 - y|^(2/3) sign(z1 - y) + z2
+    v2 = -1.5 L^(1/2) |z2 - v1|^(1/2) sign(z2 - v1) + z3
+    dz3/dt = -1.1 L sign(z3 - v2)
+
+* Position loop (Eq. 11-13): y is the measured velocity, the known input u = -k_t/m v + a_u
+  enters dz1/dt = u + v1, dz2/dt = v2; z2 estimates F_d / m (so F_hat = m z2).
+  The z channel uses the same acceleration model as Eq. 6 (a_zu already contains -g; the
+  extra "-g" printed in Eq. 13 is a typesetting slip, DESIGN.md).
+* Attitude loop (Eq. 17-19): y is the attitude tracking error e, dz1/dt = v1 and the known
+  input u = tau_i + f_Ai enters dz2/dt = u + v2; z2 estimates de/dt and z3 the lumped
+  disturbance D_Ai.
+
+L must bound the derivative of the estimated disturbance (Eq. 10, Eq. 16). Integrated with
+explicit Euler at the control rate.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def _sign(x: float) -> float:
+    return (x > 0) - (x < 0)
+
+
+class Hsmo:
+    """One channel of the HSMO. ``input_level`` is 1 (position, Eq. 11) or 2 (attitude, Eq. 17)."""
+
+    def __init__(self, gain: float, input_level: int) -> None:
+        if input_level not in (1, 2):
+            raise ValueError("input_level must be 1 (position HSMO) or 2 (attitude HSMO)")
+        self.set_gain(gain)
+        self.input_level = input_level
+        self.z1 = self.z2 = self.z3 = 0.0
+        self.initialised = False
+
+    def set_gain(self, gain: float) -> None:
+        if not gain > 0:
+            raise ValueError(f"HSMO gain must be positive, got {gain}")
+        self.gain = gain
+        self._l13 = 3.0 * gain ** (1 / 3)
+        self._l12 = 1.5 * gain**0.5
+        self._l = 1.1 * gain
+
+    def reset(self, y: float) -> None:
+        """Start at the measurement with zero derivative and disturbance estimates."""
+        self.z1, self.z2, self.z3 = y, 0.0, 0.0
+        self.initialised = True
+
+    def update(self, y: float, u: float, dt: float) -> None:
+        """Advance the observer over dt with measurement y (at the start) and known input u."""
+        if not self.initialised:
+            self.reset(y)
+        e1 = self.z1 - y
+        v1 = -self._l13 * abs(e1) ** (2 / 3) * _sign(e1) + self.z2
+        e2 = self.z2 - v1
+        v2 = -self._l12 * math.sqrt(abs(e2)) * _sign(e2) + self.z3
+        dz3 = -self._l * _sign(self.z3 - v2)
+        if self.input_level == 1:
+            self.z1 += dt * (u + v1)
+            self.z2 += dt * v2
+        else:
+            self.z1 += dt * v1
+            self.z2 += dt * (u + v2)
+        self.z3 += dt * dz3

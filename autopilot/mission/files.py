@@ -1,0 +1,298 @@
+"""Load and save missions as QGroundControl ``.plan`` JSON and ``QGC WPL 110`` text files.
+
+Both formats are what QGC (and Mission Planner, for WPL) read and write, so missions can be
+planned in a ground station and flown here, and vice versa. Every loaded item is checked
+with ``validate_item`` so a bad file fails at load time with a message naming the file, the
+line or item, and the problem, rather than later during upload or flight.
+
+Formats:
+
+* ``.plan``: JSON with ``fileType`` "Plan", ``version`` 1, and a ``mission`` section
+  (``version`` 2) whose ``items`` are ``SimpleItem`` objects (``command``, ``frame``,
+  ``params`` [7, null = NaN], ``autoContinue``, ``doJumpId``) and whose
+  ``plannedHomePosition`` is [lat, lon, alt AMSL]. Complex items (survey, corridor scan,
+  structure scan) are rejected: QGC expands them only when it uploads.
+* WPL 110: header line ``QGC WPL 110``, then one tab-separated row per item: index, current,
+  frame, command, param1..param4, lat/param5, lon/param6, alt/param7, autocontinue. Row 0
+  is the home position, not a mission item (QGC turns it into the planned home). The older
+  ``QGC WPL 120`` header has no home row.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from autopilot.mission.items import MAV_CMD_NAV_WAYPOINT, MissionItem, validate_item
+
+_WPL_HEADER = "QGC WPL 110"
+_WPL_COLUMNS = (
+    "index",
+    "current",
+    "frame",
+    "command",
+    "param1",
+    "param2",
+    "param3",
+    "param4",
+    "latitude/param5",
+    "longitude/param6",
+    "altitude/param7",
+    "autocontinue",
+)
+_WPL_INT_COLUMNS = frozenset({0, 1, 2, 3, 11})
+
+
+@dataclass
+class Mission:
+    """A mission as stored in a file: its items (seq 0..n-1) and the planned home."""
+
+    items: list[MissionItem] = field(default_factory=list)
+    home: tuple[float, float, float] | None = None  # lat deg, lon deg, alt m AMSL
+    cruise_speed: float | None = None  # .plan only, m/s (fixed-wing cruise)
+    hover_speed: float | None = None  # .plan only, m/s (multicopter mission speed)
+
+
+class MissionFileError(ValueError):
+    """A mission file cannot be used; the message names the file, the place and the problem."""
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Load a ``.plan`` file, or a WPL text file for any other suffix."""
+    path = Path(path)
+    return load_plan(path) if path.suffix == ".plan" else load_waypoints(path)
+
+
+def save_mission(mission: Mission, path: str | Path) -> None:
+    """Save as ``.plan`` JSON if the suffix is ``.plan``, otherwise as WPL 110 text."""
+    path = Path(path)
+    if path.suffix == ".plan":
+        save_plan(mission, path)
+    else:
+        save_waypoints(mission, path)
+
+
+def _home_or_none(lat: float, lon: float, alt: float) -> tuple[float, float, float] | None:
+    """Ground stations write 0, 0 when no home is known; treat that as no home."""
+    return None if lat == 0.0 and lon == 0.0 else (lat, lon, alt)
+
+
+def _checked(path: Path, where: str, item: MissionItem) -> MissionItem:
+    """Return ``item`` if the vehicle can fly it, else raise naming the file and place."""
+    reason = validate_item(item)
+    if reason is not None:
+        raise MissionFileError(f"{path}: {where}: {reason}")
+    return item
+
+
+# ---------------------------------------------------------------------------------------------
+# QGroundControl .plan (JSON)
+
+
+def _is_number(value: Any) -> bool:
+    """True for JSON numbers (bool is an int in Python but not a number in JSON)."""
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def load_plan(path: str | Path) -> Mission:
+    """Load the mission section of a QGroundControl ``.plan`` file (fence/rally are ignored)."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise MissionFileError(f"{path}: line {exc.lineno}: invalid JSON: {exc.msg}") from exc
+    if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
+        raise MissionFileError(f"{path}: not a QGroundControl plan (fileType is not 'Plan')")
+    if doc.get("version") != 1:
+        raise MissionFileError(f"{path}: unsupported plan version {doc.get('version')!r}, need 1")
+    mission = doc.get("mission")
+    if not isinstance(mission, dict):
+        raise MissionFileError(f"{path}: no 'mission' section")
+    if mission.get("version") != 2:
+        raise MissionFileError(
+            f"{path}: unsupported mission version {mission.get('version')!r}, need 2"
+        )
+    entries = mission.get("items")
+    if not isinstance(entries, list):
+        raise MissionFileError(f"{path}: mission 'items' must be a list")
+
+    items = [_plan_item(path, seq, entry) for seq, entry in enumerate(entries)]
+    speeds = {}
+    for key in ("cruiseSpeed", "hoverSpeed"):
+        value = mission.get(key)
+        if value is not None and not _is_number(value):
+            raise MissionFileError(f"{path}: mission '{key}' must be a number, got {value!r}")
+        speeds[key] = None if value is None else float(value)
+    return Mission(items, _plan_home(path, mission), speeds["cruiseSpeed"], speeds["hoverSpeed"])
+
+
+def _plan_home(path: Path, mission: dict[str, Any]) -> tuple[float, float, float] | None:
+    """Read ``plannedHomePosition`` [lat, lon, alt]; absent or 0, 0 means unknown."""
+    home = mission.get("plannedHomePosition")
+    if home is None:
+        return None
+    if not (isinstance(home, list) and len(home) == 3 and all(_is_number(v) for v in home)):
+        raise MissionFileError(
+            f"{path}: plannedHomePosition must be [lat, lon, alt] numbers, got {home!r}"
+        )
+    return _home_or_none(float(home[0]), float(home[1]), float(home[2]))
+
+
+def _plan_item(path: Path, seq: int, entry: Any) -> MissionItem:
+    """Convert one ``mission.items`` entry; only SimpleItem entries are supported."""
+    where = f"mission item {seq}"
+    if not isinstance(entry, dict):
+        raise MissionFileError(f"{path}: {where}: expected an object, got {entry!r}")
+    kind = entry.get("type")
+    if kind == "ComplexItem":
+        raise MissionFileError(
+            f"{path}: {where}: complex item '{entry.get('complexItemType')}' is not supported;"
+            " only simple items (SimpleItem) are supported"
+        )
+    if kind != "SimpleItem":
+        raise MissionFileError(f"{path}: {where}: unknown item type {kind!r}")
+    for key in ("command", "frame"):
+        if not (_is_number(entry.get(key)) and float(entry[key]).is_integer()):
+            raise MissionFileError(f"{path}: {where}: '{key}' must be an integer")
+    params = entry.get("params")
+    if not (isinstance(params, list) and len(params) == 7):
+        raise MissionFileError(f"{path}: {where}: 'params' must be a list of 7 numbers")
+    if not all(p is None or _is_number(p) for p in params):
+        raise MissionFileError(f"{path}: {where}: 'params' must be numbers or null: {params}")
+    auto_continue = entry.get("autoContinue", True)
+    if not isinstance(auto_continue, bool):
+        raise MissionFileError(f"{path}: {where}: 'autoContinue' must be true or false")
+
+    values = [math.nan if p is None else float(p) for p in params]
+    try:
+        item = MissionItem.from_params(
+            seq, int(entry["frame"]), int(entry["command"]), values, 0, int(auto_continue)
+        )
+    except ValueError as exc:
+        raise MissionFileError(f"{path}: {where}: {exc}") from exc
+    return _checked(path, where, item)
+
+
+def save_plan(mission: Mission, path: str | Path) -> None:
+    """Write a ``.plan`` file QGroundControl opens (PX4 quadrotor, empty fence and rally)."""
+    lat, lon, alt = mission.home or (0.0, 0.0, 0.0)
+    plan_mission: dict[str, Any] = {
+        "firmwareType": mavlink.MAV_AUTOPILOT_PX4,
+        "items": [_plan_entry(seq, item) for seq, item in enumerate(mission.items)],
+        "plannedHomePosition": [lat, lon, alt],
+        "vehicleType": mavlink.MAV_TYPE_QUADROTOR,
+        "version": 2,
+    }
+    if mission.cruise_speed is not None:
+        plan_mission["cruiseSpeed"] = mission.cruise_speed
+    if mission.hover_speed is not None:
+        plan_mission["hoverSpeed"] = mission.hover_speed
+    doc = {
+        "fileType": "Plan",
+        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "groundStation": "QGroundControl",
+        "mission": plan_mission,
+        "rallyPoints": {"points": [], "version": 2},
+        "version": 1,
+    }
+    text = json.dumps(doc, indent=4, sort_keys=True, allow_nan=False)
+    Path(path).write_text(text + "\n", encoding="utf-8")
+
+
+def _plan_entry(seq: int, item: MissionItem) -> dict[str, Any]:
+    """One SimpleItem; NaN params become null as QGC writes them."""
+    return {
+        "autoContinue": bool(item.autocontinue),
+        "command": item.command,
+        "doJumpId": seq + 1,
+        "frame": item.frame,
+        "params": [p if math.isfinite(p) else None for p in item.params],
+        "type": "SimpleItem",
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# QGC WPL 110 (tab-separated text)
+
+
+def load_waypoints(path: str | Path) -> Mission:
+    """Load a ``QGC WPL 110`` file; row 0 is the home position, the rest are items 0..n-1."""
+    path = Path(path)
+    lines = path.read_text(encoding="utf-8").splitlines()
+    header = lines[0].split() if lines else []
+    if header not in (["QGC", "WPL", "110"], ["QGC", "WPL", "120"]):
+        first = lines[0] if lines else ""
+        raise MissionFileError(f"{path}: line 1: expected header '{_WPL_HEADER}', got {first!r}")
+    home_row_pending = header[2] == "110"
+
+    mission = Mission()
+    for number, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        row = _wpl_row(path, number, line)
+        if home_row_pending:
+            home_row_pending = False
+            mission.home = _home_or_none(row[8], row[9], row[10])
+            continue
+        seq = len(mission.items)
+        where = f"line {number} (item {seq})"
+        try:
+            item = MissionItem.from_params(
+                seq, int(row[2]), int(row[3]), row[4:11], int(row[1]), int(row[11])
+            )
+        except ValueError as exc:
+            raise MissionFileError(f"{path}: {where}: {exc}") from exc
+        mission.items.append(_checked(path, where, item))
+    return mission
+
+
+def _wpl_row(path: Path, number: int, line: str) -> list[float]:
+    """Split a WPL row into its 12 numbers, checking count and integer columns."""
+    fields = line.split()
+    if len(fields) != len(_WPL_COLUMNS):
+        raise MissionFileError(
+            f"{path}: line {number}: expected {len(_WPL_COLUMNS)} tab-separated columns,"
+            f" got {len(fields)}"
+        )
+    values = []
+    for column, text in enumerate(fields):
+        name = _WPL_COLUMNS[column]
+        try:
+            value = float(text)
+        except ValueError:
+            raise MissionFileError(
+                f"{path}: line {number}: column {column + 1} ({name}) is not a number: {text!r}"
+            ) from None
+        if column in _WPL_INT_COLUMNS and not value.is_integer():
+            raise MissionFileError(
+                f"{path}: line {number}: column {column + 1} ({name}) is not an integer: {text!r}"
+            )
+        values.append(value)
+    return values
+
+
+def save_waypoints(mission: Mission, path: str | Path) -> None:
+    """Write a ``QGC WPL 110`` file with the home (or zeros if unknown) as row 0."""
+    lat, lon, alt = mission.home or (0.0, 0.0, 0.0)
+    home = (0.0, 0.0, 0.0, 0.0, lat, lon, alt)
+    rows = [_wpl_line(0, 1, mavlink.MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, home, 1)]
+    for seq, item in enumerate(mission.items):
+        auto = item.autocontinue
+        rows.append(_wpl_line(seq + 1, item.current, item.frame, item.command, item.params, auto))
+    Path(path).write_text("\n".join([_WPL_HEADER, *rows]) + "\n", encoding="utf-8")
+
+
+def _wpl_line(
+    index: int, current: int, frame: int, command: int, params: Sequence[float], auto: int
+) -> str:
+    """Format one row; floats use the shortest text that reads back exactly."""
+    fields = [str(index), str(current), str(frame), str(command)]
+    fields += [repr(float(p)) for p in params]
+    fields.append(str(auto))
+    return "\t".join(fields)

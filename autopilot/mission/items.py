@@ -1,0 +1,265 @@
+"""Mission items as the vehicle stores them, mirroring MAVLink MISSION_ITEM_INT.
+
+Keeping the wire layout (lat/lon as integer degE7 in ``x``/``y``) means an uploaded item, a
+loaded file and a downloaded item compare equal field for field. ``validate_item`` is the one
+place that decides what the vehicle can fly, so the MAVLink mission protocol and the file
+loaders reject the same items with the same reason.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink
+
+MAV_CMD_NAV_WAYPOINT = mavlink.MAV_CMD_NAV_WAYPOINT
+MAV_CMD_NAV_LOITER_TIME = mavlink.MAV_CMD_NAV_LOITER_TIME
+MAV_CMD_NAV_RETURN_TO_LAUNCH = mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
+MAV_CMD_NAV_LAND = mavlink.MAV_CMD_NAV_LAND
+MAV_CMD_NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
+MAV_CMD_DO_CHANGE_SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED
+
+SUPPORTED_COMMANDS = frozenset(
+    {
+        MAV_CMD_NAV_WAYPOINT,
+        MAV_CMD_NAV_LOITER_TIME,
+        MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        MAV_CMD_NAV_LAND,
+        MAV_CMD_NAV_TAKEOFF,
+        MAV_CMD_DO_CHANGE_SPEED,
+    }
+)
+
+# Frames whose x/y are latitude/longitude in degE7 and z an altitude in metres.
+RELATIVE_ALT_FRAMES = frozenset(
+    {mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+)
+AMSL_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT})
+GLOBAL_FRAMES = RELATIVE_ALT_FRAMES | AMSL_FRAMES
+
+# DO commands and RTL carry no position, so QGC sends them in MAV_FRAME_MISSION; other
+# planners use a global frame and leave the coordinates at zero. Accept both.
+_NO_POSITION_FRAMES = GLOBAL_FRAMES | {mavlink.MAV_FRAME_MISSION}
+
+SPEED_TYPE_AIRSPEED = 0
+SPEED_TYPE_GROUND = 1
+SPEED_TYPE_CLIMB = 2
+SPEED_TYPE_DESCENT = 3
+SPEED_NO_CHANGE = -1.0
+SPEED_DEFAULT = -2.0
+
+_DEG_E7 = 1e7
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One mission item, field for field as in MISSION_ITEM_INT (without the target ids).
+
+    For global frames ``x``/``y`` are latitude/longitude in degE7 and ``z`` the altitude in m
+    (relative to home or AMSL, depending on ``frame``); otherwise they are param5..param7.
+    """
+
+    seq: int
+    frame: int
+    command: int
+    current: int = 0
+    autocontinue: int = 1
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    x: int = 0
+    y: int = 0
+    z: float = 0.0
+    mission_type: int = mavlink.MAV_MISSION_TYPE_MISSION
+
+    @property
+    def is_global(self) -> bool:
+        """True if x/y/z are latitude, longitude and altitude."""
+        return self.frame in GLOBAL_FRAMES
+
+    @property
+    def lat(self) -> float:
+        """Latitude in degrees (meaningful for global frames only)."""
+        return self.x / _DEG_E7
+
+    @property
+    def lon(self) -> float:
+        """Longitude in degrees (meaningful for global frames only)."""
+        return self.y / _DEG_E7
+
+    @property
+    def params(self) -> tuple[float, float, float, float, float, float, float]:
+        """param1..param7 as ground stations show them (param5/6 in degrees if global)."""
+        if self.is_global:
+            p5, p6 = self.lat, self.lon
+        else:
+            p5, p6 = float(self.x), float(self.y)
+        return (self.param1, self.param2, self.param3, self.param4, p5, p6, self.z)
+
+    @classmethod
+    def from_params(
+        cls,
+        seq: int,
+        frame: int,
+        command: int,
+        params: Sequence[float],
+        current: int = 0,
+        autocontinue: int = 1,
+    ) -> MissionItem:
+        """Build an item from the seven float params of a file (inverse of ``params``).
+
+        Raises ValueError if there are not seven params or a global item has no lat/lon.
+        """
+        if len(params) != 7:
+            raise ValueError(f"expected 7 params, got {len(params)}")
+        p1, p2, p3, p4, p5, p6, p7 = (float(p) for p in params)
+        if frame in GLOBAL_FRAMES:
+            if not (math.isfinite(p5) and math.isfinite(p6)):
+                raise ValueError("latitude/longitude (param5/param6) must be numbers")
+            x, y = round(p5 * _DEG_E7), round(p6 * _DEG_E7)
+        else:
+            x = round(p5) if math.isfinite(p5) else 0
+            y = round(p6) if math.isfinite(p6) else 0
+        return cls(seq, frame, command, current, autocontinue, p1, p2, p3, p4, x, y, p7)
+
+    @classmethod
+    def from_message(cls, msg: mavlink.MAVLink_mission_item_int_message) -> MissionItem:
+        """Copy a received MISSION_ITEM_INT."""
+        return cls(
+            seq=msg.seq,
+            frame=msg.frame,
+            command=msg.command,
+            current=msg.current,
+            autocontinue=msg.autocontinue,
+            param1=msg.param1,
+            param2=msg.param2,
+            param3=msg.param3,
+            param4=msg.param4,
+            x=msg.x,
+            y=msg.y,
+            z=msg.z,
+            mission_type=msg.mission_type,
+        )
+
+    def to_message(
+        self, target_system: int = 0, target_component: int = 0
+    ) -> mavlink.MAVLink_mission_item_int_message:
+        """Build the MISSION_ITEM_INT that sends this item to ``target_system``."""
+        return mavlink.MAVLink_mission_item_int_message(
+            target_system,
+            target_component,
+            self.seq,
+            self.frame,
+            self.command,
+            self.current,
+            self.autocontinue,
+            self.param1,
+            self.param2,
+            self.param3,
+            self.param4,
+            self.x,
+            self.y,
+            self.z,
+            self.mission_type,
+        )
+
+
+class Rejection(str):
+    """Why the vehicle cannot fly an item; ``result`` is the MAV_MISSION_RESULT to answer.
+
+    It is a ``str`` so callers that only want a message can print it directly.
+    """
+
+    result: int
+
+    def __new__(cls, reason: str, result: int) -> Rejection:
+        """Create the message and attach its MAV_MISSION_RESULT code."""
+        rejection = super().__new__(cls, reason)
+        rejection.result = result
+        return rejection
+
+
+def enum_name(enum: str, value: int) -> str:
+    """Name of a MAVLink enum value, e.g. ``enum_name("MAV_CMD", 16)``, or the number."""
+    entry = mavlink.enums.get(enum, {}).get(value)
+    return entry.name if entry is not None else str(value)
+
+
+def validate_item(item: MissionItem) -> Rejection | None:
+    """Return None if the vehicle can fly ``item``, else a Rejection (reason + result code).
+
+    AMSL frames are accepted here; converting them needs the home altitude, which the planner
+    gets from the caller.
+    """
+    command = enum_name("MAV_CMD", item.command)
+    if item.mission_type != mavlink.MAV_MISSION_TYPE_MISSION:
+        return Rejection(
+            f"mission_type {enum_name('MAV_MISSION_TYPE', item.mission_type)} is not supported",
+            mavlink.MAV_MISSION_UNSUPPORTED,
+        )
+    if item.command not in SUPPORTED_COMMANDS:
+        return Rejection(f"command {command} is not supported", mavlink.MAV_MISSION_UNSUPPORTED)
+
+    has_position = item.command not in (MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_DO_CHANGE_SPEED)
+    frames = GLOBAL_FRAMES if has_position else _NO_POSITION_FRAMES
+    if item.frame not in frames:
+        return Rejection(
+            f"frame {enum_name('MAV_FRAME', item.frame)} is not supported for {command}",
+            mavlink.MAV_MISSION_UNSUPPORTED_FRAME,
+        )
+    if item.command == MAV_CMD_DO_CHANGE_SPEED:
+        return _validate_change_speed(item)
+    if not has_position:
+        return None
+
+    if abs(item.x) > 90 * _DEG_E7:
+        return Rejection(
+            f"latitude {item.lat} is outside [-90, 90] deg", mavlink.MAV_MISSION_INVALID_PARAM5_X
+        )
+    if abs(item.y) > 180 * _DEG_E7:
+        return Rejection(
+            f"longitude {item.lon} is outside [-180, 180] deg",
+            mavlink.MAV_MISSION_INVALID_PARAM6_Y,
+        )
+    if item.command != MAV_CMD_NAV_LAND and not math.isfinite(item.z):
+        return Rejection(f"altitude {item.z} is not a number", mavlink.MAV_MISSION_INVALID_PARAM7)
+    if item.command in (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME) and not (
+        item.param1 >= 0 and math.isfinite(item.param1)
+    ):
+        return Rejection(
+            f"hold time {item.param1} s must be >= 0", mavlink.MAV_MISSION_INVALID_PARAM1
+        )
+    if item.command == MAV_CMD_NAV_WAYPOINT and item.param2 < 0:
+        return Rejection(
+            f"acceptance radius {item.param2} m must be >= 0", mavlink.MAV_MISSION_INVALID_PARAM2
+        )
+    if item.command != MAV_CMD_NAV_LOITER_TIME and math.isinf(item.param4):
+        return Rejection(
+            f"yaw {item.param4} deg must be finite or NaN", mavlink.MAV_MISSION_INVALID_PARAM4
+        )
+    return None
+
+
+def _validate_change_speed(item: MissionItem) -> Rejection | None:
+    """Check DO_CHANGE_SPEED: a known speed type and a positive speed, -1 or -2."""
+    if item.param1 not in (
+        SPEED_TYPE_AIRSPEED,
+        SPEED_TYPE_GROUND,
+        SPEED_TYPE_CLIMB,
+        SPEED_TYPE_DESCENT,
+    ):
+        return Rejection(
+            f"speed type {item.param1} is not 0..3", mavlink.MAV_MISSION_INVALID_PARAM1
+        )
+    if not (item.param2 > 0 and math.isfinite(item.param2)) and item.param2 not in (
+        SPEED_NO_CHANGE,
+        SPEED_DEFAULT,
+    ):
+        return Rejection(
+            f"speed {item.param2} m/s must be > 0, -1 (no change) or -2 (default)",
+            mavlink.MAV_MISSION_INVALID_PARAM2,
+        )
+    return None

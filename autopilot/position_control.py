@@ -1,0 +1,64 @@
+"""Position loop: the composite nonlinear dynamic inversion (CNDI) law, Eq. 21, and the
+attitude reference and total lift it implies, Eq. 7. Paper frame (z up)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from mavlink_link.frames import Vector3
+
+
+def cndi_acceleration(
+    position_error: Sequence[float],
+    velocity_error: Sequence[float],
+    velocity: Sequence[float],
+    reference_acceleration: Sequence[float],
+    disturbance_estimate: Sequence[float],
+    k1: Sequence[float],
+    k2: Sequence[float],
+    mass: float,
+    drag: float,
+) -> Vector3:
+    """Eq. 21: a_u = k_t/m v - F_hat/m + p_d'' - k1 e - k2 e'.
+
+    With F_hat = 0 this is the paper's "traditional" position law (Section 4.1).
+    """
+    return tuple(  # type: ignore[return-value]
+        drag / mass * v - f / mass + a_ref - g1 * e - g2 * de
+        for v, f, a_ref, e, de, g1, g2 in zip(
+            velocity, disturbance_estimate, reference_acceleration, position_error,
+            velocity_error, k1, k2, strict=True,
+        )
+    )
+
+
+def attitude_reference(
+    a_u: Sequence[float], yaw: float, mass: float, gravity: float, min_vertical: float = 0.05
+) -> tuple[float, float, float]:
+    """Eq. 7: virtual acceleration (a_xu, a_yu, a_zu) and yaw -> (phi_d, theta_d, U_L).
+
+    ``a_zu + g`` is kept above ``min_vertical * g``: a quadrotor cannot pull down harder than
+    gravity without flipping, and Eq. 7's arctan would otherwise change branch.
+    """
+    ax, ay, az = a_u
+    vertical = max(az + gravity, min_vertical * gravity)
+    lift = mass * math.sqrt(ax * ax + ay * ay + vertical * vertical)
+    s, c = math.sin(yaw), math.cos(yaw)
+    roll = math.asin(max(-1.0, min(1.0, mass * (ax * s - ay * c) / lift)))
+    pitch = math.atan((ax * c + ay * s) / vertical)
+    return roll, pitch, lift
+
+
+def thrust_acceleration(
+    roll: float, pitch: float, yaw: float, lift: float, mass: float, gravity: float
+) -> Vector3:
+    """Eq. 5: the virtual acceleration produced by lift U_L at attitude (phi, theta, psi)."""
+    cf, sf = math.cos(roll), math.sin(roll)
+    ct, st = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return (
+        lift / mass * (cf * st * cy + sf * sy),
+        lift / mass * (cf * st * sy - sf * cy),
+        lift / mass * cf * ct - gravity,
+    )

@@ -1,0 +1,134 @@
+"""Frames and units: the one module that knows how the project's frame maps to MAVLink's.
+
+Internal convention (both processes, all files except MAVLink messages): the paper's frame.
+
+* World: x north, y west, z up ("NWU"), metres, origin at home on the ground.
+* Body: x forward, y left, z up ("FLU").
+* Euler angles ZYX (yaw psi, pitch theta, roll phi), yaw counter-clockwise from north seen from
+  above, as in Zhao et al. (2020), Eq. 2-3.
+
+MAVLink speaks NED (world) and FRD (body). NWU -> NED and FLU -> FRD are the same flip,
+F = diag(1, -1, -1), a rotation by pi about x. So for vectors v_ned = F v_nwu, for rotations
+R_ned = F R_nwu F, which for a quaternion (w, x, y, z) is (w, x, -y, -z) and for Euler angles is
+(phi, -theta, -psi). Everything here is its own inverse.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import pymap3d
+
+Vector3 = tuple[float, float, float]
+Quaternion = tuple[float, float, float, float]  # (w, x, y, z), body -> world
+
+RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+
+
+def flip(v: Sequence[float]) -> Vector3:
+    """NWU <-> NED for world vectors and FLU <-> FRD for body vectors (same flip, self-inverse)."""
+    return (v[0], -v[1], -v[2])
+
+
+def flip_quaternion(q: Sequence[float]) -> Quaternion:
+    """Body-to-world quaternion FLU->NWU <-> FRD->NED (conjugation by F, self-inverse)."""
+    return (q[0], q[1], -q[2], -q[3])
+
+
+def flip_euler(roll: float, pitch: float, yaw: float) -> Vector3:
+    """ZYX Euler angles paper <-> NED/FRD: roll keeps its sign, pitch and yaw change sign."""
+    return (roll, -pitch, -yaw)
+
+
+def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> Quaternion:
+    """ZYX (yaw, then pitch, then roll) Euler angles -> body-to-world unit quaternion."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+
+
+def euler_from_quaternion(q: Sequence[float]) -> Vector3:
+    """Body-to-world unit quaternion -> ZYX Euler angles (roll, pitch, yaw)."""
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return (roll, pitch, yaw)
+
+
+def rotate(q: Sequence[float], v: Sequence[float]) -> Vector3:
+    """Rotate body vector v into the world frame with the body-to-world quaternion q."""
+    w, x, y, z = q
+    vx, vy, vz = v
+    # t = 2 q_vec x v ; v' = v + w t + q_vec x t
+    tx = 2 * (y * vz - z * vy)
+    ty = 2 * (z * vx - x * vz)
+    tz = 2 * (x * vy - y * vx)
+    return (
+        vx + w * tx + (y * tz - z * ty),
+        vy + w * ty + (z * tx - x * tz),
+        vz + w * tz + (x * ty - y * tx),
+    )
+
+
+def rotate_inverse(q: Sequence[float], v: Sequence[float]) -> Vector3:
+    """Rotate world vector v into the body frame (inverse of :func:`rotate`)."""
+    return rotate((q[0], -q[1], -q[2], -q[3]), v)
+
+
+def wrap_pi(angle: float) -> float:
+    """Wrap an angle to (-pi, pi]."""
+    a = math.fmod(angle + math.pi, 2 * math.pi)
+    if a <= 0:
+        a += 2 * math.pi
+    return a - math.pi
+
+
+@dataclass(frozen=True)
+class Home:
+    """Geodetic origin of the local frame: WGS-84 latitude/longitude in degrees, altitude AMSL.
+
+    ``to_geodetic`` is pymap3d's exact NED -> geodetic conversion (about 90 us a call);
+    ``to_geodetic_linear`` is its first-order expansion about home, taken from pymap3d once,
+    for messages sent every physics step. The two differ by about d^2 / 2R (0.8 mm at 100 m
+    from home, 8 cm at 1 km), below HIL_STATE_QUATERNION's 1e-7 deg resolution near home.
+    """
+
+    lat_deg: float = 47.397742
+    lon_deg: float = 8.545594
+    alt_m: float = 488.0
+
+    def __post_init__(self) -> None:
+        h = 1.0  # metre steps for the Jacobian
+        lat_n, lon_n, _ = pymap3d.ned2geodetic(h, 0.0, 0.0, self.lat_deg, self.lon_deg, self.alt_m)
+        lat_e, lon_e, _ = pymap3d.ned2geodetic(0.0, h, 0.0, self.lat_deg, self.lon_deg, self.alt_m)
+        object.__setattr__(self, "_jacobian", (
+            (float(lat_n) - self.lat_deg) / h, (float(lon_n) - self.lon_deg) / h,
+            (float(lat_e) - self.lat_deg) / h, (float(lon_e) - self.lon_deg) / h,
+        ))
+
+    def to_geodetic_linear(self, position_nwu: Sequence[float]) -> tuple[float, float, float]:
+        """First-order (tangent-plane) version of :meth:`to_geodetic`, for per-step messages."""
+        dlat_n, dlon_n, dlat_e, dlon_e = self._jacobian  # type: ignore[attr-defined]
+        n, e = position_nwu[0], -position_nwu[1]
+        return (self.lat_deg + dlat_n * n + dlat_e * e, self.lon_deg + dlon_n * n + dlon_e * e,
+                self.alt_m + position_nwu[2])
+
+    def to_geodetic(self, position_nwu: Sequence[float]) -> tuple[float, float, float]:
+        """Local paper-frame position -> (lat deg, lon deg, alt m AMSL), via pymap3d."""
+        n, e, d = flip(position_nwu)
+        return pymap3d.ned2geodetic(n, e, d, self.lat_deg, self.lon_deg, self.alt_m)
+
+    def to_local(self, lat_deg: float, lon_deg: float, alt_m: float) -> Vector3:
+        """(lat deg, lon deg, alt m AMSL) -> local paper-frame position, via pymap3d."""
+        n, e, d = pymap3d.geodetic2ned(lat_deg, lon_deg, alt_m, self.lat_deg, self.lon_deg,
+                                       self.alt_m)
+        return flip((float(n), float(e), float(d)))

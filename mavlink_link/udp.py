@@ -1,0 +1,92 @@
+"""A UDP MAVLink endpoint: one socket, one parser per peer, bad data counted and dropped."""
+
+from __future__ import annotations
+
+import select
+import socket
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink
+
+Address = tuple[str, int]
+
+
+@dataclass
+class EndpointStats:
+    datagrams_in: int = 0
+    datagrams_out: int = 0
+    bad_datagrams: int = 0
+
+
+class UdpEndpoint:
+    """Non-blocking UDP socket speaking MAVLink 2.
+
+    ``receive`` drains every waiting datagram and returns the decoded messages with the address
+    they came from. A malformed datagram (bad CRC, garbage, truncation) is counted in
+    ``stats.bad_datagrams`` and skipped: it never raises and never stops the caller.
+    """
+
+    def __init__(self, host: str, port: int, system_id: int, component_id: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind((host, port))
+        self.sock.setblocking(False)
+        self.address: Address = self.sock.getsockname()
+        self.link = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.stats = EndpointStats()
+        self._parsers: dict[Address, mavlink.MAVLink] = {}
+
+    def close(self) -> None:
+        self.sock.close()
+
+    def send(self, data: bytes, address: Address) -> None:
+        try:
+            self.sock.sendto(data, address)
+            self.stats.datagrams_out += 1
+        except (BlockingIOError, ConnectionRefusedError):
+            pass  # UDP: a full buffer or an absent peer is a lost datagram, as on a real link
+
+    def send_message(self, message: mavlink.MAVLink_message, address: Address) -> bytes:
+        data = message.pack(self.link)
+        self.send(data, address)
+        return data
+
+    def wait(self, timeout: float) -> bool:
+        """Block until a datagram is readable or ``timeout`` seconds pass."""
+        readable, _, _ = select.select([self.sock], [], [], max(0.0, timeout))
+        return bool(readable)
+
+    def receive(self) -> list[tuple[mavlink.MAVLink_message, Address]]:
+        """Decode every datagram waiting on the socket (never blocks)."""
+        out: list[tuple[mavlink.MAVLink_message, Address]] = []
+        while True:
+            try:
+                data, address = self.sock.recvfrom(65535)
+            except (BlockingIOError, ConnectionRefusedError):
+                return out
+            self.stats.datagrams_in += 1
+            messages = self._decode(data, address)
+            if messages is None:
+                self.stats.bad_datagrams += 1
+                continue
+            out.extend((m, address) for m in messages)
+
+    def _decode(self, data: bytes, address: Address) -> list[mavlink.MAVLink_message] | None:
+        parser = self._parsers.get(address)
+        if parser is None:
+            parser = mavlink.MAVLink(None)
+            parser.robust_parsing = True
+            self._parsers[address] = parser
+        try:
+            messages = parser.parse_buffer(data) or []
+        except Exception:  # pymavlink raises on some malformed payloads even when robust
+            parser.buf = bytearray()
+            parser.buf_index = 0
+            return None
+        good = [m for m in messages if m.get_type() != "BAD_DATA"]
+        if len(good) != len(messages) or (not good and data):
+            # a datagram holds whole messages: any leftover or bad byte marks it malformed
+            parser.buf = bytearray()
+            parser.buf_index = 0
+            return good or None
+        return good

@@ -1,0 +1,133 @@
+"""External disturbances: forces in the world frame [N], torques in the body frame [N m].
+
+Each model has ``evaluate(t) -> (force, torque)``; swap one by naming it in the scenario's
+``[plant.disturbance]`` table:
+
+* ``model = "zhao2020_sec41"`` - the profile of Section 4.1 of the paper;
+* ``model = "none"``;
+* ``model = "constant"`` with ``force = [..]``, ``torque = [..]``;
+* ``model = "sinusoid"`` with per-axis ``force_offset``, ``force_amplitude``,
+  ``torque_offset``, ``torque_amplitude`` and scalar ``frequency_hz``, ``phase_rad``:
+  ``offset + amplitude * sin(2 pi f t + phase)``;
+* ``model = "sum"`` with ``[[plant.disturbance.terms]]`` tables, each one of the above.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from mavlink_link.frames import Vector3
+from mavlink_link.vehicle import ConfigError, VehicleParams
+
+ZERO: Vector3 = (0.0, 0.0, 0.0)
+
+
+class Disturbance(Protocol):
+    def evaluate(self, t: float) -> tuple[Vector3, Vector3]: ...
+
+
+@dataclass(frozen=True)
+class NoDisturbance:
+    def evaluate(self, t: float) -> tuple[Vector3, Vector3]:
+        return ZERO, ZERO
+
+
+@dataclass(frozen=True)
+class ConstantDisturbance:
+    force: Vector3 = ZERO
+    torque: Vector3 = ZERO
+
+    def evaluate(self, t: float) -> tuple[Vector3, Vector3]:
+        return self.force, self.torque
+
+
+@dataclass(frozen=True)
+class SinusoidalDisturbance:
+    """offset + amplitude * sin(2 pi f t + phase), per axis, for force and torque."""
+
+    frequency_hz: float
+    force_offset: Vector3 = ZERO
+    force_amplitude: Vector3 = ZERO
+    torque_offset: Vector3 = ZERO
+    torque_amplitude: Vector3 = ZERO
+    phase_rad: float = 0.0
+
+    def evaluate(self, t: float) -> tuple[Vector3, Vector3]:
+        s = math.sin(2 * math.pi * self.frequency_hz * t + self.phase_rad)
+        f = tuple(o + a * s for o, a in zip(self.force_offset, self.force_amplitude, strict=True))
+        m = tuple(o + a * s for o, a in zip(self.torque_offset, self.torque_amplitude, strict=True))
+        return f, m  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class Zhao2020Disturbance:
+    """Section 4.1: F_d = (-4, 2.4, -2.4) [1 + sin(0.3 pi t)] N and
+    tau_d = (-J_x, J_y, -2 J_z) [1 + sin(0.2 pi t)] N m (an angular-acceleration disturbance
+    tau_d / J of (-1, 1, -2) [1 + sin(0.2 pi t)] rad/s^2)."""
+
+    jx: float
+    jy: float
+    jz: float
+
+    def evaluate(self, t: float) -> tuple[Vector3, Vector3]:
+        sf = 1.0 + math.sin(0.3 * math.pi * t)
+        st = 1.0 + math.sin(0.2 * math.pi * t)
+        return (-4.0 * sf, 2.4 * sf, -2.4 * sf), (-self.jx * st, self.jy * st, -2 * self.jz * st)
+
+
+@dataclass(frozen=True)
+class SumDisturbance:
+    terms: tuple[Disturbance, ...]
+
+    def evaluate(self, t: float) -> tuple[Vector3, Vector3]:
+        fx = fy = fz = mx = my = mz = 0.0
+        for term in self.terms:
+            (a, b, c), (d, e, f) = term.evaluate(t)
+            fx, fy, fz, mx, my, mz = fx + a, fy + b, fz + c, mx + d, my + e, mz + f
+        return (fx, fy, fz), (mx, my, mz)
+
+
+def _vector(cfg: Mapping[str, Any], key: str) -> Vector3:
+    value = cfg.get(key, [0.0, 0.0, 0.0])
+    if not isinstance(value, Sequence) or len(value) != 3:
+        raise ConfigError(f"disturbance '{key}' must be a list of 3 numbers, got {value!r}")
+    try:
+        x, y, z = (float(c) for c in value)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(
+            f"disturbance '{key}' must be a list of 3 numbers, got {value!r}"
+        ) from exc
+    return (x, y, z)
+
+
+def disturbance_from_config(cfg: Mapping[str, Any], vehicle: VehicleParams) -> Disturbance:
+    """Build a disturbance model from a scenario's ``[plant.disturbance]`` table."""
+    model = cfg.get("model", "none")
+    if model == "none":
+        return NoDisturbance()
+    if model == "zhao2020_sec41":
+        return Zhao2020Disturbance(vehicle.jx, vehicle.jy, vehicle.jz)
+    if model == "constant":
+        return ConstantDisturbance(_vector(cfg, "force"), _vector(cfg, "torque"))
+    if model == "sinusoid":
+        try:
+            frequency = float(cfg["frequency_hz"])
+            phase = float(cfg.get("phase_rad", 0.0))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(f"sinusoid disturbance needs a numeric frequency_hz: {exc}") from exc
+        return SinusoidalDisturbance(
+            frequency, _vector(cfg, "force_offset"), _vector(cfg, "force_amplitude"),
+            _vector(cfg, "torque_offset"), _vector(cfg, "torque_amplitude"), phase,
+        )
+    if model == "sum":
+        terms = cfg.get("terms", [])
+        if not isinstance(terms, list) or not terms:
+            raise ConfigError("a 'sum' disturbance needs a non-empty list of [[terms]]")
+        return SumDisturbance(tuple(disturbance_from_config(t, vehicle) for t in terms))
+    raise ConfigError(
+        f"unknown disturbance model {model!r} "
+        "(expected none, zhao2020_sec41, constant, sinusoid or sum)"
+    )

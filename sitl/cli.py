@@ -1,0 +1,181 @@
+"""``sitl``: the console script that launches the pair and turns finished flights into a report.
+
+``sitl run SCENARIO`` starts the plant and the autopilot as two OS processes on free ports for
+each controller to compare (default: the composite controller and the paper's traditional
+baseline), waits for each flight to finish, stops both cleanly (also on Ctrl-C, leaving no
+process behind) and writes a run folder: per flight ``plant.csv``, ``autopilot.csv``,
+``timeseries.csv`` and ``simlink.tlog``; for the run ``metrics.json``, ``summary.txt`` and the
+PNG figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+from mavlink_link.scenario import load_scenario
+from mavlink_link.vehicle import ConfigError
+from sitl import report
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    """A UDP port that is free right now (the OS picks it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def _stop(process: subprocess.Popen, timeout: float = 5.0) -> None:
+    """SIGINT, then SIGTERM, then SIGKILL: a child never outlives the launcher."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        if process.poll() is not None:
+            return
+        process.send_signal(sig)
+        try:
+            process.wait(timeout)
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def fly(
+    scenario: Path, out_dir: Path, controller: str, gains: Path | None = None,
+    free_run: bool = False, speed: float = 1.0, duration: float | None = None,
+    extra_plant: list[str] | None = None, quiet: bool = False, port: int | None = None,
+    autopilot_target: int | None = None,
+) -> int:
+    """One flight through both processes. Returns the plant's exit code (0 on success).
+
+    ``port`` is the plant's UDP port (default: a free one); ``autopilot_target`` the port the
+    autopilot sends to (default: the plant's; tests put a lossy relay in between).
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    port = port or free_udp_port()
+    python = sys.executable
+    plant_cmd = [python, "-m", "plant", str(scenario), "--port", str(port),
+                 "--log-dir", str(out_dir)]
+    if free_run:
+        plant_cmd += ["--free-run", "--speed", str(speed)]
+    if duration:
+        plant_cmd += ["--duration", str(duration)]
+    plant_cmd += extra_plant or []
+    target = autopilot_target or port
+    autopilot_cmd = [python, "-m", "autopilot", str(scenario), "--plant", f"127.0.0.1:{target}",
+                     "--controller", controller, "--log-dir", str(out_dir)]
+    if gains:
+        autopilot_cmd += ["--gains", str(gains)]
+    stderr = subprocess.DEVNULL if quiet else None
+    # Children get their own process group, so the launcher alone handles Ctrl-C and stops them
+    # in order (the autopilot must still write its log after the plant is gone).
+    plant = subprocess.Popen(plant_cmd, stderr=stderr, start_new_session=True)
+    autopilot = None
+    try:
+        time.sleep(0.2)  # let the plant bind before the first HEARTBEAT (re-sent at 1 Hz anyway)
+        autopilot = subprocess.Popen(autopilot_cmd, stderr=stderr, start_new_session=True)
+        while plant.poll() is None:
+            if autopilot.poll() is not None:
+                print(f"sitl: the autopilot exited early (code {autopilot.returncode})",
+                      file=sys.stderr)
+                break
+            time.sleep(0.05)
+        return plant.wait() if plant.poll() is None else plant.returncode
+    finally:
+        _stop(plant)
+        if autopilot is not None:
+            _stop(autopilot)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    controllers = args.controllers.split(",") if args.controllers else list(
+        scenario.autopilot.get("compare", ["composite", "traditional"])
+    )
+    for c in controllers:
+        if c not in ("composite", "traditional"):
+            raise ConfigError(f"unknown controller {c!r} (composite or traditional)")
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    run_dir = args.out or Path("runs") / f"{scenario.name}-{stamp}"
+    gains_name = (args.gains.stem if args.gains
+                  else Path(scenario.autopilot.get("gains", "scenario")).stem)
+    runs, metrics = {}, {}
+    for c in controllers:
+        label = c
+        flight_dir = run_dir / label
+        print(f"sitl: flying {scenario.name} with the {c} controller (gains {gains_name}) "
+              f"-> {flight_dir}", file=sys.stderr, flush=True)
+        code = fly(args.scenario, flight_dir, c, args.gains, args.free_run, args.speed,
+                   args.duration)
+        if code != 0:
+            print(f"sitl: the {c} flight failed (plant exit code {code})", file=sys.stderr)
+            return code
+        ts = report.merge_logs(flight_dir / "plant.csv", flight_dir / "autopilot.csv",
+                               flight_dir / "timeseries.csv")
+        runs[label] = ts
+        metrics[label] = report.compute_metrics(ts) | {"controller": c, "gains": gains_name}
+    if not args.no_plots:
+        print("sitl: writing plots", file=sys.stderr, flush=True)
+    report.write_report(run_dir, runs if not args.no_plots else {}, metrics)
+    print(report.format_metrics_table(metrics))
+    print(f"\nrun folder: {run_dir}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Rebuild metrics and plots from an existing run folder."""
+    runs, metrics = {}, {}
+    for flight in sorted(p for p in args.run_dir.iterdir() if (p / "plant.csv").exists()):
+        ts = report.merge_logs(flight / "plant.csv", flight / "autopilot.csv",
+                               flight / "timeseries.csv")
+        runs[flight.name] = ts
+        metrics[flight.name] = report.compute_metrics(ts)
+    if not runs:
+        raise ConfigError(f"{args.run_dir}: no flight folders with plant.csv")
+    report.write_report(args.run_dir, runs, metrics)
+    print(report.format_metrics_table(metrics))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="sitl", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="fly a scenario through both processes and report")
+    run.add_argument("scenario", type=Path,
+                     help="scenario TOML file, e.g. missions/zhao2020_sec4.toml")
+    run.add_argument("--controllers", help="comma-separated: composite,traditional "
+                     "(default: the scenario's 'compare' list, else both)")
+    run.add_argument("--gains", type=Path, help="gain file for every flight (default: scenario's)")
+    run.add_argument("--out", type=Path, help="run folder (default: runs/<scenario>-<time>)")
+    run.add_argument("--duration", type=float, help="simulated seconds (default: scenario's)")
+    run.add_argument("--free-run", action="store_true", help="wall-clock paced, not lockstep")
+    run.add_argument("--speed", type=float, default=1.0, help="free-run speed factor")
+    run.add_argument("--no-plots", action="store_true", help="metrics only, no PNG figures")
+    run.set_defaults(func=cmd_run)
+    rep = sub.add_parser("report", help="recompute metrics and plots of a run folder")
+    rep.add_argument("run_dir", type=Path)
+    rep.set_defaults(func=cmd_report)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    # A SIGTERM to the launcher stops the flight like Ctrl-C does (children are stopped in fly).
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    try:
+        return args.func(args)
+    except ConfigError as exc:
+        print(f"sitl: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("sitl: interrupted, both processes stopped", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    sys.exit(main())

@@ -1,0 +1,642 @@
+"""Post-flight report for a SITL run: merged time series, metrics, and paper-style figures.
+
+A run leaves ``plant.csv`` (ground truth) and ``autopilot.csv`` (references, commands and
+observer estimates). This module joins them on time, derives the tracking errors, computes
+the scalar metrics the paper quotes in Section 4.2 (max / steady-state error, settling time,
+rotor speed, estimation error), and redraws Figs. 3-9 of Zhao et al. (2020) with every run
+(e.g. "composite" and "traditional") on the same axes.
+
+Frame and units follow the logs: SI, radians, x north / y west / z up.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+Timeseries = dict[str, np.ndarray]
+
+AXES_XYZ = ("x", "y", "z")
+ANGLES = ("phi", "theta", "psi")
+ROTORS = ("w1", "w2", "w3", "w4")
+RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+POSITION_BAND_FRACTION = 0.02
+POSITION_BAND_FLOOR_M = 0.05
+ZERO_HEADING_RAD = 1e-9
+TIME_KEY_SCALE = 1e6  # join key: t rounded to the microsecond
+DPI = 110
+
+
+# --------------------------------------------------------------------------- CSV input/output
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray:
+    """Wrap angles to (-pi, pi] so heading differences across the +-pi seam stay small."""
+    return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), 2.0 * math.pi)
+
+
+def _read_csv(path: Path) -> Timeseries:
+    """Read a header-named, comma-separated numeric CSV into columns (order-independent)."""
+    path = Path(path)
+    with path.open() as fh:
+        header = fh.readline()
+    names = [n.strip() for n in header.strip().split(",")]
+    if not header.strip() or any(not n for n in names):
+        raise ValueError(f"{path}: missing or malformed header row")
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float)
+    except ValueError:  # blank fields or odd tokens: fall back to the tolerant parser
+        data = np.genfromtxt(path, delimiter=",", skip_header=1, dtype=float)
+        data = np.atleast_2d(data) if data.size else np.empty((0, len(names)))
+    if data.size == 0:
+        data = np.empty((0, len(names)))
+    if data.shape[1] != len(names):
+        raise ValueError(f"{path}: {data.shape[1]} data columns but {len(names)} header names")
+    cols: Timeseries = {}
+    for i, name in enumerate(names):
+        cols.setdefault(name, data[:, i].copy())  # first occurrence wins on duplicate names
+    if "t" not in cols:
+        raise ValueError(f"{path}: no 't' column")
+    return cols
+
+
+def _write_csv(path: Path, cols: Timeseries) -> None:
+    """Write columns as a header-named CSV with enough digits for microsecond time stamps."""
+    names = list(cols)
+    data = np.column_stack([cols[n] for n in names]) if names else np.empty((0, 0))
+    np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.12g")
+
+
+def load_timeseries(path: Path) -> Timeseries:
+    """Load a CSV written by :func:`merge_logs` (or any header-named log) as column arrays."""
+    return _read_csv(Path(path))
+
+
+def merge_logs(plant_csv: Path, autopilot_csv: Path, out_csv: Path) -> Timeseries:
+    """Inner-join plant and autopilot logs on t (rounded to 1 us) and add tracking errors.
+
+    Columns are plant columns, then autopilot columns not already present (t included), then
+    the derived ``ex, ey, ez`` (position minus reference) and ``epsi`` (psi - psid wrapped to
+    (-pi, pi]). Rows are sorted by time; the result is written to ``out_csv`` and returned.
+    """
+    plant = _read_csv(Path(plant_csv))
+    auto = _read_csv(Path(autopilot_csv))
+    kp = np.round(plant["t"] * TIME_KEY_SCALE).astype(np.int64)
+    ka = np.round(auto["t"] * TIME_KEY_SCALE).astype(np.int64)
+    _, ip, ia = np.intersect1d(kp, ka, assume_unique=False, return_indices=True)
+
+    merged: Timeseries = {name: col[ip] for name, col in plant.items()}
+    for name, col in auto.items():
+        if name not in merged:
+            merged[name] = col[ia]
+    for axis in AXES_XYZ:
+        if axis in merged and f"{axis}d" in merged:
+            merged[f"e{axis}"] = merged[axis] - merged[f"{axis}d"]
+    if "psi" in merged and "psid" in merged:
+        merged["epsi"] = wrap_angle(merged["psi"] - merged["psid"])
+
+    out_csv = Path(out_csv)
+    out_csv.parent.mkdir(parents=True, exist_ok=True)
+    _write_csv(out_csv, merged)
+    return merged
+
+
+# --------------------------------------------------------------------------- metrics
+
+
+def _finite_or_none(v: Any) -> float | None:
+    """Turn a numpy scalar into a JSON-safe float, mapping NaN/inf to None."""
+    if v is None:
+        return None
+    f = float(v)
+    return f if math.isfinite(f) else None
+
+
+def _max_abs(a: np.ndarray | None, mask: np.ndarray | None = None) -> float | None:
+    """Max of |a| over finite samples (optionally masked); None if nothing is left."""
+    if a is None:
+        return None
+    a = np.asarray(a, dtype=float)
+    if mask is not None:
+        a = a[mask]
+    a = np.abs(a[np.isfinite(a)])
+    return float(a.max()) if a.size else None
+
+
+def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float | None:
+    """First time after which |err| stays <= band to the end of the run (absolute t).
+
+    Returns t[k+1] where k is the last sample outside the band (non-finite counts as outside),
+    t[0] if the error never leaves the band, and None if it is still outside at the end.
+    """
+    t = np.asarray(t, dtype=float)
+    e = np.abs(np.asarray(err, dtype=float))
+    if t.size == 0:
+        return None
+    outside = ~(e <= band)
+    if not outside.any():
+        return float(t[0])
+    last = int(np.flatnonzero(outside)[-1])
+    return float(t[last + 1]) if last + 1 < t.size else None
+
+
+def position_errors(ts: Timeseries) -> dict[str, np.ndarray | None]:
+    """Position tracking errors ex, ey, ez: logged if present, else position minus reference."""
+    out: dict[str, np.ndarray | None] = {}
+    for axis in AXES_XYZ:
+        if f"e{axis}" in ts:
+            out[axis] = np.asarray(ts[f"e{axis}"], dtype=float)
+        elif axis in ts and f"{axis}d" in ts:
+            out[axis] = ts[axis] - ts[f"{axis}d"]
+        else:
+            out[axis] = None
+    return out
+
+
+def heading_error(ts: Timeseries) -> np.ndarray | None:
+    """Heading error psi - psid wrapped to (-pi, pi], or None when either angle is missing."""
+    if "epsi" in ts:
+        return np.asarray(ts["epsi"], dtype=float)
+    if "psi" in ts and "psid" in ts:
+        return wrap_angle(ts["psi"] - ts["psid"])
+    return None
+
+
+def attitude_error_rates(ts: Timeseries) -> dict[str, np.ndarray]:
+    """True attitude-error rates d(e_*)/dt by np.gradient of truth angle minus its reference.
+
+    Uses phi/theta/psi from the plant and phid/thetad/psid from the autopilot; the psi
+    difference is wrapped then unwrapped so the +-pi seam does not produce a spike.
+    """
+    out: dict[str, np.ndarray] = {}
+    t = np.asarray(ts.get("t", np.empty(0)), dtype=float)
+    if t.size < 2:
+        return out
+    for ang in ANGLES:
+        if ang not in ts or f"{ang}d" not in ts:
+            continue
+        e = ts[ang] - ts[f"{ang}d"]
+        if ang == "psi":
+            e = np.unwrap(wrap_angle(e))
+        out[ang] = np.gradient(e, t)
+    return out
+
+
+def compute_metrics(
+    ts: Timeseries,
+    t_steady: float = 20.0,
+    t_estimate: float = 3.0,
+    heading_band_fraction: float = 0.02,
+) -> dict[str, Any]:
+    """Scalar performance metrics of one run as a JSON-able dict (None where undefined).
+
+    Definitions (t is absolute log time, windows are ``t >= t_steady`` / ``t >= t_estimate``):
+    - max_abs_error_m[a]: max |e_a| over the whole run, a in x, y, z.
+    - steady_state_abs_error_m[a]: max |e_a| for t >= t_steady.
+    - position_settling_time_s[a]: first time after which |e_a| stays within
+      max(0.02 * max|e_a|, 0.05 m) until the end (None if it never does).
+    - heading: max / steady-state |psi - psid| in deg, and the settling time into a band of
+      heading_band_fraction * |epsi(t0)| (of max |epsi| if |epsi(t0)| < 1e-9 rad).
+    - max_rotor_speed_rpm: max of w1..w4 in r/min, plus the per-rotor maxima.
+    - disturbance_estimate_max_error_N[a]: max |Fd{a}_hat - Fd{a}| for t >= t_estimate.
+    - attitude_rate_estimate_max_error_rad_s[ang]: max |edot_{ang}_hat - d(ang - ang_d)/dt|
+      for t >= t_estimate, truth derivative from np.gradient.
+    """
+    t = np.asarray(ts.get("t", np.empty(0)), dtype=float)
+    steady = t >= t_steady
+    est = t >= t_estimate
+
+    perr = position_errors(ts)
+    max_err = {a: _max_abs(perr[a]) for a in AXES_XYZ}
+    ss_err = {a: _max_abs(perr[a], steady) for a in AXES_XYZ}
+    settle: dict[str, float | None] = {}
+    for a in AXES_XYZ:
+        e, m = perr[a], max_err[a]
+        if e is None or m is None:
+            settle[a] = None
+        else:
+            band = max(POSITION_BAND_FRACTION * m, POSITION_BAND_FLOOR_M)
+            settle[a] = settling_time(t, e, band)
+
+    heading: dict[str, float | None] = {
+        "max_abs_error_deg": None,
+        "steady_state_abs_error_deg": None,
+        "settling_time_s": None,
+        "band_deg": None,
+    }
+    epsi = heading_error(ts)
+    if epsi is not None and epsi.size:
+        epsi_deg = np.degrees(epsi)
+        hmax = _max_abs(epsi_deg)
+        ref = abs(float(epsi[0])) if math.isfinite(float(epsi[0])) else 0.0
+        ref_deg = math.degrees(ref) if ref >= ZERO_HEADING_RAD else (hmax or 0.0)
+        band_deg = heading_band_fraction * ref_deg
+        heading = {
+            "max_abs_error_deg": hmax,
+            "steady_state_abs_error_deg": _max_abs(epsi_deg, steady),
+            "settling_time_s": settling_time(t, epsi_deg, band_deg),
+            "band_deg": band_deg,
+        }
+
+    per_rotor = [_max_abs(ts.get(w)) for w in ROTORS]
+    per_rotor_rpm = [None if v is None else v * RAD_S_TO_RPM for v in per_rotor]
+    finite_rpm = [v for v in per_rotor_rpm if v is not None]
+
+    dist_err: dict[str, float | None] = {}
+    for a in AXES_XYZ:
+        hat, true = ts.get(f"Fd{a}_hat"), ts.get(f"Fd{a}")
+        dist_err[a] = None if hat is None or true is None else _max_abs(hat - true, est)
+
+    rates = attitude_error_rates(ts)
+    rate_err: dict[str, float | None] = {}
+    for ang in ANGLES:
+        hat = ts.get(f"edot_{ang}_hat")
+        rate_err[ang] = None if hat is None or ang not in rates else _max_abs(hat - rates[ang], est)
+
+    return {
+        "max_abs_error_m": max_err,
+        "steady_state_abs_error_m": ss_err,
+        "position_settling_time_s": settle,
+        "heading": heading,
+        "max_rotor_speed_rpm": max(finite_rpm) if finite_rpm else None,
+        "max_rotor_speed_rpm_per_rotor": per_rotor_rpm,
+        "disturbance_estimate_max_error_N": dist_err,
+        "attitude_rate_estimate_max_error_rad_s": rate_err,
+        "duration_s": float(t[-1] - t[0]) if t.size else None,
+        "samples": int(t.size),
+        "t_steady_s": float(t_steady),
+        "t_estimate_s": float(t_estimate),
+    }
+
+
+# --------------------------------------------------------------------------- text table
+
+
+def _fmt(v: Any) -> str:
+    """Format a metric for the table: scientific when small, fixed otherwise, n/a for None."""
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "n/a"
+    v = float(v)
+    if v == 0.0:
+        return "0"
+    if abs(v) >= 1000.0:
+        return f"{v:.0f}"
+    if abs(v) >= 0.01:
+        return f"{v:.3f}"
+    return f"{v:.2e}"
+
+
+def _get(path: Sequence[str]) -> Callable[[dict[str, Any]], Any]:
+    """Getter for a nested metrics key; missing keys read as None."""
+
+    def getter(m: dict[str, Any]) -> Any:
+        cur: Any = m
+        for key in path:
+            if not isinstance(cur, dict) or key not in cur:
+                return None
+            cur = cur[key]
+        return cur
+
+    return getter
+
+
+_TABLE_ROWS: list[tuple[str, Callable[[dict[str, Any]], Any]]] = [
+    *[(f"max |e| {a} [m]", _get(("max_abs_error_m", a))) for a in AXES_XYZ],
+    *[(f"steady-state |e| {a} [m]", _get(("steady_state_abs_error_m", a))) for a in AXES_XYZ],
+    *[(f"settling {a} [s]", _get(("position_settling_time_s", a))) for a in AXES_XYZ],
+    ("heading max |e| [deg]", _get(("heading", "max_abs_error_deg"))),
+    ("heading steady-state |e| [deg]", _get(("heading", "steady_state_abs_error_deg"))),
+    ("heading settling [s]", _get(("heading", "settling_time_s"))),
+    ("max rotor speed [r/min]", _get(("max_rotor_speed_rpm",))),
+    *[
+        (f"disturbance-estimate max err {a} [N]", _get(("disturbance_estimate_max_error_N", a)))
+        for a in AXES_XYZ
+    ],
+    *[
+        (
+            f"attitude-rate estimate err {ang} [rad/s]",
+            _get(("attitude_rate_estimate_max_error_rad_s", ang)),
+        )
+        for ang in ANGLES
+    ],
+]
+
+
+def format_metrics_table(metrics_by_label: dict[str, dict]) -> str:
+    """Plain-text, column-aligned table of the key metrics, one column per run label."""
+    labels = list(metrics_by_label)
+    header = ["metric", *labels]
+    rows = [
+        [name, *(_fmt(get(metrics_by_label[lb])) for lb in labels)] for name, get in _TABLE_ROWS
+    ]
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+
+    def line(cells: list[str]) -> str:
+        first = cells[0].ljust(widths[0])
+        rest = [c.rjust(w) for c, w in zip(cells[1:], widths[1:], strict=True)]
+        return "  ".join([first, *rest])
+
+    out = [line(header), "  ".join("-" * w for w in widths)]
+    out += [line(r) for r in rows]
+    notes = []
+    for lb in labels:
+        m = metrics_by_label[lb]
+        notes.append(
+            f"{lb}: steady-state window t >= {m.get('t_steady_s')} s, estimate window "
+            f"t >= {m.get('t_estimate_s')} s, duration {_fmt(m.get('duration_s'))} s, "
+            f"{m.get('samples', 'n/a')} samples"
+        )
+    return "\n".join([*out, "", *notes]) + "\n"
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def _col(ts: Timeseries, name: str) -> np.ndarray | None:
+    """Column if it exists and holds at least one finite value, else None (curve skipped)."""
+    a = ts.get(name)
+    if a is None:
+        return None
+    a = np.asarray(a, dtype=float)
+    return a if np.isfinite(a).any() else None
+
+
+def _zoom_mask(t: np.ndarray, t_zoom: float) -> np.ndarray:
+    """Samples with t >= t_zoom, or the last quarter of the run if that window is too short."""
+    mask = t >= t_zoom
+    if mask.sum() < 2 and t.size >= 2:
+        mask = t >= t[0] + 0.75 * (t[-1] - t[0])
+    return mask
+
+
+def _zoom_axis(ax: Axes) -> None:
+    """Plain scientific y ticks without an offset, and a visible span for flat signals."""
+    ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3), useOffset=False)
+    lo, hi = ax.get_ylim()
+    mag = max(abs(lo), abs(hi))
+    if mag > 0 and hi - lo < 1e-3 * mag:
+        ax.set_ylim(lo - 0.05 * mag, hi + 0.05 * mag)
+
+
+def _heading_deg(psi: np.ndarray, psid: np.ndarray | None) -> np.ndarray:
+    """Unwrapped heading in deg, shifted by whole turns to start on the reference's branch."""
+    u = np.unwrap(psi)
+    if psid is not None and np.isfinite(psid[0]) and np.isfinite(u[0]):
+        u = u + 2.0 * math.pi * round((np.unwrap(psid)[0] - u[0]) / (2.0 * math.pi))
+    return np.degrees(u)
+
+
+def _finish(fig: Figure, axes: Sequence[Axes], title: str, path: Path) -> Path:
+    """Add legends where curves exist, a suptitle, save at the report DPI and close."""
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
+def _first_with(runs: dict[str, Timeseries], *names: str) -> Timeseries | None:
+    """First run that logs all the given columns (used to draw the shared reference)."""
+    for ts in runs.values():
+        if all(_col(ts, n) is not None for n in names):
+            return ts
+    return None
+
+
+def plot_runs(
+    runs: dict[str, Timeseries], out_dir: Path, t_zoom: float = 20.0, t_estimate: float = 3.0
+) -> list[Path]:
+    """Draw the paper's Figs. 3-9 with all runs overlaid; returns the PNG paths written.
+
+    Missing or all-NaN columns (e.g. observer estimates of a run without an observer) skip
+    their curve. ``t_zoom`` starts the zoomed error panels (millimetre-level steady state);
+    ``t_estimate`` starts the Fig. 9 zoom, past the observer's initial peaking.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    labels = list(runs)
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    color = {lb: cycle[i % len(cycle)] for i, lb in enumerate(labels)}
+    names = " vs ".join(labels)
+    ref_kw: dict[str, Any] = {"color": "k", "ls": "--", "lw": 1.2, "label": "reference"}
+    paths: list[Path] = []
+
+    # Fig. 3: 3-D trajectory and x, y, z against time.
+    fig = plt.figure(figsize=(12, 9))
+    ax3 = fig.add_subplot(2, 2, 1, projection="3d")
+    ref = _first_with(runs, "xd", "yd", "zd")
+    if ref is not None:
+        ax3.plot(ref["xd"], ref["yd"], ref["zd"], **ref_kw)
+    for lb, ts in runs.items():
+        if all(_col(ts, a) is not None for a in AXES_XYZ):
+            ax3.plot(ts["x"], ts["y"], ts["z"], color=color[lb], lw=1.0, label=lb)
+    ax3.set_xlabel("x (north) [m]")
+    ax3.set_ylabel("y (west) [m]")
+    ax3.set_zlabel("z (up) [m]")
+    if ax3.get_legend_handles_labels()[0]:
+        ax3.legend(fontsize=8)
+    panels = [fig.add_subplot(2, 2, i + 2) for i in range(3)]
+    for ax, a in zip(panels, AXES_XYZ, strict=True):
+        ref = _first_with(runs, "t", f"{a}d")
+        if ref is not None:
+            ax.plot(ref["t"], ref[f"{a}d"], **ref_kw)
+        for lb, ts in runs.items():
+            y = _col(ts, a)
+            if y is not None:
+                ax.plot(ts["t"], y, color=color[lb], lw=1.0, label=lb)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(f"{a} [m]")
+    paths.append(
+        _finish(
+            fig, panels, f"Fig. 3 trajectory tracking: {names}", out_dir / "fig3_trajectory.png"
+        )
+    )
+
+    # Fig. 4: tracking errors, full run (top) and zoom on the steady state (bottom).
+    fig, axs = plt.subplots(2, 3, figsize=(14, 7))
+    for j, a in enumerate(AXES_XYZ):
+        for lb, ts in runs.items():
+            e = position_errors(ts)[a]
+            if e is None or not np.isfinite(e).any():
+                continue
+            t = ts["t"]
+            z = _zoom_mask(t, t_zoom)
+            axs[0, j].plot(t, e, color=color[lb], lw=1.0, label=lb)
+            axs[1, j].plot(t[z], e[z], color=color[lb], lw=1.0, label=lb)
+        axs[0, j].set_ylabel(f"e{a} [m]")
+        axs[1, j].set_ylabel(f"e{a} [m] (zoom)")
+        axs[1, j].set_xlabel("time [s]")
+        _zoom_axis(axs[1, j])
+    paths.append(
+        _finish(
+            fig,
+            list(axs.flat),
+            f"Fig. 4 position tracking error: {names}",
+            out_dir / "fig4_tracking_error.png",
+        )
+    )
+
+    # Fig. 5: heading vs reference (deg), heading error and its zoom.
+    fig, axs = plt.subplots(1, 3, figsize=(15, 4.5))
+    ref = _first_with(runs, "t", "psid")
+    if ref is not None:
+        axs[0].plot(ref["t"], np.degrees(np.unwrap(ref["psid"])), **ref_kw)
+    for lb, ts in runs.items():
+        psi = _col(ts, "psi")
+        if psi is not None:
+            own_ref = _col(ts, "psid")
+            psid = own_ref if own_ref is not None else (None if ref is None else ref["psid"])
+            hdg = _heading_deg(psi, psid)
+            axs[0].plot(ts["t"], hdg, color=color[lb], lw=1.0, label=lb)
+        ep = heading_error(ts)
+        if ep is not None and np.isfinite(ep).any():
+            t = ts["t"]
+            z = _zoom_mask(t, t_zoom)
+            axs[1].plot(t, np.degrees(ep), color=color[lb], lw=1.0, label=lb)
+            axs[2].plot(t[z], np.degrees(ep[z]), color=color[lb], lw=1.0, label=lb)
+    axs[0].set_ylabel("psi [deg]")
+    axs[1].set_ylabel("psi - psid [deg]")
+    axs[2].set_ylabel("psi - psid [deg] (zoom)")
+    _zoom_axis(axs[2])
+    for ax in axs:
+        ax.set_xlabel("time [s]")
+    paths.append(
+        _finish(fig, list(axs), f"Fig. 5 heading tracking: {names}", out_dir / "fig5_heading.png")
+    )
+
+    # Fig. 6: virtual control actually produced by the rotors (plant columns).
+    fig, axs = plt.subplots(2, 2, figsize=(12, 7))
+    for ax, (name, unit) in zip(
+        axs.flat,
+        [("U_L", "N"), ("tau_x", "N m"), ("tau_y", "N m"), ("tau_z", "N m")],
+        strict=True,
+    ):
+        for lb, ts in runs.items():
+            y = _col(ts, name)
+            if y is not None:
+                ax.plot(ts["t"], y, color=color[lb], lw=0.8, label=lb)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(f"{name} [{unit}]")
+    paths.append(
+        _finish(
+            fig,
+            list(axs.flat),
+            f"Fig. 6 virtual control: {names}",
+            out_dir / "fig6_virtual_control.png",
+        )
+    )
+
+    # Fig. 7: rotor speeds in r/min.
+    fig, axs = plt.subplots(2, 2, figsize=(12, 7))
+    for i, (ax, w) in enumerate(zip(axs.flat, ROTORS, strict=True)):
+        for lb, ts in runs.items():
+            y = _col(ts, w)
+            if y is not None:
+                ax.plot(ts["t"], y * RAD_S_TO_RPM, color=color[lb], lw=1.0, label=lb)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(f"speed of rotor {i + 1} [r/min]")
+    paths.append(
+        _finish(
+            fig, list(axs.flat), f"Fig. 7 rotor speeds: {names}", out_dir / "fig7_rotor_speeds.png"
+        )
+    )
+
+    # Fig. 8: disturbance-force estimates against the true disturbance.
+    fig, axs = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    for ax, a in zip(axs, AXES_XYZ, strict=True):
+        for lb, ts in runs.items():
+            true, hat = _col(ts, f"Fd{a}"), _col(ts, f"Fd{a}_hat")
+            if true is not None:
+                ax.plot(ts["t"], true, color=color[lb], ls="--", lw=1.2, label=f"{lb} true")
+            if hat is not None:
+                ax.plot(ts["t"], hat, color=color[lb], lw=0.9, label=f"{lb} estimate")
+        ax.set_ylabel(f"Fd{a} [N]")
+    axs[-1].set_xlabel("time [s]")
+    paths.append(
+        _finish(
+            fig,
+            list(axs),
+            f"Fig. 8 disturbance estimates: {names}",
+            out_dir / "fig8_disturbance_estimates.png",
+        )
+    )
+
+    # Fig. 9: attitude-error rate estimates against the truth derivative.
+    # Left column: whole run; right column: zoom on t >= t_estimate.
+    fig, axs = plt.subplots(3, 2, figsize=(14, 9))
+    rates = {lb: attitude_error_rates(ts) for lb, ts in runs.items()}
+    for row, ang in zip(axs, ANGLES, strict=True):
+        for lb, ts in runs.items():
+            t = ts["t"]
+            z = _zoom_mask(t, t_estimate)
+            true, hat = rates[lb].get(ang), _col(ts, f"edot_{ang}_hat")
+            for ax, m in ((row[0], slice(None)), (row[1], z)):
+                if true is not None:
+                    ax.plot(t[m], true[m], color=color[lb], ls="--", lw=1.2, label=f"{lb} true")
+                if hat is not None:
+                    ax.plot(t[m], hat[m], color=color[lb], lw=0.9, label=f"{lb} estimate")
+        row[0].set_ylabel(f"d e_{ang}/dt [rad/s]")
+        row[1].set_ylabel(f"d e_{ang}/dt [rad/s] (zoom)")
+    for ax in axs[-1]:
+        ax.set_xlabel("time [s]")
+    paths.append(
+        _finish(
+            fig,
+            list(axs.flat),
+            f"Fig. 9 attitude-rate estimates: {names}",
+            out_dir / "fig9_attitude_rate_estimates.png",
+        )
+    )
+    return paths
+
+
+# --------------------------------------------------------------------------- report
+
+
+def _jsonable(obj: Any) -> Any:
+    """Recursively convert numpy scalars/arrays to plain Python, NaN/inf to None."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return [_jsonable(v) for v in obj.tolist()]
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        return _finite_or_none(obj)
+    return obj
+
+
+def write_report(run_dir: Path, runs: dict[str, dict], metrics_by_label: dict[str, dict]) -> None:
+    """Write metrics.json (keyed by label), summary.txt (the table) and Figs. 3-9 to run_dir."""
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with (run_dir / "metrics.json").open("w") as fh:
+        json.dump(_jsonable(metrics_by_label), fh, indent=2, allow_nan=False)
+        fh.write("\n")
+    (run_dir / "summary.txt").write_text(format_metrics_table(metrics_by_label))
+    first = next(iter(metrics_by_label.values()), {})
+    plot_runs(
+        runs,
+        run_dir,
+        t_zoom=float(first.get("t_steady_s") or 20.0),
+        t_estimate=float(first.get("t_estimate_s") or 3.0),
+    )
