@@ -98,8 +98,9 @@ class Home:
 
     ``to_geodetic`` is pymap3d's exact NED -> geodetic conversion (about 90 us a call);
     ``to_geodetic_linear`` is its first-order expansion about home, taken from pymap3d once,
-    for messages sent every physics step. The two differ by about d^2 / 2R (0.8 mm at 100 m
-    from home, 8 cm at 1 km), below HIL_STATE_QUATERNION's 1e-7 deg resolution near home.
+    for messages sent every physics step. The two differ by terms of order d^2 / R: about 1 mm
+    at 100 m from home and 10 cm at 1 km (altitude d^2 / 2R, plus meridian convergence
+    horizontally), below HIL_STATE_QUATERNION's 1e-7 deg (1.1 cm) resolution near home.
     """
 
     lat_deg: float = 47.397742

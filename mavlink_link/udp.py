@@ -65,13 +65,19 @@ class UdpEndpoint:
             except (BlockingIOError, ConnectionRefusedError):
                 return out
             self.stats.datagrams_in += 1
-            messages = self._decode(data, address)
-            if messages is None:
+            messages, malformed = self._decode(data, address)
+            if malformed:
                 self.stats.bad_datagrams += 1
-                continue
             out.extend((m, address) for m in messages)
 
-    def _decode(self, data: bytes, address: Address) -> list[mavlink.MAVLink_message] | None:
+    def _decode(
+        self, data: bytes, address: Address
+    ) -> tuple[list[mavlink.MAVLink_message], bool]:
+        """(the whole, valid messages in a datagram, whether anything in it was malformed).
+
+        A datagram holds whole messages: garbage, a bad CRC, a cut-off message or an empty
+        datagram marks it malformed; the valid messages before the damage are still delivered.
+        """
         parser = self._parsers.get(address)
         if parser is None:
             parser = mavlink.MAVLink(None)
@@ -80,13 +86,12 @@ class UdpEndpoint:
         try:
             messages = parser.parse_buffer(data) or []
         except Exception:  # pymavlink raises on some malformed payloads even when robust
-            parser.buf = bytearray()
-            parser.buf_index = 0
-            return None
+            messages, leftover = [], True
+        else:
+            leftover = parser.buf_len() > 0
         good = [m for m in messages if m.get_type() != "BAD_DATA"]
-        if len(good) != len(messages) or (not good and data):
-            # a datagram holds whole messages: any leftover or bad byte marks it malformed
+        malformed = not good or leftover or len(good) != len(messages)
+        if malformed:  # drop any partial message so the next datagram starts clean
             parser.buf = bytearray()
             parser.buf_index = 0
-            return good or None
-        return good
+        return good, malformed

@@ -381,9 +381,20 @@ def _zoom_mask(t: np.ndarray, t_zoom: float) -> np.ndarray:
     return mask
 
 
-def _zoom_axis(ax: Axes) -> None:
-    """Plain scientific y ticks without an offset, and a visible span for flat signals."""
+def _zoom_axis(ax: Axes, zoomed: Sequence[np.ndarray] = ()) -> None:
+    """Plain scientific y ticks without an offset, and a visible span for flat signals.
+
+    With ``zoomed`` (each run's zoomed samples), the y range fits the most accurate run, so a
+    millimetre steady state is not flattened by a baseline that is metres off (which then runs
+    off the panel, as the paper's zoomed insets do).
+    """
     ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3), useOffset=False)
+    finite = [z[np.isfinite(z)] for z in zoomed if np.isfinite(z).any()]
+    if len(finite) > 1:
+        best = min(finite, key=lambda z: float(np.max(np.abs(z))))
+        lo, hi = float(best.min()), float(best.max())
+        pad = 0.15 * max(hi - lo, 1e-12)
+        ax.set_ylim(lo - pad, hi + pad)
     lo, hi = ax.get_ylim()
     mag = max(abs(lo), abs(hi))
     if mag > 0 and hi - lo < 1e-3 * mag:
@@ -470,6 +481,7 @@ def plot_runs(
     # Fig. 4: tracking errors, full run (top) and zoom on the steady state (bottom).
     fig, axs = plt.subplots(2, 3, figsize=(14, 7))
     for j, a in enumerate(AXES_XYZ):
+        zoomed = []
         for lb, ts in runs.items():
             e = position_errors(ts)[a]
             if e is None or not np.isfinite(e).any():
@@ -478,10 +490,11 @@ def plot_runs(
             z = _zoom_mask(t, t_zoom)
             axs[0, j].plot(t, e, color=color[lb], lw=1.0, label=lb)
             axs[1, j].plot(t[z], e[z], color=color[lb], lw=1.0, label=lb)
+            zoomed.append(e[z])
         axs[0, j].set_ylabel(f"e{a} [m]")
         axs[1, j].set_ylabel(f"e{a} [m] (zoom)")
         axs[1, j].set_xlabel("time [s]")
-        _zoom_axis(axs[1, j])
+        _zoom_axis(axs[1, j], zoomed)
     paths.append(
         _finish(
             fig,
@@ -496,6 +509,7 @@ def plot_runs(
     ref = _first_with(runs, "t", "psid")
     if ref is not None:
         axs[0].plot(ref["t"], np.degrees(np.unwrap(ref["psid"])), **ref_kw)
+    zoomed_heading = []
     for lb, ts in runs.items():
         psi = _col(ts, "psi")
         if psi is not None:
@@ -509,10 +523,11 @@ def plot_runs(
             z = _zoom_mask(t, t_zoom)
             axs[1].plot(t, np.degrees(ep), color=color[lb], lw=1.0, label=lb)
             axs[2].plot(t[z], np.degrees(ep[z]), color=color[lb], lw=1.0, label=lb)
+            zoomed_heading.append(np.degrees(ep[z]))
     axs[0].set_ylabel("psi [deg]")
     axs[1].set_ylabel("psi - psid [deg]")
     axs[2].set_ylabel("psi - psid [deg] (zoom)")
-    _zoom_axis(axs[2])
+    _zoom_axis(axs[2], zoomed_heading)
     for ax in axs:
         ax.set_xlabel("time [s]")
     paths.append(

@@ -80,10 +80,7 @@ def test_bad_datagram_yields_nothing_and_good_one_still_arrives(pair, case):
         "garbage",
         "truncated",
         "bad_crc",
-        pytest.param("empty", marks=pytest.mark.xfail(
-            strict=True,
-            reason="udp.py _decode: `(not good and data)` lets an empty datagram through as "
-                   "a good one with no messages, so it is not counted in bad_datagrams")),
+        "empty",
     ],
 )
 def test_bad_datagram_is_counted(pair, case):
@@ -102,7 +99,7 @@ def test_all_bad_kinds_in_a_row_then_good(pair):
     a.send(good_bytes(a), b.address)
     got = receive_until(b, 5)
     assert [m.get_type() for m, _ in got] == ["HEARTBEAT"]
-    assert b.stats.bad_datagrams >= 3  # garbage, truncated, bad CRC (empty: see xfail above)
+    assert b.stats.bad_datagrams == len(bad_payloads(a))
 
 
 def test_good_datagram_with_several_messages(pair):
