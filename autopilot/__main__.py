@@ -7,10 +7,25 @@ import signal
 import sys
 from pathlib import Path
 
+from pymavlink.dialects.v20 import common as mavlink
+
 from autopilot.app import Autopilot, AutopilotConfig
+from autopilot.commander import Commander
 from autopilot.controller import HsmoController
 from autopilot.estimator import TruthEstimator
 from autopilot.gains import load_gains
+from autopilot.gcs.link import Channel, GcsLink
+from autopilot.gcs.missions import MissionServer
+from autopilot.gcs.params import (
+    PARAM_ENCODING_CAPABILITY,
+    ParameterServer,
+    ParameterTable,
+    load_params,
+)
+from autopilot.gcs.server import GcsServer
+from autopilot.gcs.telemetry import Battery, VehicleView
+from autopilot.mission.files import MissionFileError, load_mission
+from autopilot.settings import FlightSettings
 from autopilot.trajectory import SampledTrajectory
 from mavlink_link.scenario import load_scenario
 from mavlink_link.vehicle import ConfigError, load_vehicle
@@ -30,7 +45,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="composite HSMO controller or the paper's traditional baseline "
                    "(default: the scenario's)")
     p.add_argument("--gains", type=Path, help="gain file (default: the scenario's)")
-    p.add_argument("--trajectory", type=Path, help="trajectory CSV (default: the scenario's)")
+    p.add_argument("--trajectory", type=Path,
+                   help="trajectory CSV flown from t = 0 (default: the scenario's, if any)")
+    p.add_argument("--mission", type=Path,
+                   help="QGC .plan or WPL 110 mission to load, as if uploaded")
+    p.add_argument("--params", type=Path, help="parameter file to load at start")
+    p.add_argument("--gcs", default="127.0.0.1:14550",
+                   help="ground-station address telemetry goes to (QGroundControl, MAVProxy)")
+    p.add_argument("--api", default="127.0.0.1:14540",
+                   help="API-client address telemetry goes to (MAVSDK)")
+    p.add_argument("--no-gcs", action="store_true", help="no ground-station link at all")
     p.add_argument("--model", type=Path,
                    help="vehicle file the controller assumes (default: the scenario's vehicle)")
     p.add_argument("--log-dir", type=Path, help="write autopilot.csv here")
@@ -47,6 +71,15 @@ def _address(text: str) -> tuple[str, int]:
         raise ConfigError(f"bad address {text!r}, expected host:port") from exc
 
 
+CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+    | PARAM_ENCODING_CAPABILITY
+)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -55,26 +88,50 @@ def main(argv: list[str] | None = None) -> int:
         model_path = args.model or scenario.resolve(cfg.get("model", scenario.vehicle_path))
         model = load_vehicle(model_path)
         gains = load_gains(args.gains or scenario.resolve(cfg["gains"]))
-        trajectory = SampledTrajectory.from_csv(
-            args.trajectory or scenario.resolve(cfg["trajectory"])
-        )
+        trajectory_path = args.trajectory or (
+            scenario.resolve(cfg["trajectory"]) if "trajectory" in cfg else None)
+        trajectory = SampledTrajectory.from_csv(trajectory_path) if trajectory_path else None
         controller_kind = args.controller or cfg.get("controller", "composite")
         if controller_kind not in ("composite", "traditional"):
             raise ConfigError(f"controller must be composite or traditional, not {controller_kind}")
         bind_host, bind_port = _address(args.bind)
         config = AutopilotConfig(
             plant=_address(args.plant), bind_host=bind_host, bind_port=bind_port,
-            armed=bool(cfg.get("autostart", True)), log_dir=args.log_dir,
-            idle_exit=args.idle_exit,
+            log_dir=args.log_dir, idle_exit=args.idle_exit,
         )
+        mission = load_mission(args.mission) if args.mission else None
+        gcs_address, api_address = _address(args.gcs), _address(args.api)
     except KeyError as exc:
         print(f"autopilot: error: scenario [autopilot] needs {exc}", file=sys.stderr)
         return 2
-    except ConfigError as exc:
+    except (ConfigError, MissionFileError) as exc:
         print(f"autopilot: error: {exc}", file=sys.stderr)
         return 2
     controller = HsmoController(model, gains, composite=controller_kind == "composite")
-    autopilot = Autopilot(controller, trajectory, TruthEstimator(), config)
+    commander = Commander(FlightSettings(), scenario.home)
+    view = VehicleView(scenario.home, commander, Battery())
+    gcs = None
+    if not args.no_gcs:
+        link = GcsLink([Channel("gcs", ("0.0.0.0", 0), gcs_address),
+                        Channel("api", ("0.0.0.0", 0), api_address)])
+        table = ParameterTable(gains, commander.settings, controller.composite)
+        table.on_change.append(lambda g, s, c: _apply(controller, commander, g, s, c))
+        if args.params:
+            for problem in load_params(table, args.params):
+                print(f"autopilot: {args.params}: {problem}", file=sys.stderr)
+        missions = MissionServer(link, on_mission_changed=lambda kind, items: (
+            commander.set_mission(items) if kind == mavlink.MAV_MISSION_TYPE_MISSION else None))
+        gcs = GcsServer(link, commander, view, ParameterServer(table, link), missions,
+                        CAPABILITIES)
+        if mission is not None:
+            missions.set_items(mission.items)
+            commander.set_mission(mission.items)
+    elif mission is not None:
+        commander.set_mission(mission.items)
+    if trajectory is not None and cfg.get("autostart", True):
+        commander.armed = True
+        commander.fly_trajectory(trajectory)
+    autopilot = Autopilot(controller, commander, TruthEstimator(), config, view, gcs)
     signal.signal(signal.SIGTERM, lambda *_: autopilot.stop())
     signal.signal(signal.SIGINT, lambda *_: autopilot.stop())
     print(f"autopilot: {controller_kind} controller, gains '{gains.name}', model "
@@ -83,6 +140,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"autopilot: stopped after {autopilot.steps} steps "
           f"({autopilot.cache.repeats} repeated steps answered from cache)", file=sys.stderr)
     return 0
+
+
+def _apply(controller: HsmoController, commander: Commander, gains, settings, composite) -> None:
+    """A parameter change: takes effect on the next control tick."""
+    controller.gains = gains
+    controller.composite = composite
+    commander.settings = settings
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ traffic depends on simulated time only.
 
 from __future__ import annotations
 
+import select
 import sys
 import time
 from dataclasses import dataclass
@@ -17,14 +18,18 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.commander import Commander
 from autopilot.controller import CONTROL_COLUMNS, HsmoController
 from autopilot.estimator import Estimator
-from autopilot.trajectory import Trajectory
-from mavlink_link.codec import ActuatorCommand, encode_actuators, heartbeat
+from autopilot.gcs.server import GcsServer
+from autopilot.gcs.telemetry import VehicleView, rotor_power
+from mavlink_link.codec import ActuatorCommand, decode_gps, encode_actuators, heartbeat
 from mavlink_link.lockstep import ReplyCache
 from mavlink_link.udp import Address, UdpEndpoint
 
 HEARTBEAT_PERIOD_USEC = 1_000_000
+IDLE_FRACTION = 0.1  # armed on the ground: rotors spin slowly (lift far below weight)
+GCS_TICK = 0.01  # s of wall time between telemetry/protocol ticks
 
 
 @dataclass
@@ -32,7 +37,6 @@ class AutopilotConfig:
     plant: Address = ("127.0.0.1", 4560)
     bind_host: str = "127.0.0.1"
     bind_port: int = 0  # 0: any free port (the plant answers whoever sent the first HEARTBEAT)
-    armed: bool = True
     log_dir: Path | None = None
     idle_exit: float = 0.0  # exit after this many wall seconds without HIL_SENSOR (0: never)
 
@@ -41,14 +45,18 @@ class Autopilot:
     def __init__(
         self,
         controller: HsmoController,
-        trajectory: Trajectory,
+        commander: Commander,
         estimator: Estimator,
         config: AutopilotConfig,
+        view: VehicleView | None = None,
+        gcs: GcsServer | None = None,
     ) -> None:
         self.controller = controller
-        self.trajectory = trajectory
+        self.commander = commander
         self.estimator = estimator
         self.config = config
+        self.view = view
+        self.gcs = gcs
         self.cache = ReplyCache()
         self.steps = 0
         self.ignored_old = 0
@@ -65,26 +73,42 @@ class Autopilot:
         print(f"autopilot: udp {endpoint.address[0]}:{endpoint.address[1]} -> plant "
               f"{cfg.plant[0]}:{cfg.plant[1]}", file=sys.stderr, flush=True)
         last_wall_heartbeat = 0.0
-        last_sensor_wall = time.monotonic()
+        last_sensor_wall = last_tick = time.monotonic()
+        sockets = [endpoint.sock] + (self.gcs.link.sockets if self.gcs else [])
         try:
             while self._running:
                 now = time.monotonic()
                 if self.steps == 0 and now - last_wall_heartbeat >= 1.0:
                     endpoint.send_message(heartbeat(), cfg.plant)
                     last_wall_heartbeat = now
-                if not endpoint.wait(0.2):
+                if self.gcs and now - last_tick >= GCS_TICK:
+                    if self.view:
+                        self.view.sensors_ok = now - last_sensor_wall < 1.0
+                    self.gcs.tick()
+                    last_tick = now
+                readable, _, _ = select.select(sockets, [], [], GCS_TICK if self.gcs else 0.2)
+                if not readable:
                     if cfg.idle_exit and self.steps and now - last_sensor_wall > cfg.idle_exit:
                         break
                     continue
+                if self.gcs and len(readable) > (endpoint.sock in readable):
+                    self.gcs.poll()
+                if endpoint.sock not in readable:
+                    continue
                 for msg, address in endpoint.receive():
                     self.estimator.handle(msg)
-                    if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HIL_SENSOR:
+                    msg_id = msg.get_msgId()
+                    if msg_id == mavlink.MAVLINK_MSG_ID_HIL_SENSOR:
                         last_sensor_wall = time.monotonic()
                         self._on_sensor(msg.time_usec, address)
+                    elif msg_id == mavlink.MAVLINK_MSG_ID_HIL_GPS and self.view:
+                        self.view.gps = decode_gps(msg)
                 if self._pending_sensor is not None:
                     self._on_sensor(self._pending_sensor, cfg.plant)
         finally:
             endpoint.close()
+            if self.gcs:
+                self.gcs.link.close()
             if cfg.log_dir:
                 self.write_log(cfg.log_dir / "autopilot.csv")
 
@@ -105,11 +129,24 @@ class Autopilot:
             return
         self._pending_sensor = None
         t = time_usec * 1e-6
-        out = self.controller.update(t, state, self.trajectory.sample(t))
+        commander = self.commander
+        commander.update(t, state)
         w_max = self.controller.vehicle.max_rotor_speed
+        if commander.idle:  # disarmed, or armed on the ground with nowhere to go
+            self.controller.reset()
+            fractions = (IDLE_FRACTION if commander.armed else 0.0,) * 4
+        else:
+            out = self.controller.update(t, state, commander.setpoint())
+            fractions = tuple(w / w_max for w in out.rotor_speeds)
+            self._rows.append(out.log_row)
+        if self.view:
+            self.view.state, self.view.sim_time = state, t
+            self.view.rotor_fraction = sum(fractions) / 4
+            if self.view.battery and self._last_answered >= 0:
+                power = rotor_power(self.view.rotor_fraction, commander.armed)
+                self.view.battery.update(power, (time_usec - self._last_answered) * 1e-6)
         reply = encode_actuators(ActuatorCommand(
-            time_usec, tuple(w / w_max for w in out.rotor_speeds),  # type: ignore[arg-type]
-            armed=self.config.armed, lockstep=True,
+            time_usec, fractions, armed=commander.armed, lockstep=True,  # type: ignore[arg-type]
         )).pack(self.endpoint.link)
         self.cache.store(time_usec, reply)
         datagram = reply
@@ -119,7 +156,6 @@ class Autopilot:
         self.endpoint.send(datagram, address)
         self._last_answered = time_usec
         self.steps += 1
-        self._rows.append(out.log_row)
 
     def write_log(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)

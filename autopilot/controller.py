@@ -71,6 +71,17 @@ class HsmoController:
         for obs, g in zip(self.attitude_observers, gains.l_ao, strict=True):
             obs.set_gain(g)
 
+    def reset(self) -> None:
+        """Forget the observers' state (while idle on the ground, where the ground reaction
+        would otherwise wind the disturbance estimates up)."""
+        for obs in (*self.position_observers, *self.attitude_observers):
+            obs.initialised = False
+            obs.z1 = obs.z2 = obs.z3 = 0.0
+        self._last_t = None
+        self._last_error = None
+        self._yaw_unwrapped = None
+        self._pending = []
+
     def _continuous_yaw(self, yaw: float) -> float:
         """Measured yaw unwrapped over time, so e_psi never jumps by 2 pi."""
         if self._yaw_unwrapped is None:

@@ -48,7 +48,7 @@ def fly(
     scenario: Path, out_dir: Path, controller: str, gains: Path | None = None,
     free_run: bool = False, speed: float = 1.0, duration: float | None = None,
     extra_plant: list[str] | None = None, quiet: bool = False, port: int | None = None,
-    autopilot_target: int | None = None,
+    autopilot_target: int | None = None, extra_autopilot: list[str] | None = None,
 ) -> int:
     """One flight through both processes. Returns the plant's exit code (0 on success).
 
@@ -70,6 +70,7 @@ def fly(
                      "--controller", controller, "--log-dir", str(out_dir)]
     if gains:
         autopilot_cmd += ["--gains", str(gains)]
+    autopilot_cmd += extra_autopilot or []
     stderr = subprocess.DEVNULL if quiet else None
     # Children get their own process group, so the launcher alone handles Ctrl-C and stops them
     # in order (the autopilot must still write its log after the plant is gone).
@@ -126,6 +127,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_fly(args: argparse.Namespace) -> int:
+    """One live flight for ground stations: free-run at 1x by default, until Ctrl-C."""
+    scenario = load_scenario(args.scenario)
+    out = args.out or Path("runs") / f"{scenario.name}-{datetime.now():%Y%m%d-%H%M%S}"
+    extra = ["--gcs", args.gcs, "--api", args.api]
+    if args.mission:
+        extra += ["--mission", str(args.mission)]
+    controller = args.controller or scenario.autopilot.get("controller", "composite")
+    print(f"sitl: vehicle up; ground stations: udp {args.gcs} (QGroundControl, MAVProxy), "
+          f"{args.api} (MAVSDK); logs in {out}. Ctrl-C stops.", file=sys.stderr, flush=True)
+    return fly(args.scenario, out, controller, args.gains, free_run=not args.lockstep,
+               speed=args.speed, duration=args.duration, extra_autopilot=extra)
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     """Rebuild metrics and plots from an existing run folder."""
     runs, metrics = {}, {}
@@ -156,6 +171,20 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--speed", type=float, default=1.0, help="free-run speed factor")
     run.add_argument("--no-plots", action="store_true", help="metrics only, no PNG figures")
     run.set_defaults(func=cmd_run)
+    live = sub.add_parser("fly", help="run the pair for ground stations (free-run, live)")
+    live.add_argument("scenario", type=Path, nargs="?",
+                      default=Path(__file__).resolve().parents[1] / "missions"
+                      / "ground_station.toml", help="scenario (default: ground_station.toml)")
+    live.add_argument("--mission", type=Path, help="mission file (.plan / WPL) to preload")
+    live.add_argument("--controller", choices=("composite", "traditional"))
+    live.add_argument("--gains", type=Path)
+    live.add_argument("--gcs", default="127.0.0.1:14550", help="ground-station address")
+    live.add_argument("--api", default="127.0.0.1:14540", help="API-client address")
+    live.add_argument("--lockstep", action="store_true", help="lockstep instead of free-run")
+    live.add_argument("--speed", type=float, default=1.0, help="free-run speed factor")
+    live.add_argument("--duration", type=float, help="simulated seconds (default: scenario's)")
+    live.add_argument("--out", type=Path, help="log folder")
+    live.set_defaults(func=cmd_fly)
     rep = sub.add_parser("report", help="recompute metrics and plots of a run folder")
     rep.add_argument("run_dir", type=Path)
     rep.set_defaults(func=cmd_report)

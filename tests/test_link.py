@@ -145,10 +145,11 @@ def test_ctrl_c_stops_both_processes(tmp_path: Path) -> None:
          "--controllers", "composite"], cwd=ROOT, stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True,
     )
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and len(_children_of_run(str(out))) < 3:
+    tlog = out / "composite" / "simlink.tlog"
+    deadline = time.monotonic() + 60
+    # wait until the flight is under way (the tlog has flushed its first megabyte)
+    while time.monotonic() < deadline and not (tlog.exists() and tlog.stat().st_size > 1 << 20):
         time.sleep(0.1)
-    time.sleep(1.0)
     assert len(_children_of_run(str(out))) >= 3  # launcher, plant, autopilot
     launcher.send_signal(signal.SIGINT)
     _, err = launcher.communicate(timeout=30)

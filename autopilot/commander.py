@@ -1,0 +1,387 @@
+"""The commander: arming, flight modes and which setpoint source the controller follows.
+
+Modes are PX4's (so ground stations show and set them with PX4's custom-mode encoding):
+Hold (AUTO.LOITER), Mission (AUTO.MISSION), Return (AUTO.RTL), Land (AUTO.LAND), Takeoff
+(AUTO.TAKEOFF), Offboard and Position (POSCTL; with no sticks it holds position). A scenario's
+trajectory file is flown as an externally supplied trajectory and shown as Offboard.
+
+Setpoints always come from a trajectory (``sample(t)``) started at the mode change, so every
+mode hands the controller smooth position, velocity and acceleration: planned legs for
+takeoff, mission, return, land and reposition (``autopilot.mission.planner``), and a critically
+damped reference filter for hold and offboard targets, which brakes from the current motion.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from enum import Enum
+
+from autopilot.estimator import VehicleEstimate
+from autopilot.mission.items import (
+    MAV_CMD_NAV_LAND,
+    MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    MAV_CMD_NAV_TAKEOFF,
+    MAV_CMD_NAV_WAYPOINT,
+    MissionItem,
+)
+from autopilot.mission.planner import WaypointTrajectory, plan_trajectory
+from autopilot.settings import FlightSettings
+from autopilot.trajectory import Setpoint, Trajectory
+from mavlink_link.frames import Home, Vector3
+
+FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+FRAME_MISSION = 2
+
+
+class Mode(Enum):
+    """PX4 (main mode, sub mode) pairs."""
+
+    POSITION = (3, 0)
+    TAKEOFF = (4, 2)
+    HOLD = (4, 3)
+    MISSION = (4, 4)
+    RETURN = (4, 5)
+    LAND = (4, 6)
+    OFFBOARD = (6, 0)
+
+    @property
+    def custom_mode(self) -> int:
+        main, sub = self.value
+        return (main << 16) | (sub << 24)
+
+    @staticmethod
+    def from_custom(main: int, sub: int) -> Mode | None:
+        """The mode for a PX4 (main, sub) pair; sub modes only matter for AUTO (main 4)."""
+        if main != 4:
+            sub = 0
+        return next((m for m in Mode if m.value == (main, sub)), None)
+
+    @property
+    def label(self) -> str:
+        return self.name.capitalize()
+
+
+class ReferenceFilter:
+    """Critically damped second-order reference: follows a target with smooth position,
+    velocity and acceleration (natural frequency ``omega``), starting from a given motion."""
+
+    def __init__(self, position: Vector3, velocity: Vector3, yaw: float, omega: float = 1.2):
+        self.p, self.v = list(position), list(velocity)
+        self.target, self.target_velocity = list(position), [0.0, 0.0, 0.0]
+        self.yaw = self.target_yaw = yaw
+        self.omega = omega
+        self.duration = math.inf
+        self._t: float | None = None
+
+    def set_target(self, position: Vector3, yaw: float, velocity: Vector3 = (0.0, 0.0, 0.0)):
+        self.target, self.target_velocity = list(position), list(velocity)
+        self.target_yaw = self.yaw + math.remainder(yaw - self.yaw, 2 * math.pi)
+
+    def sample(self, t: float) -> Setpoint:
+        dt = 0.0 if self._t is None else max(0.0, t - self._t)
+        self._t = t
+        w = self.omega
+        acc = [0.0, 0.0, 0.0]
+        for i in range(3):
+            # moving target: the filter tracks target + target_velocity * t
+            self.target[i] += self.target_velocity[i] * dt
+            acc[i] = w * w * (self.target[i] - self.p[i]) + 2 * w * (self.target_velocity[i]
+                                                                      - self.v[i])
+            self.v[i] += acc[i] * dt
+            self.p[i] += self.v[i] * dt
+        yaw_rate = 2.0 * (self.target_yaw - self.yaw)
+        self.yaw += yaw_rate * dt
+        return Setpoint(tuple(self.p), tuple(self.v), tuple(acc), self.yaw, yaw_rate)  # type: ignore
+
+
+@dataclass
+class _Active:
+    """The running setpoint source and when it started (trajectories run in their own time)."""
+
+    trajectory: Trajectory
+    start: float
+    then: Mode | None = None  # mode to switch to when the trajectory ends
+    reached: list[tuple[int, float]] = field(default_factory=list)  # (seq, trajectory time)
+
+
+class Commander:
+    """Arming state, flight mode and setpoint selection; reports events for STATUSTEXT."""
+
+    def __init__(self, settings: FlightSettings, home: Home) -> None:
+        self.settings = settings
+        self.home = home
+        self.armed = False
+        self.mode = Mode.HOLD
+        self.landed = True
+        self.mission: list[MissionItem] = []
+        self.mission_current = 0
+        self.events: list[tuple[int, str]] = []  # (MAV_SEVERITY, text) for STATUSTEXT
+        self.reached: list[int] = []  # mission seqs reached since last drained
+        self.state: VehicleEstimate | None = None
+        self.t = 0.0
+        self._active: _Active | None = None
+        self._landed_since: float | None = 0.0
+        self._last_offboard = -math.inf
+        self._offboard_filter: ReferenceFilter | None = None
+
+    # --- queries -------------------------------------------------------------------------
+
+    @property
+    def idle(self) -> bool:
+        """Armed on the ground with nothing to climb to: spin idle, do not fight the ground."""
+        if not self.armed or not self.landed:
+            return not self.armed
+        return self._active is None or self.mode in (Mode.HOLD, Mode.POSITION, Mode.LAND)
+
+    def setpoint(self) -> Setpoint:
+        if self._active is None:
+            return self._hold_here()
+        return self._active.trajectory.sample(self.t - self._active.start)
+
+    # --- per tick ---------------------------------------------------------------------------
+
+    def update(self, t: float, state: VehicleEstimate) -> None:
+        """Advance time: landed detection, trajectory completion, reached items, timeouts."""
+        self.t, self.state = t, state
+        a = self._active
+        if a is not None:
+            while a.reached and a.reached[0][1] <= t - a.start:
+                seq, _ = a.reached.pop(0)
+                if seq < 0:  # an item the commander added itself (e.g. an automatic takeoff)
+                    continue
+                self.reached.append(seq)
+                self.mission_current = seq + 1
+                self.events.append((6, f"Mission item {seq} reached"))
+            if t - a.start > a.trajectory.duration and a.then is not None:
+                nxt, a.then = a.then, None
+                if self.mode is Mode.MISSION:
+                    self.events.append((6, "Mission finished"))
+                self._enter(nxt)
+        if self.mode is Mode.OFFBOARD and t - self._last_offboard > self.settings.offboard_timeout:
+            self.events.append((4, "Offboard setpoints lost: holding position"))
+            self._enter(Mode.HOLD)
+        self._detect_landed(t, state)
+
+    def _detect_landed(self, t: float, s: VehicleEstimate) -> None:
+        speed = math.sqrt(sum(v * v for v in s.velocity))
+        on_ground = s.position[2] < 0.05 and speed < 0.3
+        climbing = self._active is not None and self.mode in (
+            Mode.TAKEOFF, Mode.MISSION, Mode.OFFBOARD, Mode.RETURN
+        ) and t - self._active.start < 2.0
+        if on_ground and not climbing:
+            if not self.landed:
+                self.landed = True
+                self._landed_since = t
+                self.events.append((6, "Landing detected"))
+            if (self.armed and self._landed_since is not None
+                    and t - self._landed_since > self.settings.auto_disarm_delay
+                    and self.mode in (Mode.LAND, Mode.RETURN, Mode.MISSION, Mode.HOLD)
+                    and self._active_finished()):
+                self.armed = False
+                self.events.append((6, "Disarmed (landed)"))
+        elif not on_ground:
+            if self.landed:
+                self.events.append((6, "Takeoff detected"))
+            self.landed = False
+            self._landed_since = None
+
+    def _active_finished(self) -> bool:
+        a = self._active
+        return a is None or self.t - a.start >= a.trajectory.duration
+
+    # --- commands (each returns None on success or the reason it was refused) ---------------
+
+    def arm(self, force: bool = False) -> str | None:
+        if self.armed:
+            return None
+        if self.state is None:
+            return "no vehicle state yet (is the plant running?)"
+        if not force and not self.landed:
+            return "not landed"
+        if not force and (abs(self.state.euler[0]) > 0.35 or abs(self.state.euler[1]) > 0.35):
+            return "vehicle tilted more than 20 deg"
+        self.armed = True
+        self._landed_since = self.t
+        self._active = None
+        self.events.append((6, "Armed"))
+        return None
+
+    def disarm(self, force: bool = False) -> str | None:
+        if not self.armed:
+            return None
+        if not force and not self.landed:
+            return "in the air (land first, or force)"
+        self.armed = False
+        self.events.append((6, "Disarmed"))
+        return None
+
+    def set_mode(self, mode: Mode) -> str | None:
+        if mode is Mode.OFFBOARD and self.t - self._last_offboard > self.settings.offboard_timeout:
+            return "no offboard setpoints (stream SET_POSITION_TARGET_LOCAL_NED first)"
+        if mode is Mode.MISSION and not self.mission:
+            return "no mission uploaded"
+        if mode in (Mode.MISSION, Mode.TAKEOFF, Mode.RETURN) and not self.armed:
+            # PX4 accepts the mode while disarmed; it starts once armed
+            self.mode = mode
+            self._active = None
+            self.events.append((6, f"Mode {mode.label}"))
+            return None
+        self._enter(mode)
+        return None
+
+    def takeoff(self, altitude: float | None = None) -> str | None:
+        if not self.armed:
+            return "not armed"
+        self._enter(Mode.TAKEOFF, altitude=altitude)
+        return None
+
+    def land(self) -> str | None:
+        if not self.armed:
+            return "not armed"
+        self._enter(Mode.LAND)
+        return None
+
+    def return_to_launch(self) -> str | None:
+        if not self.armed:
+            return "not armed"
+        self._enter(Mode.RETURN)
+        return None
+
+    def start_mission(self, first: int = 0) -> str | None:
+        if not self.mission:
+            return "no mission uploaded"
+        if not 0 <= first < len(self.mission):
+            return f"mission item {first} does not exist"
+        self.mission_current = first
+        if not self.armed:
+            return "not armed"
+        self._enter(Mode.MISSION)
+        return None
+
+    def reposition(self, position: Vector3, yaw: float | None) -> str | None:
+        if not self.armed or self.landed:
+            return "not flying"
+        start, start_yaw = self._start()
+        item = self._item(MAV_CMD_NAV_WAYPOINT, position, yaw)
+        self._run(self._plan([item], start, start_yaw), then=Mode.HOLD)
+        self.mode = Mode.HOLD
+        self.events.append((6, "Repositioning"))
+        return None
+
+    def change_speed(self, speed: float) -> str | None:
+        if not 0.1 <= speed <= self.settings.max_speed:
+            return f"speed {speed:.1f} m/s outside [0.1, {self.settings.max_speed:.1f}]"
+        self.settings = replace(self.settings, cruise_speed=speed)
+        self.events.append((6, f"Cruise speed {speed:.1f} m/s"))
+        if self.mode is Mode.MISSION and self.armed and not self.landed:
+            self._enter(Mode.MISSION)  # re-plan the rest of the mission at the new speed
+        return None
+
+    def offboard_setpoint(self, position: Vector3 | None, velocity: Vector3 | None,
+                          yaw: float | None) -> None:
+        """A SET_POSITION_TARGET_LOCAL_NED (already in the paper frame; None = ignored)."""
+        self._last_offboard = self.t
+        f = self._offboard_filter
+        if f is None or self.mode is not Mode.OFFBOARD:
+            sp = self.setpoint()
+            f = ReferenceFilter(sp.position, sp.velocity, sp.yaw)
+            self._offboard_filter = f
+        target = position if position is not None else tuple(f.target)
+        f.set_target(target, f.target_yaw if yaw is None else yaw,  # type: ignore[arg-type]
+                     velocity if (position is None and velocity is not None) else (0, 0, 0))
+        if self.mode is Mode.OFFBOARD and (self._active is None
+                                           or self._active.trajectory is not f):
+            self._run(f)
+
+    def set_mission(self, items: list[MissionItem]) -> None:
+        self.mission = [i for i in items if i.mission_type == 0]
+        self.mission_current = 0
+        if self.mode is Mode.MISSION and self.armed and not self.landed:
+            self._enter(Mode.HOLD)
+            self.events.append((4, "Mission changed in flight: holding"))
+
+    def fly_trajectory(self, trajectory: Trajectory) -> None:
+        """Fly an externally supplied trajectory from t = 0 of simulated time (scenarios)."""
+        self.mode = Mode.OFFBOARD
+        self._last_offboard = math.inf
+        self._active = _Active(trajectory, 0.0, None)
+
+    # --- internals -------------------------------------------------------------------------
+
+    def _start(self) -> tuple[Vector3, float]:
+        """Where a new plan starts: the current setpoint while flying, else the vehicle."""
+        if self._active is not None and not self.landed:
+            sp = self.setpoint()
+            return sp.position, sp.yaw
+        s = self.state
+        assert s is not None
+        return s.position, s.euler[2]
+
+    def _item(self, command: int, position: Vector3, yaw: float | None = None,
+              param1: float = 0.0) -> MissionItem:
+        lat, lon, _ = self.home.to_geodetic(position)
+        return MissionItem(
+            seq=-1, frame=FRAME_GLOBAL_RELATIVE_ALT_INT, command=command, param1=param1,
+            param4=math.nan if yaw is None else -math.degrees(yaw),
+            x=round(float(lat) * 1e7), y=round(float(lon) * 1e7), z=float(position[2]),
+        )
+
+    def _plan(self, items: list[MissionItem], start: Vector3, yaw: float) -> WaypointTrajectory:
+        s = self.settings
+        return plan_trajectory(
+            items, self.home.lat_deg, self.home.lon_deg, self.home.alt_m, start, yaw,
+            s.cruise_speed, max_speed=s.max_speed, max_acceleration=s.max_acceleration,
+            climb_speed=s.climb_speed, descent_speed=s.descent_speed, land_speed=s.land_speed,
+            rtl_altitude=s.rtl_altitude, max_yaw_rate=s.max_yaw_rate,
+        )
+
+    def _run(self, trajectory: Trajectory, then: Mode | None = None) -> None:
+        reached = trajectory.item_reached_times() if isinstance(
+            trajectory, WaypointTrajectory) else []
+        self._active = _Active(trajectory, self.t, then, list(reached))
+
+    def _hold_here(self) -> Setpoint:
+        s = self.state
+        if s is None:
+            return Setpoint((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0)
+        return Setpoint(s.position, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), s.euler[2], 0.0)
+
+    def _enter(self, mode: Mode, altitude: float | None = None) -> None:
+        changed = mode is not self.mode
+        self.mode = mode
+        start, yaw = self._start()
+        if mode in (Mode.HOLD, Mode.POSITION):
+            if self.landed:
+                self._active = None
+            else:
+                sp = self.setpoint() if self._active is not None else self._hold_here()
+                f = ReferenceFilter(sp.position, sp.velocity, sp.yaw)
+                self._run(f)
+        elif mode is Mode.TAKEOFF:
+            alt = altitude if altitude is not None else self.settings.takeoff_altitude
+            item = self._item(MAV_CMD_NAV_TAKEOFF, (start[0], start[1], alt))
+            self._run(self._plan([item], start, yaw), then=Mode.HOLD)
+        elif mode is Mode.LAND:
+            self._run(self._plan([self._item(MAV_CMD_NAV_LAND, (start[0], start[1], 0.0))],
+                                 start, yaw), then=None)
+        elif mode is Mode.RETURN:
+            self._run(self._plan([self._item(MAV_CMD_NAV_RETURN_TO_LAUNCH, (0.0, 0.0, 0.0))],
+                                 start, yaw), then=None)
+        elif mode is Mode.MISSION:
+            items = list(self.mission[self.mission_current:])
+            if self.landed and not any(i.command == MAV_CMD_NAV_TAKEOFF for i in items[:1]):
+                items = [self._item(MAV_CMD_NAV_TAKEOFF, (start[0], start[1],
+                                                          self.settings.takeoff_altitude))
+                         ] + items
+            trajectory = self._plan(items, start, yaw)
+            self._run(trajectory, then=Mode.HOLD)
+        elif mode is Mode.OFFBOARD:
+            f = self._offboard_filter
+            if f is None:
+                sp = self.setpoint()
+                f = ReferenceFilter(sp.position, sp.velocity, sp.yaw)
+                self._offboard_filter = f
+            self._run(f)
+        if changed:
+            self.events.append((6, f"Mode {mode.label}"))

@@ -1,0 +1,194 @@
+"""COMMAND_LONG / COMMAND_INT, SET_MODE and offboard setpoints -> commander calls.
+
+Every command is answered with exactly one COMMAND_ACK to the system and component that sent it;
+a refusal also goes out as a STATUSTEXT saying why. Commands this vehicle does not know are
+answered MAV_RESULT_UNSUPPORTED, never with silence.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from autopilot.commander import Commander, Mode
+from autopilot.gcs.link import Outbox, Peer
+from autopilot.gcs.telemetry import Telemetry, autopilot_version
+from mavlink_link.frames import Home, flip
+
+M = mavlink
+FORCE_MAGIC = 21196  # param2 of ARM_DISARM that forces it, as in PX4
+
+# Offboard type_mask bits of SET_POSITION_TARGET_LOCAL_NED
+IGNORE_POSITION = 0b111
+IGNORE_VELOCITY = 0b111 << 3
+IGNORE_YAW = 1 << 10
+
+
+class CommandHandler:
+    def __init__(self, commander: Commander, telemetry: Telemetry, outbox: Outbox, home: Home,
+                 set_mission_current: Callable[[int], bool] | None = None) -> None:
+        self.commander = commander
+        self.telemetry = telemetry
+        self.outbox = outbox
+        self.home = home
+        self.set_mission_current = set_mission_current
+        self.capabilities = 0
+        self._after_ack: list[tuple[Peer, M.MAVLink_message]] = []  # replies that follow the ACK
+        self._handlers: dict[int, Callable[[M.MAVLink_message, Peer, bool], tuple[int, str]]] = {
+            M.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
+            M.MAV_CMD_DO_SET_MODE: self._do_set_mode,
+            M.MAV_CMD_NAV_TAKEOFF: self._takeoff,
+            M.MAV_CMD_NAV_LAND: lambda m, p, i: self._result(self.commander.land()),
+            M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                lambda m, p, i: self._result(self.commander.return_to_launch()),
+            M.MAV_CMD_MISSION_START: self._mission_start,
+            M.MAV_CMD_DO_REPOSITION: self._reposition,
+            M.MAV_CMD_DO_CHANGE_SPEED: self._change_speed,
+            M.MAV_CMD_REQUEST_MESSAGE: self._request_message,
+            M.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_interval,
+            M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._capabilities,
+            M.MAV_CMD_DO_SET_MISSION_CURRENT: self._set_current,
+        }
+
+    # --- dispatch ----------------------------------------------------------------------------
+
+    def handle_command(self, msg: M.MAVLink_message, peer: Peer) -> None:
+        is_int = msg.get_msgId() == M.MAVLINK_MSG_ID_COMMAND_INT
+        handler = self._handlers.get(msg.command)
+        if handler is None:
+            result, reason = M.MAV_RESULT_UNSUPPORTED, ""
+        else:
+            try:
+                result, reason = handler(msg, peer, is_int)
+            except (ValueError, OverflowError) as exc:
+                result, reason = M.MAV_RESULT_DENIED, f"bad parameter: {exc}"
+        self.outbox.reply(peer, M.MAVLink_command_ack_message(
+            msg.command, result, 0, 0, peer.system_id, peer.component_id))
+        for to, reply in self._after_ack:
+            self.outbox.reply(to, reply)
+        self._after_ack.clear()
+        if reason:
+            self.outbox.statustext(M.MAV_SEVERITY_WARNING if result != M.MAV_RESULT_ACCEPTED
+                                   else M.MAV_SEVERITY_INFO, reason)
+
+    def handle_set_mode(self, msg: M.MAVLink_message, peer: Peer) -> None:
+        """The legacy SET_MODE message (MAVProxy may send it): same effect as DO_SET_MODE."""
+        main, sub = (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
+        result, reason = self._mode(main, sub)
+        if reason:
+            self.outbox.statustext(M.MAV_SEVERITY_WARNING, reason)
+
+    def handle_offboard(self, msg: M.MAVLink_message, peer: Peer) -> None:
+        if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
+            self.outbox.statustext(M.MAV_SEVERITY_WARNING,
+                                   "Offboard: only MAV_FRAME_LOCAL_NED is supported")
+            return
+        mask = msg.type_mask
+        position = None if mask & IGNORE_POSITION else flip((msg.x, msg.y, msg.z))
+        velocity = None if mask & IGNORE_VELOCITY else flip((msg.vx, msg.vy, msg.vz))
+        yaw = None if mask & IGNORE_YAW or not math.isfinite(msg.yaw) else -msg.yaw
+        if position is not None and not all(math.isfinite(c) for c in position):
+            position = None
+        if velocity is not None and not all(math.isfinite(c) for c in velocity):
+            velocity = None
+        self.commander.offboard_setpoint(position, velocity, yaw)
+
+    # --- commands ----------------------------------------------------------------------------
+
+    @staticmethod
+    def _result(reason: str | None) -> tuple[int, str]:
+        if reason is None:
+            return M.MAV_RESULT_ACCEPTED, ""
+        return M.MAV_RESULT_DENIED, reason
+
+    def _arm_disarm(self, msg, peer, is_int) -> tuple[int, str]:
+        force = round(msg.param2) == FORCE_MAGIC
+        if msg.param1 > 0.5:
+            reason = self.commander.arm(force)
+            return self._result(None if reason is None else f"Arming denied: {reason}")
+        reason = self.commander.disarm(force)
+        return self._result(None if reason is None else f"Disarming denied: {reason}")
+
+    def _mode(self, main: int, sub: int) -> tuple[int, str]:
+        mode = Mode.from_custom(main, sub)
+        if mode is None:
+            return M.MAV_RESULT_DENIED, f"Mode {main}.{sub} not available (no RC in this SITL)"
+        reason = self.commander.set_mode(mode)
+        return self._result(None if reason is None else f"{mode.label} denied: {reason}")
+
+    def _do_set_mode(self, msg, peer, is_int) -> tuple[int, str]:
+        if not int(msg.param1) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return M.MAV_RESULT_DENIED, "Only PX4 custom modes are supported"
+        return self._mode(int(msg.param2), int(msg.param3))
+
+    def _takeoff(self, msg, peer, is_int) -> tuple[int, str]:
+        altitude = None
+        if math.isfinite(msg.z if is_int else msg.param7):
+            amsl = msg.z if is_int else msg.param7
+            altitude = amsl - self.home.alt_m
+            if altitude < 0.5:
+                altitude = None  # PX4 treats a takeoff altitude at or below home as "default"
+        if not self.commander.armed:
+            return M.MAV_RESULT_DENIED, "Takeoff denied: not armed"
+        return self._result(self.commander.takeoff(altitude))
+
+    def _mission_start(self, msg, peer, is_int) -> tuple[int, str]:
+        reason = self.commander.start_mission(max(0, int(msg.param1)))
+        return self._result(None if reason is None else f"Mission start denied: {reason}")
+
+    def _reposition(self, msg, peer, is_int) -> tuple[int, str]:
+        c = self.commander
+        if c.state is None:
+            return M.MAV_RESULT_DENIED, "Reposition denied: no state"
+        if is_int:
+            lat, lon, alt = msg.x * 1e-7, msg.y * 1e-7, msg.z
+            valid = msg.x != 0 or msg.y != 0
+        else:
+            lat, lon, alt = msg.param5, msg.param6, msg.param7
+            valid = math.isfinite(lat) and math.isfinite(lon)
+        here = c.state.position
+        if valid:
+            x, y, _ = self.home.to_local(lat, lon, alt if math.isfinite(alt) else self.home.alt_m)
+        else:
+            x, y = here[0], here[1]
+        z = alt - self.home.alt_m if math.isfinite(alt) else here[2]
+        yaw = -math.radians(msg.param4) if math.isfinite(msg.param4) else None
+        if msg.param1 > 0:
+            c.change_speed(float(msg.param1))
+        return self._result(c.reposition((x, y, z), yaw))
+
+    def _change_speed(self, msg, peer, is_int) -> tuple[int, str]:
+        if msg.param2 == -1:
+            return M.MAV_RESULT_ACCEPTED, ""
+        return self._result(self.commander.change_speed(float(msg.param2)))
+
+    def _request_message(self, msg, peer, is_int) -> tuple[int, str]:
+        msg_id = int(msg.param1)
+        if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            self._send_version(peer)
+            return M.MAV_RESULT_ACCEPTED, ""
+        reply = self.telemetry.build(msg_id)
+        if reply is None:
+            return M.MAV_RESULT_UNSUPPORTED, ""
+        self._after_ack.append((peer, reply))
+        return M.MAV_RESULT_ACCEPTED, ""
+
+    def _set_interval(self, msg, peer, is_int) -> tuple[int, str]:
+        reason = self.telemetry.set_interval(int(msg.param1), float(msg.param2))
+        return (M.MAV_RESULT_ACCEPTED, "") if reason is None else (M.MAV_RESULT_DENIED, reason)
+
+    def _capabilities(self, msg, peer, is_int) -> tuple[int, str]:
+        self._send_version(peer)
+        return M.MAV_RESULT_ACCEPTED, ""
+
+    def _set_current(self, msg, peer, is_int) -> tuple[int, str]:
+        if self.set_mission_current is None:
+            return M.MAV_RESULT_UNSUPPORTED, ""
+        ok = self.set_mission_current(int(msg.param1))
+        return (M.MAV_RESULT_ACCEPTED, "") if ok else (M.MAV_RESULT_DENIED,
+                                                       f"No mission item {int(msg.param1)}")
+
+    def _send_version(self, peer: Peer) -> None:
+        self._after_ack.append((peer, autopilot_version(self.capabilities)))

@@ -1,0 +1,92 @@
+"""The ground-station server: routes every message from a ground station or API client to
+its protocol (commands, parameters, missions, offboard, time sync, ping) and sends telemetry,
+events (STATUSTEXT) and mission progress."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from autopilot.commander import Commander
+from autopilot.gcs.commands import CommandHandler
+from autopilot.gcs.link import GcsLink, Peer, addressed_to_us
+from autopilot.gcs.telemetry import Telemetry, VehicleView
+
+M = mavlink
+
+PARAM_MESSAGES = {M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST, M.MAVLINK_MSG_ID_PARAM_REQUEST_READ,
+                  M.MAVLINK_MSG_ID_PARAM_SET}
+MISSION_MESSAGES = {
+    M.MAVLINK_MSG_ID_MISSION_COUNT, M.MAVLINK_MSG_ID_MISSION_ITEM,
+    M.MAVLINK_MSG_ID_MISSION_ITEM_INT, M.MAVLINK_MSG_ID_MISSION_REQUEST,
+    M.MAVLINK_MSG_ID_MISSION_REQUEST_INT, M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST,
+    M.MAVLINK_MSG_ID_MISSION_ACK, M.MAVLINK_MSG_ID_MISSION_CLEAR_ALL,
+    M.MAVLINK_MSG_ID_MISSION_SET_CURRENT,
+}
+
+
+class GcsServer:
+    def __init__(self, link: GcsLink, commander: Commander, view: VehicleView,
+                 params: Any, missions: Any, capabilities: int) -> None:
+        self.link = link
+        self.commander = commander
+        self.view = view
+        self.params = params
+        self.missions = missions
+        extra = {M.MAVLINK_MSG_ID_MISSION_CURRENT: lambda v: missions.mission_current_message()}
+        self.telemetry = Telemetry(view, extra)
+        self.telemetry.intervals[M.MAVLINK_MSG_ID_MISSION_CURRENT] = 1.0
+        self.commands = CommandHandler(commander, self.telemetry, link, view.home,
+                                       missions.set_current)
+        self.commands.capabilities = capabilities
+        self._start_ns = time.monotonic_ns()
+
+    def poll(self) -> None:
+        """Handle everything the ground stations sent (never blocks)."""
+        now = time.monotonic()
+        for msg, peer in self.link.poll():
+            try:
+                self._dispatch(msg, peer, now)
+            except Exception as exc:  # a message we cannot digest must not stop the vehicle
+                self.link.statustext(M.MAV_SEVERITY_ERROR,
+                                     f"Rejected {msg.get_type()}: {exc}"[:50])
+
+    def _dispatch(self, msg: M.MAVLink_message, peer: Peer, now: float) -> None:
+        msg_id = msg.get_msgId()
+        if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT or not addressed_to_us(msg):
+            return
+        if msg_id in (M.MAVLINK_MSG_ID_COMMAND_LONG, M.MAVLINK_MSG_ID_COMMAND_INT):
+            self.commands.handle_command(msg, peer)
+        elif msg_id == M.MAVLINK_MSG_ID_SET_MODE:
+            self.commands.handle_set_mode(msg, peer)
+        elif msg_id == M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED:
+            self.commands.handle_offboard(msg, peer)
+        elif msg_id in PARAM_MESSAGES:
+            self.params.handle(msg, peer)
+        elif msg_id in MISSION_MESSAGES:
+            self.missions.handle(msg, peer, now)
+        elif msg_id == M.MAVLINK_MSG_ID_TIMESYNC:
+            if msg.tc1 == 0:
+                self.link.reply(peer, M.MAVLink_timesync_message(
+                    time.monotonic_ns() - self._start_ns, msg.ts1))
+        elif msg_id == M.MAVLINK_MSG_ID_PING:
+            if msg.target_system == 0 and msg.target_component == 0:
+                self.link.reply(peer, M.MAVLink_ping_message(
+                    msg.time_usec, msg.seq, peer.system_id, peer.component_id))
+
+    def tick(self) -> None:
+        """Telemetry that is due, events as STATUSTEXT, mission progress, protocol timeouts."""
+        now = time.monotonic()
+        for msg in self.telemetry.due(now):
+            self.link.broadcast(msg)
+        c = self.commander
+        for severity, text in c.events:
+            self.link.statustext(severity, text)
+        c.events.clear()
+        for seq in c.reached:
+            self.missions.report_reached(seq)
+        c.reached.clear()
+        self.params.tick(now)
+        self.missions.tick(now)

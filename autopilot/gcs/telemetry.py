@@ -1,0 +1,284 @@
+"""Telemetry: the messages a ground station expects from a PX4 vehicle, at rates it can change
+with SET_MESSAGE_INTERVAL and one-off with MAV_CMD_REQUEST_MESSAGE.
+
+Rates run on the wall clock (a ground station lives in wall time), so a lockstep run faster
+than real time sends fewer messages per simulated second, never more per wall second.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from autopilot.commander import Commander, Mode
+from autopilot.estimator import VehicleEstimate
+from mavlink_link.codec import GpsSample
+from mavlink_link.frames import Home, flip, flip_euler, flip_quaternion
+
+M = mavlink
+FLIGHT_SW_VERSION = (1 << 24) | (14 << 16) | (0 << 8) | 255  # "1.14.0 release", as PX4 encodes
+
+
+@dataclass
+class Battery:
+    """A 4S lithium-polymer pack: current from the rotors' mechanical power, voltage from charge.
+
+    Simple on purpose: ground stations want plausible numbers, not an electrochemical model.
+    """
+
+    cells: int = 4
+    capacity_mah: float = 5000.0
+    efficiency: float = 0.7
+    consumed_mah: float = 0.0
+
+    def update(self, rotor_power_w: float, dt: float) -> None:
+        current = self.current(rotor_power_w)
+        self.consumed_mah += current * dt / 3.6
+
+    def current(self, rotor_power_w: float) -> float:
+        return 0.3 + rotor_power_w / self.efficiency / max(self.voltage, 1.0)
+
+    @property
+    def remaining(self) -> float:
+        return max(0.0, 1.0 - self.consumed_mah / self.capacity_mah)
+
+    @property
+    def cell_voltage(self) -> float:
+        return 3.5 + 0.7 * self.remaining
+
+    @property
+    def voltage(self) -> float:
+        return self.cells * self.cell_voltage
+
+
+@dataclass
+class VehicleView:
+    """What telemetry reads: set by the autopilot every control tick."""
+
+    home: Home
+    commander: Commander
+    battery: Battery
+    state: VehicleEstimate | None = None
+    gps: GpsSample | None = None
+    sim_time: float = 0.0
+    rotor_fraction: float = 0.0  # mean rotor command / omega_max (throttle)
+    sensors_ok: bool = False  # HIL_SENSOR arriving
+    started_wall: float = time.time()
+
+
+SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+           | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+           | M.MAV_SYS_STATUS_SENSOR_GPS)
+CONTROL = (M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+           | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+           | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+           | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+           | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+           | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_SENSOR_BATTERY)
+
+
+def _ms(v: VehicleView) -> int:
+    return int(v.sim_time * 1000) & 0xFFFFFFFF
+
+
+def heartbeat(v: VehicleView) -> M.MAVLink_message:
+    c = v.commander
+    base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+    if c.mode is not Mode.POSITION:
+        base |= M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_AUTO_ENABLED
+    if c.armed:
+        base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+    status = M.MAV_STATE_ACTIVE if c.armed else M.MAV_STATE_STANDBY
+    return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
+                                       c.mode.custom_mode, status, 3)
+
+
+def sys_status(v: VehicleView) -> M.MAVLink_message:
+    present = SENSORS | CONTROL
+    healthy = (SENSORS if v.sensors_ok else 0) | CONTROL
+    if v.gps is None:
+        healthy &= ~M.MAV_SYS_STATUS_SENSOR_GPS
+    b = v.battery
+    return M.MAVLink_sys_status_message(
+        present, present, healthy, 200, int(b.voltage * 1000),
+        int(b.current(_rotor_power(v)) * 100), int(b.remaining * 100), 0, 0, 0, 0, 0, 0,
+    )
+
+
+def rotor_power(rotor_fraction: float, armed: bool) -> float:
+    """Rough mechanical power [W] of four rotors at a mean throttle (hover ~ 30 W)."""
+    return 4 * 110.0 * rotor_fraction**3 if armed else 0.0
+
+
+def _rotor_power(v: VehicleView) -> float:
+    return rotor_power(v.rotor_fraction, v.commander.armed)
+
+
+def attitude(v: VehicleView) -> M.MAVLink_message | None:
+    s = v.state
+    if s is None:
+        return None
+    roll, pitch, yaw = flip_euler(*s.euler)
+    p, q, r = flip(s.angular_rate)
+    return M.MAVLink_attitude_message(_ms(v), roll, pitch, yaw, p, q, r)
+
+
+def attitude_quaternion(v: VehicleView) -> M.MAVLink_message | None:
+    s = v.state
+    if s is None:
+        return None
+    p, q, r = flip(s.angular_rate)
+    return M.MAVLink_attitude_quaternion_message(_ms(v), *flip_quaternion(s.attitude), p, q, r,
+                                                 [0.0, 0.0, 0.0, 0.0])
+
+
+def local_position_ned(v: VehicleView) -> M.MAVLink_message | None:
+    s = v.state
+    if s is None:
+        return None
+    return M.MAVLink_local_position_ned_message(_ms(v), *flip(s.position), *flip(s.velocity))
+
+
+def global_position_int(v: VehicleView) -> M.MAVLink_message | None:
+    s = v.state
+    if s is None:
+        return None
+    lat, lon, alt = v.home.to_geodetic(s.position)
+    vn, ve, vd = flip(s.velocity)
+    heading = math.degrees(-s.euler[2]) % 360.0
+    return M.MAVLink_global_position_int_message(
+        _ms(v), round(float(lat) * 1e7), round(float(lon) * 1e7), round(float(alt) * 1000),
+        round(s.position[2] * 1000), round(vn * 100), round(ve * 100), round(vd * 100),
+        round(heading * 100) % 36000,
+    )
+
+
+def gps_raw_int(v: VehicleView) -> M.MAVLink_message | None:
+    g = v.gps
+    if g is None:
+        return None
+    vn, ve, vd = flip(g.velocity)
+    speed = math.hypot(vn, ve)
+    cog = round(math.degrees(math.atan2(ve, vn)) % 360 * 100) if speed > 0.05 else 65535
+    return M.MAVLink_gps_raw_int_message(
+        g.time_usec, g.fix_type, round(g.lat_deg * 1e7), round(g.lon_deg * 1e7),
+        round(g.alt_m * 1000), 30, 40, round(speed * 100), cog, g.satellites,
+    )
+
+
+def home_position(v: VehicleView) -> M.MAVLink_message:
+    h = v.home
+    return M.MAVLink_home_position_message(
+        round(h.lat_deg * 1e7), round(h.lon_deg * 1e7), round(h.alt_m * 1000), 0.0, 0.0, 0.0,
+        [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(v.sim_time * 1e6),
+    )
+
+
+def extended_sys_state(v: VehicleView) -> M.MAVLink_message:
+    c = v.commander
+    if c.landed:
+        landed = M.MAV_LANDED_STATE_ON_GROUND
+    elif c.mode in (Mode.LAND, Mode.RETURN) and c.armed:
+        landed = M.MAV_LANDED_STATE_LANDING if c.mode is Mode.LAND else M.MAV_LANDED_STATE_IN_AIR
+    elif c.mode is Mode.TAKEOFF:
+        landed = M.MAV_LANDED_STATE_TAKEOFF
+    else:
+        landed = M.MAV_LANDED_STATE_IN_AIR
+    return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, landed)
+
+
+def vfr_hud(v: VehicleView) -> M.MAVLink_message | None:
+    s = v.state
+    if s is None:
+        return None
+    speed = math.hypot(s.velocity[0], s.velocity[1])
+    heading = round(math.degrees(-s.euler[2]) % 360.0) % 360
+    return M.MAVLink_vfr_hud_message(speed, speed, heading, round(100 * v.rotor_fraction),
+                                     v.home.alt_m + s.position[2], s.velocity[2])
+
+
+def battery_status(v: VehicleView) -> M.MAVLink_message:
+    b = v.battery
+    cells = [round(b.cell_voltage * 1000)] * b.cells + [65535] * (10 - b.cells)
+    return M.MAVLink_battery_status_message(
+        0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, cells,
+        round(b.current(_rotor_power(v)) * 100), round(b.consumed_mah), -1,
+        round(b.remaining * 100),
+    )
+
+
+def system_time(v: VehicleView) -> M.MAVLink_message:
+    return M.MAVLink_system_time_message(int(time.time() * 1e6), _ms(v))
+
+
+def autopilot_version(capabilities: int) -> M.MAVLink_message:
+    return M.MAVLink_autopilot_version_message(
+        capabilities, FLIGHT_SW_VERSION, 0, 0, 0, b"\0" * 8, b"\0" * 8, b"\0" * 8, 0, 0,
+        0x4853_4D4F_5349_544C,  # "HSMOSITL"
+    )
+
+
+Builder = Callable[[VehicleView], M.MAVLink_message | None]
+
+# message id -> (builder, default interval in seconds; 0 = only on request)
+STREAMS: dict[int, tuple[Builder, float]] = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: (heartbeat, 1.0),
+    M.MAVLINK_MSG_ID_SYS_STATUS: (sys_status, 1.0),
+    M.MAVLINK_MSG_ID_ATTITUDE: (attitude, 0.1),
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: (attitude_quaternion, 0.1),
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: (local_position_ned, 0.1),
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: (global_position_int, 0.2),
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: (gps_raw_int, 0.5),
+    M.MAVLINK_MSG_ID_HOME_POSITION: (home_position, 2.0),
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: (extended_sys_state, 0.5),
+    M.MAVLINK_MSG_ID_VFR_HUD: (vfr_hud, 0.25),
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: (battery_status, 1.0),
+    M.MAVLINK_MSG_ID_SYSTEM_TIME: (system_time, 1.0),
+}
+
+
+class Telemetry:
+    """Sends each stream at its interval; intervals are per vehicle (as PX4 does per link)."""
+
+    def __init__(self, view: VehicleView, extra: dict[int, Builder] | None = None) -> None:
+        self.view = view
+        self.builders: dict[int, Builder] = {k: b for k, (b, _) in STREAMS.items()}
+        self.builders.update(extra or {})
+        self.intervals: dict[int, float] = {k: i for k, (_, i) in STREAMS.items()}
+        self._next: dict[int, float] = {}
+
+    def set_interval(self, msg_id: int, interval_us: float) -> str | None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 stops, 0 restores the default."""
+        if msg_id not in self.builders:
+            return f"message {msg_id} is not one this vehicle sends"
+        if interval_us == -1:
+            self.intervals[msg_id] = 0.0
+        elif interval_us == 0:
+            self.intervals[msg_id] = STREAMS.get(msg_id, (None, 0.0))[1]
+        elif interval_us > 0:
+            self.intervals[msg_id] = max(interval_us * 1e-6, 0.01)  # at most 100 Hz
+        else:
+            return f"interval {interval_us} us is not valid"
+        self._next.pop(msg_id, None)
+        return None
+
+    def build(self, msg_id: int) -> M.MAVLink_message | None:
+        builder = self.builders.get(msg_id)
+        return builder(self.view) if builder else None
+
+    def due(self, now: float) -> list[M.MAVLink_message]:
+        """The messages whose interval has elapsed at wall time ``now``."""
+        out = []
+        for msg_id, interval in self.intervals.items():
+            if interval <= 0:
+                continue
+            if now >= self._next.get(msg_id, 0.0):
+                self._next[msg_id] = now + interval
+                msg = self.build(msg_id)
+                if msg is not None:
+                    out.append(msg)
+        return out

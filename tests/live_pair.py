@@ -1,0 +1,54 @@
+"""Start the plant and the autopilot as two OS processes with their ground-station links on
+free ports, for tests that drive the vehicle with real ground-station tools."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+from sitl.cli import _stop, free_udp_port
+
+ROOT = Path(__file__).resolve().parents[1]
+GROUND_STATION = ROOT / "missions" / "ground_station.toml"
+
+
+@dataclass(frozen=True)
+class LivePair:
+    plant_port: int
+    gcs_port: int  # where the autopilot sends ground-station telemetry (listen here)
+    api_port: int  # where it sends API-client telemetry (MAVSDK listens here)
+    log_dir: Path
+
+
+@contextmanager
+def live_pair(log_dir: Path, scenario: Path = GROUND_STATION, free_run: bool = False,
+              speed: float = 1.0, extra_autopilot: list[str] | None = None,
+              duration: float = 600.0) -> Iterator[LivePair]:
+    """Plant + autopilot running until the ``with`` block ends (then both are stopped)."""
+    pair = LivePair(free_udp_port(), free_udp_port(), free_udp_port(), log_dir)
+    plant_cmd = [sys.executable, "-m", "plant", str(scenario), "--port", str(pair.plant_port),
+                 "--duration", str(duration), "--log-dir", str(log_dir)]
+    if free_run:
+        plant_cmd += ["--free-run", "--speed", str(speed)]
+    autopilot_cmd = [sys.executable, "-m", "autopilot", str(scenario),
+                     "--plant", f"127.0.0.1:{pair.plant_port}",
+                     "--gcs", f"127.0.0.1:{pair.gcs_port}", "--api", f"127.0.0.1:{pair.api_port}",
+                     "--log-dir", str(log_dir), *(extra_autopilot or [])]
+    log_dir.mkdir(parents=True, exist_ok=True)
+    plant_err = open(log_dir / "plant.stderr", "w")  # noqa: SIM115 - closed below
+    autopilot_err = open(log_dir / "autopilot.stderr", "w")  # noqa: SIM115
+    plant = subprocess.Popen(plant_cmd, stderr=plant_err, start_new_session=True)
+    time.sleep(0.3)
+    autopilot = subprocess.Popen(autopilot_cmd, stderr=autopilot_err, start_new_session=True)
+    try:
+        yield pair
+    finally:
+        _stop(plant)
+        _stop(autopilot)
+        plant_err.close()
+        autopilot_err.close()
