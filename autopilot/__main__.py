@@ -21,6 +21,7 @@ from autopilot.gcs.params import (
     ParameterServer,
     ParameterTable,
     load_params,
+    save_params,
 )
 from autopilot.gcs.server import GcsServer
 from autopilot.gcs.telemetry import Battery, VehicleView
@@ -49,7 +50,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="trajectory CSV flown from t = 0 (default: the scenario's, if any)")
     p.add_argument("--mission", type=Path,
                    help="QGC .plan or WPL 110 mission to load, as if uploaded")
-    p.add_argument("--params", type=Path, help="parameter file to load at start")
+    p.add_argument("--params", type=Path,
+                   help="parameter file: loaded at start if it exists; MAV_CMD_PREFLIGHT_STORAGE "
+                   "saves to it (1) or reloads it (0)")
     p.add_argument("--gcs", default="127.0.0.1:14550",
                    help="ground-station address telemetry goes to (QGroundControl, MAVProxy)")
     p.add_argument("--api", default="127.0.0.1:14540",
@@ -116,13 +119,14 @@ def main(argv: list[str] | None = None) -> int:
                         Channel("api", ("0.0.0.0", 0), api_address)])
         table = ParameterTable(gains, commander.settings, controller.composite)
         table.on_change.append(lambda g, s, c: _apply(controller, commander, g, s, c))
-        if args.params:
+        if args.params and args.params.exists():
             for problem in load_params(table, args.params):
                 print(f"autopilot: {args.params}: {problem}", file=sys.stderr)
         missions = MissionServer(link, on_mission_changed=lambda kind, items: (
             commander.set_mission(items) if kind == mavlink.MAV_MISSION_TYPE_MISSION else None))
-        gcs = GcsServer(link, commander, view, ParameterServer(table, link), missions,
-                        CAPABILITIES)
+        param_server = ParameterServer(table, link)
+        gcs = GcsServer(link, commander, view, param_server, missions, CAPABILITIES,
+                        _storage(table, param_server, args.params))
         if mission is not None:
             missions.set_items(mission.items)
             commander.set_mission(mission.items)
@@ -140,6 +144,26 @@ def main(argv: list[str] | None = None) -> int:
     print(f"autopilot: stopped after {autopilot.steps} steps "
           f"({autopilot.cache.repeats} repeated steps answered from cache)", file=sys.stderr)
     return 0
+
+
+def _storage(table: ParameterTable, server: ParameterServer, path: Path | None):
+    """MAV_CMD_PREFLIGHT_STORAGE: save the parameters to ``path`` or load them from it."""
+    if path is None:
+        return None
+
+    def storage(save: bool) -> str | None:
+        try:
+            if save:
+                save_params(table, path)
+                return None
+            problems = load_params(table, path)
+        except OSError as exc:
+            return f"{path.name}: {exc.strerror}"
+        for name in table.names():
+            server.announce(name)
+        return f"{len(problems)} bad lines in {path.name}" if problems else None
+
+    return storage
 
 
 def _apply(controller: HsmoController, commander: Commander, gains, settings, composite) -> None:

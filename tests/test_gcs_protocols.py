@@ -24,7 +24,9 @@ SURVEY = ROOT / "missions" / "survey.plan"
 
 @pytest.fixture(scope="module")
 def pair(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LivePair]:
-    with live_pair(tmp_path_factory.mktemp("gcs"), extra_autopilot=["--mission", str(SQUARE)]) as p:
+    logs = tmp_path_factory.mktemp("gcs")
+    extra = ["--mission", str(SQUARE), "--params", str(logs / "params.txt")]
+    with live_pair(logs, extra_autopilot=extra) as p:
         yield p
 
 
@@ -157,6 +159,25 @@ def test_out_of_range_parameter_is_refused_and_unchanged(gcs) -> None:
     gcs.mav.param_set_send(1, 1, b"HSMO_LPO_X", 20.0, M.MAV_PARAM_TYPE_REAL32)
     assert recv(gcs, "PARAM_VALUE", cond=lambda m: m.param_id == "HSMO_LPO_X"
                 and m.param_value == pytest.approx(20.0)) is not None
+
+
+def test_parameters_save_to_and_load_from_a_file(gcs, pair: LivePair) -> None:
+    path = pair.log_dir / "params.txt"
+    gcs.mav.param_set_send(1, 1, b"MPC_XY_CRUISE", 4.0, M.MAV_PARAM_TYPE_REAL32)
+    assert recv(gcs, "PARAM_VALUE", cond=lambda m: m.param_id == "MPC_XY_CRUISE") is not None
+    ack = command(gcs, M.MAV_CMD_PREFLIGHT_STORAGE, 1)  # save
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    text = path.read_text()
+    assert "MPC_XY_CRUISE\t4" in text and "HSMO_LPO_X" in text
+    gcs.mav.param_set_send(1, 1, b"MPC_XY_CRUISE", 6.0, M.MAV_PARAM_TYPE_REAL32)
+    assert recv(gcs, "PARAM_VALUE", cond=lambda m: m.param_id == "MPC_XY_CRUISE"
+                and m.param_value == pytest.approx(6.0)) is not None
+    ack = command(gcs, M.MAV_CMD_PREFLIGHT_STORAGE, 0)  # load: back to the saved 4 m/s
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    gcs.mav.param_request_read_send(1, 1, b"MPC_XY_CRUISE", -1)
+    assert recv(gcs, "PARAM_VALUE", cond=lambda m: m.param_id == "MPC_XY_CRUISE"
+                and m.param_value == pytest.approx(4.0)) is not None
+    gcs.mav.param_set_send(1, 1, b"MPC_XY_CRUISE", 5.0, M.MAV_PARAM_TYPE_REAL32)
 
 
 def _download(conn) -> list:
@@ -299,6 +320,16 @@ def test_arm_takeoff_offboard_and_loss_of_stream(gcs) -> None:
     assert lost is not None  # the stream stopped: the vehicle says so and holds
     hb = recv(gcs, "HEARTBEAT", cond=lambda m: m.get_srcComponent() == 1)
     assert (hb.custom_mode >> 16) & 0xFF == 4 and (hb.custom_mode >> 24) & 0xFF == 3
+    # DO_REPOSITION (COMMAND_INT, global): 4 m south-west of home at 6 m above it
+    lat = round((47.397742 - 4 / 111_195) * 1e7)
+    lon = round((8.545594 - 4 / (111_195 * math.cos(math.radians(47.397742)))) * 1e7)
+    gcs.mav.command_int_send(1, 1, M.MAV_FRAME_GLOBAL, M.MAV_CMD_DO_REPOSITION, 0, 0,
+                             -1, 0, 0, math.nan, lat, lon, 488.0 + 6)
+    ack = recv(gcs, "COMMAND_ACK", 5, lambda m: m.command == M.MAV_CMD_DO_REPOSITION)
+    assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+    there = recv(gcs, "LOCAL_POSITION_NED", 40,
+                 lambda m: math.dist((m.x, m.y, m.z), (-4.0, -4.0, -6.0)) < 0.15)
+    assert there is not None, "reposition target not reached"
     ack = command(gcs, M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
     assert ack.result == M.MAV_RESULT_ACCEPTED
     disarmed = recv(gcs, "HEARTBEAT", 90, lambda m: m.get_srcComponent() == 1
@@ -306,3 +337,22 @@ def test_arm_takeoff_offboard_and_loss_of_stream(gcs) -> None:
     assert disarmed is not None, "did not return, land and disarm"
     pos = recv(gcs, "LOCAL_POSITION_NED")
     assert math.hypot(pos.x, pos.y) < 0.3 and abs(pos.z) < 0.05
+
+
+def test_free_run_at_1x_moves_in_real_time(tmp_path: Path) -> None:
+    """What a person watching in a ground station needs: simulated time keeps wall time."""
+    with live_pair(tmp_path, free_run=True, speed=1.0) as p:
+        conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{p.gcs_port}", source_system=255)
+        try:
+            assert conn.wait_heartbeat(timeout=20)
+            first = recv(conn, "SYSTEM_TIME", 5, lambda m: m.time_boot_ms > 0)
+            wall0 = time.monotonic()
+            time.sleep(3.0)
+            while conn.recv_match(blocking=False) is not None:
+                pass  # drop what queued up while we slept: only a fresh SYSTEM_TIME counts
+            last = recv(conn, "SYSTEM_TIME", 5)
+            wall = time.monotonic() - wall0
+        finally:
+            conn.close()
+    sim = (last.time_boot_ms - first.time_boot_ms) / 1000
+    assert sim == pytest.approx(wall, rel=0.15)

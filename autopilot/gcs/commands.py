@@ -28,12 +28,14 @@ IGNORE_YAW = 1 << 10
 
 class CommandHandler:
     def __init__(self, commander: Commander, telemetry: Telemetry, outbox: Outbox, home: Home,
-                 set_mission_current: Callable[[int], bool] | None = None) -> None:
+                 set_mission_current: Callable[[int], bool] | None = None,
+                 param_storage: Callable[[bool], str | None] | None = None) -> None:
         self.commander = commander
         self.telemetry = telemetry
         self.outbox = outbox
         self.home = home
         self.set_mission_current = set_mission_current
+        self.param_storage = param_storage
         self.capabilities = 0
         self._after_ack: list[tuple[Peer, M.MAVLink_message]] = []  # replies that follow the ACK
         self._handlers: dict[int, Callable[[M.MAVLink_message, Peer, bool], tuple[int, str]]] = {
@@ -50,6 +52,7 @@ class CommandHandler:
             M.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_interval,
             M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._capabilities,
             M.MAV_CMD_DO_SET_MISSION_CURRENT: self._set_current,
+            M.MAV_CMD_PREFLIGHT_STORAGE: self._storage,
         }
 
     # --- dispatch ----------------------------------------------------------------------------
@@ -189,6 +192,16 @@ class CommandHandler:
         ok = self.set_mission_current(int(msg.param1))
         return (M.MAV_RESULT_ACCEPTED, "") if ok else (M.MAV_RESULT_DENIED,
                                                        f"No mission item {int(msg.param1)}")
+
+    def _storage(self, msg, peer, is_int) -> tuple[int, str]:
+        """MAV_CMD_PREFLIGHT_STORAGE param1: 0 = load parameters from the file, 1 = save."""
+        action = int(msg.param1)
+        if self.param_storage is None or action not in (0, 1):
+            return M.MAV_RESULT_UNSUPPORTED, ""
+        reason = self.param_storage(action == 1)
+        if reason is None:
+            return M.MAV_RESULT_ACCEPTED, "Parameters saved" if action == 1 else "Parameters loaded"
+        return M.MAV_RESULT_FAILED, reason
 
     def _send_version(self, peer: Peer) -> None:
         self._after_ack.append((peer, autopilot_version(self.capabilities)))

@@ -313,13 +313,7 @@ class MissionServer:
         """Re-send a lost item request, give up after ``retries`` re-sends, drop idle downloads."""
         up = self._upload
         if up is not None and now - up.requested_at >= self.timeout:
-            if up.resends < self.retries:
-                up.resends += 1
-                self._request(up, now)
-            else:
-                self._upload = None
-                self._ack(up.peer, up.mission_type, mavlink.MAV_MISSION_OPERATION_CANCELLED)
-                self._error(f"{_KIND[up.mission_type]} upload timed out at item {up.seq}")
+            self._retry(up, now)
         idle = self.timeout * (self.retries + 1)
         for key in [k for k, d in self._downloads.items() if now - d.last_seen > idle]:
             del self._downloads[key]
@@ -367,10 +361,10 @@ class MissionServer:
             # A duplicate. Our request for up.seq is normally still in flight, and re-asking
             # at once would double every later item; re-ask only if that request is old.
             if now - up.requested_at >= self.timeout / 2:
-                self._request(up, now)
+                self._retry(up, now)
             return
         if msg.seq > up.seq:
-            self._request(up, now)
+            self._retry(up, now)
             return
         up.received.append(item_from_legacy(msg) if legacy else MissionItem.from_message(msg))
         up.resends = 0
@@ -409,6 +403,23 @@ class MissionServer:
             and msg.seq == done.count - 1
         ):
             self._ack(peer, done.mission_type, done.result)
+
+    def _retry(self, up: _Upload, now: float) -> None:
+        """Ask again for the item we wait for, or give up after ``retries`` re-requests.
+
+        Re-requests for a wrong item count too, so a ground station that keeps answering
+        with the wrong seq cannot keep the upload (and the link) busy forever.
+        """
+        if up.resends < self.retries:
+            up.resends += 1
+            self._request(up, now)
+            return
+        self._upload = None
+        self._ack(up.peer, up.mission_type, mavlink.MAV_MISSION_OPERATION_CANCELLED)
+        self._error(
+            f"{_KIND[up.mission_type]} upload cancelled: no item {up.seq}"
+            f" after {self.retries} retries"
+        )
 
     def _request(self, up: _Upload, now: float) -> None:
         """Ask the uploader for the item we are waiting for."""

@@ -5,6 +5,7 @@ events (STATUSTEXT) and mission progress."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -29,7 +30,8 @@ MISSION_MESSAGES = {
 
 class GcsServer:
     def __init__(self, link: GcsLink, commander: Commander, view: VehicleView,
-                 params: Any, missions: Any, capabilities: int) -> None:
+                 params: Any, missions: Any, capabilities: int,
+                 param_storage: Callable[[bool], str | None] | None = None) -> None:
         self.link = link
         self.commander = commander
         self.view = view
@@ -39,9 +41,16 @@ class GcsServer:
         self.telemetry = Telemetry(view, extra)
         self.telemetry.intervals[M.MAVLINK_MSG_ID_MISSION_CURRENT] = 1.0
         self.commands = CommandHandler(commander, self.telemetry, link, view.home,
-                                       missions.set_current)
+                                       self._set_mission_current, param_storage)
         self.commands.capabilities = capabilities
         self._start_ns = time.monotonic_ns()
+
+    def _set_mission_current(self, seq: int) -> bool:
+        """DO_SET_MISSION_CURRENT: the mission protocol's current item and the commander's."""
+        if not self.missions.set_current(seq):
+            return False
+        self.commander.mission_current = seq
+        return True
 
     def poll(self) -> None:
         """Handle everything the ground stations sent (never blocks)."""
