@@ -69,6 +69,7 @@ class Gcs:
         self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.address = ("127.0.0.1", port)
         self.peer = Peer("gcs", self.address, sysid, compid)
+        self.ids = (sysid, compid)
         self.cursor = 0
 
     def send(self, msg: mavlink.MAVLink_message, now: float = 0.0) -> bool:
@@ -96,12 +97,12 @@ class Gcs:
 
     def upload(self, items: tuple[MissionItem, ...], mission_type: int = MISSION,
                legacy: bool = False, now: float = 0.0) -> mavlink.MAVLink_message | None:
-        """Upload as QGC does; returns the final MISSION_ACK (None if the vehicle went quiet)."""
+        """Upload as QGC does; returns the final MISSION_ACK, or None if none came."""
         self.send(mavlink.MAVLink_mission_count_message(1, 1, len(items), mission_type), now)
-        while msgs := self.receive():
-            for m in msgs:
+        for _ in range(10 * len(items) + 10):  # a bound, so a protocol bug fails, not hangs
+            for m in self.receive():
                 if m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-                    assert (m.target_system, m.target_component) == (255, 190)
+                    assert (m.target_system, m.target_component) == self.ids
                     assert m.mission_type == mission_type
                     self.send(self.item_msg(items[m.seq], legacy), now)
                 elif m.get_type() == "MISSION_ACK":
@@ -113,7 +114,7 @@ class Gcs:
         self.send(mavlink.MAVLink_mission_request_list_message(1, 1, mission_type), now)
         (count,) = self.receive()
         assert count.get_type() == "MISSION_COUNT" and count.mission_type == mission_type
-        assert (count.target_system, count.target_component) == (255, 190)
+        assert (count.target_system, count.target_component) == self.ids
         items = []
         request = mavlink.MAVLink_mission_request_message if legacy else (
             mavlink.MAVLink_mission_request_int_message)
@@ -129,8 +130,11 @@ class Gcs:
         return [MissionItem.from_message(m) for m in items]
 
 
+Changes = list[tuple[int, tuple[MissionItem, ...]]]
+
+
 @pytest.fixture
-def changes() -> list[tuple[int, tuple[MissionItem, ...]]]:
+def changes() -> Changes:
     return []
 
 
@@ -140,7 +144,7 @@ def outbox() -> FakeOutbox:
 
 
 @pytest.fixture
-def server(outbox: FakeOutbox, changes: list) -> MissionServer:
+def server(outbox: FakeOutbox, changes: Changes) -> MissionServer:
     return MissionServer(outbox, on_mission_changed=lambda t, i: changes.append((t, i)))
 
 
@@ -156,7 +160,9 @@ def types(msgs: list[mavlink.MAVLink_message]) -> list[str]:
 # -- upload and download ------------------------------------------------------------------------
 
 
-def test_upload_then_download_returns_the_same_items(server, gcs, changes) -> None:
+def test_upload_then_download_returns_the_same_items(
+    server: MissionServer, gcs: Gcs, changes: Changes
+) -> None:
     ack = gcs.upload(ITEMS)
     assert ack is not None and ack.type == mavlink.MAV_MISSION_ACCEPTED
     assert (ack.target_system, ack.target_component, ack.mission_type) == (255, 190, MISSION)
@@ -166,7 +172,7 @@ def test_upload_then_download_returns_the_same_items(server, gcs, changes) -> No
     assert not server.upload_in_progress
 
 
-def test_requests_go_one_by_one_in_order(server, gcs) -> None:
+def test_requests_go_one_by_one_in_order(server: MissionServer, gcs: Gcs) -> None:
     gcs.send(mavlink.MAVLink_mission_count_message(1, 1, 2, MISSION))
     (req,) = gcs.receive()
     assert (req.get_type(), req.seq) == ("MISSION_REQUEST_INT", 0)
@@ -175,7 +181,7 @@ def test_requests_go_one_by_one_in_order(server, gcs) -> None:
     assert (req.get_type(), req.seq) == ("MISSION_REQUEST_INT", 1)
 
 
-def test_legacy_mission_item_upload_and_download(server, gcs) -> None:
+def test_legacy_mission_item_upload_and_download(server: MissionServer, gcs: Gcs) -> None:
     ack = gcs.upload(ITEMS, legacy=True)
     assert ack is not None and ack.type == mavlink.MAV_MISSION_ACCEPTED
     stored = server.items()
@@ -188,7 +194,9 @@ def test_legacy_mission_item_upload_and_download(server, gcs) -> None:
     assert key(gcs.download()) == key(stored)  # the INT download is exact
 
 
-def test_after_a_legacy_item_requests_switch_to_mission_request(server, gcs) -> None:
+def test_after_a_legacy_item_requests_switch_to_mission_request(
+    server: MissionServer, gcs: Gcs
+) -> None:
     gcs.send(mavlink.MAVLink_mission_count_message(1, 1, 2, MISSION))
     gcs.receive()
     gcs.send(gcs.item_msg(ITEMS[0], legacy=True))
@@ -196,7 +204,7 @@ def test_after_a_legacy_item_requests_switch_to_mission_request(server, gcs) -> 
     assert (req.get_type(), req.seq) == ("MISSION_REQUEST", 1)
 
 
-def test_lost_request_is_resent_after_the_timeout(server, gcs) -> None:
+def test_lost_request_is_resent_after_the_timeout(server: MissionServer, gcs: Gcs) -> None:
     gcs.send(mavlink.MAVLink_mission_count_message(1, 1, 2, MISSION), now=10.0)
     assert types(gcs.receive()) == ["MISSION_REQUEST_INT"]  # "lost": the GCS ignores it
     server.tick(11.0)
@@ -212,7 +220,7 @@ def test_lost_request_is_resent_after_the_timeout(server, gcs) -> None:
     assert key(server.items()) == key(ITEMS[:2])
 
 
-def test_duplicate_item_is_ignored(server, gcs) -> None:
+def test_duplicate_item_is_ignored(server: MissionServer, gcs: Gcs) -> None:
     gcs.send(mavlink.MAVLink_mission_count_message(1, 1, 3, MISSION), now=0.0)
     gcs.send(ITEMS[0].to_message(1, 1), now=0.0)
     gcs.send(ITEMS[0].to_message(1, 1), now=0.01)  # duplicated by the network
@@ -225,14 +233,37 @@ def test_duplicate_item_is_ignored(server, gcs) -> None:
     assert key(server.items()) == key(ITEMS[:3])
 
 
-def test_wrong_seq_re_requests_the_expected_item(server, gcs) -> None:
+def test_wrong_seq_re_requests_the_expected_item(server: MissionServer, gcs: Gcs) -> None:
     gcs.send(mavlink.MAVLink_mission_count_message(1, 1, 3, MISSION))
     gcs.send(ITEMS[0].to_message(1, 1))
     gcs.send(ITEMS[2].to_message(1, 1))
     assert [m.seq for m in gcs.receive()] == [0, 1, 1]
 
 
-def test_gives_up_after_retries_and_keeps_the_old_mission(server, gcs, outbox, changes) -> None:
+def test_persistent_wrong_seq_gives_up_instead_of_ping_pong(
+    server: MissionServer, gcs: Gcs
+) -> None:
+    gcs.send(mavlink.MAVLink_mission_count_message(1, 1, 2, MISSION))
+    for _ in range(5):
+        gcs.send(ITEMS[1].to_message(1, 1))
+    assert [m.seq for m in gcs.receive()] == [0] * 6
+    gcs.send(ITEMS[1].to_message(1, 1))
+    (ack,) = gcs.receive()
+    assert ack.type == mavlink.MAV_MISSION_OPERATION_CANCELLED
+    assert not server.upload_in_progress
+
+
+def test_uploader_without_request_int_gets_mission_request(server: MissionServer, gcs: Gcs) -> None:
+    gcs.send(mavlink.MAVLink_mission_count_message(1, 1, 1, MISSION))
+    gcs.receive()
+    gcs.send(mavlink.MAVLink_mission_ack_message(1, 1, mavlink.MAV_MISSION_UNSUPPORTED, MISSION))
+    (req,) = gcs.receive()
+    assert (req.get_type(), req.seq) == ("MISSION_REQUEST", 0)
+
+
+def test_gives_up_after_retries_and_keeps_the_old_mission(
+    server: MissionServer, gcs: Gcs, outbox: FakeOutbox, changes: Changes
+) -> None:
     server.set_items(OLD)
     changes.clear()
     gcs.send(mavlink.MAVLink_mission_count_message(1, 1, 3, MISSION), now=0.0)
@@ -245,7 +276,7 @@ def test_gives_up_after_retries_and_keeps_the_old_mission(server, gcs, outbox, c
     server.tick(9.0)
     (ack,) = gcs.receive()
     assert (ack.get_type(), ack.type) == ("MISSION_ACK", mavlink.MAV_MISSION_OPERATION_CANCELLED)
-    assert "timed out" in outbox.texts[-1][1]
+    assert "no item 0 after 5 retries" in outbox.texts[-1][1]
     assert key(server.items()) == key(OLD) and changes == []
     assert gcs.upload(ITEMS).type == mavlink.MAV_MISSION_ACCEPTED  # idle again
 
@@ -261,7 +292,13 @@ def test_gives_up_after_retries_and_keeps_the_old_mission(server, gcs, outbox, c
     ],
 )
 def test_invalid_item_is_refused_and_the_stored_mission_kept(
-    server, gcs, outbox, changes, bad, result, words
+    server: MissionServer,
+    gcs: Gcs,
+    outbox: FakeOutbox,
+    changes: Changes,
+    bad: MissionItem,
+    result: int,
+    words: str,
 ) -> None:
     server.set_items(OLD)
     changes.clear()
@@ -274,14 +311,14 @@ def test_invalid_item_is_refused_and_the_stored_mission_kept(
     assert key(gcs.download()) == key(OLD)
 
 
-def test_lost_final_ack_is_sent_again(server, gcs) -> None:
+def test_lost_final_ack_is_sent_again(server: MissionServer, gcs: Gcs) -> None:
     gcs.upload(ITEMS[:2])
     gcs.send(ITEMS[1].to_message(1, 1))
     (ack,) = gcs.receive()
     assert ack.type == mavlink.MAV_MISSION_ACCEPTED
 
 
-def test_uploader_can_cancel(server, gcs) -> None:
+def test_uploader_can_cancel(server: MissionServer, gcs: Gcs) -> None:
     server.set_items(OLD)
     gcs.send(mavlink.MAVLink_mission_count_message(1, 1, 3, MISSION))
     gcs.send(ITEMS[0].to_message(1, 1))
@@ -291,20 +328,22 @@ def test_uploader_can_cancel(server, gcs) -> None:
     assert key(server.items()) == key(OLD)
 
 
-def test_too_many_items_is_no_space(server, gcs) -> None:
+def test_too_many_items_is_no_space(server: MissionServer, gcs: Gcs) -> None:
     gcs.send(mavlink.MAVLink_mission_count_message(1, 1, MAX_ITEMS + 1, MISSION))
     (ack,) = gcs.receive()
     assert ack.type == mavlink.MAV_MISSION_NO_SPACE
 
 
-def test_out_of_range_request_is_invalid_sequence(server, gcs) -> None:
+def test_out_of_range_request_is_invalid_sequence(server: MissionServer, gcs: Gcs) -> None:
     server.set_items(OLD)
     gcs.send(mavlink.MAVLink_mission_request_int_message(1, 1, 2, MISSION))
     (ack,) = gcs.receive()
     assert (ack.get_type(), ack.type) == ("MISSION_ACK", mavlink.MAV_MISSION_INVALID_SEQUENCE)
 
 
-def test_download_snapshot_is_not_mixed_by_a_concurrent_upload(server, outbox, gcs) -> None:
+def test_download_snapshot_is_not_mixed_by_a_concurrent_upload(
+    server: MissionServer, outbox: FakeOutbox, gcs: Gcs
+) -> None:
     server.set_items(ITEMS)
     gcs.send(mavlink.MAVLink_mission_request_list_message(1, 1, MISSION))
     assert gcs.receive()[0].count == len(ITEMS)
@@ -319,12 +358,14 @@ def test_download_snapshot_is_not_mixed_by_a_concurrent_upload(server, outbox, g
 # -- fence, rally, clear --------------------------------------------------------------------------
 
 
-def test_empty_fence_and_rally_download(server, gcs) -> None:
+def test_empty_fence_and_rally_download(server: MissionServer, gcs: Gcs) -> None:
     assert gcs.download(FENCE) == []
     assert gcs.download(RALLY) == []
 
 
-def test_fence_and_rally_are_stored_and_returned(server, gcs, changes) -> None:
+def test_fence_and_rally_are_stored_and_returned(
+    server: MissionServer, gcs: Gcs, changes: Changes
+) -> None:
     fence = tuple(
         MissionItem(i, REL, mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, param1=3,
                     x=LAT + dx, y=LON + dy, mission_type=FENCE)
@@ -341,11 +382,11 @@ def test_fence_and_rally_are_stored_and_returned(server, gcs, changes) -> None:
     ack = gcs.upload(bad, FENCE)
     assert (ack.type, ack.mission_type) == (mavlink.MAV_MISSION_INVALID_PARAM1, FENCE)
     assert key(server.items(FENCE)) == key(fence)
-    wrong = (replace(ITEMS[1], mission_type=FENCE),)  # a waypoint is not a fence item
+    wrong = (replace(ITEMS[1], seq=0, mission_type=FENCE),)  # a waypoint is not a fence item
     assert gcs.upload(wrong, FENCE).type == mavlink.MAV_MISSION_UNSUPPORTED
 
 
-def test_clear_all(server, gcs, changes) -> None:
+def test_clear_all(server: MissionServer, gcs: Gcs, changes: Changes) -> None:
     fence = (MissionItem(0, REL, mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, param1=100,
                          x=LAT, y=LON, mission_type=FENCE),)
     server.set_items(ITEMS)
@@ -364,7 +405,7 @@ def test_clear_all(server, gcs, changes) -> None:
     assert changes[1:] == [(MISSION, ()), (FENCE, ()), (RALLY, ())]
 
 
-def test_count_zero_clears(server, gcs, changes) -> None:
+def test_count_zero_clears(server: MissionServer, gcs: Gcs, changes: Changes) -> None:
     server.set_items(ITEMS)
     assert gcs.upload(()).type == mavlink.MAV_MISSION_ACCEPTED
     assert server.items() == () and changes[-1] == (MISSION, ())
@@ -373,7 +414,9 @@ def test_count_zero_clears(server, gcs, changes) -> None:
 # -- several ground stations, addressing ---------------------------------------------------------
 
 
-def test_second_uploader_is_denied_and_the_first_unaffected(server, outbox, gcs) -> None:
+def test_second_uploader_is_denied_and_the_first_unaffected(
+    server: MissionServer, outbox: FakeOutbox, gcs: Gcs
+) -> None:
     other = Gcs(server, outbox, sysid=245, compid=190, port=14540)
     gcs.send(mavlink.MAVLink_mission_count_message(1, 1, 2, MISSION))
     gcs.send(ITEMS[0].to_message(1, 1))
@@ -387,7 +430,7 @@ def test_second_uploader_is_denied_and_the_first_unaffected(server, outbox, gcs)
     assert key(server.items()) == key(ITEMS[:2])
 
 
-def test_new_count_from_the_same_peer_restarts(server, gcs) -> None:
+def test_new_count_from_the_same_peer_restarts(server: MissionServer, gcs: Gcs) -> None:
     gcs.send(mavlink.MAVLink_mission_count_message(1, 1, 3, MISSION))
     gcs.send(ITEMS[0].to_message(1, 1))
     gcs.receive()
@@ -395,7 +438,9 @@ def test_new_count_from_the_same_peer_restarts(server, gcs) -> None:
     assert key(server.items()) == key(OLD)
 
 
-def test_messages_for_another_vehicle_are_ignored(server, gcs, outbox) -> None:
+def test_messages_for_another_vehicle_are_ignored(
+    server: MissionServer, gcs: Gcs, outbox: FakeOutbox
+) -> None:
     assert not gcs.send(mavlink.MAVLink_mission_request_list_message(2, 1, MISSION))
     assert not gcs.send(mavlink.MAVLink_mission_count_message(1, 50, 2, MISSION))
     assert not gcs.send(mavlink.MAVLink_mission_clear_all_message(2, 0, MISSION))
@@ -407,7 +452,7 @@ def test_messages_for_another_vehicle_are_ignored(server, gcs, outbox) -> None:
 # -- current item ---------------------------------------------------------------------------------
 
 
-def test_set_current(server, gcs, outbox) -> None:
+def test_set_current(server: MissionServer, gcs: Gcs, outbox: FakeOutbox) -> None:
     seen: list[int] = []
     server.on_current_changed = seen.append
     server.set_items(ITEMS)
@@ -423,13 +468,13 @@ def test_set_current(server, gcs, outbox) -> None:
     assert gcs.receive()[0].seq == 3
 
 
-def test_uploaded_current_flag_sets_the_current_item(server, gcs) -> None:
+def test_uploaded_current_flag_sets_the_current_item(server: MissionServer, gcs: Gcs) -> None:
     gcs.upload((ITEMS[0], replace(ITEMS[1], current=1)))
     assert server.current == 1
     assert gcs.download()[1].current == 1  # sent back as stored
 
 
-def test_reached_and_mission_current(server, gcs) -> None:
+def test_reached_and_mission_current(server: MissionServer, gcs: Gcs) -> None:
     cur = server.mission_current_message()
     assert (cur.seq, cur.total, cur.mission_state) == (0, 0xFFFF, mavlink.MISSION_STATE_NO_MISSION)
     server.set_items(ITEMS[:2])
@@ -437,23 +482,26 @@ def test_reached_and_mission_current(server, gcs) -> None:
     assert (cur.seq, cur.total, cur.mission_state, cur.mission_mode) == (
         0, 2, mavlink.MISSION_STATE_NOT_STARTED, 2)
     server.in_mission_mode = True
-    server.report_reached(0)
+    assert server.report_reached(0)
     reached, cur = gcs.receive()
     assert (reached.get_type(), reached.seq) == ("MISSION_ITEM_REACHED", 0)
     assert (cur.get_type(), cur.seq, cur.mission_state, cur.mission_mode) == (
         "MISSION_CURRENT", 1, mavlink.MISSION_STATE_ACTIVE, 1)
     server.in_mission_mode = False
     assert server.mission_current_message().mission_state == mavlink.MISSION_STATE_PAUSED
-    server.report_reached(1)
+    assert server.report_reached(1)
+    gcs.receive()
     assert server.mission_current_message().mission_state == mavlink.MISSION_STATE_COMPLETE
     assert server.current == 1
-    with pytest.raises(ValueError):
-        server.report_reached(2)
+    assert not server.report_reached(2)  # stale report about a replaced mission: ignored
+    assert gcs.receive() == [] and server.current == 1
     server.set_current(0)
     assert server.mission_current_message().mission_state != mavlink.MISSION_STATE_COMPLETE
 
 
-def test_set_items_is_stored_as_if_uploaded(server, gcs, changes) -> None:
+def test_set_items_is_stored_as_if_uploaded(
+    server: MissionServer, gcs: Gcs, changes: Changes
+) -> None:
     server.set_items(ITEMS)
     assert [t for t, _ in changes] == [MISSION]
     assert key(gcs.download()) == key(ITEMS)

@@ -28,7 +28,7 @@ IGNORE_YAW = 1 << 10
 
 class CommandHandler:
     def __init__(self, commander: Commander, telemetry: Telemetry, outbox: Outbox, home: Home,
-                 set_mission_current: Callable[[int], bool] | None = None,
+                 set_mission_current: Callable[[int, bool], bool] | None = None,
                  param_storage: Callable[[bool], str | None] | None = None) -> None:
         self.commander = commander
         self.telemetry = telemetry
@@ -189,7 +189,7 @@ class CommandHandler:
     def _set_current(self, msg, peer, is_int) -> tuple[int, str]:
         if self.set_mission_current is None:
             return M.MAV_RESULT_UNSUPPORTED, ""
-        ok = self.set_mission_current(int(msg.param1))
+        ok = self.set_mission_current(int(msg.param1), round(msg.param2) == 1)
         return (M.MAV_RESULT_ACCEPTED, "") if ok else (M.MAV_RESULT_DENIED,
                                                        f"No mission item {int(msg.param1)}")
 

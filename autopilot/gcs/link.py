@@ -61,6 +61,7 @@ class GcsLink:
         self.channels = {c.name: c for c in channels}
         # one MAVLink object for every outgoing message, so sequence numbers are per vehicle
         self.mav = mavlink.MAVLink(None, srcSystem=SYSTEM_ID, srcComponent=COMPONENT_ID)
+        self._statustext_id = 0  # id shared by the chunks of one long STATUSTEXT
         for c in channels:
             c.endpoint = UdpEndpoint(c.bind[0], c.bind[1], SYSTEM_ID, COMPONENT_ID)
             if c.default_peer is not None:
@@ -99,8 +100,17 @@ class GcsLink:
                 c.endpoint.send(data, address)
 
     def statustext(self, severity: int, text: str) -> None:
-        """STATUSTEXT to everyone (at most 50 characters, as the message holds)."""
-        self.broadcast(mavlink.MAVLink_statustext_message(severity, text[:50].encode()))
+        """STATUSTEXT to everyone; text longer than the message's 50 characters goes out in
+        chunks sharing an ``id`` (MAVLink 2), which ground stations join again."""
+        data = text.encode()[:50 * 20]
+        if len(data) <= 50:
+            self.broadcast(mavlink.MAVLink_statustext_message(severity, data))
+            return
+        self._statustext_id = self._statustext_id % 65535 + 1
+        chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
+        for seq, chunk in enumerate(chunks):
+            self.broadcast(mavlink.MAVLink_statustext_message(severity, chunk,
+                                                              self._statustext_id, seq))
 
     @property
     def bad_datagrams(self) -> int:

@@ -227,7 +227,8 @@ class MissionServer:
     """Mission, fence and rally storage with the MAVLink mission protocol in front of it.
 
     ``on_mission_changed(mission_type, items)`` runs after a list was replaced (upload, clear,
-    ``set_items``); ``on_current_changed(seq)`` after a ground station set the current item.
+    ``set_items``); ``on_current_changed(seq)`` after ``set_current`` (MISSION_SET_CURRENT or
+    the command handler) changed the current item.
     Both run inside ``handle`` and must not raise.
     """
 
@@ -288,12 +289,12 @@ class MissionServer:
 
         Raises ValueError naming the item if one is invalid; nothing is stored then.
         """
-        items = tuple(items)
-        problem = self._first_problem(items, mission_type)
+        stored = tuple(items)
+        problem = self._first_problem(stored, mission_type)
         if problem is not None:
             seq, reason = problem
             raise ValueError(f"{_KIND[mission_type].lower()} item {seq}: {reason}")
-        self._replace(mission_type, items)
+        self._replace(mission_type, stored)
         self._changed(mission_type)
 
     # -- messages --------------------------------------------------------------------------
@@ -550,15 +551,15 @@ class MissionServer:
             self.on_current_changed(self._current)
         return True
 
-    def report_reached(self, seq: int) -> None:
+    def report_reached(self, seq: int) -> bool:
         """The vehicle reached item ``seq``: broadcast MISSION_ITEM_REACHED and advance.
 
-        The next item becomes current; reaching the last one completes the mission. Raises
-        ValueError if ``seq`` is not in the mission.
+        The next item becomes current; reaching the last one completes the mission. A seq not
+        in the mission (a report about a mission just replaced) is ignored: returns False.
         """
         total = len(self._lists[MISSION])
         if not 0 <= seq < total:
-            raise ValueError(f"mission item {seq} reached but the mission has {total} items")
+            return False
         self._last_reached = seq
         self.outbox.broadcast(mavlink.MAVLink_mission_item_reached_message(seq))
         if seq + 1 < total:
@@ -567,6 +568,7 @@ class MissionServer:
             self._current = seq
             self._complete = True
         self.outbox.broadcast(self.mission_current_message())
+        return True
 
     def mission_current_message(self) -> mavlink.MAVLink_mission_current_message:
         """MISSION_CURRENT as PX4 fills it (stream it at ~1 Hz; QGC and MAVSDK rely on it)."""

@@ -10,7 +10,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.commander import Commander
+from autopilot.commander import Commander, Mode
 from autopilot.gcs.commands import CommandHandler
 from autopilot.gcs.link import GcsLink, Peer, addressed_to_us
 from autopilot.gcs.telemetry import Telemetry, VehicleView
@@ -45,12 +45,9 @@ class GcsServer:
         self.commands.capabilities = capabilities
         self._start_ns = time.monotonic_ns()
 
-    def _set_mission_current(self, seq: int) -> bool:
-        """DO_SET_MISSION_CURRENT: the mission protocol's current item and the commander's."""
-        if not self.missions.set_current(seq):
-            return False
-        self.commander.mission_current = seq
-        return True
+    def _set_mission_current(self, seq: int, reset: bool = False) -> bool:
+        """DO_SET_MISSION_CURRENT (the commander follows through ``on_current_changed``)."""
+        return self.missions.set_current(seq, reset)
 
     def poll(self) -> None:
         """Handle everything the ground stations sent (never blocks)."""
@@ -60,10 +57,13 @@ class GcsServer:
                 self._dispatch(msg, peer, now)
             except Exception as exc:  # a message we cannot digest must not stop the vehicle
                 self.link.statustext(M.MAV_SEVERITY_ERROR,
-                                     f"Rejected {msg.get_type()}: {exc}"[:50])
+                                     f"Rejected {msg.get_type()}: {exc}")
 
     def _dispatch(self, msg: M.MAVLink_message, peer: Peer, now: float) -> None:
         msg_id = msg.get_msgId()
+        if msg_id in MISSION_MESSAGES:  # checks its own addressing (PX4 also takes compid 190)
+            self.missions.handle(msg, peer, now)
+            return
         if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT or not addressed_to_us(msg):
             return
         if msg_id in (M.MAVLINK_MSG_ID_COMMAND_LONG, M.MAVLINK_MSG_ID_COMMAND_INT):
@@ -74,8 +74,6 @@ class GcsServer:
             self.commands.handle_offboard(msg, peer)
         elif msg_id in PARAM_MESSAGES:
             self.params.handle(msg, peer)
-        elif msg_id in MISSION_MESSAGES:
-            self.missions.handle(msg, peer, now)
         elif msg_id == M.MAVLINK_MSG_ID_TIMESYNC:
             if msg.tc1 == 0:
                 self.link.reply(peer, M.MAVLink_timesync_message(
@@ -91,6 +89,7 @@ class GcsServer:
         for msg in self.telemetry.due(now):
             self.link.broadcast(msg)
         c = self.commander
+        self.missions.in_mission_mode = c.mode is Mode.MISSION
         for severity, text in c.events:
             self.link.statustext(severity, text)
         c.events.clear()
