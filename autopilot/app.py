@@ -15,7 +15,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.commander import Commander
@@ -24,6 +23,7 @@ from autopilot.estimator import Estimator
 from autopilot.gcs.server import GcsServer
 from autopilot.gcs.telemetry import VehicleView, rotor_power
 from mavlink_link.codec import ActuatorCommand, decode_gps, encode_actuators, heartbeat
+from mavlink_link.csvlog import CsvLog
 from mavlink_link.lockstep import ReplyCache
 from mavlink_link.udp import Address, UdpEndpoint
 
@@ -60,7 +60,7 @@ class Autopilot:
         self.cache = ReplyCache()
         self.steps = 0
         self.ignored_old = 0
-        self._rows: list[tuple[float, ...]] = []
+        self.log: CsvLog | None = None
         self._pending_sensor: int | None = None
         self._next_heartbeat_usec = 0
         self._last_answered: int = -1
@@ -70,6 +70,8 @@ class Autopilot:
         cfg = self.config
         endpoint = UdpEndpoint(cfg.bind_host, cfg.bind_port, system_id=1, component_id=1)
         self.endpoint = endpoint
+        if cfg.log_dir:
+            self.log = CsvLog(cfg.log_dir / "autopilot.csv", CONTROL_COLUMNS)
         print(f"autopilot: udp {endpoint.address[0]}:{endpoint.address[1]} -> plant "
               f"{cfg.plant[0]}:{cfg.plant[1]}", file=sys.stderr, flush=True)
         last_wall_heartbeat = 0.0
@@ -109,8 +111,8 @@ class Autopilot:
             endpoint.close()
             if self.gcs:
                 self.gcs.link.close()
-            if cfg.log_dir:
-                self.write_log(cfg.log_dir / "autopilot.csv")
+            if self.log:
+                self.log.close()
 
     def stop(self) -> None:
         self._running = False
@@ -138,7 +140,8 @@ class Autopilot:
         else:
             out = self.controller.update(t, state, commander.setpoint())
             fractions = tuple(w / w_max for w in out.rotor_speeds)
-            self._rows.append(out.log_row)
+            if self.log:
+                self.log.append(out.log_row)
         if self.view:
             self.view.state, self.view.sim_time = state, t
             self.view.rotor_fraction = sum(fractions) / 4
@@ -156,9 +159,3 @@ class Autopilot:
         self.endpoint.send(datagram, address)
         self._last_answered = time_usec
         self.steps += 1
-
-    def write_log(self, path: Path) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        data = np.array(self._rows, dtype=float).reshape(-1, len(CONTROL_COLUMNS))
-        np.savetxt(path, data, fmt="%.10g", delimiter=",", header=",".join(CONTROL_COLUMNS),
-                   comments="")

@@ -14,7 +14,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from mavlink_link.codec import (
@@ -26,6 +25,7 @@ from mavlink_link.codec import (
     encode_odometry,
     encode_state_quaternion,
 )
+from mavlink_link.csvlog import CsvLog
 from mavlink_link.frames import Home, euler_from_quaternion
 from mavlink_link.lockstep import PlantLockstep
 from mavlink_link.tlog import TlogWriter
@@ -90,7 +90,7 @@ class Simulator:
         self.dt_usec = int(round(1e6 / config.physics_rate_hz))
         self.omega = (0.0, 0.0, 0.0, 0.0)
         self.stats = RunStats()
-        self._rows: list[list[float]] = []
+        self.log: CsvLog | None = None
         self._acceleration = (0.0, 0.0, 0.0)
 
     # --- the link ---------------------------------------------------------------------------
@@ -99,6 +99,7 @@ class Simulator:
         cfg = self.config
         endpoint = UdpEndpoint(cfg.host, cfg.port, system_id=1, component_id=1)
         tlog = TlogWriter(cfg.log_dir / "simlink.tlog") if cfg.log_dir else None
+        self.log = CsvLog(cfg.log_dir / "plant.csv", PLANT_COLUMNS) if cfg.log_dir else None
         try:
             peer, first_heartbeat = self._wait_for_heartbeat(endpoint)
             if tlog:
@@ -109,8 +110,8 @@ class Simulator:
             endpoint.close()
             if tlog:
                 tlog.close()
-            if cfg.log_dir:
-                self.write_log(cfg.log_dir / "plant.csv")
+            if self.log:
+                self.log.close()
         return self.stats
 
     def _wait_for_heartbeat(self, endpoint: UdpEndpoint) -> tuple[Address, mavlink.MAVLink_message]:
@@ -150,7 +151,8 @@ class Simulator:
                 endpoint.send(datagram, peer)
                 command = self._free_run_wait(endpoint, command, t_usec, started, k, tlog)
             self._apply(command)
-            self._log_row(t_usec)
+            if self.log:
+                self._log_row(t_usec)
             if k < n_steps:
                 self._advance(t_usec)
             if k and k % progress_every == 0:
@@ -234,13 +236,7 @@ class Simulator:
         s = self.body.state
         t = t_usec * 1e-6
         w = self._wrench(t)
-        self._rows.append([
+        self.log.append([  # type: ignore[union-attr]
             t, *s.position, *s.velocity, *euler_from_quaternion(s.attitude), *s.angular_rate,
             *self.omega, w.lift, *w.torque, *w.disturbance_force, *w.disturbance_torque,
         ])
-
-    def write_log(self, path: Path) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        data = np.array(self._rows, dtype=float).reshape(-1, len(PLANT_COLUMNS))
-        np.savetxt(path, data, fmt="%.10g", delimiter=",", header=",".join(PLANT_COLUMNS),
-                   comments="")
