@@ -11,14 +11,28 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
 from mavlink_link.frames import RAD_S_TO_RPM
 
 
 class ConfigError(ValueError):
     """A data file (vehicle, gains, scenario, trajectory) is malformed; the message says where."""
+
+
+def read_vector3(table: Mapping[str, Any], key: str, where: str) -> tuple[float, float, float]:
+    """``table[key]`` as three floats (default zeros); ``where`` names the table in errors."""
+    value = table.get(key, [0.0, 0.0, 0.0])
+    try:
+        if isinstance(value, str) or len(value) != 3:
+            raise TypeError
+        x, y, z = (float(c) for c in value)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where} '{key}' must be a list of 3 numbers, got {value!r}") from exc
+    return (x, y, z)
 
 
 @dataclass(frozen=True)

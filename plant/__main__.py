@@ -8,29 +8,19 @@ import sys
 from pathlib import Path
 
 from mavlink_link.scenario import load_scenario
-from mavlink_link.vehicle import ConfigError, load_vehicle
+from mavlink_link.vehicle import ConfigError, load_vehicle, read_vector3
 from plant.disturbances import disturbance_from_config
 from plant.rigid_body import RigidBodyState
 from plant.simulator import PlantConfig, Simulator
 
 
-def _vector(table: dict, key: str) -> tuple[float, float, float]:
-    value = table.get(key, [0.0, 0.0, 0.0])
-    try:
-        x, y, z = (float(c) for c in value)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(
-            f"[plant.initial_state] '{key}' must be 3 numbers, got {value!r}"
-        ) from exc
-    return (x, y, z)
-
-
 def initial_state_from_config(table: dict) -> RigidBodyState:
     """Paper frame: position [m], velocity [m/s], euler_deg = [roll, pitch, yaw], rates [rad/s]."""
-    roll, pitch, yaw = (math.radians(a) for a in _vector(table, "euler_deg"))
+    where = "[plant.initial_state]"
+    roll, pitch, yaw = (math.radians(a) for a in read_vector3(table, "euler_deg", where))
     return RigidBodyState.from_euler(
-        _vector(table, "position"), _vector(table, "velocity"), (roll, pitch, yaw),
-        _vector(table, "angular_rate"),
+        read_vector3(table, "position", where), read_vector3(table, "velocity", where),
+        (roll, pitch, yaw), read_vector3(table, "angular_rate", where),
     )
 
 

@@ -15,12 +15,12 @@ Each model has ``evaluate(t) -> (force, torque)``; swap one by naming it in the 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 from mavlink_link.frames import Vector3
-from mavlink_link.vehicle import ConfigError, VehicleParams
+from mavlink_link.vehicle import ConfigError, VehicleParams, read_vector3
 
 ZERO: Vector3 = (0.0, 0.0, 0.0)
 
@@ -91,16 +91,7 @@ class SumDisturbance:
 
 
 def _vector(cfg: Mapping[str, Any], key: str) -> Vector3:
-    value = cfg.get(key, [0.0, 0.0, 0.0])
-    if not isinstance(value, Sequence) or len(value) != 3:
-        raise ConfigError(f"disturbance '{key}' must be a list of 3 numbers, got {value!r}")
-    try:
-        x, y, z = (float(c) for c in value)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(
-            f"disturbance '{key}' must be a list of 3 numbers, got {value!r}"
-        ) from exc
-    return (x, y, z)
+    return read_vector3(cfg, key, "disturbance")
 
 
 def disturbance_from_config(cfg: Mapping[str, Any], vehicle: VehicleParams) -> Disturbance:
