@@ -122,6 +122,8 @@ class Commander:
         self.t = 0.0
         self._active: _Active | None = None
         self._landed_since: float | None = 0.0
+        self._flown_since_arming = False
+        self._climbing_out = False
         self._last_offboard = -math.inf
         self._offboard_filter: ReferenceFilter | None = None
 
@@ -133,6 +135,26 @@ class Commander:
         if not self.armed or not self.landed:
             return not self.armed
         return self._active is None or self.mode in (Mode.HOLD, Mode.POSITION, Mode.LAND)
+
+    @property
+    def landed_state(self) -> str:
+        """"on_ground", "takeoff", "landing" or "in_air" (EXTENDED_SYS_STATE), from the motion
+        the setpoint asks for: climbing out after leaving the ground, or descending on a
+        trajectory that ends on the ground."""
+        if self.landed:
+            return "on_ground"
+        a = self._active
+        if a is None or not self.armed:
+            return "in_air"
+        sp = self.setpoint()
+        if sp.velocity[2] > 0.1 and self._climbing_out:
+            return "takeoff"
+        self._climbing_out = False
+        end = a.trajectory.sample(a.trajectory.duration + 1.0) if math.isfinite(
+            a.trajectory.duration) else None
+        if sp.velocity[2] < -0.1 and end is not None and end.position[2] < 0.05:
+            return "landing"
+        return "in_air"
 
     def setpoint(self) -> Setpoint:
         if self._active is None:
@@ -174,16 +196,21 @@ class Commander:
                 self.landed = True
                 self._landed_since = t
                 self.events.append((6, "Landing detected"))
+            delay = (self.settings.auto_disarm_delay if self._flown_since_arming
+                     else self.settings.preflight_disarm_delay)
             if (self.armed and self._landed_since is not None
-                    and t - self._landed_since > self.settings.auto_disarm_delay
+                    and t - self._landed_since > delay
                     and self.mode in (Mode.LAND, Mode.RETURN, Mode.MISSION, Mode.HOLD)
                     and self._active_finished()):
                 self.armed = False
-                self.events.append((6, "Disarmed (landed)"))
+                self.events.append((6, "Disarmed (landed)" if self._flown_since_arming
+                                    else "Disarmed (no takeoff)"))
         elif not on_ground:
             if self.landed:
                 self.events.append((6, "Takeoff detected"))
+                self._climbing_out = True
             self.landed = False
+            self._flown_since_arming = True
             self._landed_since = None
 
     def _active_finished(self) -> bool:
@@ -192,19 +219,30 @@ class Commander:
 
     # --- commands (each returns None on success or the reason it was refused) ---------------
 
+    def arm_check(self) -> str | None:
+        """Pre-arm checks: None if arming would be accepted, else why not."""
+        if self.state is None:
+            return "no vehicle state yet (is the plant running?)"
+        if not self.landed:
+            return "not landed"
+        if abs(self.state.euler[0]) > 0.35 or abs(self.state.euler[1]) > 0.35:
+            return "vehicle tilted more than 20 deg"
+        return None
+
     def arm(self, force: bool = False) -> str | None:
         if self.armed:
             return None
-        if self.state is None:
-            return "no vehicle state yet (is the plant running?)"
-        if not force and not self.landed:
-            return "not landed"
-        if not force and (abs(self.state.euler[0]) > 0.35 or abs(self.state.euler[1]) > 0.35):
-            return "vehicle tilted more than 20 deg"
+        reason = self.arm_check()
+        if reason is not None and (not force or self.state is None):
+            return reason
         self.armed = True
         self._landed_since = self.t
+        self._flown_since_arming = False
         self._active = None
         self.events.append((6, "Armed"))
+        if self.mode in (Mode.MISSION, Mode.TAKEOFF, Mode.RETURN) and (
+                self.mode is not Mode.MISSION or self.mission):
+            self._enter(self.mode)  # a mode chosen while disarmed starts once armed, as in PX4
         return None
 
     def disarm(self, force: bool = False) -> str | None:
@@ -248,9 +286,11 @@ class Commander:
         self._enter(Mode.RETURN)
         return None
 
-    def start_mission(self, first: int = 0) -> str | None:
+    def start_mission(self, first: int | None = None) -> str | None:
+        """MISSION_START from item ``first`` (None: the current item)."""
         if not self.mission:
             return "no mission uploaded"
+        first = self.mission_current if first is None else first
         if not 0 <= first < len(self.mission):
             return f"mission item {first} does not exist"
         self.mission_current = first
@@ -371,9 +411,10 @@ class Commander:
         elif mode is Mode.MISSION:
             items = list(self.mission[self.mission_current:])
             if self.landed and not any(i.command == MAV_CMD_NAV_TAKEOFF for i in items[:1]):
-                items = [self._item(MAV_CMD_NAV_TAKEOFF, (start[0], start[1],
-                                                          self.settings.takeoff_altitude))
-                         ] + items
+                # PX4: climb first, to the higher of MIS_TAKEOFF_ALT and the first item's altitude
+                first_alt = items[0].z if items and items[0].frame in (3, 6) else 0.0
+                climb = max(self.settings.takeoff_altitude, first_alt)
+                items = [self._item(MAV_CMD_NAV_TAKEOFF, (start[0], start[1], climb))] + items
             trajectory = self._plan(items, start, yaw)
             self._run(trajectory, then=Mode.HOLD)
         elif mode is Mode.OFFBOARD:

@@ -19,4 +19,5 @@ class FlightSettings:
     acceptance_radius: float = 0.5  # m, default waypoint acceptance (NAV_ACC_RAD)
     offboard_timeout: float = 0.5  # s without setpoints before leaving offboard (COM_OF_LOSS_T)
     max_yaw_rate: float = math.radians(45.0)  # rad/s, mission yaw turns (MPC_YAWRAUTO_MAX)
-    auto_disarm_delay: float = 2.0  # s landed before disarming (COM_DISARM_LAND)
+    auto_disarm_delay: float = 2.0  # s landed after a flight before disarming (COM_DISARM_LAND)
+    preflight_disarm_delay: float = 10.0  # s armed without taking off (COM_DISARM_PRFLT)

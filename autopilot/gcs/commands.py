@@ -26,6 +26,11 @@ IGNORE_VELOCITY = 0b111 << 3
 IGNORE_YAW = 1 << 10
 
 
+def whole(value: float, default: int = 0) -> int:
+    """A command parameter as an integer; NaN (MAVSDK's "unused") and infinities -> default."""
+    return round(value) if math.isfinite(value) else default
+
+
 class CommandHandler:
     def __init__(self, commander: Commander, telemetry: Telemetry, outbox: Outbox, home: Home,
                  set_mission_current: Callable[[int, bool], bool] | None = None,
@@ -107,8 +112,8 @@ class CommandHandler:
         return M.MAV_RESULT_DENIED, reason
 
     def _arm_disarm(self, msg, peer, is_int) -> tuple[int, str]:
-        force = round(msg.param2) == FORCE_MAGIC
-        if msg.param1 > 0.5:
+        force = whole(msg.param2) == FORCE_MAGIC
+        if whole(msg.param1) == 1:
             reason = self.commander.arm(force)
             return self._result(None if reason is None else f"Arming denied: {reason}")
         reason = self.commander.disarm(force)
@@ -122,9 +127,9 @@ class CommandHandler:
         return self._result(None if reason is None else f"{mode.label} denied: {reason}")
 
     def _do_set_mode(self, msg, peer, is_int) -> tuple[int, str]:
-        if not int(msg.param1) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        if not whole(msg.param1) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return M.MAV_RESULT_DENIED, "Only PX4 custom modes are supported"
-        return self._mode(int(msg.param2), int(msg.param3))
+        return self._mode(whole(msg.param2), whole(msg.param3))
 
     def _takeoff(self, msg, peer, is_int) -> tuple[int, str]:
         altitude = None
@@ -138,7 +143,8 @@ class CommandHandler:
         return self._result(self.commander.takeoff(altitude))
 
     def _mission_start(self, msg, peer, is_int) -> tuple[int, str]:
-        reason = self.commander.start_mission(max(0, int(msg.param1)))
+        first = whole(msg.param1, -1)  # NaN: from the current item, as PX4 does
+        reason = self.commander.start_mission(first if first >= 0 else None)
         return self._result(None if reason is None else f"Mission start denied: {reason}")
 
     def _reposition(self, msg, peer, is_int) -> tuple[int, str]:
@@ -158,17 +164,17 @@ class CommandHandler:
             x, y = here[0], here[1]
         z = alt - self.home.alt_m if math.isfinite(alt) else here[2]
         yaw = -math.radians(msg.param4) if math.isfinite(msg.param4) else None
-        if msg.param1 > 0:
+        if math.isfinite(msg.param1) and msg.param1 > 0:
             c.change_speed(float(msg.param1))
         return self._result(c.reposition((x, y, z), yaw))
 
     def _change_speed(self, msg, peer, is_int) -> tuple[int, str]:
-        if msg.param2 == -1:
+        if not math.isfinite(msg.param2) or msg.param2 == -1:
             return M.MAV_RESULT_ACCEPTED, ""
         return self._result(self.commander.change_speed(float(msg.param2)))
 
     def _request_message(self, msg, peer, is_int) -> tuple[int, str]:
-        msg_id = int(msg.param1)
+        msg_id = whole(msg.param1, -1)
         if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             self._send_version(peer)
             return M.MAV_RESULT_ACCEPTED, ""
@@ -179,7 +185,7 @@ class CommandHandler:
         return M.MAV_RESULT_ACCEPTED, ""
 
     def _set_interval(self, msg, peer, is_int) -> tuple[int, str]:
-        reason = self.telemetry.set_interval(int(msg.param1), float(msg.param2))
+        reason = self.telemetry.set_interval(whole(msg.param1, -1), whole(msg.param2, 0))
         return (M.MAV_RESULT_ACCEPTED, "") if reason is None else (M.MAV_RESULT_DENIED, reason)
 
     def _capabilities(self, msg, peer, is_int) -> tuple[int, str]:
@@ -189,13 +195,14 @@ class CommandHandler:
     def _set_current(self, msg, peer, is_int) -> tuple[int, str]:
         if self.set_mission_current is None:
             return M.MAV_RESULT_UNSUPPORTED, ""
-        ok = self.set_mission_current(int(msg.param1), round(msg.param2) == 1)
+        seq = whole(msg.param1, -1)
+        ok = self.set_mission_current(seq, whole(msg.param2) == 1)
         return (M.MAV_RESULT_ACCEPTED, "") if ok else (M.MAV_RESULT_DENIED,
-                                                       f"No mission item {int(msg.param1)}")
+                                                       f"No mission item {seq}")
 
     def _storage(self, msg, peer, is_int) -> tuple[int, str]:
         """MAV_CMD_PREFLIGHT_STORAGE param1: 0 = load parameters from the file, 1 = save."""
-        action = int(msg.param1)
+        action = whole(msg.param1, -1)
         if self.param_storage is None or action not in (0, 1):
             return M.MAV_RESULT_UNSUPPORTED, ""
         reason = self.param_storage(action == 1)

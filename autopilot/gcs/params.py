@@ -297,7 +297,9 @@ def _definitions() -> tuple[ParamDef, ...]:
                  "Maximum yaw rate in missions [deg/s] (radians inside)",
                  math.degrees, math.radians),
         _setting("COM_DISARM_LAND", "auto_disarm_delay", 0.0, 60.0,
-                 "Time landed before disarming [s]"),
+                 "Time landed after a flight before disarming [s]"),
+        _setting("COM_DISARM_PRFLT", "preflight_disarm_delay", 0.0, 600.0,
+                 "Time armed on the ground without taking off before disarming [s]"),
         # Read at connect time by ground stations; fixed, no effect on the flight.
         _constant("SYS_AUTOSTART", 10015, "PX4 airframe id (10015: SITL quadrotor); "
                   "QGroundControl's airframe setup reads it"),

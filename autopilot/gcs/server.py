@@ -17,6 +17,8 @@ from autopilot.gcs.telemetry import Telemetry, VehicleView
 
 M = mavlink
 
+FTP_NAK = 129
+FTP_ERROR_FILE_NOT_FOUND = 10
 PARAM_MESSAGES = {M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST, M.MAVLINK_MSG_ID_PARAM_REQUEST_READ,
                   M.MAVLINK_MSG_ID_PARAM_SET}
 MISSION_MESSAGES = {
@@ -74,6 +76,8 @@ class GcsServer:
             self.commands.handle_offboard(msg, peer)
         elif msg_id in PARAM_MESSAGES:
             self.params.handle(msg, peer)
+        elif msg_id == M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL:
+            self._refuse_ftp(msg, peer)
         elif msg_id == M.MAVLINK_MSG_ID_TIMESYNC:
             if msg.tc1 == 0:
                 self.link.reply(peer, M.MAVLink_timesync_message(
@@ -82,6 +86,21 @@ class GcsServer:
             if msg.target_system == 0 and msg.target_component == 0:
                 self.link.reply(peer, M.MAVLink_ping_message(
                     msg.time_usec, msg.seq, peer.system_id, peer.component_id))
+
+    def _refuse_ftp(self, msg: M.MAVLink_message, peer: Peer) -> None:
+        """MAVLink FTP is not offered: answer every request with NAK "file not found" at once,
+        so clients (MAVProxy fetches parameters by FTP first) fall back without a timeout."""
+        request = bytes(msg.payload)
+        seq = int.from_bytes(request[0:2], "little")
+        nak = bytearray(251)
+        nak[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+        nak[2] = request[2]  # session
+        nak[3] = FTP_NAK
+        nak[4] = 1  # size of data: one error code
+        nak[5] = request[3]  # the opcode refused
+        nak[12] = FTP_ERROR_FILE_NOT_FOUND
+        self.link.reply(peer, M.MAVLink_file_transfer_protocol_message(
+            0, peer.system_id, peer.component_id, list(nak)))
 
     def tick(self) -> None:
         """Telemetry that is due, events as STATUSTEXT, mission progress, protocol timeouts."""

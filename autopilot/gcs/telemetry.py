@@ -98,8 +98,10 @@ def heartbeat(v: VehicleView) -> M.MAVLink_message:
 
 
 def sys_status(v: VehicleView) -> M.MAVLink_message:
-    present = SENSORS | CONTROL
+    present = SENSORS | CONTROL | M.MAV_SYS_STATUS_PREARM_CHECK
     healthy = (SENSORS if v.sensors_ok else 0) | CONTROL
+    if v.commander.arm_check() is None:
+        healthy |= M.MAV_SYS_STATUS_PREARM_CHECK
     if v.gps is None:
         healthy &= ~M.MAV_SYS_STATUS_SENSOR_GPS
     b = v.battery
@@ -178,17 +180,15 @@ def home_position(v: VehicleView) -> M.MAVLink_message:
     )
 
 
+LANDED_STATES = {
+    "on_ground": M.MAV_LANDED_STATE_ON_GROUND, "takeoff": M.MAV_LANDED_STATE_TAKEOFF,
+    "landing": M.MAV_LANDED_STATE_LANDING, "in_air": M.MAV_LANDED_STATE_IN_AIR,
+}
+
+
 def extended_sys_state(v: VehicleView) -> M.MAVLink_message:
-    c = v.commander
-    if c.landed:
-        landed = M.MAV_LANDED_STATE_ON_GROUND
-    elif c.mode in (Mode.LAND, Mode.RETURN) and c.armed:
-        landed = M.MAV_LANDED_STATE_LANDING if c.mode is Mode.LAND else M.MAV_LANDED_STATE_IN_AIR
-    elif c.mode is Mode.TAKEOFF:
-        landed = M.MAV_LANDED_STATE_TAKEOFF
-    else:
-        landed = M.MAV_LANDED_STATE_IN_AIR
-    return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, landed)
+    return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED,
+                                                LANDED_STATES[v.commander.landed_state])
 
 
 def vfr_hud(v: VehicleView) -> M.MAVLink_message | None:
