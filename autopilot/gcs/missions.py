@@ -19,6 +19,7 @@ Rules that are easy to get wrong:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -136,21 +137,8 @@ def item_from_legacy(msg: mavlink.MAVLink_mission_item_message) -> MissionItem |
             if abs(number) > _INT32_MAX:
                 return Rejection(f"param{5 + len(xy)} {value} does not fit in int32", result)
             xy.append(number)
-    return MissionItem(
-        seq=msg.seq,
-        frame=msg.frame,
-        command=msg.command,
-        current=msg.current,
-        autocontinue=msg.autocontinue,
-        param1=msg.param1,
-        param2=msg.param2,
-        param3=msg.param3,
-        param4=msg.param4,
-        x=xy[0],
-        y=xy[1],
-        z=msg.z,
-        mission_type=msg.mission_type,
-    )
+    # the same fields as MISSION_ITEM_INT, with x and y converted
+    return dataclasses.replace(MissionItem.from_message(msg), x=xy[0], y=xy[1])
 
 
 def item_to_legacy(
