@@ -32,6 +32,7 @@ from autopilot.mission.items import (
     MissionItem,
     Rejection,
     enum_name,
+    validate_coordinates,
     validate_item,
 )
 
@@ -95,15 +96,9 @@ def validate_for_type(item: MissionItem, mission_type: int) -> Rejection | None:
             f"frame {enum_name('MAV_FRAME', item.frame)} is not supported for {command}",
             mavlink.MAV_MISSION_UNSUPPORTED_FRAME,
         )
-    if abs(item.x) > 90 * _DEG_E7:
-        return Rejection(
-            f"latitude {item.lat} is outside [-90, 90] deg", mavlink.MAV_MISSION_INVALID_PARAM5_X
-        )
-    if abs(item.y) > 180 * _DEG_E7:
-        return Rejection(
-            f"longitude {item.lon} is outside [-180, 180] deg",
-            mavlink.MAV_MISSION_INVALID_PARAM6_Y,
-        )
+    bad_coordinates = validate_coordinates(item)
+    if bad_coordinates is not None:
+        return bad_coordinates
     if item.command in _FENCE_POLYGONS and not item.param1 >= 3:
         return Rejection(
             f"polygon vertex count {item.param1} must be >= 3", mavlink.MAV_MISSION_INVALID_PARAM1

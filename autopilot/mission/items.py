@@ -188,6 +188,20 @@ def enum_name(enum: str, value: int) -> str:
     return entry.name if entry is not None else str(value)
 
 
+def validate_coordinates(item: MissionItem) -> Rejection | None:
+    """A global item's latitude and longitude are on the globe."""
+    if abs(item.x) > 90 * _DEG_E7:
+        return Rejection(
+            f"latitude {item.lat} is outside [-90, 90] deg", mavlink.MAV_MISSION_INVALID_PARAM5_X
+        )
+    if abs(item.y) > 180 * _DEG_E7:
+        return Rejection(
+            f"longitude {item.lon} is outside [-180, 180] deg",
+            mavlink.MAV_MISSION_INVALID_PARAM6_Y,
+        )
+    return None
+
+
 def validate_item(item: MissionItem) -> Rejection | None:
     """Return None if the vehicle can fly ``item``, else a Rejection (reason + result code).
 
@@ -215,15 +229,9 @@ def validate_item(item: MissionItem) -> Rejection | None:
     if not has_position:
         return None
 
-    if abs(item.x) > 90 * _DEG_E7:
-        return Rejection(
-            f"latitude {item.lat} is outside [-90, 90] deg", mavlink.MAV_MISSION_INVALID_PARAM5_X
-        )
-    if abs(item.y) > 180 * _DEG_E7:
-        return Rejection(
-            f"longitude {item.lon} is outside [-180, 180] deg",
-            mavlink.MAV_MISSION_INVALID_PARAM6_Y,
-        )
+    bad_coordinates = validate_coordinates(item)
+    if bad_coordinates is not None:
+        return bad_coordinates
     if item.command != MAV_CMD_NAV_LAND and not math.isfinite(item.z):
         return Rejection(f"altitude {item.z} is not a number", mavlink.MAV_MISSION_INVALID_PARAM7)
     if item.command in (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME) and not (
