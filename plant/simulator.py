@@ -151,10 +151,12 @@ class Simulator:
                 endpoint.send(datagram, peer)
                 command = self._free_run_wait(endpoint, command, t_usec, started, k, tlog)
             self._apply(command)
+            wrenches = self._wrenches(t_usec)  # at t, t + dt/2, t + dt: evaluated once
             if self.log:
-                self._log_row(t_usec)
+                self._log_row(t_usec, wrenches[0])
             if k < n_steps:
-                self._advance(t_usec)
+                self.body.step(self.dt_usec * 1e-6, wrenches)
+                self._acceleration = self.body.acceleration(wrenches[2])
             if k and k % progress_every == 0:
                 wall = time.monotonic() - started
                 print(f"plant: t = {t_usec / 1e6:6.1f} / {cfg.duration:.1f} s  "
@@ -223,19 +225,17 @@ class Simulator:
         force, torque = self.disturbance.evaluate(t)
         return Wrench(lift, (tx, ty, tz), force, torque)
 
-    def _advance(self, t_usec: int) -> None:
+    def _wrenches(self, t_usec: int) -> tuple[Wrench, Wrench, Wrench]:
+        """The wrench over the coming step for RK4: rotor commands held, disturbances moving."""
         dt = self.dt_usec * 1e-6
         t = t_usec * 1e-6
-        wrenches = (self._wrench(t), self._wrench(t + dt / 2), self._wrench(t + dt))
-        self.body.step(dt, wrenches)
-        self._acceleration = self.body.acceleration(self._wrench(t + dt))
+        return (self._wrench(t), self._wrench(t + dt / 2), self._wrench(t + dt))
 
     # --- logging -----------------------------------------------------------------------------
 
-    def _log_row(self, t_usec: int) -> None:
+    def _log_row(self, t_usec: int, w: Wrench) -> None:
         s = self.body.state
         t = t_usec * 1e-6
-        w = self._wrench(t)
         self.log.append([  # type: ignore[union-attr]
             t, *s.position, *s.velocity, *euler_from_quaternion(s.attitude), *s.angular_rate,
             *self.omega, w.lift, *w.torque, *w.disturbance_force, *w.disturbance_torque,
