@@ -9,11 +9,11 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.app import Autopilot, AutopilotConfig
-from autopilot.commander import Commander
-from autopilot.controller import HsmoController
-from autopilot.estimator import TruthEstimator
-from autopilot.gains import load_gains
+from autopilot.runner import Autopilot, AutopilotConfig
+from autopilot.commander.commander import Commander
+from autopilot.control.hsmo_controller import HsmoController
+from autopilot.estimation.truth import TruthEstimator
+from autopilot.control.gains import load_gains
 from autopilot.gcs.link import Channel, GcsLink
 from autopilot.gcs.missions import MissionServer
 from autopilot.gcs.params import (
@@ -27,9 +27,9 @@ from autopilot.gcs.server import GcsServer
 from autopilot.gcs.telemetry import Battery, VehicleView
 from autopilot.mission.files import MissionFileError, load_mission
 from autopilot.settings import FlightSettings
-from autopilot.trajectory import SampledTrajectory
-from mavlink_link.scenario import load_scenario
-from mavlink_link.vehicle import ConfigError, load_vehicle
+from autopilot.navigation.trajectory import SampledTrajectory
+from sitl.common.scenario import load_scenario
+from sitl.common.airframe import ConfigError, load_vehicle
 
 
 def build_parser() -> argparse.ArgumentParser:

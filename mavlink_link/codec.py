@@ -1,7 +1,7 @@
 """The HIL message codec: typed values in the paper frame <-> MAVLink messages in NED/FRD.
 
 This is the MAVLink boundary of the simulator link (DESIGN.md, "The simulator link"); the frame
-flip happens here and nowhere else (through :mod:`mavlink_link.frames`).
+flip happens here and nowhere else (through :mod:`sitl.common.frames`).
 
 Per physics step the plant sends, in one datagram, ODOMETRY and HIL_STATE_QUATERNION (ground
 truth), HIL_GPS when a fix is due, and HIL_SENSOR last. ODOMETRY is there because
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from mavlink_link.frames import Home, Quaternion, Vector3, flip, flip_quaternion
+from sitl.common.frames import Home, Quaternion, Vector3, flip, flip_quaternion
 
 # HIL_SENSOR fields_updated bits, PX4's grouping: accel 0-2, gyro 3-5, mag 6-8, baro 9, 11, 12.
 SENSOR_ACCEL = 0b111

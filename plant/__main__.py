@@ -7,8 +7,8 @@ import math
 import sys
 from pathlib import Path
 
-from mavlink_link.scenario import load_scenario
-from mavlink_link.vehicle import ConfigError, load_vehicle, read_vector3
+from sitl.common.scenario import load_scenario
+from sitl.common.airframe import ConfigError, load_vehicle, read_vector3
 from plant.disturbances import disturbance_from_config
 from plant.rigid_body import RigidBodyState
 from plant.simulator import PlantConfig, Simulator

@@ -19,8 +19,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from mavlink_link.frames import Vector3
-from mavlink_link.vehicle import ConfigError, VehicleParams, read_vector3
+from sitl.common.frames import Vector3
+from sitl.common.airframe import ConfigError, VehicleParams, read_vector3
 
 ZERO: Vector3 = (0.0, 0.0, 0.0)
 

@@ -1,7 +1,7 @@
 """6-DOF rigid-body dynamics of the quadrotor, Eq. 2 and Eq. 4 of Zhao et al. (2020), with a
 ground, integrated by fixed-step RK4.
 
-Frames are the paper's (see :mod:`mavlink_link.frames`): world NWU (z up), body FLU.
+Frames are the paper's (see :mod:`sitl.common.frames`): world NWU (z up), body FLU.
 Attitude is a unit quaternion rather than the Euler angles of Eq. 3: the same kinematics
 without the singularity at theta = +-90 deg (Eq. 3 is recovered by converting).
 The gyroscopic term is -J^-1 (Omega x J Omega) (Eq. 8); Eq. 4's printed signs are a typesetting
@@ -13,8 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from mavlink_link.frames import Quaternion, Vector3, quaternion_from_euler, rotate
-from mavlink_link.vehicle import VehicleParams
+from sitl.common.frames import Quaternion, Vector3, quaternion_from_euler, rotate
+from sitl.common.airframe import VehicleParams
 
 
 @dataclass

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from mavlink_link.codec import GpsSample, ImuSample
-from mavlink_link.frames import Home, Vector3, flip, rotate_inverse
+from sitl.common.frames import Home, Vector3, flip, rotate_inverse
 from plant.rigid_body import RigidBodyState
 
 # Earth field at PX4's default SITL home (Zurich), NED [gauss], flipped once to NWU.

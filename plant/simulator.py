@@ -25,12 +25,12 @@ from mavlink_link.codec import (
     encode_odometry,
     encode_state_quaternion,
 )
-from mavlink_link.csvlog import CsvLog
-from mavlink_link.frames import Home, euler_from_quaternion
+from sitl.common.logs import CsvLog
+from sitl.common.frames import Home, euler_from_quaternion
 from mavlink_link.lockstep import PlantLockstep
 from mavlink_link.tlog import TlogWriter
 from mavlink_link.udp import Address, UdpEndpoint
-from mavlink_link.vehicle import VehicleParams, rotor_wrench
+from sitl.common.airframe import VehicleParams, rotor_wrench
 from plant.disturbances import Disturbance
 from plant.rigid_body import RigidBody, RigidBodyState, Wrench
 from plant.sensors import IdealGps, IdealImu

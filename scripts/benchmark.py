@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """How fast the SITL pair runs, and where its time goes.
 
-Three ways of flying the same scenario (default ``missions/zhao2020_sec4.toml``: the Section 4.1
+Three ways of flying the same scenario (default ``missions/scenarios/zhao2020_sec4.toml``: the Section 4.1
 spiral under the Section 4.1 disturbances, composite HSMO controller, 1000 Hz physics):
 
 1. **pair** - ``python -m plant`` and ``python -m autopilot`` as two processes in UDP lockstep,
@@ -50,10 +50,10 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.controller import HsmoController
-from autopilot.estimator import TruthEstimator, VehicleEstimate
-from autopilot.gains import Gains, load_gains
-from autopilot.trajectory import SampledTrajectory
+from autopilot.control.hsmo_controller import HsmoController
+from autopilot.estimation.truth import TruthEstimator, VehicleEstimate
+from autopilot.control.gains import Gains, load_gains
+from autopilot.navigation.trajectory import SampledTrajectory
 from mavlink_link.codec import (
     ActuatorCommand,
     TruthSample,
@@ -65,16 +65,16 @@ from mavlink_link.codec import (
     encode_state_quaternion,
     heartbeat,
 )
-from mavlink_link.frames import Vector3, euler_from_quaternion
-from mavlink_link.scenario import Scenario, load_scenario
-from mavlink_link.vehicle import VehicleParams, load_vehicle, rotor_wrench
+from sitl.common.frames import Vector3, euler_from_quaternion
+from sitl.common.scenario import Scenario, load_scenario
+from sitl.common.airframe import VehicleParams, load_vehicle, rotor_wrench
 from plant.__main__ import initial_state_from_config
 from plant.disturbances import Disturbance, disturbance_from_config
 from plant.rigid_body import RigidBody, RigidBodyState, Wrench
 from plant.sensors import IdealGps, IdealImu
 
 ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_SCENARIO = ROOT / "missions" / "zhao2020_sec4.toml"
+DEFAULT_SCENARIO = ROOT / "missions" / "scenarios" / "zhao2020_sec4.toml"
 DONE_LINE = re.compile(r"plant: done, (\d+) steps in ([0-9.]+) s wall")
 HEARTBEAT_PERIOD_USEC = 1_000_000  # the autopilot's in-flight HEARTBEAT, once a simulated second
 
@@ -482,7 +482,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=10.0,
                    help="simulated seconds per run (default 10)")
     p.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO,
-                   help="scenario TOML file (default missions/zhao2020_sec4.toml)")
+                   help="scenario TOML file (default missions/scenarios/zhao2020_sec4.toml)")
     return p
 
 

@@ -20,8 +20,8 @@ import time
 from datetime import datetime
 from pathlib import Path
 
-from mavlink_link.scenario import load_scenario
-from mavlink_link.vehicle import ConfigError
+from sitl.common.scenario import load_scenario
+from sitl.common.airframe import ConfigError
 from sitl import report
 
 
@@ -161,7 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="fly a scenario through both processes and report")
     run.add_argument("scenario", type=Path,
-                     help="scenario TOML file, e.g. missions/zhao2020_sec4.toml")
+                     help="scenario TOML file, e.g. missions/scenarios/zhao2020_sec4.toml")
     run.add_argument("--controllers", help="comma-separated: composite,traditional "
                      "(default: the scenario's 'compare' list, else both)")
     run.add_argument("--gains", type=Path, help="gain file for every flight (default: scenario's)")
@@ -174,7 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
     live = sub.add_parser("fly", help="run the pair for ground stations (free-run, live)")
     live.add_argument("scenario", type=Path, nargs="?",
                       default=Path(__file__).resolve().parents[1] / "missions"
-                      / "ground_station.toml", help="scenario (default: ground_station.toml)")
+                      / "scenarios" / "ground_station.toml", help="scenario (default: ground_station.toml)")
     live.add_argument("--mission", type=Path, help="mission file (.plan / WPL) to preload")
     live.add_argument("--controller", choices=("composite", "traditional"))
     live.add_argument("--gains", type=Path)

@@ -11,7 +11,7 @@ from sitl import report
 from sitl.cli import fly
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIO = ROOT / "missions" / "zhao2020_sec4.toml"
+SCENARIO = ROOT / "missions" / "scenarios" / "zhao2020_sec4.toml"
 PAPER_GAINS = ROOT / "missions" / "gains" / "paper_sec41.toml"
 TUNED_GAINS = ROOT / "missions" / "gains" / "tuned_heading.toml"
 

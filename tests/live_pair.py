@@ -14,7 +14,7 @@ from pathlib import Path
 from sitl.cli import _stop, free_udp_port
 
 ROOT = Path(__file__).resolve().parents[1]
-GROUND_STATION = ROOT / "missions" / "ground_station.toml"
+GROUND_STATION = ROOT / "missions" / "scenarios" / "ground_station.toml"
 
 
 @dataclass(frozen=True)

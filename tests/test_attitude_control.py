@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from autopilot import attitude_control as ac
+from autopilot.control import attitude as ac
 
 INERTIA = (5.445e-3, 7.1e-3, 1.089e-2)  # deliberately not axisymmetric: gyro terms non-zero
 

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from autopilot.position_control import attitude_reference, thrust_acceleration
+from autopilot.control.position import attitude_reference, thrust_acceleration
 
 MASS = 0.8
 G = 9.81

@@ -7,14 +7,14 @@ import math
 
 import pytest
 
-from autopilot.commander import Commander, Mode
-from autopilot.controller import HsmoController
-from autopilot.estimator import VehicleEstimate
-from autopilot.gains import load_gains
+from autopilot.commander.commander import Commander, Mode
+from autopilot.control.hsmo_controller import HsmoController
+from autopilot.estimation.truth import VehicleEstimate
+from autopilot.control.gains import load_gains
 from autopilot.mission.files import load_mission
 from autopilot.settings import FlightSettings
-from mavlink_link.frames import Home, euler_from_quaternion
-from mavlink_link.vehicle import load_vehicle, rotor_wrench
+from sitl.common.frames import Home, euler_from_quaternion
+from sitl.common.airframe import load_vehicle, rotor_wrench
 from plant.rigid_body import RigidBody, RigidBodyState, Wrench
 from tests.conftest import ROOT, TUNED_GAINS
 
@@ -91,7 +91,7 @@ def test_arm_takeoff_hold_land_disarm() -> None:
 
 
 def test_mission_file_flies_every_item_and_lands() -> None:
-    mission = load_mission(ROOT / "missions" / "takeoff_square_land.waypoints")
+    mission = load_mission(ROOT / "missions" / "plans" / "takeoff_square_land.waypoints")
     f = InProcessFlight()
     c = f.commander
     c.set_mission(mission.items)

@@ -13,9 +13,10 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from pymavlink.quaternion import QuaternionBase
 
-from mavlink_link import codec, frames
+from mavlink_link import codec
+from sitl.common import frames
 from mavlink_link.codec import ActuatorCommand, GpsSample, ImuSample, TruthSample
-from mavlink_link.frames import Home
+from sitl.common.frames import Home
 
 F = np.diag([1.0, -1.0, -1.0])
 

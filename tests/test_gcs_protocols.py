@@ -18,8 +18,8 @@ from autopilot.mission.files import load_mission
 from tests.live_pair import LivePair, live_pair
 
 ROOT = Path(__file__).resolve().parents[1]
-SQUARE = ROOT / "missions" / "takeoff_square_land.waypoints"
-SURVEY = ROOT / "missions" / "survey.plan"
+SQUARE = ROOT / "missions" / "plans" / "takeoff_square_land.waypoints"
+SURVEY = ROOT / "missions" / "plans" / "survey.plan"
 
 
 @pytest.fixture(scope="module")

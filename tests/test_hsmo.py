@@ -16,7 +16,7 @@ import math
 
 import pytest
 
-from autopilot.hsmo import Hsmo
+from autopilot.control.hsmo import Hsmo
 
 DT = 1e-3
 

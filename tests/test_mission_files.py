@@ -9,24 +9,26 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.mission import (
+from autopilot.mission.files import (
+    Mission,
+    MissionFileError,
+    load_mission,
+    load_plan,
+    load_waypoints,
+    save_mission,
+)
+from autopilot.mission.items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_LOITER_TIME,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
-    Mission,
-    MissionFileError,
     MissionItem,
-    load_mission,
-    load_plan,
-    load_waypoints,
-    save_mission,
     validate_item,
 )
 
-MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+MISSIONS = Path(__file__).resolve().parent.parent / "missions" / "plans"
 HOME = (47.397742, 8.545594, 488.0)
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
 NAN = math.nan

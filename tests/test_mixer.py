@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.mixer import allocate, rotor_speeds_squared
-from mavlink_link.vehicle import load_vehicle, rotor_wrench
+from autopilot.control.mixer import allocate, rotor_speeds_squared
+from sitl.common.airframe import load_vehicle, rotor_wrench
 
 VEHICLE_FILE = Path(__file__).resolve().parent.parent / "missions/vehicles/zhao2020_table1.toml"
 

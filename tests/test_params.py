@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.controller import HsmoController
-from autopilot.gains import Gains
+from autopilot.control.hsmo_controller import HsmoController
+from autopilot.control.gains import Gains
 from autopilot.gcs.link import COMPONENT_ID, SYSTEM_ID, Peer
 from autopilot.gcs.params import (
     INT32,
@@ -30,7 +30,7 @@ from autopilot.gcs.params import (
     save_params,
 )
 from autopilot.settings import FlightSettings
-from mavlink_link.vehicle import load_vehicle
+from sitl.common.airframe import load_vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
 GCS = Peer("gcs", ("127.0.0.1", 14550), 255, mavlink.MAV_COMP_ID_MISSIONPLANNER)

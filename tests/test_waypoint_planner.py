@@ -10,7 +10,8 @@ import pymap3d
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.mission import (
+from autopilot.mission.files import load_mission
+from autopilot.mission.items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_LOITER_TIME,
@@ -18,12 +19,10 @@ from autopilot.mission import (
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
     MissionItem,
-    WaypointTrajectory,
-    load_mission,
-    plan_trajectory,
 )
+from autopilot.navigation.planner import WaypointTrajectory, plan_trajectory
 
-MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+MISSIONS = Path(__file__).resolve().parent.parent / "missions" / "plans"
 HOME = (47.397742, 8.545594, 488.0)
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
 NAN = math.nan

@@ -12,10 +12,10 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.commander import Commander, Mode
+from autopilot.commander.commander import Commander, Mode
 from autopilot.gcs.link import Outbox, Peer
 from autopilot.gcs.telemetry import Telemetry, autopilot_version
-from mavlink_link.frames import Home, flip
+from sitl.common.frames import Home, flip
 
 M = mavlink
 FORCE_MAGIC = 21196  # param2 of ARM_DISARM that forces it, as in PX4

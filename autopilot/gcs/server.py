@@ -10,7 +10,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.commander import Commander, Mode
+from autopilot.commander.commander import Commander, Mode
 from autopilot.gcs.commands import CommandHandler
 from autopilot.gcs.link import GcsLink, Peer, addressed_to_us
 from autopilot.gcs.telemetry import Telemetry, VehicleView

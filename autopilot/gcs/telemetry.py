@@ -14,10 +14,10 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.commander import Commander, Mode
-from autopilot.estimator import VehicleEstimate
+from autopilot.commander.commander import Commander, Mode
+from autopilot.estimation.truth import VehicleEstimate
 from mavlink_link.codec import GpsSample
-from mavlink_link.frames import Home, flip, flip_euler, flip_quaternion
+from sitl.common.frames import Home, flip, flip_euler, flip_quaternion
 
 M = mavlink
 FLIGHT_SW_VERSION = (1 << 24) | (14 << 16) | (0 << 8) | 255  # "1.14.0 release", as PX4 encodes

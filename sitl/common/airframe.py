@@ -16,7 +16,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from mavlink_link.frames import RAD_S_TO_RPM
+from sitl.common.frames import RAD_S_TO_RPM
 
 
 class ConfigError(ValueError):

@@ -19,7 +19,7 @@ from typing import Protocol
 import numpy as np
 from scipy.interpolate import PPoly, make_interp_spline
 
-from mavlink_link.vehicle import ConfigError
+from sitl.common.airframe import ConfigError
 
 Vector3 = tuple[float, float, float]
 

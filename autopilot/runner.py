@@ -17,13 +17,13 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.commander import Commander
-from autopilot.controller import CONTROL_COLUMNS, HsmoController
-from autopilot.estimator import Estimator
+from autopilot.commander.commander import Commander
+from autopilot.control.hsmo_controller import CONTROL_COLUMNS, HsmoController
+from autopilot.estimation.truth import Estimator
 from autopilot.gcs.server import GcsServer
 from autopilot.gcs.telemetry import VehicleView, rotor_power
 from mavlink_link.codec import ActuatorCommand, decode_gps, encode_actuators, heartbeat
-from mavlink_link.csvlog import CsvLog
+from sitl.common.logs import CsvLog
 from mavlink_link.lockstep import ReplyCache
 from mavlink_link.udp import Address, UdpEndpoint
 

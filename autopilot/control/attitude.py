@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from mavlink_link.frames import Vector3
+from sitl.common.frames import Vector3
 
 Matrix3 = tuple[Vector3, Vector3, Vector3]
 

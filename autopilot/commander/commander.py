@@ -7,7 +7,7 @@ trajectory file is flown as an externally supplied trajectory and shown as Offbo
 
 Setpoints always come from a trajectory (``sample(t)``) started at the mode change, so every
 mode hands the controller smooth position, velocity and acceleration: planned legs for
-takeoff, mission, return, land and reposition (``autopilot.mission.planner``), and a critically
+takeoff, mission, return, land and reposition (``autopilot.navigation.planner``), and a critically
 damped reference filter for hold and offboard targets, which brakes from the current motion.
 """
 
@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass, field, replace
 from enum import Enum
 
-from autopilot.estimator import VehicleEstimate
+from autopilot.estimation.truth import VehicleEstimate
 from autopilot.mission.items import (
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
@@ -25,10 +25,10 @@ from autopilot.mission.items import (
     MAV_CMD_NAV_WAYPOINT,
     MissionItem,
 )
-from autopilot.mission.planner import WaypointTrajectory, plan_trajectory
+from autopilot.navigation.planner import WaypointTrajectory, plan_trajectory
 from autopilot.settings import FlightSettings
-from autopilot.trajectory import Setpoint, Trajectory
-from mavlink_link.frames import Home, Vector3
+from autopilot.navigation.trajectory import Setpoint, Trajectory
+from sitl.common.frames import Home, Vector3
 
 FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 FRAME_MISSION = 2

@@ -14,7 +14,7 @@ from typing import Protocol
 from pymavlink.dialects.v20 import common as mavlink
 
 from mavlink_link.codec import TruthSample, decode_odometry
-from mavlink_link.frames import Quaternion, Vector3, euler_from_quaternion
+from sitl.common.frames import Quaternion, Vector3, euler_from_quaternion
 
 
 @dataclass(frozen=True)

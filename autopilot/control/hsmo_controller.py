@@ -14,20 +14,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from autopilot.attitude_control import (
+from autopilot.control.attitude import (
     body_torque,
     cntsm_virtual_torque,
     known_dynamics,
     virtual_torque,
 )
-from autopilot.estimator import VehicleEstimate
-from autopilot.gains import Gains
-from autopilot.hsmo import Hsmo
-from autopilot.mixer import allocate
-from autopilot.position_control import attitude_reference, cndi_acceleration, thrust_acceleration
-from autopilot.trajectory import Setpoint
-from mavlink_link.frames import Vector3, wrap_pi
-from mavlink_link.vehicle import VehicleParams, rotor_wrench
+from autopilot.estimation.truth import VehicleEstimate
+from autopilot.control.gains import Gains
+from autopilot.control.hsmo import Hsmo
+from autopilot.control.mixer import allocate
+from autopilot.control.position import attitude_reference, cndi_acceleration, thrust_acceleration
+from autopilot.navigation.trajectory import Setpoint
+from sitl.common.frames import Vector3, wrap_pi
+from sitl.common.airframe import VehicleParams, rotor_wrench
 
 CONTROL_COLUMNS = (
     "t xd yd zd psid vxd vyd vzd axd ayd azd a_xu a_yu a_zu phid thetad U_L_cmd "

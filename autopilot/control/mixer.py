@@ -2,14 +2,14 @@
 
 The inverse is exact while every omega_i^2 lies in [0, omega_max^2]; outside that the squared
 speeds are clipped per rotor (no priority scheme), and the autopilot feeds the wrench the clipped
-rotors really produce (Eq. 1, :func:`mavlink_link.vehicle.rotor_wrench`) to its observers.
+rotors really produce (Eq. 1, :func:`sitl.common.airframe.rotor_wrench`) to its observers.
 """
 
 from __future__ import annotations
 
 import math
 
-from mavlink_link.vehicle import VehicleParams
+from sitl.common.airframe import VehicleParams
 
 Rotors = tuple[float, float, float, float]
 

@@ -10,7 +10,7 @@ import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
-from mavlink_link.vehicle import ConfigError
+from sitl.common.airframe import ConfigError
 
 Triple = tuple[float, float, float]
 

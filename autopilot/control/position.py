@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from mavlink_link.frames import Vector3
+from sitl.common.frames import Vector3
 
 
 def cndi_acceleration(

@@ -1,0 +1,1 @@
+"""The commander: arming, flight modes and which setpoint source the controller follows."""

@@ -1,0 +1,1 @@
+"""State estimation: what the controller believes the vehicle is doing."""
