@@ -9,11 +9,8 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.runner import Autopilot, AutopilotConfig
-from autopilot.commander.commander import Commander
-from autopilot.control.hsmo_controller import HsmoController
-from autopilot.estimation.truth import TruthEstimator
-from autopilot.control.gains import load_gains
+from autopilot.build import build_stack, load_setup
+from autopilot.control.registry import ControllerKind
 from autopilot.gcs.link import Channel, GcsLink
 from autopilot.gcs.missions import MissionServer
 from autopilot.gcs.params import (
@@ -24,12 +21,11 @@ from autopilot.gcs.params import (
     save_params,
 )
 from autopilot.gcs.server import GcsServer
-from autopilot.gcs.telemetry import Battery, VehicleView
+from autopilot.gcs.telemetry import VehicleView
 from autopilot.mission.files import MissionFileError, load_mission
-from autopilot.settings import FlightSettings
-from autopilot.navigation.trajectory import SampledTrajectory
+from autopilot.runner import Autopilot, AutopilotConfig
+from sitl.common.config import ConfigError
 from sitl.common.scenario import load_scenario
-from sitl.common.airframe import ConfigError, load_vehicle
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -42,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plant", default="127.0.0.1:4560", help="plant address host:port")
     p.add_argument("--bind", default="127.0.0.1:0",
                    help="local address host:port for the simulator link (port 0: any free)")
-    p.add_argument("--controller", choices=("composite", "traditional"),
+    p.add_argument("--controller", choices=[k.value for k in ControllerKind],
                    help="composite HSMO controller or the paper's traditional baseline "
                    "(default: the scenario's)")
     p.add_argument("--gains", type=Path, help="gain file (default: the scenario's)")
@@ -87,16 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         scenario = load_scenario(args.scenario)
-        cfg = scenario.autopilot
-        model_path = args.model or scenario.resolve(cfg.get("model", scenario.vehicle_path))
-        model = load_vehicle(model_path)
-        gains = load_gains(args.gains or scenario.resolve(cfg["gains"]))
-        trajectory_path = args.trajectory or (
-            scenario.resolve(cfg["trajectory"]) if "trajectory" in cfg else None)
-        trajectory = SampledTrajectory.from_csv(trajectory_path) if trajectory_path else None
-        controller_kind = args.controller or cfg.get("controller", "composite")
-        if controller_kind not in ("composite", "traditional"):
-            raise ConfigError(f"controller must be composite or traditional, not {controller_kind}")
+        setup = load_setup(scenario, controller=args.controller, gains=args.gains,
+                           trajectory=args.trajectory, model=args.model)
         bind_host, bind_port = _address(args.bind)
         config = AutopilotConfig(
             plant=_address(args.plant), bind_host=bind_host, bind_port=bind_port,
@@ -104,21 +92,20 @@ def main(argv: list[str] | None = None) -> int:
         )
         mission = load_mission(args.mission) if args.mission else None
         gcs_address, api_address = _address(args.gcs), _address(args.api)
-    except KeyError as exc:
-        print(f"autopilot: error: scenario [autopilot] needs {exc}", file=sys.stderr)
-        return 2
     except (ConfigError, MissionFileError) as exc:
         print(f"autopilot: error: {exc}", file=sys.stderr)
         return 2
-    controller = HsmoController(model, gains, composite=controller_kind == "composite")
-    commander = Commander(FlightSettings(), scenario.home)
-    view = VehicleView(scenario.home, commander, Battery())
+    stack = build_stack(setup)
+    commander = stack.commander
+    view = VehicleView(scenario.home, stack)
     gcs = None
     if not args.no_gcs:
         link = GcsLink([Channel("gcs", ("0.0.0.0", 0), gcs_address),
                         Channel("api", ("0.0.0.0", 0), api_address)])
-        table = ParameterTable(gains, commander.settings, controller.composite)
-        table.on_change.append(lambda g, s, c: _apply(controller, commander, g, s, c))
+        table = ParameterTable(setup.gains, commander.settings,
+                               setup.kind is ControllerKind.COMPOSITE)
+        table.on_change.append(lambda g, s, c: stack.configure(
+            g, s, ControllerKind.COMPOSITE if c else ControllerKind.TRADITIONAL))
         if args.params and args.params.exists():
             for problem in load_params(table, args.params):
                 print(f"autopilot: {args.params}: {problem}", file=sys.stderr)
@@ -136,14 +123,11 @@ def main(argv: list[str] | None = None) -> int:
             missions.set_items(mission.items)  # the commander hears of it by on_mission_changed
     elif mission is not None:
         commander.set_mission(mission.items)
-    if trajectory is not None and cfg.get("autostart", True):
-        commander.armed = True
-        commander.fly_trajectory(trajectory)
-    autopilot = Autopilot(controller, commander, TruthEstimator(), config, view, gcs)
+    autopilot = Autopilot(stack, config, view, gcs)
     signal.signal(signal.SIGTERM, lambda *_: autopilot.stop())
     signal.signal(signal.SIGINT, lambda *_: autopilot.stop())
-    print(f"autopilot: {controller_kind} controller, gains '{gains.name}', model "
-          f"'{model.name}'", file=sys.stderr, flush=True)
+    print(f"autopilot: {setup.kind.value} controller, gains '{setup.gains.name}', model "
+          f"'{setup.model.name}'", file=sys.stderr, flush=True)
     autopilot.run()
     print(f"autopilot: stopped after {autopilot.steps} steps "
           f"({autopilot.cache.repeats} repeated steps answered from cache)", file=sys.stderr)
@@ -168,13 +152,6 @@ def _storage(table: ParameterTable, server: ParameterServer, path: Path | None):
         return f"{len(problems)} bad lines in {path.name}" if problems else None
 
     return storage
-
-
-def _apply(controller: HsmoController, commander: Commander, gains, settings, composite) -> None:
-    """A parameter change: takes effect on the next control tick."""
-    controller.gains = gains
-    controller.composite = composite
-    commander.settings = settings
 
 
 if __name__ == "__main__":

@@ -1,82 +1,39 @@
-"""The HIL message codec: typed values in the paper frame <-> MAVLink messages in NED/FRD.
+"""The HIL message codec: typed samples in the project frame <-> MAVLink messages in NED/FRD.
 
-This is the MAVLink boundary of the simulator link (DESIGN.md, "The simulator link"); the frame
-flip happens here and nowhere else (through :mod:`sitl.common.frames`).
+This is the MAVLink boundary of the simulator link (DESIGN.md, "The simulator link"). Vector
+and attitude flips go through :mod:`sitl.common.frames`; nothing else in the project converts
+frames for this link.
 
-Per physics step the plant sends, in one datagram, ODOMETRY and HIL_STATE_QUATERNION (ground
-truth), HIL_GPS when a fix is due, and HIL_SENSOR last. ODOMETRY is there because
-HIL_STATE_QUATERNION carries position as integer 1e-7 degrees (about 1.1 cm) and velocity as
-integer cm/s: too coarse for the millimetre steady-state errors the paper reports, so the
-truth estimator reads the float32 ODOMETRY (local NED, as PX4's external-vision input).
+Per physics step the plant sends one datagram: ODOMETRY and HIL_STATE_QUATERNION (ground
+truth), HIL_GPS when a fix is due, and HIL_SENSOR last (it marks the step). ODOMETRY is there
+because HIL_STATE_QUATERNION carries position as integer 1e-7 degrees (about 1.1 cm) and
+velocity as integer cm/s: too coarse for the millimetre steady-state errors the paper reports,
+so the truth estimator reads the float32 ODOMETRY (local NED, as PX4's external-vision input).
+
+:func:`as_received` gives a frame exactly as the far side decodes it (float32 and integer
+rounding included), so the in-process loop can fly the same numbers as the pair without
+packing a message; a unit test holds it to the real encode/decode round trip.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.common.frames import Home, Quaternion, Vector3, flip, flip_quaternion
-
-# HIL_SENSOR fields_updated bits, PX4's grouping: accel 0-2, gyro 3-5, mag 6-8, baro 9, 11, 12.
-SENSOR_ACCEL = 0b111
-SENSOR_GYRO = 0b111 << 3
-SENSOR_MAG = 0b111 << 6
-SENSOR_BARO = (1 << 9) | (1 << 11) | (1 << 12)
-SENSOR_ALL = SENSOR_ACCEL | SENSOR_GYRO | SENSOR_MAG | SENSOR_BARO
+from sitl.common.frames import Home, flip, flip_quaternion
+from sitl.common.samples import (
+    ActuatorCommand,
+    GpsSample,
+    ImuSample,
+    SensorFrame,
+    TruthSample,
+)
 
 _NAN_COVARIANCE = [math.nan] + [0.0] * 20  # MAVLink: first element NaN = covariance unknown
-
-
-@dataclass(frozen=True)
-class ImuSample:
-    """What HIL_SENSOR carries, in body FLU: specific force, rates, field, barometer."""
-
-    time_usec: int
-    specific_force: Vector3  # m/s^2
-    angular_rate: Vector3  # rad/s
-    magnetic_field: Vector3  # gauss
-    pressure_hpa: float
-    pressure_altitude: float  # m
-    temperature: float  # deg C
-    fields_updated: int = SENSOR_ALL
-
-
-@dataclass(frozen=True)
-class TruthSample:
-    """The true vehicle state: position/velocity (NWU), attitude (FLU->NWU), rates (FLU)."""
-
-    time_usec: int
-    position: Vector3
-    velocity: Vector3
-    attitude: Quaternion
-    angular_rate: Vector3
-    acceleration: Vector3 = (0.0, 0.0, 0.0)  # world, m/s^2 (HIL_STATE_QUATERNION only)
-
-
-@dataclass(frozen=True)
-class GpsSample:
-    """A GPS fix: geodetic position and NWU velocity."""
-
-    time_usec: int
-    lat_deg: float
-    lon_deg: float
-    alt_m: float
-    velocity: Vector3
-    satellites: int = 12
-    fix_type: int = 3  # 3D fix
-
-
-@dataclass(frozen=True)
-class ActuatorCommand:
-    """HIL_ACTUATOR_CONTROLS: rotor i+1 speed as omega_i / omega_max in [0, 1]."""
-
-    time_usec: int
-    rotor_fractions: tuple[float, float, float, float]
-    armed: bool
-    lockstep: bool = True
+_F32 = struct.Struct("<f")
 
 
 def encode_imu(s: ImuSample) -> mavlink.MAVLink_message:
@@ -169,6 +126,47 @@ def decode_actuators(msg: mavlink.MAVLink_hil_actuator_controls_message) -> Actu
     )
 
 
+def encode_frame(frame: SensorFrame, home: Home) -> list[mavlink.MAVLink_message]:
+    """One physics step's messages in wire order: ODOMETRY, HIL_STATE_QUATERNION (if truth is
+    sent), HIL_GPS (if a fix is due), HIL_SENSOR last."""
+    messages = []
+    if frame.truth is not None:
+        messages += [encode_odometry(frame.truth), encode_state_quaternion(frame.truth, home)]
+    if frame.gps is not None:
+        messages.append(encode_gps(frame.gps))
+    messages.append(encode_imu(frame.imu))
+    return messages
+
+
+class FrameAssembler:
+    """Autopilot side: collects a step's messages and hands out the frame HIL_SENSOR completes.
+
+    Truth and GPS are attached only to the step they belong to (same ``time_usec``).
+    """
+
+    def __init__(self) -> None:
+        self.truth: TruthSample | None = None
+        self.gps: GpsSample | None = None
+
+    def add(self, msg: mavlink.MAVLink_message) -> ImuSample | None:
+        """Take one message; returns the IMU sample when it is HIL_SENSOR (the step is whole)."""
+        msg_id = msg.get_msgId()
+        if msg_id == mavlink.MAVLINK_MSG_ID_HIL_SENSOR:
+            return decode_imu(msg)
+        if msg_id == mavlink.MAVLINK_MSG_ID_ODOMETRY:
+            self.truth = decode_odometry(msg)
+        elif msg_id == mavlink.MAVLINK_MSG_ID_HIL_GPS:
+            self.gps = decode_gps(msg)
+        return None
+
+    def frame(self, imu: ImuSample) -> SensorFrame:
+        """The frame of ``imu``'s step with whatever truth and GPS arrived for that step."""
+        t = imu.time_usec
+        truth = self.truth if self.truth is not None and self.truth.time_usec == t else None
+        gps = self.gps if self.gps is not None and self.gps.time_usec == t else None
+        return SensorFrame(imu, gps, truth)
+
+
 def heartbeat(system_status: int = mavlink.MAV_STATE_ACTIVE) -> mavlink.MAVLink_message:
     """The autopilot's HEARTBEAT on the simulator link (PX4 identity)."""
     return mavlink.MAVLink_heartbeat_message(
@@ -179,3 +177,53 @@ def heartbeat(system_status: int = mavlink.MAV_STATE_ACTIVE) -> mavlink.MAVLink_
 def pack_all(link: mavlink.MAVLink, messages: Sequence[mavlink.MAVLink_message]) -> bytes:
     """Serialise messages back to back into one datagram (MAVLink allows several per datagram)."""
     return b"".join(m.pack(link) for m in messages)
+
+
+# --- what the far side decodes, without packing ------------------------------------------------
+
+
+def _f32(x: float) -> float:
+    """x rounded to float32, as a MAVLink float field carries it."""
+    return _F32.unpack(_F32.pack(x))[0]
+
+
+def _f32v(v: Sequence[float]) -> tuple[float, ...]:
+    return tuple(_F32.unpack(_F32.pack(c))[0] for c in v)
+
+
+def _received_imu(s: ImuSample) -> ImuSample:
+    # float32 fields; the flip is exact in floating point, so rounding commutes with it
+    return ImuSample(s.time_usec, _f32v(s.specific_force), _f32v(s.angular_rate),  # type: ignore
+                     _f32v(s.magnetic_field), _f32(s.pressure_hpa),  # type: ignore[arg-type]
+                     _f32(s.pressure_altitude), _f32(s.temperature), s.fields_updated)
+
+
+def _received_truth(s: TruthSample) -> TruthSample:
+    # ODOMETRY: float32 position, quaternion, velocity and rates; no acceleration
+    return TruthSample(s.time_usec, _f32v(s.position), _f32v(s.velocity),  # type: ignore
+                       _f32v(s.attitude), _f32v(s.angular_rate))  # type: ignore[arg-type]
+
+
+def _received_gps(s: GpsSample) -> GpsSample:
+    vn, ve, vd = flip(s.velocity)
+    return GpsSample(
+        s.time_usec, int(round(s.lat_deg * 1e7)) * 1e-7, int(round(s.lon_deg * 1e7)) * 1e-7,
+        int(round(s.alt_m * 1000)) * 1e-3,
+        flip((_clamp_int16(vn * 100) * 0.01, _clamp_int16(ve * 100) * 0.01,
+              _clamp_int16(vd * 100) * 0.01)), s.satellites, s.fix_type,
+    )
+
+
+def as_received(frame: SensorFrame) -> SensorFrame:
+    """``frame`` as the autopilot decodes it after :func:`encode_frame` (bit for bit)."""
+    return SensorFrame(
+        _received_imu(frame.imu),
+        None if frame.gps is None else _received_gps(frame.gps),
+        None if frame.truth is None else _received_truth(frame.truth),
+    )
+
+
+def command_as_received(c: ActuatorCommand) -> ActuatorCommand:
+    """``c`` as the plant decodes it after :func:`encode_actuators` (controls are float32)."""
+    return ActuatorCommand(c.time_usec, _f32v(c.rotor_fractions), c.armed,  # type: ignore
+                           c.lockstep)

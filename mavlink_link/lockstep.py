@@ -3,18 +3,23 @@
 The plant sends step k and waits for the HIL_ACTUATOR_CONTROLS whose ``time_usec`` echoes it,
 re-sending step k after a timeout; replies for any other step are ignored. The autopilot
 answers a repeated step from its cached reply without running its controllers again.
+:class:`RemoteAutopilot` is the autopilot as the plant's simulation loop sees it.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from mavlink_link.codec import ActuatorCommand, decode_actuators
+from mavlink_link.codec import decode_actuators, encode_frame
+from mavlink_link.tlog import TlogWriter
 from mavlink_link.udp import Address, UdpEndpoint
+from sitl.common.frames import Home
+from sitl.common.samples import ActuatorCommand, SensorFrame
 
 
 class LinkTimeout(RuntimeError):
@@ -95,3 +100,87 @@ class ReplyCache:
     def store(self, time_usec: int, datagram: bytes) -> None:
         self.time_usec = time_usec
         self.datagram = datagram
+
+
+def wait_for_heartbeat(endpoint: UdpEndpoint,
+                       timeout: float) -> tuple[Address, mavlink.MAVLink_message]:
+    """Plant side: the address of the first peer that sends HEARTBEAT, and that message."""
+    print(f"plant: listening on udp {endpoint.address[0]}:{endpoint.address[1]}, "
+          "waiting for the autopilot's HEARTBEAT", file=sys.stderr, flush=True)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        endpoint.wait(0.2)
+        for msg, address in endpoint.receive():
+            if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+                print(f"plant: autopilot at {address[0]}:{address[1]}, starting",
+                      file=sys.stderr, flush=True)
+                return address, msg
+    raise TimeoutError(f"no HEARTBEAT within {timeout:.0f} s")
+
+
+class RemoteAutopilot:
+    """The autopilot process as the plant's loop sees it: each step goes out as one datagram
+    (:func:`mavlink_link.codec.encode_frame`) and the answer comes back as
+    HIL_ACTUATOR_CONTROLS. Lockstep waits for the answer to this step (re-sending); free-run
+    paces the loop to the wall clock times ``speed`` and holds the last answer when late."""
+
+    def __init__(self, endpoint: UdpEndpoint, peer: Address, home: Home, dt_usec: int, *,
+                 lockstep: bool = True, speed: float = 1.0, resend_timeout: float = 0.05,
+                 give_up_after: float = 10.0, tlog: TlogWriter | None = None) -> None:
+        self.endpoint = endpoint
+        self.peer = peer
+        self.home = home
+        self.dt_usec = dt_usec
+        self.lockstep = lockstep
+        self.speed = speed
+        self.tlog = tlog
+        self.protocol = PlantLockstep(endpoint, resend_timeout, give_up_after)
+        self.stats = self.protocol.stats
+        self._last = ActuatorCommand(0, (0.0, 0.0, 0.0, 0.0), armed=False, lockstep=lockstep)
+        self._started: float | None = None
+
+    def exchange(self, frame: SensorFrame) -> ActuatorCommand:
+        t_usec = frame.time_usec
+        messages = encode_frame(frame, self.home)
+        link = self.endpoint.link
+        datagram = b"".join(m.pack(link) for m in messages)
+        if self.tlog:
+            for m in messages:
+                self.tlog.write(t_usec, m)
+        if self.lockstep:
+            command = self.protocol.exchange(datagram, t_usec, self.peer)
+            if self.tlog:
+                self.tlog.write(t_usec, self.protocol.last_reply)
+        else:
+            self.endpoint.send(datagram, self.peer)
+            command = self._free_run_wait(t_usec)
+        self._last = command
+        return command
+
+    def _free_run_wait(self, t_usec: int) -> ActuatorCommand:
+        """Take answers until this step's wall deadline; hold the last one if none is on time."""
+        if self._started is None:
+            self._started = time.monotonic()
+        deadline = self._started + (t_usec + self.dt_usec) * 1e-6 / self.speed
+        endpoint, newest, on_time = self.endpoint, self._last, False
+        while True:
+            for msg, _ in endpoint.receive():
+                if msg.get_msgId() != mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
+                    continue
+                if newest.time_usec <= msg.time_usec <= t_usec:
+                    newest = decode_actuators(msg)
+                    on_time = on_time or msg.time_usec == t_usec
+                    if self.tlog:
+                        self.tlog.write(t_usec, msg)
+                else:
+                    self.stats.stale_replies += 1
+            remaining = deadline - time.monotonic()
+            if on_time or remaining <= 0:
+                break
+            endpoint.wait(remaining)
+        if not on_time:
+            self.stats.late_replies += 1
+        remaining = deadline - time.monotonic()
+        if remaining > 0:
+            time.sleep(remaining)
+        return newest

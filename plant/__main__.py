@@ -7,21 +7,16 @@ import math
 import sys
 from pathlib import Path
 
+from mavlink_link.lockstep import LinkTimeout, RemoteAutopilot, wait_for_heartbeat
+from mavlink_link.tlog import TlogWriter
+from mavlink_link.udp import UdpEndpoint
+from plant.build import build_plant
+from sitl.common.config import ConfigError
+from sitl.common.logs import CsvLog
 from sitl.common.scenario import load_scenario
-from sitl.common.airframe import ConfigError, load_vehicle, read_vector3
-from plant.disturbances import disturbance_from_config
-from plant.rigid_body import RigidBodyState
-from plant.simulator import PlantConfig, Simulator
+from sitl.simulate import simulate
 
-
-def initial_state_from_config(table: dict) -> RigidBodyState:
-    """Paper frame: position [m], velocity [m/s], euler_deg = [roll, pitch, yaw], rates [rad/s]."""
-    where = "[plant.initial_state]"
-    roll, pitch, yaw = (math.radians(a) for a in read_vector3(table, "euler_deg", where))
-    return RigidBodyState.from_euler(
-        read_vector3(table, "position", where), read_vector3(table, "velocity", where),
-        (roll, pitch, yaw), read_vector3(table, "angular_rate", where),
-    )
+WAIT_FOR_AUTOPILOT_S = 60.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,7 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
         "MAVLink API over UDP: HIL_SENSOR, HIL_GPS, HIL_STATE_QUATERNION and ODOMETRY out, "
         "HIL_ACTUATOR_CONTROLS in.",
     )
-    p.add_argument("scenario", type=Path, help="scenario TOML file (see missions/)")
+    p.add_argument("scenario", type=Path, help="scenario TOML file (see missions/scenarios/)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=4560, help="UDP port to bind (default 4560)")
     p.add_argument("--free-run", action="store_true",
@@ -49,40 +44,53 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _positive(value: float | None, name: str) -> None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise ConfigError(f"{name} must be a positive number, got {value}")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        for value, name in ((args.speed, "--speed"), (args.rate, "--rate"),
+                            (args.duration, "--duration")):
+            _positive(value, name)
         scenario = load_scenario(args.scenario)
-        vehicle = load_vehicle(args.vehicle or scenario.vehicle_path)
-        plant_cfg = scenario.plant
-        initial = initial_state_from_config(plant_cfg.get("initial_state", {}))
-        disturbance = disturbance_from_config(plant_cfg.get("disturbance", {}), vehicle)
-        if args.speed <= 0 or (args.rate is not None and args.rate <= 0):
-            raise ConfigError("--speed and --rate must be positive")
-        config = PlantConfig(
-            duration=args.duration or scenario.duration,
-            physics_rate_hz=args.rate or scenario.physics_rate_hz,
-            host=args.host, port=args.port, lockstep=not args.free_run, speed=args.speed,
-            resend_timeout=args.resend_timeout, give_up_after=args.give_up_after,
-            gps_rate_hz=float(plant_cfg.get("gps_rate_hz", 10.0)), log_dir=args.log_dir,
-        )
+        plant = build_plant(scenario, vehicle=args.vehicle, rate_hz=args.rate)
     except ConfigError as exc:
         print(f"plant: error: {exc}", file=sys.stderr)
         return 2
-    sim = Simulator(vehicle, initial, disturbance, scenario.home, config)
+    duration = args.duration or scenario.duration
+    endpoint = UdpEndpoint(args.host, args.port, system_id=1, component_id=1)
+    tlog = TlogWriter(args.log_dir / "simlink.tlog") if args.log_dir else None
+    log = CsvLog(args.log_dir / "plant.csv", plant.log_columns) if args.log_dir else None
     try:
-        stats = sim.run()
+        peer, first_heartbeat = wait_for_heartbeat(endpoint, WAIT_FOR_AUTOPILOT_S)
+        if tlog:
+            tlog.write(0, first_heartbeat)
+        autopilot = RemoteAutopilot(
+            endpoint, peer, scenario.home, plant.dt_usec, lockstep=not args.free_run,
+            speed=args.speed, resend_timeout=args.resend_timeout,
+            give_up_after=args.give_up_after, tlog=tlog)
+        stats = simulate(plant, autopilot, duration, log=log, progress="plant")
     except KeyboardInterrupt:
         print("plant: interrupted", file=sys.stderr)
         return 130
-    except (TimeoutError, RuntimeError) as exc:
+    except (TimeoutError, LinkTimeout) as exc:
         print(f"plant: error: {exc}", file=sys.stderr)
         return 1
+    finally:
+        endpoint.close()
+        if tlog:
+            tlog.close()
+        if log:
+            log.close()
+    link = autopilot.stats
     print(f"plant: done, {stats.steps} steps in {stats.wall_time:.2f} s wall "
-          f"({stats.steps / config.physics_rate_hz / max(stats.wall_time, 1e-9):.1f}x real time), "
-          f"{stats.resends} re-sends, {stats.stale_replies} stale, {stats.late_replies} late, "
-          f"{stats.bad_datagrams} bad datagrams, {stats.rejected_commands} rejected commands",
-          file=sys.stderr)
+          f"({stats.real_time_factor(plant.dt_usec):.1f}x real time), "
+          f"{link.resends} re-sends, {link.stale_replies} stale, {link.late_replies} late, "
+          f"{endpoint.stats.bad_datagrams} bad datagrams, "
+          f"{plant.rejected_commands} rejected commands", file=sys.stderr)
     return 0
 
 

@@ -19,8 +19,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from sitl.common.airframe import VehicleParams
+from sitl.common.config import ConfigError, read_vector3
 from sitl.common.frames import Vector3
-from sitl.common.airframe import ConfigError, VehicleParams, read_vector3
 
 ZERO: Vector3 = (0.0, 0.0, 0.0)
 

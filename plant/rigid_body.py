@@ -13,8 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sitl.common.frames import Quaternion, Vector3, quaternion_from_euler, rotate
 from sitl.common.airframe import VehicleParams
+from sitl.common.frames import Quaternion, Vector3, quaternion_from_euler, rotate
 
 
 @dataclass

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mavlink_link.codec import GpsSample, ImuSample
-from sitl.common.frames import Home, Vector3, flip, rotate_inverse
 from plant.rigid_body import RigidBodyState
+from sitl.common.frames import Home, Vector3, flip, rotate_inverse
+from sitl.common.samples import GpsSample, ImuSample
 
 # Earth field at PX4's default SITL home (Zurich), NED [gauss], flipped once to NWU.
 EARTH_FIELD_NWU: Vector3 = flip((0.2145, 0.0064, 0.4301))

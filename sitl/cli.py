@@ -20,9 +20,9 @@ import time
 from datetime import datetime
 from pathlib import Path
 
-from sitl.common.scenario import load_scenario
-from sitl.common.airframe import ConfigError
 from sitl import report
+from sitl.common.config import ConfigError
+from sitl.common.scenario import load_scenario
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:

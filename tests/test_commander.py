@@ -8,14 +8,14 @@ import math
 import pytest
 
 from autopilot.commander.commander import Commander, Mode
-from autopilot.control.hsmo_controller import HsmoController
-from autopilot.estimation.truth import VehicleEstimate
 from autopilot.control.gains import load_gains
+from autopilot.control.hsmo_controller import HsmoController
+from autopilot.estimation.interface import VehicleEstimate
 from autopilot.mission.files import load_mission
 from autopilot.settings import FlightSettings
-from sitl.common.frames import Home, euler_from_quaternion
-from sitl.common.airframe import load_vehicle, rotor_wrench
 from plant.rigid_body import RigidBody, RigidBodyState, Wrench
+from sitl.common.airframe import load_vehicle, rotor_wrench
+from sitl.common.frames import Home, euler_from_quaternion
 from tests.conftest import ROOT, TUNED_GAINS
 
 VEHICLE = load_vehicle(ROOT / "missions" / "vehicles" / "zhao2020_table1.toml")

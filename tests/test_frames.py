@@ -14,9 +14,9 @@ from pymavlink.dialects.v20 import common as mavlink
 from pymavlink.quaternion import QuaternionBase
 
 from mavlink_link import codec
-from sitl.common import frames
-from mavlink_link.codec import ActuatorCommand, GpsSample, ImuSample, TruthSample
+from sitl.common import frames, samples
 from sitl.common.frames import Home
+from sitl.common.samples import ActuatorCommand, GpsSample, ImuSample, TruthSample
 
 F = np.diag([1.0, -1.0, -1.0])
 
@@ -209,9 +209,9 @@ def test_hil_sensor_hover_zacc_is_minus_g():
     assert msg.zacc == pytest.approx(-9.81, rel=1e-6)
     assert msg.xacc == 0.0 and msg.yacc == 0.0
     assert msg.time_usec == 1_234_567
-    assert msg.fields_updated == codec.SENSOR_ALL
+    assert msg.fields_updated == samples.SENSOR_ALL
     # PX4's groups: accel 0-2, gyro 3-5, mag 6-8, baro 9, 11, 12
-    assert codec.SENSOR_ALL == 0b1_1011_1111_1111
+    assert samples.SENSOR_ALL == 0b1_1011_1111_1111
 
 
 def test_hil_sensor_yaw_right_is_positive_zgyro():
@@ -225,11 +225,11 @@ def test_hil_sensor_yaw_right_is_positive_zgyro():
 def test_imu_round_trip_float32():
     s = imu(specific_force=(0.123456789, -1.987654321, 9.7654321),
             angular_rate=(0.3141592, -0.2718281, -1.4142135),
-            magnetic_field=(0.2, -0.05, 0.44), fields_updated=codec.SENSOR_ACCEL
-            | codec.SENSOR_GYRO)
+            magnetic_field=(0.2, -0.05, 0.44), fields_updated=samples.SENSOR_ACCEL
+            | samples.SENSOR_GYRO)
     back = codec.decode_imu(wire(codec.encode_imu(s)))
     assert back.time_usec == s.time_usec
-    assert back.fields_updated == codec.SENSOR_ACCEL | codec.SENSOR_GYRO
+    assert back.fields_updated == samples.SENSOR_ACCEL | samples.SENSOR_GYRO
     for got, want in ((back.specific_force, s.specific_force),
                       (back.angular_rate, s.angular_rate),
                       (back.magnetic_field, s.magnetic_field)):

@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.control.hsmo_controller import HsmoController
 from autopilot.control.gains import Gains
+from autopilot.control.hsmo_controller import HsmoController
 from autopilot.gcs.link import COMPONENT_ID, SYSTEM_ID, Peer
 from autopilot.gcs.params import (
     INT32,

@@ -10,9 +10,9 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from mavlink_link import codec
-from mavlink_link.codec import ActuatorCommand, ImuSample
 from mavlink_link.lockstep import LinkTimeout, PlantLockstep
 from mavlink_link.udp import UdpEndpoint
+from sitl.common.samples import ActuatorCommand, ImuSample
 
 HOST = "127.0.0.1"
 

@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass, field, replace
 from enum import Enum
 
-from autopilot.estimation.truth import VehicleEstimate
+from autopilot.estimation.interface import VehicleEstimate
 from autopilot.mission.items import (
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
@@ -26,8 +26,8 @@ from autopilot.mission.items import (
     MissionItem,
 )
 from autopilot.navigation.planner import WaypointTrajectory, plan_trajectory
+from autopilot.navigation.setpoint import Setpoint, Trajectory
 from autopilot.settings import FlightSettings
-from autopilot.navigation.trajectory import Setpoint, Trajectory
 from sitl.common.frames import Home, Vector3
 
 FRAME_GLOBAL_RELATIVE_ALT_INT = 6

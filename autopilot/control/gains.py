@@ -10,7 +10,7 @@ import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
-from sitl.common.airframe import ConfigError
+from sitl.common.config import ConfigError
 
 Triple = tuple[float, float, float]
 

@@ -12,39 +12,34 @@ still run, so their estimates are logged for comparison, but the baseline does n
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from autopilot.control.attitude import (
     body_torque,
     cntsm_virtual_torque,
     known_dynamics,
     virtual_torque,
 )
-from autopilot.estimation.truth import VehicleEstimate
 from autopilot.control.gains import Gains
 from autopilot.control.hsmo import Hsmo
+from autopilot.control.interface import ControlOutput
 from autopilot.control.mixer import allocate
 from autopilot.control.position import attitude_reference, cndi_acceleration, thrust_acceleration
-from autopilot.navigation.trajectory import Setpoint
-from sitl.common.frames import Vector3, wrap_pi
+from autopilot.estimation.interface import VehicleEstimate
+from autopilot.navigation.setpoint import Setpoint
 from sitl.common.airframe import VehicleParams, rotor_wrench
+from sitl.common.frames import Vector3, wrap_pi
 
-CONTROL_COLUMNS = (
-    "t xd yd zd psid vxd vyd vzd axd ayd azd a_xu a_yu a_zu phid thetad U_L_cmd "
+SIGNAL_NAMES = tuple((
+    "xd yd zd psid vxd vyd vzd axd ayd azd a_xu a_yu a_zu phid thetad U_L_cmd "
     "tau_x_cmd tau_y_cmd tau_z_cmd w1_cmd w2_cmd w3_cmd w4_cmd Fdx_hat Fdy_hat Fdz_hat "
     "e_phi e_theta e_psi edot_phi_hat edot_theta_hat edot_psi_hat DA1_hat DA2_hat DA3_hat "
     "sigma1 sigma2 sigma3"
-).split()
-
-
-@dataclass(frozen=True)
-class ControlOutput:
-    rotor_speeds: tuple[float, float, float, float]  # rad/s, within [0, omega_max]
-    log_row: tuple[float, ...]  # values for CONTROL_COLUMNS
+).split())
 
 
 class HsmoController:
     """Composite HSMO controller (or the traditional baseline) for one vehicle model."""
+
+    signal_names = SIGNAL_NAMES
 
     def __init__(self, vehicle: VehicleParams, gains: Gains, composite: bool = True) -> None:
         self.vehicle = vehicle
@@ -57,6 +52,10 @@ class HsmoController:
         self._yaw_unwrapped: float | None = None
         # (measurement, known input) per observer from the last tick, integrated at this one
         self._pending: list[tuple[Hsmo, float, float]] = []
+
+    @property
+    def name(self) -> str:
+        return "composite" if self.composite else "traditional"
 
     @property
     def gains(self) -> Gains:
@@ -160,10 +159,10 @@ class HsmoController:
         self._last_t = t
         self._last_error = e_att  # type: ignore[assignment]
 
-        row = (
-            t, *sp.position, sp.yaw, *sp.velocity, *sp.acceleration, *a_u, roll_d, pitch_d,
+        signals = (
+            *sp.position, sp.yaw, *sp.velocity, *sp.acceleration, *a_u, roll_d, pitch_d,
             lift, *torque, *omega, *f_hat, *e_att,
             *(obs.z2 for obs in self.attitude_observers),
             *(obs.z3 for obs in self.attitude_observers), *sigma,
         )
-        return ControlOutput(omega, row)  # type: ignore[arg-type]
+        return ControlOutput(omega, signals)  # type: ignore[arg-type]

@@ -34,7 +34,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.control.gains import Gains
 from autopilot.gcs.link import COMPONENT_ID, SYSTEM_ID, Outbox, Peer, addressed_to_us
 from autopilot.settings import FlightSettings
-from sitl.common.airframe import ConfigError
+from sitl.common.config import ConfigError
 
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32  # 9
 INT32 = mavlink.MAV_PARAM_TYPE_INT32  # 6

@@ -14,60 +14,48 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.battery import Battery, rotor_power
 from autopilot.commander.commander import Commander, Mode
-from autopilot.estimation.truth import VehicleEstimate
-from mavlink_link.codec import GpsSample
+from autopilot.estimation.interface import VehicleEstimate
+from autopilot.flight_stack import FlightStack
 from sitl.common.frames import Home, flip, flip_euler, flip_quaternion
+from sitl.common.samples import GpsSample
 
 M = mavlink
 FLIGHT_SW_VERSION = (1 << 24) | (14 << 16) | (0 << 8) | 255  # "1.14.0 release", as PX4 encodes
 
 
 @dataclass
-class Battery:
-    """A 4S lithium-polymer pack: current from the rotors' mechanical power, voltage from charge.
-
-    Simple on purpose: ground stations want plausible numbers, not an electrochemical model.
-    """
-
-    cells: int = 4
-    capacity_mah: float = 5000.0
-    efficiency: float = 0.7
-    consumed_mah: float = 0.0
-
-    def update(self, rotor_power_w: float, dt: float) -> None:
-        current = self.current(rotor_power_w)
-        self.consumed_mah += current * dt / 3.6
-
-    def current(self, rotor_power_w: float) -> float:
-        return 0.3 + rotor_power_w / self.efficiency / max(self.voltage, 1.0)
-
-    @property
-    def remaining(self) -> float:
-        return max(0.0, 1.0 - self.consumed_mah / self.capacity_mah)
-
-    @property
-    def cell_voltage(self) -> float:
-        return 3.5 + 0.7 * self.remaining
-
-    @property
-    def voltage(self) -> float:
-        return self.cells * self.cell_voltage
-
-
-@dataclass
 class VehicleView:
-    """What telemetry reads: set by the autopilot every control tick."""
+    """What telemetry reads: the flight stack's state and the link's health."""
 
     home: Home
-    commander: Commander
-    battery: Battery
-    state: VehicleEstimate | None = None
-    gps: GpsSample | None = None
-    sim_time: float = 0.0
-    rotor_fraction: float = 0.0  # mean rotor command / omega_max (throttle)
-    sensors_ok: bool = False  # HIL_SENSOR arriving
-    started_wall: float = time.time()
+    stack: FlightStack
+    sensors_ok: bool = False  # HIL_SENSOR arriving (set by the runner from the wall clock)
+
+    @property
+    def commander(self) -> Commander:
+        return self.stack.commander
+
+    @property
+    def battery(self) -> Battery:
+        return self.stack.battery
+
+    @property
+    def state(self) -> VehicleEstimate | None:
+        return self.stack.state
+
+    @property
+    def gps(self) -> GpsSample | None:
+        return self.stack.gps
+
+    @property
+    def sim_time(self) -> float:
+        return self.stack.time
+
+    @property
+    def rotor_fraction(self) -> float:
+        return self.stack.rotor_fraction
 
 
 SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -109,11 +97,6 @@ def sys_status(v: VehicleView) -> M.MAVLink_message:
         present, present, healthy, 200, int(b.voltage * 1000),
         int(b.current(_rotor_power(v)) * 100), int(b.remaining * 100), 0, 0, 0, 0, 0, 0,
     )
-
-
-def rotor_power(rotor_fraction: float, armed: bool) -> float:
-    """Rough mechanical power [W] of four rotors at a mean throttle (hover ~ 30 W)."""
-    return 4 * 110.0 * rotor_fraction**3 if armed else 0.0
 
 
 def _rotor_power(v: VehicleView) -> float:

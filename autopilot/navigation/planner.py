@@ -51,7 +51,7 @@ from autopilot.mission.items import (
     MissionItem,
     validate_item,
 )
-from autopilot.navigation.trajectory import Setpoint
+from autopilot.navigation.setpoint import Setpoint
 
 # Peak of the smoothstep's slope: a ramp changing speed by dv in time T peaks at 1.875 dv / T.
 _PEAK = 1.875

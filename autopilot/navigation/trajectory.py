@@ -1,47 +1,22 @@
-"""Setpoints and trajectories: what the position loop tracks.
+"""Trajectory files: sampled references flown from a scenario.
 
-A trajectory is anything with ``duration`` and ``sample(t) -> Setpoint``. A trajectory file
-(CSV: ``t, x, y, z, yaw``; seconds, metres and radians in the paper frame, x north, y west,
-z up, yaw counter-clockwise from north) is interpolated by a quintic spline, so position,
-velocity and acceleration feed-forward are smooth (C^4), and the derivatives come from the
-spline, not from the controller. Before the first row and after the last the setpoint holds
-that row's position and yaw at rest.
+A trajectory file (CSV: ``t, x, y, z, yaw``; seconds, metres and radians in the paper frame,
+x north, y west, z up, yaw counter-clockwise from north) is interpolated by a quintic spline,
+so position, velocity and acceleration feed-forward are smooth (C^4), and the derivatives come
+from the spline, not from the controller. Before the first row and after the last the setpoint
+holds that row's position and yaw at rest.
 """
 
 from __future__ import annotations
 
 import bisect
-import math
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 from scipy.interpolate import PPoly, make_interp_spline
 
-from sitl.common.airframe import ConfigError
-
-Vector3 = tuple[float, float, float]
-
-
-@dataclass(frozen=True)
-class Setpoint:
-    position: Vector3  # paper frame, m
-    velocity: Vector3  # m/s
-    acceleration: Vector3  # m/s^2
-    yaw: float  # rad, paper frame
-    yaw_rate: float  # rad/s
-
-
-class Trajectory(Protocol):
-    duration: float
-
-    def sample(self, t: float) -> Setpoint: ...
-
-
-def hold(position: Vector3, yaw: float) -> Setpoint:
-    """A setpoint at rest."""
-    return Setpoint(position, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), yaw, 0.0)
+from autopilot.navigation.setpoint import Setpoint, hold
+from sitl.common.config import ConfigError
 
 
 class SampledTrajectory:
@@ -126,7 +101,3 @@ class SampledTrajectory:
             pos[3], vel[3],
         )
 
-
-def wrap_to_near(angle: float, reference: float) -> float:
-    """The angle equal to ``angle`` modulo 2 pi that is nearest to ``reference``."""
-    return reference + math.remainder(angle - reference, 2 * math.pi)

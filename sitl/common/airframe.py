@@ -10,29 +10,11 @@ seen from above, 2 and 4 clockwise.
 from __future__ import annotations
 
 import math
-import tomllib
-from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
 
+from sitl.common.config import ConfigError, read_toml
 from sitl.common.frames import RAD_S_TO_RPM
-
-
-class ConfigError(ValueError):
-    """A data file (vehicle, gains, scenario, trajectory) is malformed; the message says where."""
-
-
-def read_vector3(table: Mapping[str, Any], key: str, where: str) -> tuple[float, float, float]:
-    """``table[key]`` as three floats (default zeros); ``where`` names the table in errors."""
-    value = table.get(key, [0.0, 0.0, 0.0])
-    try:
-        if isinstance(value, str) or len(value) != 3:
-            raise TypeError
-        x, y, z = (float(c) for c in value)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{where} '{key}' must be a list of 3 numbers, got {value!r}") from exc
-    return (x, y, z)
 
 
 @dataclass(frozen=True)
@@ -64,10 +46,7 @@ class VehicleParams:
 def load_vehicle(path: str | Path) -> VehicleParams:
     """Read a vehicle TOML file; every number must be positive. Raises :class:`ConfigError`."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read vehicle file: {exc}") from exc
+    data = read_toml(path, "vehicle file")
     body = data.get("vehicle", data)
     values: dict[str, object] = {"name": str(body.get("name", path.stem))}
     if "max_rotor_speed_rpm" in body:

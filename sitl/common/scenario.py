@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sitl.common.config import ConfigError
 from sitl.common.frames import Home
-from sitl.common.airframe import ConfigError
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,46 @@
+"""The flight battery the autopilot reports: a simple pack drained by the rotors' power.
+
+Simple on purpose: ground stations want plausible numbers (voltage, current, remaining), not an
+electrochemical model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class Battery:
+    """A 4S lithium-polymer pack: current from the rotors' mechanical power, voltage from charge.
+
+    Simple on purpose: ground stations want plausible numbers, not an electrochemical model.
+    """
+
+    cells: int = 4
+    capacity_mah: float = 5000.0
+    efficiency: float = 0.7
+    consumed_mah: float = 0.0
+
+    def update(self, rotor_power_w: float, dt: float) -> None:
+        current = self.current(rotor_power_w)
+        self.consumed_mah += current * dt / 3.6
+
+    def current(self, rotor_power_w: float) -> float:
+        return 0.3 + rotor_power_w / self.efficiency / max(self.voltage, 1.0)
+
+    @property
+    def remaining(self) -> float:
+        return max(0.0, 1.0 - self.consumed_mah / self.capacity_mah)
+
+    @property
+    def cell_voltage(self) -> float:
+        return 3.5 + 0.7 * self.remaining
+
+    @property
+    def voltage(self) -> float:
+        return self.cells * self.cell_voltage
+
+
+def rotor_power(rotor_fraction: float, armed: bool) -> float:
+    """Rough mechanical power [W] of four rotors at a mean throttle (hover ~ 30 W)."""
+    return 4 * 110.0 * rotor_fraction**3 if armed else 0.0

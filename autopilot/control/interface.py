@@ -1,0 +1,53 @@
+"""The controller interface: state and setpoint in, rotor speeds and named log signals out.
+
+A controller is anything with ``update(t, state, setpoint) -> ControlOutput``, a ``reset()``
+(called while the vehicle idles on the ground) and the names of the signals it logs. The flight
+stack turns the rotor speeds into the actuator command on the wire; the controller never sees
+MAVLink, sockets or the commander. Register it in :mod:`autopilot.control.registry` to select it
+by name from a scenario or the command line. Example, a hover-thrust-only controller::
+
+    class HoverThrust:
+        name = "hover_thrust"
+        signal_names = ("U_L_cmd",)
+
+        def __init__(self, vehicle: VehicleParams, gains: object = None) -> None:
+            self.vehicle = vehicle
+
+        def reset(self) -> None:
+            pass
+
+        def update(self, t: float, state: VehicleEstimate, sp: Setpoint) -> ControlOutput:
+            lift = self.vehicle.mass * self.vehicle.gravity
+            return ControlOutput(allocate(self.vehicle, lift, 0.0, 0.0, 0.0), (lift,))
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+from autopilot.estimation.interface import VehicleEstimate
+from autopilot.navigation.setpoint import Setpoint
+
+Rotors = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One control tick's result."""
+
+    rotor_speeds: Rotors  # rad/s, each within [0, omega_max] of the controller's model
+    signals: tuple[float, ...]  # values of the controller's ``signal_names``, in that order
+
+
+class Controller(Protocol):
+    name: str
+    signal_names: tuple[str, ...]  # column names of ``ControlOutput.signals`` in autopilot.csv
+
+    def update(self, t: float, state: VehicleEstimate, setpoint: Setpoint) -> ControlOutput:
+        """One tick at simulated time ``t`` [s] (ticks may be irregular; t never decreases)."""
+        ...
+
+    def reset(self) -> None:
+        """Forget internal state (observers, integrators, filters) before a fresh start."""
+        ...

@@ -1,0 +1,39 @@
+"""The setpoint interface: what the position loop tracks, and anything that produces it.
+
+A setpoint source (a trajectory file, a waypoint plan, a reference filter following a target)
+is anything with ``duration`` and ``sample(t) -> Setpoint``, ``t`` in seconds from its start.
+Example, a hover at 2 m that turns slowly::
+
+    class SlowTurn:
+        duration = math.inf
+
+        def sample(self, t: float) -> Setpoint:
+            return Setpoint((0.0, 0.0, 2.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.1 * t, 0.1)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+from sitl.common.frames import Vector3
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    position: Vector3  # paper frame (NWU), m
+    velocity: Vector3  # m/s
+    acceleration: Vector3  # m/s^2
+    yaw: float  # rad, paper frame (counter-clockwise from north)
+    yaw_rate: float  # rad/s
+
+
+class Trajectory(Protocol):
+    duration: float  # s; math.inf for a source without an end
+
+    def sample(self, t: float) -> Setpoint: ...
+
+
+def hold(position: Vector3, yaw: float) -> Setpoint:
+    """A setpoint at rest."""
+    return Setpoint(position, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), yaw, 0.0)

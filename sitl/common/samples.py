@@ -1,0 +1,84 @@
+"""The simulator link's contract in typed form: what the plant measures at one physics step and
+what the autopilot answers (DESIGN.md, "The simulator link").
+
+Everything here is in the project's frame (:mod:`sitl.common.frames`): world NWU, body FLU.
+The plant produces these values, the autopilot consumes them; between two processes
+:mod:`mavlink_link.codec` carries them as MAVLink messages, and in one process
+(:func:`sitl.simulate.simulate`) they are handed over directly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sitl.common.frames import Quaternion, Vector3
+
+# HIL_SENSOR fields_updated bits, PX4's grouping: accel 0-2, gyro 3-5, mag 6-8, baro 9, 11, 12.
+SENSOR_ACCEL = 0b111
+SENSOR_GYRO = 0b111 << 3
+SENSOR_MAG = 0b111 << 6
+SENSOR_BARO = (1 << 9) | (1 << 11) | (1 << 12)
+SENSOR_ALL = SENSOR_ACCEL | SENSOR_GYRO | SENSOR_MAG | SENSOR_BARO
+
+
+@dataclass(frozen=True)
+class ImuSample:
+    """What HIL_SENSOR carries, in body FLU: specific force, rates, field, barometer."""
+
+    time_usec: int
+    specific_force: Vector3  # m/s^2
+    angular_rate: Vector3  # rad/s
+    magnetic_field: Vector3  # gauss
+    pressure_hpa: float
+    pressure_altitude: float  # m
+    temperature: float  # deg C
+    fields_updated: int = SENSOR_ALL
+
+
+@dataclass(frozen=True)
+class TruthSample:
+    """The true vehicle state: position/velocity (NWU), attitude (FLU->NWU), rates (FLU)."""
+
+    time_usec: int
+    position: Vector3
+    velocity: Vector3
+    attitude: Quaternion
+    angular_rate: Vector3
+    acceleration: Vector3 = (0.0, 0.0, 0.0)  # world, m/s^2 (HIL_STATE_QUATERNION only)
+
+
+@dataclass(frozen=True)
+class GpsSample:
+    """A GPS fix: geodetic position and NWU velocity."""
+
+    time_usec: int
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+    velocity: Vector3
+    satellites: int = 12
+    fix_type: int = 3  # 3D fix
+
+
+@dataclass(frozen=True)
+class SensorFrame:
+    """One physics step as the autopilot receives it: the IMU sample that marks the step, the GPS
+    fix if one is due at this step, and the ground truth if the plant sends it."""
+
+    imu: ImuSample
+    gps: GpsSample | None = None
+    truth: TruthSample | None = None
+
+    @property
+    def time_usec(self) -> int:
+        return self.imu.time_usec
+
+
+@dataclass(frozen=True)
+class ActuatorCommand:
+    """HIL_ACTUATOR_CONTROLS: rotor i+1 speed as omega_i / omega_max in [0, 1]."""
+
+    time_usec: int
+    rotor_fractions: tuple[float, float, float, float]
+    armed: bool
+    lockstep: bool = True
