@@ -1,5 +1,6 @@
-"""Shared fixtures: flights through both processes (plant and autopilot as OS processes on free
-UDP ports, lockstep), each flown once per test session and reused by the tests that read it."""
+"""Test layout: ``tests/unit`` runs in one process (fast: ``pytest tests/unit``);
+``tests/flight`` starts the plant and the autopilot as OS processes on free ports, and the real
+ground-station tools against them. Every test in ``tests/flight`` is marked ``flight``."""
 
 from __future__ import annotations
 
@@ -7,34 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from sitl import report
-from sitl.cli import fly
-
-ROOT = Path(__file__).resolve().parents[1]
-SCENARIO = ROOT / "missions" / "scenarios" / "zhao2020_sec4.toml"
-PAPER_GAINS = ROOT / "missions" / "gains" / "paper_sec41.toml"
-TUNED_GAINS = ROOT / "missions" / "gains" / "tuned_heading.toml"
+FLIGHT = Path(__file__).resolve().parent / "flight"
 
 
-def _flight(tmp_path_factory: pytest.TempPathFactory, name: str, controller: str,
-            gains: Path) -> dict:
-    out = tmp_path_factory.mktemp(name)
-    code = fly(SCENARIO, out, controller, gains, quiet=True)
-    assert code == 0, f"{name}: plant exited with {code}"
-    ts = report.merge_logs(out / "plant.csv", out / "autopilot.csv", out / "timeseries.csv")
-    return {"dir": out, "ts": ts, "metrics": report.compute_metrics(ts)}
-
-
-@pytest.fixture(scope="session")
-def composite_paper(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    return _flight(tmp_path_factory, "composite_paper", "composite", PAPER_GAINS)
-
-
-@pytest.fixture(scope="session")
-def composite_tuned(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    return _flight(tmp_path_factory, "composite_tuned", "composite", TUNED_GAINS)
-
-
-@pytest.fixture(scope="session")
-def traditional_paper(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    return _flight(tmp_path_factory, "traditional_paper", "traditional", PAPER_GAINS)
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if FLIGHT in Path(str(item.fspath)).resolve().parents:
+            item.add_marker(pytest.mark.flight)

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from sitl.cli import fly, free_udp_port
-from tests.conftest import PAPER_GAINS, ROOT, SCENARIO
+from tests.paths import PAPER_GAINS, ROOT, SCENARIO
 
 SHORT = 2.0  # simulated seconds: enough to leave the ground, cheap to fly
 

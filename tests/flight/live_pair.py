@@ -13,7 +13,7 @@ from pathlib import Path
 
 from sitl.cli import _stop, free_udp_port
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 GROUND_STATION = ROOT / "missions" / "scenarios" / "ground_station.toml"
 
 

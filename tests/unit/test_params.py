@@ -32,7 +32,7 @@ from autopilot.gcs.params import (
 from autopilot.settings import FlightSettings
 from sitl.common.airframe import load_vehicle
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 GCS = Peer("gcs", ("127.0.0.1", 14550), 255, mavlink.MAV_COMP_ID_MISSIONPLANNER)
 API = Peer("api", ("127.0.0.1", 14540), 245, mavlink.MAV_COMP_ID_MISSIONPLANNER)
 

@@ -36,7 +36,7 @@ from mavsdk.asyncio.plugins.telemetry import (  # noqa: E402
     TelemetryAsync,
 )
 
-from tests.live_pair import live_pair  # noqa: E402
+from tests.flight.live_pair import live_pair  # noqa: E402
 
 HOME = (47.397742, 8.545594, 488.0)  # PX4's default SITL home, as in ground_station.toml
 ALTITUDE = 10.0  # m above home

@@ -22,7 +22,7 @@ from autopilot.mission.items import (
 )
 from autopilot.navigation.planner import WaypointTrajectory, plan_trajectory
 
-MISSIONS = Path(__file__).resolve().parent.parent / "missions" / "plans"
+MISSIONS = Path(__file__).resolve().parents[2] / "missions" / "plans"
 HOME = (47.397742, 8.545594, 488.0)
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
 NAN = math.nan

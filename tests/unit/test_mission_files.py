@@ -28,7 +28,7 @@ from autopilot.mission.items import (
     validate_item,
 )
 
-MISSIONS = Path(__file__).resolve().parent.parent / "missions" / "plans"
+MISSIONS = Path(__file__).resolve().parents[2] / "missions" / "plans"
 HOME = (47.397742, 8.545594, 488.0)
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
 NAN = math.nan

@@ -15,9 +15,9 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
 from autopilot.mission.files import load_mission
-from tests.live_pair import LivePair, live_pair
+from tests.flight.live_pair import LivePair, live_pair
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SQUARE = ROOT / "missions" / "plans" / "takeoff_square_land.waypoints"
 SURVEY = ROOT / "missions" / "plans" / "survey.plan"
 

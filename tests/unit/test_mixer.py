@@ -16,7 +16,7 @@ import pytest
 from autopilot.control.mixer import allocate, rotor_speeds_squared
 from sitl.common.airframe import load_vehicle, rotor_wrench
 
-VEHICLE_FILE = Path(__file__).resolve().parent.parent / "missions/vehicles/zhao2020_table1.toml"
+VEHICLE_FILE = Path(__file__).resolve().parents[2] / "missions/vehicles/zhao2020_table1.toml"
 
 
 @pytest.fixture(scope="module")

@@ -32,9 +32,9 @@ from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from autopilot.control.gains import load_gains  # noqa: E402
 from autopilot.gcs.params import ParameterTable  # noqa: E402
-from tests.live_pair import live_pair  # noqa: E402
+from tests.flight.live_pair import live_pair  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SQUARE = ROOT / "missions" / "plans" / "takeoff_square_land.waypoints"
 GAINS = ROOT / "missions" / "gains" / "tuned_heading.toml"  # the ground_station scenario's
 TEST_BUDGET = 180.0  # wall seconds for the whole flight, start to disarm

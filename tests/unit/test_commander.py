@@ -16,7 +16,7 @@ from autopilot.settings import FlightSettings
 from plant.rigid_body import RigidBody, RigidBodyState, Wrench
 from sitl.common.airframe import load_vehicle, rotor_wrench
 from sitl.common.frames import Home, euler_from_quaternion
-from tests.conftest import ROOT, TUNED_GAINS
+from tests.paths import ROOT, TUNED_GAINS
 
 VEHICLE = load_vehicle(ROOT / "missions" / "vehicles" / "zhao2020_table1.toml")
 HOME = Home()

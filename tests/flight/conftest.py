@@ -1,0 +1,36 @@
+"""Shared fixtures: flights through both processes (plant and autopilot as OS processes on free
+UDP ports, lockstep), each flown once per test session and reused by the tests that read it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from sitl import report
+from sitl.cli import fly
+from tests.paths import PAPER_GAINS, SCENARIO, TUNED_GAINS
+
+
+def _flight(tmp_path_factory: pytest.TempPathFactory, name: str, controller: str,
+            gains: Path) -> dict:
+    out = tmp_path_factory.mktemp(name)
+    code = fly(SCENARIO, out, controller, gains, quiet=True)
+    assert code == 0, f"{name}: plant exited with {code}"
+    ts = report.merge_logs(out / "plant.csv", out / "autopilot.csv", out / "timeseries.csv")
+    return {"dir": out, "ts": ts, "metrics": report.compute_metrics(ts)}
+
+
+@pytest.fixture(scope="session")
+def composite_paper(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    return _flight(tmp_path_factory, "composite_paper", "composite", PAPER_GAINS)
+
+
+@pytest.fixture(scope="session")
+def composite_tuned(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    return _flight(tmp_path_factory, "composite_tuned", "composite", TUNED_GAINS)
+
+
+@pytest.fixture(scope="session")
+def traditional_paper(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    return _flight(tmp_path_factory, "traditional_paper", "traditional", PAPER_GAINS)

@@ -1,0 +1,12 @@
+"""Where the tests find the project's data files."""
+
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MISSIONS = ROOT / "missions"
+SCENARIO = MISSIONS / "scenarios" / "zhao2020_sec4.toml"
+GROUND_STATION = MISSIONS / "scenarios" / "ground_station.toml"
+VEHICLE = MISSIONS / "vehicles" / "zhao2020_table1.toml"
+PAPER_GAINS = MISSIONS / "gains" / "paper_sec41.toml"
+TUNED_GAINS = MISSIONS / "gains" / "tuned_heading.toml"
+PLANS = MISSIONS / "plans"
