@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -45,6 +46,46 @@ class SimulationStats:
         return self.steps * dt_usec * 1e-6 / max(self.wall_time, 1e-9)
 
 
+class Simulation:
+    """The loop, one step at a time (tests and tools that act between steps use this;
+    :func:`simulate` runs it to the end)."""
+
+    def __init__(self, plant: PlantModel, autopilot: AutopilotPort,
+                 log: CsvLog | None = None) -> None:
+        self.plant = plant
+        self.autopilot = autopilot
+        self.log = log
+        self.k = 0  # the next step to fly
+        self.last_command: ActuatorCommand | None = None
+
+    @property
+    def time(self) -> float:
+        """Simulated time of the next step [s]."""
+        return self.k * self.plant.dt_usec * 1e-6
+
+    def step(self, advance: bool = True) -> ActuatorCommand:
+        """Fly step k: sense, exchange, apply, log, then (unless it is the last) integrate."""
+        plant = self.plant
+        frame = plant.sense(self.k)
+        command = self.autopilot.exchange(frame)
+        plant.apply(command)
+        if self.log is not None:
+            self.log.append(plant.log_row())
+        if advance:
+            plant.advance()
+        self.k += 1
+        self.last_command = command
+        return command
+
+    def run(self, seconds: float, until: Callable[[], bool] | None = None) -> bool:
+        """Fly ``seconds`` more (stopping early when ``until()`` becomes true; then True)."""
+        for _ in range(int(round(seconds * 1e6 / self.plant.dt_usec))):
+            self.step()
+            if until is not None and until():
+                return True
+        return until is None
+
+
 def simulate(plant: PlantModel, autopilot: AutopilotPort, duration: float, *,
              log: CsvLog | None = None, progress: str | None = None,
              progress_every: float = 5.0) -> SimulationStats:
@@ -53,23 +94,16 @@ def simulate(plant: PlantModel, autopilot: AutopilotPort, duration: float, *,
     ``progress_every`` simulated seconds (None: quiet)."""
     n_steps = int(round(duration * 1e6 / plant.dt_usec))
     every = max(1, int(round(progress_every * 1e6 / plant.dt_usec)))
-    stats = SimulationStats()
+    sim = Simulation(plant, autopilot, log)
     started = time.monotonic()
     for k in range(n_steps + 1):
-        frame = plant.sense(k)
-        plant.apply(autopilot.exchange(frame))
-        if log is not None:
-            log.append(plant.log_row())
-        if k < n_steps:
-            plant.advance()
+        sim.step(advance=k < n_steps)
         if progress is not None and k and k % every == 0:
             t = k * plant.dt_usec * 1e-6
             wall = time.monotonic() - started
             print(f"{progress}: t = {t:6.1f} / {duration:.1f} s  ({t / wall:5.1f}x real time)",
                   file=sys.stderr, flush=True)
-    stats.steps = n_steps + 1
-    stats.wall_time = time.monotonic() - started
-    return stats
+    return SimulationStats(n_steps + 1, time.monotonic() - started)
 
 
 class InProcessAutopilot:
