@@ -23,6 +23,10 @@ from pathlib import Path
 from sitl import report
 from sitl.common.config import ConfigError
 from sitl.common.scenario import load_scenario
+from sitl.simulate import fly_in_process
+
+MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+GROUND_STATION = MISSIONS / "scenarios" / "ground_station.toml"
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -49,11 +53,14 @@ def fly(
     free_run: bool = False, speed: float = 1.0, duration: float | None = None,
     extra_plant: list[str] | None = None, quiet: bool = False, port: int | None = None,
     autopilot_target: int | None = None, extra_autopilot: list[str] | None = None,
+    gcs: tuple[str, str] | None = None,
 ) -> int:
     """One flight through both processes. Returns the plant's exit code (0 on success).
 
     ``port`` is the plant's UDP port (default: a free one); ``autopilot_target`` the port the
-    autopilot sends to (default: the plant's; tests put a lossy relay in between).
+    autopilot sends to (default: the plant's; tests put a lossy relay in between). ``gcs`` is
+    (ground-station address, API address) for telemetry; None (the default) opens no
+    ground-station link at all, so nothing outside can see or steer the flight.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     port = port or free_udp_port()
@@ -70,6 +77,7 @@ def fly(
                      "--controller", controller, "--log-dir", str(out_dir)]
     if gains:
         autopilot_cmd += ["--gains", str(gains)]
+    autopilot_cmd += ["--no-gcs"] if gcs is None else ["--gcs", gcs[0], "--api", gcs[1]]
     autopilot_cmd += extra_autopilot or []
     stderr = subprocess.DEVNULL if quiet else None
     # Children get their own process group, so the launcher alone handles Ctrl-C and stops them
@@ -105,13 +113,21 @@ def cmd_run(args: argparse.Namespace) -> int:
     gains_name = (args.gains.stem if args.gains
                   else Path(scenario.autopilot.get("gains", "scenario")).stem)
     runs, metrics = {}, {}
+    gcs = None if args.gcs is None else (args.gcs, args.api)
     for c in controllers:
         label = c
         flight_dir = run_dir / label
+        how = "in one process" if args.in_process else "through both processes"
         print(f"sitl: flying {scenario.name} with the {c} controller (gains {gains_name}) "
-              f"-> {flight_dir}", file=sys.stderr, flush=True)
-        code = fly(args.scenario, flight_dir, c, args.gains, args.free_run, args.speed,
-                   args.duration)
+              f"{how} -> {flight_dir}", file=sys.stderr, flush=True)
+        if args.in_process:
+            flight_dir.mkdir(parents=True, exist_ok=True)
+            fly_in_process(args.scenario, flight_dir, c, args.gains, args.duration,
+                           progress="sitl")
+            code = 0
+        else:
+            code = fly(args.scenario, flight_dir, c, args.gains, args.free_run, args.speed,
+                       args.duration, gcs=gcs)
         if code != 0:
             print(f"sitl: the {c} flight failed (plant exit code {code})", file=sys.stderr)
             return code
@@ -131,14 +147,15 @@ def cmd_fly(args: argparse.Namespace) -> int:
     """One live flight for ground stations: free-run at 1x by default, until Ctrl-C."""
     scenario = load_scenario(args.scenario)
     out = args.out or Path("runs") / f"{scenario.name}-{datetime.now():%Y%m%d-%H%M%S}"
-    extra = ["--gcs", args.gcs, "--api", args.api]
+    extra: list[str] = []
     if args.mission:
         extra += ["--mission", str(args.mission)]
     controller = args.controller or scenario.autopilot.get("controller", "composite")
     print(f"sitl: vehicle up; ground stations: udp {args.gcs} (QGroundControl, MAVProxy), "
           f"{args.api} (MAVSDK); logs in {out}. Ctrl-C stops.", file=sys.stderr, flush=True)
     return fly(args.scenario, out, controller, args.gains, free_run=not args.lockstep,
-               speed=args.speed, duration=args.duration, extra_autopilot=extra)
+               speed=args.speed, duration=args.duration, extra_autopilot=extra,
+               gcs=(args.gcs, args.api))
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -170,11 +187,17 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--free-run", action="store_true", help="wall-clock paced, not lockstep")
     run.add_argument("--speed", type=float, default=1.0, help="free-run speed factor")
     run.add_argument("--no-plots", action="store_true", help="metrics only, no PNG figures")
+    run.add_argument("--in-process", action="store_true",
+                     help="plant and flight stack in this process (same logs as the pair)")
+    run.add_argument("--gcs", metavar="HOST:PORT",
+                     help="also serve ground stations, sending telemetry to HOST:PORT (default: "
+                     "none, so nobody outside can steer the experiment)")
+    run.add_argument("--api", default="127.0.0.1:14540", metavar="HOST:PORT",
+                     help="with --gcs: where API-client telemetry goes (MAVSDK)")
     run.set_defaults(func=cmd_run)
     live = sub.add_parser("fly", help="run the pair for ground stations (free-run, live)")
     live.add_argument("scenario", type=Path, nargs="?",
-                      default=Path(__file__).resolve().parents[1] / "missions"
-                      / "scenarios" / "ground_station.toml", help="scenario (default: ground_station.toml)")
+                      default=GROUND_STATION, help="scenario (default: ground_station.toml)")
     live.add_argument("--mission", type=Path, help="mission file (.plan / WPL) to preload")
     live.add_argument("--controller", choices=("composite", "traditional"))
     live.add_argument("--gains", type=Path)

@@ -22,13 +22,17 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol
 
+from autopilot.build import build_stack, load_setup
 from autopilot.flight_stack import FlightStack
 from mavlink_link.codec import as_received, command_as_received
+from plant.build import build_plant
 from plant.model import PlantModel
 from sitl.common.logs import CsvLog
 from sitl.common.samples import ActuatorCommand, SensorFrame
+from sitl.common.scenario import load_scenario
 
 
 class AutopilotPort(Protocol):
@@ -131,3 +135,20 @@ class InProcessAutopilot:
             self.log.append((frame.time_usec * 1e-6, *result.signals))
         command = result.command
         return command_as_received(command) if self.wire_rounding else command
+
+
+def fly_in_process(scenario: Path, out_dir: Path | None, controller: str | None = None,
+                   gains: Path | None = None, duration: float | None = None,
+                   progress: str | None = None) -> SimulationStats:
+    """One flight of a scenario in this process, writing the same ``plant.csv`` and
+    ``autopilot.csv`` as the pair does (``out_dir`` None: no logs)."""
+    sc = load_scenario(scenario)
+    plant = build_plant(sc)
+    stack = build_stack(load_setup(sc, controller=controller, gains=gains))
+    if out_dir is None:
+        return simulate(plant, InProcessAutopilot(stack), duration or sc.duration,
+                        progress=progress)
+    with CsvLog(out_dir / "plant.csv", plant.log_columns) as plant_log, \
+            CsvLog(out_dir / "autopilot.csv", stack.log_columns) as autopilot_log:
+        return simulate(plant, InProcessAutopilot(stack, autopilot_log), duration or sc.duration,
+                        log=plant_log, progress=progress)

@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import math
 import socket
+import threading
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -292,7 +294,33 @@ def test_malformed_datagrams_to_the_gcs_socket_change_nothing(gcs) -> None:
     assert ack.result == M.MAV_RESULT_ACCEPTED
 
 
+@contextmanager
+def streaming_setpoints(conn, target, mask: int, hz: float = 100.0) -> Iterator[None]:
+    """Stream SET_POSITION_TARGET_LOCAL_NED from a thread at ``hz`` (wall clock), as an
+    offboard API client does, until the block ends."""
+    stop = threading.Event()
+
+    def send() -> None:
+        while not stop.wait(1.0 / hz):
+            conn.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, mask,
+                                                        *target, 0, 0, 0, 0, 0, 0, 0, 0)
+
+    thread = threading.Thread(target=send, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+
+
 def test_arm_takeoff_offboard_and_loss_of_stream(gcs) -> None:
+    # COM_OF_LOSS_T counts simulated time, as PX4's does in lockstep, while the client streams
+    # on the wall clock: at N times real time a stream at f Hz arrives every N/f simulated
+    # seconds. 100 Hz and 2 s keep a margin up to 200x real time.
+    gcs.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 2.0, M.MAV_PARAM_TYPE_REAL32)
+    assert recv(gcs, "PARAM_VALUE", 5, lambda m: m.param_id == "COM_OF_LOSS_T"
+                and m.param_value == 2.0) is not None
     ack = command(gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     assert ack.result == M.MAV_RESULT_ACCEPTED
     ack = command(gcs, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, 488.0 + 4)
@@ -301,20 +329,12 @@ def test_arm_takeoff_offboard_and_loss_of_stream(gcs) -> None:
     assert up is not None, "did not climb to 4 m"
     mask = 0b0000_1111_1111_1000  # position only, no yaw
     target = (3.0, 2.0, -4.0)  # NED: 3 m north, 2 m east, 4 m up
-    for _ in range(10):
-        gcs.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, mask,
-                                                   *target, 0, 0, 0, 0, 0, 0, 0, 0)
-        time.sleep(0.05)
-    ack = command(gcs, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0)
-    assert ack.result == M.MAV_RESULT_ACCEPTED
-    arrived = None
-    deadline = time.monotonic() + 40
-    while time.monotonic() < deadline and arrived is None:
-        gcs.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, mask,
-                                                   *target, 0, 0, 0, 0, 0, 0, 0, 0)
-        pos = recv(gcs, "LOCAL_POSITION_NED", 0.1)
-        if pos is not None and math.dist((pos.x, pos.y, pos.z), target) < 0.1:
-            arrived = pos
+    with streaming_setpoints(gcs, target, mask):
+        time.sleep(0.2)
+        ack = command(gcs, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        arrived = recv(gcs, "LOCAL_POSITION_NED", 40,
+                       lambda m: math.dist((m.x, m.y, m.z), target) < 0.1)
     assert arrived is not None, "offboard target not reached"
     lost = recv(gcs, "STATUSTEXT", 10, lambda m: "Offboard setpoints lost" in m.text)
     assert lost is not None  # the stream stopped: the vehicle says so and holds

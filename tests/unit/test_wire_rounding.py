@@ -1,0 +1,58 @@
+"""``codec.as_received`` equals a real pack-and-parse through pymavlink, field for field, for
+random frames and commands: this is what lets the in-process loop fly the pair's numbers."""
+
+from __future__ import annotations
+
+import math
+import random
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from mavlink_link import codec
+from sitl.common.frames import Home, quaternion_from_euler
+from sitl.common.samples import ActuatorCommand, GpsSample, ImuSample, SensorFrame, TruthSample
+
+HOME = Home()
+
+
+def _vec(rng: random.Random, scale: float) -> tuple[float, float, float]:
+    return (rng.uniform(-scale, scale), rng.uniform(-scale, scale), rng.uniform(-scale, scale))
+
+
+def _frame(rng: random.Random, t: int) -> SensorFrame:
+    q = quaternion_from_euler(*_vec(rng, math.pi))
+    imu = ImuSample(t, _vec(rng, 30), _vec(rng, 10), _vec(rng, 0.6), rng.uniform(800, 1100),
+                    rng.uniform(-100, 3000), rng.uniform(-30, 40))
+    truth = TruthSample(t, _vec(rng, 500), _vec(rng, 20), q, _vec(rng, 10), _vec(rng, 20))
+    gps = GpsSample(t, rng.uniform(-89, 89), rng.uniform(-179, 179), rng.uniform(-100, 3000),
+                    _vec(rng, 20)) if rng.random() < 0.5 else None
+    return SensorFrame(imu, gps, truth)
+
+
+def _through_pymavlink(frame: SensorFrame) -> SensorFrame:
+    sender, receiver = mavlink.MAVLink(None), mavlink.MAVLink(None)
+    data = codec.pack_all(sender, codec.encode_frame(frame, HOME))
+    assembler = codec.FrameAssembler()
+    imu = None
+    for msg in receiver.parse_buffer(data):
+        imu = assembler.add(msg) or imu
+    assert imu is not None
+    return assembler.frame(imu)
+
+
+def test_as_received_equals_pack_and_parse_for_random_frames() -> None:
+    rng = random.Random(20201103)
+    for k in range(500):
+        frame = _frame(rng, 1000 * k + rng.randrange(1000))
+        assert codec.as_received(frame) == _through_pymavlink(frame)
+
+
+def test_command_as_received_equals_pack_and_parse() -> None:
+    rng = random.Random(7)
+    link = mavlink.MAVLink(None)
+    for k in range(500):
+        command = ActuatorCommand(k, tuple(rng.uniform(-0.2, 1.2) for _ in range(4)),  # type: ignore
+                                  armed=rng.random() < 0.8)
+        data = codec.encode_actuators(command).pack(link)
+        (msg,) = mavlink.MAVLink(None).parse_buffer(data)
+        assert codec.command_as_received(command) == codec.decode_actuators(msg)
