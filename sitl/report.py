@@ -26,12 +26,13 @@ import numpy as np  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from sitl.common.frames import RAD_S_TO_RPM  # noqa: E402
+
 Timeseries = dict[str, np.ndarray]
 
 AXES_XYZ = ("x", "y", "z")
 ANGLES = ("phi", "theta", "psi")
 ROTORS = ("w1", "w2", "w3", "w4")
-RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 POSITION_BAND_FRACTION = 0.02
 POSITION_BAND_FLOOR_M = 0.05
 ZERO_HEADING_RAD = 1e-9
