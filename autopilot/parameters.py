@@ -15,7 +15,9 @@ Example::
         def __post_init__(self) -> None:
             check_declared(self)
 
-A tuple field takes one MAVLink name per element (``("CNDI_K1_X", "CNDI_K1_Y", "CNDI_K1_Z")``).
+A tuple field takes one MAVLink name per element (``("CNDI_K1_X", "CNDI_K1_Y", "CNDI_K1_Z")``)
+and either one ``doc`` for all of them or a tuple with one per element. Ranges are in wire units
+(``to_wire`` applied): a field in rad/s shown as a deg/s parameter has its range in deg/s.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ class ParamSpec:
     names: tuple[str, ...]
     min: float
     max: float
-    doc: str
+    doc: str | tuple[str, ...]  # one for every name, or one per name
     unit: str = ""
     integer: bool = False  # MAV_PARAM_TYPE_INT32 on the wire
     odd: bool = False  # integers that must be odd (NTSM exponents)
@@ -51,6 +53,22 @@ class ParamSpec:
                 raise ValueError(f"parameter name {name!r} must be 1..16 ASCII characters")
         if not self.min <= self.max:
             raise ValueError(f"{self.names}: min {self.min} > max {self.max}")
+        if isinstance(self.doc, tuple) and len(self.doc) != len(self.names):
+            raise ValueError(f"{self.names}: {len(self.doc)} docs for {len(self.names)} names")
+        if (self.to_wire is None) != (self.from_wire is None):
+            raise ValueError(f"{self.names}: to_wire and from_wire go together")
+
+    def description(self, index: int) -> str:
+        """The description of the element called ``names[index]``."""
+        return self.doc[index] if isinstance(self.doc, tuple) else self.doc
+
+    def wire_value(self, value: float) -> float:
+        """A field element in wire units (what a ground station shows and sets)."""
+        return self.to_wire(value) if self.to_wire else value
+
+    def field_value(self, wire: float) -> float:
+        """A wire value in the field's own units (the inverse of :meth:`wire_value`)."""
+        return self.from_wire(wire) if self.from_wire else wire
 
     def problem(self, value: object) -> str | None:
         """Why ``value`` (in the field's own units) is not allowed, or None."""
@@ -58,7 +76,7 @@ class ParamSpec:
             return f"{value!r} is not a number"
         if not math.isfinite(value):
             return f"{value} is not finite"
-        wire = self.to_wire(value) if self.to_wire else value
+        wire = self.wire_value(value)
         if self.integer and float(wire) != int(wire):
             return f"{value} is not an integer"
         if self.odd and int(wire) % 2 == 0:
@@ -68,8 +86,24 @@ class ParamSpec:
             return f"{wire:g}{unit} is outside [{self.min:g}, {self.max:g}]{unit}"
         return None
 
+    def field_problem(self, value: object) -> str | None:
+        """Why a whole field value (a tuple: one element per name) is not allowed, or None.
 
-def param(default: Any, *names: str, min: float, max: float, doc: str, unit: str = "",
+        The reason names the bad element: ``"(HSMO_LPO_X): 1e+09 is outside [0.001, 10000]"``
+        or ``"needs 3 values, got (1.0,)"``; callers put the field or file key in front.
+        """
+        values = value if isinstance(value, tuple) else (value,)
+        if len(values) != len(self.names):
+            return f"needs {len(self.names)} values, got {value!r}"
+        for name, v in zip(self.names, values, strict=True):
+            reason = self.problem(v)
+            if reason is not None:
+                return f"({name}): {reason}"
+        return None
+
+
+def param(default: Any, *names: str, min: float, max: float, doc: str | tuple[str, ...],
+          unit: str = "",
           integer: bool = False, odd: bool = False,
           to_wire: Callable[[float], float] | None = None,
           from_wire: Callable[[float], float] | None = None) -> Any:
@@ -92,11 +126,6 @@ def declared(cls_or_obj: Any) -> Iterator[tuple[dataclasses.Field[Any], ParamSpe
 def check_declared(obj: Any) -> None:
     """Raise ConfigError naming the first declared field whose value is not allowed."""
     for f, spec in declared(obj):
-        value = getattr(obj, f.name)
-        values = value if isinstance(value, tuple) else (value,)
-        if len(values) != len(spec.names):
-            raise ConfigError(f"'{f.name}' needs {len(spec.names)} values, got {value!r}")
-        for name, v in zip(spec.names, values, strict=True):
-            reason = spec.problem(v)
-            if reason is not None:
-                raise ConfigError(f"'{f.name}' ({name}): {reason}")
+        reason = spec.field_problem(getattr(obj, f.name))
+        if reason is not None:
+            raise ConfigError(f"'{f.name}' {reason}")
