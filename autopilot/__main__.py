@@ -13,13 +13,10 @@ from autopilot.build import build_stack, load_setup
 from autopilot.control.registry import ControllerKind
 from autopilot.gcs.link import Channel, GcsLink
 from autopilot.gcs.missions import MissionServer
-from autopilot.gcs.params import (
-    PARAM_ENCODING_CAPABILITY,
-    ParameterServer,
-    ParameterTable,
-    load_params,
-    save_params,
-)
+from autopilot.gcs.params.encoding import PARAM_ENCODING_CAPABILITY
+from autopilot.gcs.params.files import load_params, save_params
+from autopilot.gcs.params.protocol import ParameterServer
+from autopilot.gcs.params.table import ParameterTable
 from autopilot.gcs.server import GcsServer
 from autopilot.gcs.telemetry import VehicleView
 from autopilot.mission.files import MissionFileError, load_mission

@@ -31,7 +31,7 @@ from pymavlink import mavutil, mavwp  # noqa: E402
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from autopilot.control.gains import load_gains  # noqa: E402
-from autopilot.gcs.params import ParameterTable  # noqa: E402
+from autopilot.gcs.params.table import ParameterTable  # noqa: E402
 from tests.flight.live_pair import live_pair  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -17,18 +17,17 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.control.gains import Gains
 from autopilot.control.hsmo_controller import HsmoController
 from autopilot.gcs.link import COMPONENT_ID, SYSTEM_ID, Peer
-from autopilot.gcs.params import (
+from autopilot.gcs.params.encoding import (
     INT32,
     PARAM_ENCODING_CAPABILITY,
     REAL32,
-    ParameterServer,
-    ParameterTable,
     decode_param_id,
     decode_value,
     encode_value,
-    load_params,
-    save_params,
 )
+from autopilot.gcs.params.files import load_params, save_params
+from autopilot.gcs.params.protocol import ParameterServer
+from autopilot.gcs.params.table import ParameterTable
 from autopilot.settings import FlightSettings
 from sitl.common.airframe import load_vehicle
 

@@ -1,0 +1,93 @@
+"""Parameter files: QGroundControl's (``vehicle component NAME value type``) and MAVProxy's
+(``NAME value``), saved from and loaded into a parameter table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from autopilot.gcs.link import COMPONENT_ID, SYSTEM_ID
+from autopilot.gcs.params.encoding import TYPE_NAMES, Value
+from autopilot.gcs.params.table import ParameterTable
+
+
+def _file_value(value: Value) -> str:
+    return str(value) if isinstance(value, int) else repr(float(value))
+
+
+def save_params(table: ParameterTable, path: str | Path,
+                fmt: Literal["qgc", "mavproxy"] = "qgc") -> None:
+    """Write every parameter: QGroundControl's format (default) or MAVProxy's ``param save``."""
+    values = table.values()
+    if fmt == "qgc":
+        lines = [f"# Onboard parameters for Vehicle {SYSTEM_ID}", "#",
+                 "# Stack: PX4 Pro (hsmo-sitl)", "# Vehicle: Multi-Rotor", "#",
+                 "# Vehicle-Id Component-Id Name Value Type"]
+        lines += [f"{SYSTEM_ID}\t{COMPONENT_ID}\t{d.name}\t{_file_value(values[d.name])}\t{d.type}"
+                  for d in table.definitions]
+    elif fmt == "mavproxy":
+        lines = ["# hsmo-sitl parameters (MAVProxy param file: NAME value)"]
+        lines += [f"{d.name:<16} {_file_value(values[d.name])}" for d in table.definitions]
+    else:
+        raise ValueError(f"unknown parameter file format {fmt!r}")
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def _parse_line(table: ParameterTable, body: str) -> tuple[str, str] | str:
+    """(name, value text) from one non-comment line, or what is wrong with it."""
+    parts = body.replace(",", " ").split()
+    if len(parts) == 2:  # MAVProxy: NAME value
+        return parts[0], parts[1]
+    if len(parts) != 5:  # QGroundControl: vehicle component name value type
+        return ("expected 'NAME value' (MAVProxy) or 'vehicle component NAME value type' "
+                f"(QGroundControl), got {len(parts)} fields")
+    _, component, name, value, ptype = parts
+    try:
+        component_id, param_type = int(component), int(ptype)
+    except ValueError:
+        return "component id and type must be integers"
+    if component_id != COMPONENT_ID:
+        return f"component {component_id} is not the autopilot ({COMPONENT_ID})"
+    if name in table and param_type != table.definition(name).type:
+        defn = table.definition(name)
+        shown = TYPE_NAMES.get(param_type, "unsupported")
+        return (f"{name}: type {param_type} ({shown}) in file, parameter is "
+                f"{defn.type_name} ({defn.type})")
+    return name, value
+
+
+def load_params(table: ParameterTable, path: str | Path) -> list[str]:
+    """Apply a QGroundControl or MAVProxy parameter file; the problems, one per bad line.
+
+    Bad lines are reported with their line number and skipped; the good ones are applied
+    together (one validation, one ``on_change``), or, if their combination is invalid, one by
+    one in file order with each failure reported. A name given twice: the last line wins.
+    """
+    try:
+        text = Path(path).read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        return [f"{path}: cannot read parameter file: {exc}"]
+    errors: list[tuple[int, str]] = []
+    entries: dict[str, tuple[int, str]] = {}
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        body = line.split("#", 1)[0].strip()
+        if not body:
+            continue
+        parsed = _parse_line(table, body)
+        if isinstance(parsed, str):
+            errors.append((lineno, parsed))
+            continue
+        name, value = parsed
+        reason = table.check(name, value)
+        if reason is not None:
+            errors.append((lineno, reason))
+            continue
+        entries.pop(name, None)
+        entries[name] = (lineno, value)
+    ordered = sorted(entries.items(), key=lambda item: item[1][0])
+    if ordered and table.set_many({name: value for name, (_, value) in ordered}) is not None:
+        for name, (lineno, value) in ordered:
+            reason = table.set(name, value)
+            if reason is not None:
+                errors.append((lineno, reason))
+    return [f"line {lineno}: {reason}" for lineno, reason in sorted(errors)]

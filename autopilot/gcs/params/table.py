@@ -1,0 +1,151 @@
+"""The parameter table: the definitions in wire order and the configuration they expose and
+change, validated by the typed dataclasses."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import replace
+
+from autopilot.control.gains import Gains
+from autopilot.gcs.params.definitions import PARAMETERS, ParamDef, ParamState
+from autopilot.gcs.params.encoding import INT32, Value, as_number, format_number
+from autopilot.settings import FlightSettings
+from sitl.common.config import ConfigError
+
+ChangeCallback = Callable[[Gains, FlightSettings, bool], None]
+
+
+class ParameterTable:
+    """The parameter definitions in wire order and the configuration they expose and change.
+
+    Every accepted change rebuilds the typed Gains / FlightSettings (``dataclasses.replace``,
+    so Gains validates it) and calls each ``on_change`` callback with the new
+    (gains, settings, composite), so the autopilot can apply them on its next control tick.
+    """
+
+    def __init__(self, gains: Gains | None = None, settings: FlightSettings | None = None,
+                 composite: bool = True,
+                 definitions: tuple[ParamDef, ...] = PARAMETERS) -> None:
+        self.definitions = tuple(definitions)
+        self._index = {d.name: i for i, d in enumerate(self.definitions)}
+        if len(self._index) != len(self.definitions):
+            raise ValueError("duplicate parameter names")
+        self._gains = gains if gains is not None else Gains()
+        self._settings = settings if settings is not None else FlightSettings()
+        self._composite = composite
+        self.on_change: list[ChangeCallback] = []
+
+    def __len__(self) -> int:
+        return len(self.definitions)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._index
+
+    def names(self) -> list[str]:
+        return [d.name for d in self.definitions]
+
+    def index_of(self, name: str) -> int:
+        """The wire index of ``name`` (KeyError if unknown)."""
+        return self._index[name]
+
+    def definition(self, name: str) -> ParamDef:
+        return self.definitions[self._index[name]]
+
+    def get(self, name: str) -> Value:
+        """The current value of ``name`` in wire units (int for INT32; KeyError if unknown)."""
+        return self.definition(name).read(self._state())
+
+    def values(self) -> dict[str, Value]:
+        state = self._state()
+        return {d.name: d.read(state) for d in self.definitions}
+
+    def gains(self) -> Gains:
+        return self._gains
+
+    def settings(self) -> FlightSettings:
+        return self._settings
+
+    def composite(self) -> bool:
+        return self._composite
+
+    def check(self, name: str, value: object) -> str | None:
+        """Why ``set(name, value)`` would fail on this value alone (None if it would not).
+
+        Cross-parameter rules (NTSM m < n < 2m) are left to :meth:`set_many`.
+        """
+        if name not in self._index:
+            return f"{name}: unknown parameter"
+        _, reason = self._coerce(self.definition(name), value, self._state())
+        return None if reason is None else f"{name}: {reason}"
+
+    def set(self, name: str, value: object) -> str | None:
+        """Set one parameter: None on success, else the reason it was rejected (unchanged)."""
+        return self.set_many({name: value})
+
+    def set_many(self, values: Mapping[str, object]) -> str | None:
+        """Set several parameters at once, all or none: None on success, else the first reason.
+
+        The combined result is validated once, so an NTSM pair (m, n) can move together.
+        """
+        draft = self._state()
+        for name, raw in values.items():
+            if name not in self._index:
+                return f"{name}: unknown parameter"
+            defn = self.definition(name)
+            value, reason = self._coerce(defn, raw, draft)
+            if reason is not None:
+                return f"{name}: {reason}"
+            if defn.write is not None:
+                defn.write(draft, value)
+        built = self._build(draft)
+        if isinstance(built, str):
+            return f"{', '.join(values)}: {built}"
+        self._gains, self._settings, self._composite = built
+        for callback in self.on_change:
+            callback(*built)
+        return None
+
+    def _state(self) -> ParamState:
+        return ParamState.of(self._gains, self._settings, self._composite)
+
+    @staticmethod
+    def _coerce(defn: ParamDef, raw: object, state: ParamState) -> tuple[Value, str | None]:
+        """``raw`` as the parameter's type, or the reason it does not fit (no cross checks)."""
+        number = as_number(raw)
+        if number is None or not math.isfinite(number):
+            shown = format_number(number) if number is not None else repr(raw)[:16]
+            return 0, f"{shown} is not a number"
+        if defn.type == INT32:
+            if isinstance(number, float):
+                if not number.is_integer():
+                    return 0, f"{format_number(number)} is not an integer (INT32)"
+                number = int(number)
+        else:
+            number = float(number)
+        if defn.read_only:
+            if number != defn.read(state):
+                return 0, "read-only"
+            return number, None
+        if not defn.min <= number <= defn.max:
+            lo, hi = format_number(defn.min), format_number(defn.max)
+            return 0, f"{format_number(number)} out of range [{lo}, {hi}]"
+        if defn.odd and int(number) % 2 == 0:
+            return 0, f"{format_number(number)} must be odd"
+        return number, None
+
+    def _build(self, draft: ParamState) -> tuple[Gains, FlightSettings, bool] | str:
+        """The typed objects for ``draft``, or why they are invalid."""
+        for m, n in zip(draft.gains["m"], draft.gains["n"], strict=True):
+            if not m < n < 2 * m:
+                return f"need m < n < 2m, got m={format_number(m)} n={format_number(n)}"
+        gain_changes = {k: v for k, v in draft.gains.items() if v != getattr(self._gains, k)}
+        setting_changes = {k: v for k, v in draft.settings.items()
+                           if v != getattr(self._settings, k)}
+        try:
+            gains = replace(self._gains, **gain_changes)
+            settings = replace(self._settings, **setting_changes)
+        except (ConfigError, TypeError, ValueError) as exc:
+            return str(exc)
+        return gains, settings, draft.composite
+
