@@ -1,18 +1,27 @@
-"""The parameter definitions: one per MAVLink name, in wire order, with where each lives in the
-configuration (the gains, the flight settings, the controller choice) and its range."""
+"""The parameter definitions, one per MAVLink name in wire order, generated from declarations.
+
+The gains dataclass of the running controller and :class:`FlightSettings` declare their
+parameters on their fields (:func:`autopilot.parameters.param`); :func:`definitions_for` turns
+every declared name into a :class:`ParamDef`, so names, ranges, units and descriptions are
+stated once, on the field. The few parameters that are not dataclass fields are defined here:
+the HSMO controller's switches and read-only constants that ground stations read.
+
+Wire order: the gains, the controller's switches, the flight settings, the constants.
+"""
 
 from __future__ import annotations
 
-import math
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, fields
-from typing import Any
+from functools import cache
+from typing import Any, Literal
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.control.gains import Gains
+from autopilot.control.gains import OBSERVER_INPUTS, Gains
 from autopilot.gcs.params.encoding import INT32, REAL32, TYPE_NAMES, Value
-from autopilot.parameters import PARAM_ID_LEN
+from autopilot.parameters import PARAM_ID_LEN, ParamSpec, declared
 from autopilot.settings import FlightSettings
 
 
@@ -21,7 +30,7 @@ class ParamState:
     """Working copy of the configuration that parameter reads and writes act on.
 
     ``gains`` and ``settings`` hold the dataclass fields by name, so several writes can be
-    combined before :class:`Gains` validates the result once: an NTSM pair must change
+    combined before the gains dataclass validates the result once: an NTSM pair must change
     together (from m, n = 3, 5 no single change keeps m < n < 2m).
     """
 
@@ -30,7 +39,7 @@ class ParamState:
     composite: bool
 
     @classmethod
-    def of(cls, gains: Gains, settings: FlightSettings, composite: bool) -> ParamState:
+    def of(cls, gains: Any, settings: FlightSettings, composite: bool) -> ParamState:
         return cls({f.name: getattr(gains, f.name) for f in fields(gains)},
                    {f.name: getattr(settings, f.name) for f in fields(settings)}, composite)
 
@@ -52,6 +61,7 @@ class ParamDef:
     read: Reader  # the wire value (units as on the wire) from the state
     write: Writer | None = None  # stores a checked wire value into the state; None: read-only
     odd: bool = False  # integer that must be odd (NTSM exponents)
+    unit: str = ""  # of the wire value
 
     def __post_init__(self) -> None:
         if not 0 < len(self.name) <= PARAM_ID_LEN or not self.name.isascii():
@@ -71,54 +81,70 @@ class ParamDef:
         return TYPE_NAMES[self.type]
 
 
-_DEFAULT_STATE = ParamState.of(Gains(), FlightSettings(), True)
-GAIN_MIN, GAIN_MAX = 1e-3, 1e4
-SPEED_MIN, SPEED_MAX = 0.1, 20.0
-ALT_MIN, ALT_MAX = 1.0, 500.0
+# --- parameters declared on dataclass fields -------------------------------------------------
+
+Section = Literal["gains", "settings"]  # where a field's values live in a ParamState
 
 
-def _param(name: str, ptype: int, lo: Value, hi: Value, description: str, read: Reader,
-           write: Writer | None, odd: bool = False) -> ParamDef:
-    """A definition whose default is its value in the default Gains and FlightSettings."""
-    return ParamDef(name, ptype, read(_DEFAULT_STATE), lo, hi, description, read, write, odd)
+def _declared(section: Section, cls: type) -> list[ParamDef]:
+    """One definition per MAVLink name of each field of ``cls`` declared with ``param()``."""
+    return [_field_param(section, f, spec, index)
+            for f, spec in declared(cls) for index in range(len(spec.names))]
 
 
-def _gain(name: str, attr: str, axis: int, description: str, ptype: int = REAL32,
-          lo: Value = GAIN_MIN, hi: Value = GAIN_MAX, odd: bool = False) -> ParamDef:
+def _field_param(section: Section, f: dataclasses.Field[Any], spec: ParamSpec,
+                 index: int) -> ParamDef:
+    """The definition of ``spec.names[index]``: element ``index`` of a tuple field, or the
+    field itself. Its range, unit and description are the declaration's (in wire units)."""
+    is_tuple = isinstance(f.default, tuple)
+
+    def element(value: Any) -> Any:
+        return value[index] if is_tuple else value
+
     def read(s: ParamState) -> Value:
-        v = s.gains[attr][axis]
-        return int(v) if ptype == INT32 else float(v)
+        return _wire(spec, element(getattr(s, section)[f.name]))
 
     def write(s: ParamState, v: Value) -> None:
-        triple = list(s.gains[attr])
-        triple[axis] = float(v)
-        s.gains[attr] = tuple(triple)
+        values = getattr(s, section)
+        new = spec.field_value(float(v))
+        if isinstance(element(values[f.name]), int):
+            new = round(new)  # an int field stays an int
+        if is_tuple:
+            items = list(values[f.name])
+            items[index] = new
+            new = tuple(items)
+        values[f.name] = new
 
-    return _param(name, ptype, lo, hi, description, read, write, odd)
+    return ParamDef(spec.names[index], INT32 if spec.integer else REAL32,
+                    _wire(spec, element(f.default)), _number(spec, spec.min),
+                    _number(spec, spec.max), spec.description(index), read, write,
+                    odd=spec.odd, unit=spec.unit)
 
 
-def _setting(name: str, attr: str, lo: float, hi: float, description: str,
-             to_wire: Callable[[float], float] = float,
-             from_wire: Callable[[float], float] = float) -> ParamDef:
+def _wire(spec: ParamSpec, value: float) -> Value:
+    """A field element as its parameter's wire value."""
+    return _number(spec, spec.wire_value(value))
+
+
+def _number(spec: ParamSpec, x: float) -> Value:
+    """``x`` as the parameter's type: int for INT32, float for REAL32."""
+    return int(x) if spec.integer else float(x)
+
+
+# --- parameters that are not dataclass fields -------------------------------------------------
+
+def _observer_input(default: str) -> ParamDef:
+    """HSMO_OBS_IN: the ``observer_input`` string of the gains as 0 (commanded) / 1 (applied)."""
+
     def read(s: ParamState) -> Value:
-        return to_wire(s.settings[attr])
+        return OBSERVER_INPUTS.index(s.gains["observer_input"])
 
     def write(s: ParamState, v: Value) -> None:
-        s.settings[attr] = from_wire(float(v))
+        s.gains["observer_input"] = OBSERVER_INPUTS[int(v)]
 
-    return _param(name, REAL32, lo, hi, description, read, write)
-
-
-def _constant(name: str, value: int, description: str) -> ParamDef:
-    return ParamDef(name, INT32, value, value, value, description, lambda s: value, None)
-
-
-def _read_observer_input(s: ParamState) -> Value:
-    return 0 if s.gains["observer_input"] == "commanded" else 1
-
-
-def _write_observer_input(s: ParamState, v: Value) -> None:
-    s.gains["observer_input"] = ("commanded", "applied")[int(v)]
+    return ParamDef("HSMO_OBS_IN", INT32, OBSERVER_INPUTS.index(default), 0,
+                    len(OBSERVER_INPUTS) - 1, "Observer known input: 0 commanded virtual "
+                    "controls, 1 applied (rotor-limited) ones (Eq. 11-13, 17-19)", read, write)
 
 
 def _read_composite(s: ParamState) -> Value:
@@ -129,68 +155,41 @@ def _write_composite(s: ParamState, v: Value) -> None:
     s.composite = bool(v)
 
 
-def _definitions() -> tuple[ParamDef, ...]:
-    xyz, rpy = "XYZ", "RPY"
-    defs: list[ParamDef] = []
-    defs += [_gain(f"HSMO_LPO_{a}", "l_po", i, f"Position HSMO gain L_po along {a} (Eq. 11-13)")
-             for i, a in enumerate(xyz)]
-    defs += [_gain(f"CNDI_K1_{a}", "k_p1", i, f"CNDI position gain k_{a.lower()}1 (Eq. 21)")
-             for i, a in enumerate(xyz)]
-    defs += [_gain(f"CNDI_K2_{a}", "k_p2", i, f"CNDI velocity gain k_{a.lower()}2 (Eq. 21)")
-             for i, a in enumerate(xyz)]
-    defs += [_gain(f"HSMO_LAO_{a}", "l_ao", i, f"Attitude HSMO gain L_ao, axis {a} (Eq. 17-19)")
-             for i, a in enumerate(rpy)]
-    defs += [_gain(f"NTSM_M_{a}", "m", i, f"NTSM exponent numerator m, axis {a}: odd, "
-                   "m < n < 2m (Eq. 22)", INT32, 1, 99, odd=True) for i, a in enumerate(rpy)]
-    defs += [_gain(f"NTSM_N_{a}", "n", i, f"NTSM exponent denominator n, axis {a}: odd, "
-                   "m < n < 2m (Eq. 22)", INT32, 1, 99, odd=True) for i, a in enumerate(rpy)]
-    defs += [_gain(f"NTSM_C_{a}", "c", i, f"NTSM sliding-surface weight c, axis {a} (Eq. 22)")
-             for i, a in enumerate(rpy)]
-    defs += [_gain(f"NTSM_K_{a}", "k", i, f"NTSM switching gain k, axis {a} (Eq. 23)")
-             for i, a in enumerate(rpy)]
-    defs += [
-        _param("HSMO_OBS_IN", INT32, 0, 1, "Observer known input: 0 commanded virtual controls, "
-               "1 applied (rotor-limited) ones (Eq. 11-13, 17-19)",
-               _read_observer_input, _write_observer_input),
-        _param("CTRL_COMPOSITE", INT32, 0, 1, "1 composite HSMO controller, 0 the traditional "
-               "baseline without disturbance estimates (Sec. 4.1)",
-               _read_composite, _write_composite),
-        _setting("MPC_XY_CRUISE", "cruise_speed", SPEED_MIN, SPEED_MAX,
-                 "Horizontal speed on mission legs [m/s]"),
-        _setting("MPC_XY_VEL_MAX", "max_speed", SPEED_MIN, SPEED_MAX,
-                 "Maximum horizontal speed [m/s]"),
-        _setting("MPC_ACC_HOR", "max_acceleration", 0.1, 20.0,
-                 "Horizontal acceleration along a leg [m/s^2]"),
-        _setting("MPC_Z_VEL_MAX_UP", "climb_speed", SPEED_MIN, SPEED_MAX,
-                 "Maximum climb speed [m/s]"),
-        _setting("MPC_Z_VEL_MAX_DN", "descent_speed", SPEED_MIN, SPEED_MAX,
-                 "Maximum descent speed [m/s]"),
-        _setting("MPC_LAND_SPEED", "land_speed", SPEED_MIN, SPEED_MAX,
-                 "Final descent speed when landing [m/s]"),
-        _setting("MIS_TAKEOFF_ALT", "takeoff_altitude", ALT_MIN, ALT_MAX,
-                 "Takeoff altitude above home [m]"),
-        _setting("RTL_RETURN_ALT", "rtl_altitude", ALT_MIN, ALT_MAX,
-                 "Return-to-launch altitude above home [m]"),
-        _setting("NAV_ACC_RAD", "acceptance_radius", 0.05, 200.0,
-                 "Default waypoint acceptance radius [m]"),
-        _setting("COM_OF_LOSS_T", "offboard_timeout", 0.1, 60.0,
-                 "Time without offboard setpoints before leaving offboard [s]"),
-        _setting("MPC_YAWRAUTO_MAX", "max_yaw_rate", 1.0, 360.0,
-                 "Maximum yaw rate in missions [deg/s] (radians inside)",
-                 math.degrees, math.radians),
-        _setting("COM_DISARM_LAND", "auto_disarm_delay", 0.0, 60.0,
-                 "Time landed after a flight before disarming [s]"),
-        _setting("COM_DISARM_PRFLT", "preflight_disarm_delay", 0.0, 600.0,
-                 "Time armed on the ground without taking off before disarming [s]"),
-        # Read at connect time by ground stations; fixed, no effect on the flight.
-        _constant("SYS_AUTOSTART", 10015, "PX4 airframe id (10015: SITL quadrotor); "
-                  "QGroundControl's airframe setup reads it"),
-        _constant("MAV_TYPE", mavlink.MAV_TYPE_QUADROTOR, "MAV_TYPE of this vehicle "
-                  "(2: quadrotor), as in its HEARTBEAT"),
-        _constant("COM_RC_IN_MODE", 4, "Stick input source (4: none; there is no RC input, "
-                  "control comes from missions, commands and offboard setpoints)"),
-    ]
-    return tuple(defs)
+CTRL_COMPOSITE = ParamDef(
+    "CTRL_COMPOSITE", INT32, 1, 0, 1, "1 composite HSMO controller, 0 the traditional "
+    "baseline without disturbance estimates (Sec. 4.1)", _read_composite, _write_composite)
 
 
-PARAMETERS: tuple[ParamDef, ...] = _definitions()
+def _controller_switches(gains_type: type) -> list[ParamDef]:
+    """HSMO_OBS_IN for gains with an ``observer_input`` field, CTRL_COMPOSITE for the HSMO gains
+    family (the composite law and its traditional baseline share them)."""
+    switches = []
+    observer_input = {f.name: f for f in fields(gains_type)}.get("observer_input")
+    if observer_input is not None:
+        switches.append(_observer_input(observer_input.default))
+    if issubclass(gains_type, Gains):
+        switches.append(CTRL_COMPOSITE)
+    return switches
+
+
+def _constant(name: str, value: int, description: str) -> ParamDef:
+    return ParamDef(name, INT32, value, value, value, description, lambda s: value, None)
+
+
+# Read at connect time by ground stations; fixed, no effect on the flight.
+CONSTANTS = (
+    _constant("SYS_AUTOSTART", 10015, "PX4 airframe id (10015: SITL quadrotor); "
+              "QGroundControl's airframe setup reads it"),
+    _constant("MAV_TYPE", mavlink.MAV_TYPE_QUADROTOR, "MAV_TYPE of this vehicle "
+              "(2: quadrotor), as in its HEARTBEAT"),
+    _constant("COM_RC_IN_MODE", 4, "Stick input source (4: none; there is no RC input, "
+              "control comes from missions, commands and offboard setpoints)"),
+)
+
+
+@cache
+def definitions_for(gains_type: type) -> tuple[ParamDef, ...]:
+    """Every parameter, in wire order, of an autopilot whose controller takes ``gains_type``
+    (any dataclass declared with ``param()``)."""
+    return (*_declared("gains", gains_type), *_controller_switches(gains_type),
+            *_declared("settings", FlightSettings), *CONSTANTS)

@@ -1,39 +1,45 @@
 """The parameter table: the definitions in wire order and the configuration they expose and
-change, validated by the typed dataclasses."""
+change, validated by the typed dataclasses that declare them."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import replace
+from typing import Any
 
 from autopilot.control.gains import Gains
-from autopilot.gcs.params.definitions import PARAMETERS, ParamDef, ParamState
+from autopilot.gcs.params.definitions import ParamDef, ParamState, definitions_for
 from autopilot.gcs.params.encoding import INT32, Value, as_number, format_number
 from autopilot.settings import FlightSettings
 from sitl.common.config import ConfigError
 
-ChangeCallback = Callable[[Gains, FlightSettings, bool], None]
+ChangeCallback = Callable[[Any, FlightSettings, bool], None]  # gains, settings, composite
 
 
 class ParameterTable:
     """The parameter definitions in wire order and the configuration they expose and change.
 
-    Every accepted change rebuilds the typed Gains / FlightSettings (``dataclasses.replace``,
-    so Gains validates it) and calls each ``on_change`` callback with the new
+    ``gains`` is any gains dataclass declared with ``param()`` (default: the HSMO ``Gains``);
+    its declarations, with FlightSettings', give the definitions (``definitions_for``).
+    ``composite`` is the CTRL_COMPOSITE switch of the HSMO gains family.
+
+    Every accepted change rebuilds the typed gains / FlightSettings (``dataclasses.replace``,
+    so they validate it) and calls each ``on_change`` callback with the new
     (gains, settings, composite), so the autopilot can apply them on its next control tick.
     """
 
-    def __init__(self, gains: Gains | None = None, settings: FlightSettings | None = None,
+    def __init__(self, gains: Any = None, settings: FlightSettings | None = None,
                  composite: bool = True,
-                 definitions: tuple[ParamDef, ...] = PARAMETERS) -> None:
-        self.definitions = tuple(definitions)
-        self._index = {d.name: i for i, d in enumerate(self.definitions)}
-        if len(self._index) != len(self.definitions):
-            raise ValueError("duplicate parameter names")
+                 definitions: tuple[ParamDef, ...] | None = None) -> None:
         self._gains = gains if gains is not None else Gains()
         self._settings = settings if settings is not None else FlightSettings()
         self._composite = composite
+        self.definitions = (tuple(definitions) if definitions is not None
+                            else definitions_for(type(self._gains)))
+        self._index = {d.name: i for i, d in enumerate(self.definitions)}
+        if len(self._index) != len(self.definitions):
+            raise ValueError("duplicate parameter names")
         self.on_change: list[ChangeCallback] = []
 
     def __len__(self) -> int:
@@ -60,7 +66,7 @@ class ParameterTable:
         state = self._state()
         return {d.name: d.read(state) for d in self.definitions}
 
-    def gains(self) -> Gains:
+    def gains(self) -> Any:
         return self._gains
 
     def settings(self) -> FlightSettings:
@@ -86,7 +92,8 @@ class ParameterTable:
     def set_many(self, values: Mapping[str, object]) -> str | None:
         """Set several parameters at once, all or none: None on success, else the first reason.
 
-        The combined result is validated once, so an NTSM pair (m, n) can move together.
+        The combined result is validated once, by the dataclasses (range and cross-field
+        checks), so an NTSM pair (m, n) can move together.
         """
         draft = self._state()
         for name, raw in values.items():
@@ -134,11 +141,8 @@ class ParameterTable:
             return 0, f"{format_number(number)} must be odd"
         return number, None
 
-    def _build(self, draft: ParamState) -> tuple[Gains, FlightSettings, bool] | str:
-        """The typed objects for ``draft``, or why they are invalid."""
-        for m, n in zip(draft.gains["m"], draft.gains["n"], strict=True):
-            if not m < n < 2 * m:
-                return f"need m < n < 2m, got m={format_number(m)} n={format_number(n)}"
+    def _build(self, draft: ParamState) -> tuple[Any, FlightSettings, bool] | str:
+        """The typed objects for ``draft``, or why they are invalid (the dataclass's reason)."""
         gain_changes = {k: v for k, v in draft.gains.items() if v != getattr(self._gains, k)}
         setting_changes = {k: v for k, v in draft.settings.items()
                            if v != getattr(self._settings, k)}
