@@ -69,11 +69,12 @@ def test_the_table_enforces_the_declared_range(cls: type, name: str, attr: str, 
     assert defn.type == (INT32 if spec.integer else REAL32)
     assert defn.description == spec.description(index)
     default = getattr(cls(), attr)
-    assert defn.default == pytest.approx(spec.wire_value(default[index] if isinstance(
-        default, tuple) else default))
-    step = 1 if spec.integer else 0
-    below = spec.min - step if spec.integer else math.nextafter(spec.min, -math.inf)
-    above = spec.max + step if spec.integer else math.nextafter(spec.max, math.inf)
+    element = default[index] if isinstance(default, tuple) else default
+    assert defn.default == pytest.approx(spec.wire_value(element))
+    if spec.integer:
+        below, above = spec.min - 1, spec.max + 1
+    else:
+        below, above = math.nextafter(spec.min, -math.inf), math.nextafter(spec.max, math.inf)
     assert table.check(name, spec.min) is None and table.check(name, spec.max) is None
     assert "out of range" in str(table.check(name, below))
     assert "out of range" in str(table.check(name, above))
