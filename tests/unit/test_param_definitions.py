@@ -68,6 +68,7 @@ def test_the_table_enforces_the_declared_range(cls: type, name: str, attr: str, 
     assert (defn.min, defn.max, defn.odd, defn.unit) == (spec.min, spec.max, spec.odd, spec.unit)
     assert defn.type == (INT32 if spec.integer else REAL32)
     assert defn.description == spec.description(index)
+    assert not spec.unit or f"[{spec.unit}]" in defn.description  # the doc shows the unit
     default = getattr(cls(), attr)
     element = default[index] if isinstance(default, tuple) else default
     assert defn.default == pytest.approx(spec.wire_value(element))
