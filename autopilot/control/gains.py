@@ -1,6 +1,16 @@
-"""Controller and observer gains: a typed dataclass loaded from a gain file (TOML).
+"""Controller and observer gains: one typed dataclass per gain family, loaded from gain files.
 
-``missions/gains/paper_sec41.toml`` holds the gains of Section 4.1; other files hold tuned sets.
+A gain file (TOML) says which family it holds with a top-level ``family`` key; a file without
+one holds the HSMO family, as before families existed:
+
+* ``family = "hsmo"``: :class:`Gains`, for the composite controller and the traditional
+  baseline of Zhao et al. (2020). ``missions/gains/paper_sec41.toml`` holds the gains of
+  Section 4.1; other files hold tuned sets.
+* ``family = "pid"``: :class:`PidGains`, for the PX4-style cascaded PID
+  (:mod:`autopilot.control.pid`); the file's keys are the parameter names, values in PX4's
+  units (degrees where PX4 uses degrees). ``missions/gains/px4_pid.toml`` is the tuned set.
+
+:func:`load_gains` returns the dataclass of the file's family.
 """
 
 from __future__ import annotations
@@ -9,7 +19,9 @@ import math
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
+from autopilot.parameters import check_declared, declared, param
 from sitl.common.config import ConfigError
 
 Triple = tuple[float, float, float]
@@ -63,13 +75,7 @@ _SECTIONS = {
 }
 
 
-def load_gains(path: str | Path) -> Gains:
-    """Read a gain file. Raises :class:`ConfigError` naming the file and the bad entry."""
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read gain file: {exc}") from exc
+def _load_hsmo(path: Path, data: dict[str, Any]) -> Gains:
     values: dict[str, object] = {"name": str(data.get("name", path.stem))}
     if "observer_input" in data:
         values["observer_input"] = str(data["observer_input"])
@@ -88,3 +94,171 @@ def load_gains(path: str | Path) -> Gains:
         return Gains(**values)  # type: ignore[arg-type]
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from exc
+
+
+def _deg(doc: str) -> dict[str, Any]:
+    """A parameter stored in radians (or rad/s), in degrees on the wire and in files."""
+    return {"doc": doc, "to_wire": math.degrees, "from_wire": math.radians}
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """Gains of the PX4-style cascaded PID (:mod:`autopilot.control.pid`) under PX4's
+    parameter names, each doc ending with PX4's default.
+
+    The defaults are tuned for the Table 1 vehicle of Zhao et al. (2020) flying the Section 4
+    spiral under its disturbances (``missions/gains/px4_pid.toml`` holds the same values):
+    rate loop 60 rad/s, attitude 12 1/s, velocity 8 1/s, position 3 1/s (1.5 vertically), each
+    loop at least 1.5 times slower than the one inside it. They are well above PX4's defaults,
+    which suit real airframes with sensor noise and motor lag; this one has neither, a
+    thrust/weight of 6, and must hold against a 5 m/s^2 disturbance. Vertical gains are kept
+    where the take-off from 2 m below the reference leaves the rotors unsaturated. Ranges are
+    PX4's, widened where these gains need it. The rate loop outputs angular acceleration, so
+    MC_*RATE_P/I/D and MC_*R_INT_LIM are in rad/s^2 units and not comparable to PX4's values.
+    """
+
+    name: str = "px4_pid"
+    # mc_pos_control: position P, velocity PID (outputs acceleration [m/s^2])
+    xy_p: float = param(3.0, "MPC_XY_P", min=0.0, max=10.0, unit="1/s",
+                        doc="Horizontal position P: velocity per position error (PX4 0.95)")
+    z_p: float = param(1.5, "MPC_Z_P", min=0.1, max=10.0, unit="1/s",
+                       doc="Vertical position P: velocity per position error (PX4 1.0)")
+    xy_vel_p: float = param(8.0, "MPC_XY_VEL_P_ACC", min=1.2, max=30.0, unit="1/s",
+                            doc="Horizontal velocity P: acceleration per velocity error (PX4 1.8)")
+    xy_vel_i: float = param(20.0, "MPC_XY_VEL_I_ACC", min=0.0, max=60.0, unit="1/s^2",
+                            doc="Horizontal velocity I: acceleration per velocity integral "
+                            "(PX4 0.4)")
+    xy_vel_d: float = param(0.2, "MPC_XY_VEL_D_ACC", min=0.0, max=2.0, unit="",
+                            doc="Horizontal velocity D: acceleration per measured acceleration "
+                            "(PX4 0.2)")
+    z_vel_p: float = param(8.0, "MPC_Z_VEL_P_ACC", min=2.0, max=30.0, unit="1/s",
+                           doc="Vertical velocity P: acceleration per velocity error (PX4 4.0)")
+    z_vel_i: float = param(10.0, "MPC_Z_VEL_I_ACC", min=0.0, max=60.0, unit="1/s^2",
+                           doc="Vertical velocity I: acceleration per velocity integral (PX4 2.0)")
+    z_vel_d: float = param(0.0, "MPC_Z_VEL_D_ACC", min=0.0, max=2.0, unit="",
+                           doc="Vertical velocity D: acceleration per measured acceleration "
+                           "(PX4 0.0)")
+    vel_deriv_cutoff: float = param(5.0, "MPC_VELD_LP", min=0.5, max=100.0, unit="Hz",
+                                    doc="Low-pass cutoff of the measured acceleration for the "
+                                    "D term (PX4 5)")
+    tilt_max: float = param(math.radians(45.0), "MPC_TILTMAX_AIR", min=20.0, max=89.0,
+                            unit="deg", **_deg("Maximum tilt of the thrust axis (PX4 45)"))
+    thrust_min: float = param(0.12, "MPC_THR_MIN", min=0.05, max=0.5, unit="",
+                              doc="Minimum collective thrust, fraction of the rotors' maximum "
+                              "(PX4 0.12)")
+    thrust_max: float = param(1.0, "MPC_THR_MAX", min=0.0, max=1.0, unit="",
+                              doc="Maximum collective thrust, fraction of the rotors' maximum "
+                              "(PX4 1.0)")
+    # mc_att_control: quaternion attitude P (outputs body rates [rad/s])
+    roll_p: float = param(12.0, "MC_ROLL_P", min=0.0, max=30.0, unit="1/s",
+                          doc="Roll P: rate per attitude error (PX4 4.0, earlier 6.5)")
+    pitch_p: float = param(12.0, "MC_PITCH_P", min=0.0, max=30.0, unit="1/s",
+                           doc="Pitch P: rate per attitude error (PX4 4.0, earlier 6.5)")
+    yaw_p: float = param(6.0, "MC_YAW_P", min=0.0, max=30.0, unit="1/s",
+                         doc="Yaw P: rate per heading error (PX4 2.8)")
+    yaw_weight: float = param(0.4, "MC_YAW_WEIGHT", min=0.0, max=1.0, unit="",
+                              doc="Share of the heading error mixed into the tilt correction "
+                              "(PX4 0.4)")
+    roll_rate_max: float = param(math.radians(220.0), "MC_ROLLRATE_MAX", min=0.0, max=1800.0,
+                                 unit="deg/s", **_deg("Roll-rate setpoint limit (PX4 220)"))
+    pitch_rate_max: float = param(math.radians(220.0), "MC_PITCHRATE_MAX", min=0.0,
+                                  max=1800.0, unit="deg/s",
+                                  **_deg("Pitch-rate setpoint limit (PX4 220)"))
+    yaw_rate_max: float = param(math.radians(200.0), "MC_YAWRATE_MAX", min=0.0, max=1800.0,
+                                unit="deg/s", **_deg("Yaw-rate setpoint limit (PX4 200)"))
+    # mc_rate_control: rate PID (outputs angular acceleration [rad/s^2], not PX4's units)
+    roll_rate_p: float = param(60.0, "MC_ROLLRATE_P", min=0.0, max=500.0, unit="1/s",
+                               doc="Roll-rate P: angular acceleration per rate error")
+    roll_rate_i: float = param(60.0, "MC_ROLLRATE_I", min=0.0, max=1000.0, unit="1/s^2",
+                               doc="Roll-rate I: angular acceleration per rate integral")
+    roll_rate_d: float = param(0.5, "MC_ROLLRATE_D", min=0.0, max=5.0, unit="",
+                               doc="Roll-rate D: angular acceleration per measured one")
+    roll_rate_int_lim: float = param(10.0, "MC_RR_INT_LIM", min=0.0, max=100.0, unit="rad/s^2",
+                                     doc="Roll-rate integrator limit")
+    pitch_rate_p: float = param(60.0, "MC_PITCHRATE_P", min=0.0, max=500.0, unit="1/s",
+                                doc="Pitch-rate P: angular acceleration per rate error")
+    pitch_rate_i: float = param(60.0, "MC_PITCHRATE_I", min=0.0, max=1000.0, unit="1/s^2",
+                                doc="Pitch-rate I: angular acceleration per rate integral")
+    pitch_rate_d: float = param(0.5, "MC_PITCHRATE_D", min=0.0, max=5.0, unit="",
+                                doc="Pitch-rate D: angular acceleration per measured one")
+    pitch_rate_int_lim: float = param(10.0, "MC_PR_INT_LIM", min=0.0, max=100.0,
+                                      unit="rad/s^2", doc="Pitch-rate integrator limit")
+    yaw_rate_p: float = param(30.0, "MC_YAWRATE_P", min=0.0, max=500.0, unit="1/s",
+                              doc="Yaw-rate P: angular acceleration per rate error")
+    yaw_rate_i: float = param(60.0, "MC_YAWRATE_I", min=0.0, max=1000.0, unit="1/s^2",
+                              doc="Yaw-rate I: angular acceleration per rate integral")
+    yaw_rate_d: float = param(0.0, "MC_YAWRATE_D", min=0.0, max=5.0, unit="",
+                              doc="Yaw-rate D: angular acceleration per measured one")
+    yaw_rate_int_lim: float = param(10.0, "MC_YR_INT_LIM", min=0.0, max=100.0, unit="rad/s^2",
+                                    doc="Yaw-rate integrator limit")
+    rate_deriv_cutoff: float = param(30.0, "IMU_DGYRO_CUTOFF", min=1.0, max=500.0, unit="Hz",
+                                     doc="Low-pass cutoff of the measured angular acceleration "
+                                     "for the D term (PX4 30)")
+
+    def __post_init__(self) -> None:
+        check_declared(self)
+        if not self.thrust_min < self.thrust_max:
+            raise ConfigError(f"MPC_THR_MIN ({self.thrust_min:g}) must be below MPC_THR_MAX "
+                              f"({self.thrust_max:g})")
+
+
+GainSet = Gains | PidGains
+FAMILIES: dict[str, type[Gains] | type[PidGains]] = {"hsmo": Gains, "pid": PidGains}
+
+
+def family_of(gains: object) -> str:
+    """The family name of a gain set (``"hsmo"``, ``"pid"``)."""
+    for family, cls in FAMILIES.items():
+        if isinstance(gains, cls):
+            return family
+    raise TypeError(f"not a gain set: {gains!r}")
+
+
+def _load_declared(cls: type[PidGains], path: Path, data: dict[str, Any]) -> PidGains:
+    """A dataclass declared with ``param()`` from a flat table of its parameter names, the
+    values in wire units (as PX4 and the parameter table show them)."""
+    by_name = {spec.names[0]: (f.name, spec) for f, spec in declared(cls)}
+    values: dict[str, object] = {"name": str(data.get("name", path.stem))}
+    for key, value in data.items():
+        if key in ("family", "name"):
+            continue
+        if key not in by_name:
+            raise ConfigError(f"{path}: unknown {cls.__name__} parameter {key!r}")
+        attr, spec = by_name[key]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{path}: {key} must be a number, got {value!r}")
+        values[attr] = spec.from_wire(float(value)) if spec.from_wire else float(value)
+    try:
+        return cls(**values)  # type: ignore[arg-type]
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from exc
+
+
+def gain_file_family(path: str | Path) -> str:
+    """The family a gain file declares (``"hsmo"`` without a ``family`` key)."""
+    return _family(Path(path), _read(Path(path)))
+
+
+def _read(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read gain file: {exc}") from exc
+
+
+def _family(path: Path, data: dict[str, Any]) -> str:
+    family = data.get("family", "hsmo")
+    if family not in FAMILIES:
+        names = ", ".join(FAMILIES)
+        raise ConfigError(f"{path}: unknown gain family {family!r} (expected one of: {names})")
+    return family
+
+
+def load_gains(path: str | Path) -> GainSet:
+    """Read a gain file into the dataclass of its family. Raises :class:`ConfigError` naming
+    the file and the bad entry."""
+    path = Path(path)
+    data = _read(path)
+    if _family(path, data) == "pid":
+        return _load_declared(PidGains, path, data)
+    return _load_hsmo(path, data)
