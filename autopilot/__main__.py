@@ -1,4 +1,5 @@
-"""``python -m autopilot``: fly a scenario's trajectory with the HSMO controller over MAVLink."""
+"""``python -m autopilot``: fly a scenario's trajectory with a registered controller (the HSMO
+controller of Zhao et al. 2020 by default) over MAVLink."""
 
 from __future__ import annotations
 
@@ -9,8 +10,10 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.build import build_stack, load_setup
+from autopilot.build import AutopilotSetup, build_stack, load_setup
+from autopilot.control.gains import Gains
 from autopilot.control.registry import ControllerKind
+from autopilot.flight_stack import FlightStack
 from autopilot.gcs.link import Channel, GcsLink
 from autopilot.gcs.missions import MissionServer
 from autopilot.gcs.params import (
@@ -31,17 +34,19 @@ from sitl.common.scenario import load_scenario
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m autopilot",
-        description="HSMO composite trajectory-tracking autopilot (Zhao et al. 2020) speaking "
-        "PX4's simulator MAVLink API to a plant over UDP.",
+        description="Trajectory-tracking quadrotor autopilot (the HSMO composite controller of "
+        "Zhao et al. 2020, its baseline, or PX4's cascaded PID) speaking PX4's simulator MAVLink "
+        "API to a plant over UDP.",
     )
     p.add_argument("scenario", type=Path, help="scenario TOML file (see missions/)")
     p.add_argument("--plant", default="127.0.0.1:4560", help="plant address host:port")
     p.add_argument("--bind", default="127.0.0.1:0",
                    help="local address host:port for the simulator link (port 0: any free)")
-    p.add_argument("--controller", choices=[k.value for k in ControllerKind],
-                   help="composite HSMO controller or the paper's traditional baseline "
-                   "(default: the scenario's)")
-    p.add_argument("--gains", type=Path, help="gain file (default: the scenario's)")
+    kinds = "; ".join(f"{k.value}: {k.description}" for k in ControllerKind)
+    p.add_argument("--controller", choices=ControllerKind.names(),
+                   help=f"{kinds} (default: the scenario's)")
+    p.add_argument("--gains", type=Path, help="gain file, of the controller's family "
+                   "(default: the scenario's file of that family, else the family's defaults)")
     p.add_argument("--trajectory", type=Path,
                    help="trajectory CSV flown from t = 0 (default: the scenario's, if any)")
     p.add_argument("--mission", type=Path,
@@ -102,10 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_gcs:
         link = GcsLink([Channel("gcs", ("0.0.0.0", 0), gcs_address),
                         Channel("api", ("0.0.0.0", 0), api_address)])
-        table = ParameterTable(setup.gains, commander.settings,
-                               setup.kind is ControllerKind.COMPOSITE)
-        table.on_change.append(lambda g, s, c: stack.configure(
-            g, s, ControllerKind.COMPOSITE if c else ControllerKind.TRADITIONAL))
+        table = _parameter_table(setup, stack)
         if args.params and args.params.exists():
             for problem in load_params(table, args.params):
                 print(f"autopilot: {args.params}: {problem}", file=sys.stderr)
@@ -132,6 +134,21 @@ def main(argv: list[str] | None = None) -> int:
     print(f"autopilot: stopped after {autopilot.steps} steps "
           f"({autopilot.cache.repeats} repeated steps answered from cache)", file=sys.stderr)
     return 0
+
+
+def _parameter_table(setup: AutopilotSetup, stack: FlightStack) -> ParameterTable:
+    """The ground station's parameter table. It holds HSMO gains only (until it is generic over
+    gain families), so a PID flight shows the HSMO defaults and its changes set the flight
+    settings alone: they never switch the PID to an HSMO controller."""
+    if isinstance(setup.gains, Gains):
+        table = ParameterTable(setup.gains, stack.commander.settings,
+                               setup.kind is ControllerKind.COMPOSITE)
+        table.on_change.append(lambda g, s, c: stack.configure(
+            g, s, ControllerKind.COMPOSITE if c else ControllerKind.TRADITIONAL))
+        return table
+    table = ParameterTable(Gains(), stack.commander.settings)
+    table.on_change.append(lambda g, s, c: setattr(stack.commander, "settings", s))
+    return table
 
 
 def _storage(table: ParameterTable, server: ParameterServer, path: Path | None):

@@ -5,12 +5,20 @@ The autopilot process and the in-process loop both start here, so they fly the s
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from autopilot.commander.commander import Commander
-from autopilot.control.gains import Gains, load_gains
-from autopilot.control.registry import ControllerKind, make_controller
+from autopilot.control.gains import GainSet, family_of, load_gains
+from autopilot.control.registry import (
+    DEFAULT_KIND,
+    ControllerKind,
+    check_family,
+    default_gains,
+    make_controller,
+)
 from autopilot.estimation.truth import TruthEstimator
 from autopilot.flight_stack import FlightStack
 from autopilot.navigation.trajectory import SampledTrajectory
@@ -29,21 +37,27 @@ class AutopilotSetup:
     home: Home
     model: VehicleParams
     kind: ControllerKind
-    gains: Gains
+    gains: GainSet  # of the controller's family
     trajectory: SampledTrajectory | None = None
     autostart: bool = True  # armed and flying the trajectory from t = 0
+    gains_file: Path | None = None  # where the gains came from; None: the dataclass defaults
 
 
 def load_setup(scenario: Scenario, *, controller: str | None = None, gains: Path | None = None,
                trajectory: Path | None = None, model: Path | None = None) -> AutopilotSetup:
-    """The scenario's ``[autopilot]`` table with the given overrides. Raises ConfigError."""
+    """The scenario's ``[autopilot]`` table with the given overrides. Raises ConfigError.
+
+    The controller takes the gain file of its family (:func:`select_gains`); without one it
+    flies its gain dataclass's defaults, and says so on stderr.
+    """
     cfg = scenario.autopilot
     where = f"{scenario.path}: [autopilot]"
     model_path = model or scenario.resolve(cfg.get("model", scenario.vehicle_path))
-    if gains is None:
-        if "gains" not in cfg:
-            raise ConfigError(f"{where} needs 'gains' (a gain file)")
-        gains = scenario.resolve(_path_value(cfg["gains"], f"{where} gains"))
+    kind = ControllerKind.parse(controller or cfg.get("controller", DEFAULT_KIND.value), where)
+    gains_file, gain_set = select_gains(kind, scenario_gain_files(scenario), gains)
+    if gains_file is None:
+        print(f"autopilot: no '{kind.family}' gain file for the {kind.value} controller; "
+              f"flying the {type(gain_set).__name__} defaults", file=sys.stderr, flush=True)
     if trajectory is None and "trajectory" in cfg:
         trajectory = scenario.resolve(_path_value(cfg["trajectory"], f"{where} trajectory"))
     autostart = cfg.get("autostart", True)
@@ -52,11 +66,43 @@ def load_setup(scenario: Scenario, *, controller: str | None = None, gains: Path
     return AutopilotSetup(
         home=scenario.home,
         model=load_vehicle(model_path),
-        kind=ControllerKind.parse(controller or cfg.get("controller", "composite"), where),
-        gains=load_gains(gains),
+        kind=kind,
+        gains=gain_set,
         trajectory=SampledTrajectory.from_csv(trajectory) if trajectory else None,
         autostart=autostart,
+        gains_file=gains_file,
     )
+
+
+def scenario_gain_files(scenario: Scenario) -> list[Path]:
+    """The scenario's ``[autopilot] gains``: one file or a list of files (at most one per
+    family), resolved against the scenario's folder; none if the key is absent."""
+    value = scenario.autopilot.get("gains", [])
+    where = f"{scenario.path}: [autopilot] gains"
+    values = value if isinstance(value, list) else [value]
+    return [scenario.resolve(_path_value(v, where)) for v in values]
+
+
+def select_gains(kind: ControllerKind, files: Sequence[Path],
+                 override: Path | None = None) -> tuple[Path | None, GainSet]:
+    """The gain file ``kind`` takes and its gains: ``override`` if given (a ConfigError naming
+    it if it is of another family), else the one of ``files`` of ``kind``'s family, else
+    (None, the family's defaults). Every file is read, so a broken one fails early."""
+    if override is not None:
+        gain_set = load_gains(override)
+        check_family(kind, gain_set, str(override))
+        return override, gain_set
+    by_family: dict[str, tuple[Path, GainSet]] = {}
+    for path in files:
+        gain_set = load_gains(path)
+        family = family_of(gain_set)
+        if family in by_family:
+            raise ConfigError(f"{path}: a second '{family}' gain file (the first is "
+                              f"{by_family[family][0]}); give one file per family")
+        by_family[family] = (path, gain_set)
+    if kind.family in by_family:
+        return by_family[kind.family]
+    return None, default_gains(kind)
 
 
 def _path_value(value: object, where: str) -> str:
