@@ -1,11 +1,11 @@
 """``sitl``: the console script that launches the pair and turns finished flights into a report.
 
 ``sitl run SCENARIO`` starts the plant and the autopilot as two OS processes on free ports for
-each controller to compare (default: the composite controller and the paper's traditional
-baseline), waits for each flight to finish, stops both cleanly (also on Ctrl-C, leaving no
-process behind) and writes a run folder: per flight ``plant.csv``, ``autopilot.csv``,
-``timeseries.csv`` and ``simlink.tlog``; for the run ``metrics.json``, ``summary.txt`` and the
-PNG figures.
+each controller to compare (any registered in :mod:`autopilot.control.registry`; default: the
+scenario's ``compare`` list, else the paper's pair), waits for each flight to finish, stops
+both cleanly (also on Ctrl-C, leaving no process behind) and writes a run folder: per flight
+``plant.csv``, ``autopilot.csv``, ``timeseries.csv`` and ``simlink.tlog``; for the run
+``metrics.json``, ``summary.txt`` and the PNG figures.
 """
 
 from __future__ import annotations
@@ -20,9 +20,12 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from autopilot.build import scenario_gain_files, select_gains
+from autopilot.control.gains import gain_file_family
+from autopilot.control.registry import DEFAULT_COMPARISON, DEFAULT_KIND, ControllerKind
 from sitl import report
 from sitl.common.config import ConfigError
-from sitl.common.scenario import load_scenario
+from sitl.common.scenario import Scenario, load_scenario
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -92,33 +95,53 @@ def fly(
             _stop(autopilot)
 
 
+def _controllers(scenario: Scenario, names: str | None) -> list[ControllerKind]:
+    """The kinds to fly: the comma-separated ``names``, else the scenario's ``compare`` list,
+    else the paper's pair. Raises ConfigError listing the registered names."""
+    where = f"{scenario.path}: [autopilot] compare"
+    if names:
+        chosen: object = names.split(",")
+        where = "--controllers"
+    else:
+        chosen = scenario.autopilot.get("compare", [k.value for k in DEFAULT_COMPARISON])
+    if not isinstance(chosen, list) or not chosen:
+        raise ConfigError(f"{where} must be a list of controller names")
+    return [ControllerKind.parse(name, where) for name in chosen]
+
+
+def _gains_for(scenario: Scenario, kind: ControllerKind,
+               override: Path | None) -> tuple[Path | None, str]:
+    """The ``--gains`` file to pass to ``kind``'s flight (``override`` if it is of ``kind``'s
+    family, else None) and the name of the gains that flight flies, for the metrics."""
+    passed = override if override and gain_file_family(override) == kind.family else None
+    path, gains = select_gains(kind, scenario_gain_files(scenario), passed)
+    return passed, gains.name if path is not None else f"{gains.name} (defaults)"
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    controllers = args.controllers.split(",") if args.controllers else list(
-        scenario.autopilot.get("compare", ["composite", "traditional"])
-    )
-    for c in controllers:
-        if c not in ("composite", "traditional"):
-            raise ConfigError(f"unknown controller {c!r} (composite or traditional)")
+    controllers = _controllers(scenario, args.controllers)
+    if args.gains and all(gain_file_family(args.gains) != k.family for k in controllers):
+        raise ConfigError(f"{args.gains}: '{gain_file_family(args.gains)}' gains, used by none "
+                          f"of the controllers {', '.join(k.value for k in controllers)}")
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = args.out or Path("runs") / f"{scenario.name}-{stamp}"
-    gains_name = (args.gains.stem if args.gains
-                  else Path(scenario.autopilot.get("gains", "scenario")).stem)
     runs, metrics = {}, {}
-    for c in controllers:
-        label = c
-        flight_dir = run_dir / label
+    for kind in controllers:
+        c = kind.value
+        gains, gains_name = _gains_for(scenario, kind, args.gains)
+        flight_dir = run_dir / c
         print(f"sitl: flying {scenario.name} with the {c} controller (gains {gains_name}) "
               f"-> {flight_dir}", file=sys.stderr, flush=True)
-        code = fly(args.scenario, flight_dir, c, args.gains, args.free_run, args.speed,
+        code = fly(args.scenario, flight_dir, c, gains, args.free_run, args.speed,
                    args.duration)
         if code != 0:
             print(f"sitl: the {c} flight failed (plant exit code {code})", file=sys.stderr)
             return code
         ts = report.merge_logs(flight_dir / "plant.csv", flight_dir / "autopilot.csv",
                                flight_dir / "timeseries.csv")
-        runs[label] = ts
-        metrics[label] = report.compute_metrics(ts) | {"controller": c, "gains": gains_name}
+        runs[c] = ts
+        metrics[c] = report.compute_metrics(ts) | {"controller": c, "gains": gains_name}
     if not args.no_plots:
         print("sitl: writing plots", file=sys.stderr, flush=True)
     report.write_report(run_dir, runs if not args.no_plots else {}, metrics)
@@ -134,7 +157,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     extra = ["--gcs", args.gcs, "--api", args.api]
     if args.mission:
         extra += ["--mission", str(args.mission)]
-    controller = args.controller or scenario.autopilot.get("controller", "composite")
+    controller = args.controller or scenario.autopilot.get("controller", DEFAULT_KIND.value)
     print(f"sitl: vehicle up; ground stations: udp {args.gcs} (QGroundControl, MAVProxy), "
           f"{args.api} (MAVSDK); logs in {out}. Ctrl-C stops.", file=sys.stderr, flush=True)
     return fly(args.scenario, out, controller, args.gains, free_run=not args.lockstep,
@@ -162,9 +185,12 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="fly a scenario through both processes and report")
     run.add_argument("scenario", type=Path,
                      help="scenario TOML file, e.g. missions/scenarios/zhao2020_sec4.toml")
-    run.add_argument("--controllers", help="comma-separated: composite,traditional "
-                     "(default: the scenario's 'compare' list, else both)")
-    run.add_argument("--gains", type=Path, help="gain file for every flight (default: scenario's)")
+    names = ControllerKind.names()
+    run.add_argument("--controllers", help=f"comma-separated, of: {','.join(names)} (default: "
+                     "the scenario's 'compare' list, else "
+                     f"{','.join(k.value for k in DEFAULT_COMPARISON)})")
+    run.add_argument("--gains", type=Path, help="gain file for the flights of its family "
+                     "(default: the scenario's file of each controller's family)")
     run.add_argument("--out", type=Path, help="run folder (default: runs/<scenario>-<time>)")
     run.add_argument("--duration", type=float, help="simulated seconds (default: scenario's)")
     run.add_argument("--free-run", action="store_true", help="wall-clock paced, not lockstep")
@@ -174,9 +200,10 @@ def build_parser() -> argparse.ArgumentParser:
     live = sub.add_parser("fly", help="run the pair for ground stations (free-run, live)")
     live.add_argument("scenario", type=Path, nargs="?",
                       default=Path(__file__).resolve().parents[1] / "missions"
-                      / "scenarios" / "ground_station.toml", help="scenario (default: ground_station.toml)")
+                      / "scenarios" / "ground_station.toml",
+                      help="scenario (default: ground_station.toml)")
     live.add_argument("--mission", type=Path, help="mission file (.plan / WPL) to preload")
-    live.add_argument("--controller", choices=("composite", "traditional"))
+    live.add_argument("--controller", choices=names)
     live.add_argument("--gains", type=Path)
     live.add_argument("--gcs", default="127.0.0.1:14550", help="ground-station address")
     live.add_argument("--api", default="127.0.0.1:14540", help="API-client address")

@@ -4,7 +4,7 @@ A run leaves ``plant.csv`` (ground truth) and ``autopilot.csv`` (references, com
 observer estimates). This module joins them on time, derives the tracking errors, computes
 the scalar metrics the paper quotes in Section 4.2 (max / steady-state error, settling time,
 rotor speed, estimation error), and redraws Figs. 3-9 of Zhao et al. (2020) with every run
-(e.g. "composite" and "traditional") on the same axes.
+(e.g. "composite", "traditional" and "pid") on the same axes.
 
 Frame and units follow the logs: SI, radians, x north / y west / z up.
 """
