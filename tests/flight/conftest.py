@@ -9,11 +9,11 @@ import pytest
 
 from sitl import report
 from sitl.cli import fly
-from tests.paths import PAPER_GAINS, SCENARIO, TUNED_GAINS
+from tests.paths import PAPER_GAINS, PID_GAINS, SCENARIO, TUNED_GAINS
 
 
 def _flight(tmp_path_factory: pytest.TempPathFactory, name: str, controller: str,
-            gains: Path) -> dict:
+            gains: Path | None) -> dict:
     out = tmp_path_factory.mktemp(name)
     code = fly(SCENARIO, out, controller, gains, quiet=True)
     assert code == 0, f"{name}: plant exited with {code}"
@@ -34,3 +34,8 @@ def composite_tuned(tmp_path_factory: pytest.TempPathFactory) -> dict:
 @pytest.fixture(scope="session")
 def traditional_paper(tmp_path_factory: pytest.TempPathFactory) -> dict:
     return _flight(tmp_path_factory, "traditional_paper", "traditional", PAPER_GAINS)
+
+
+@pytest.fixture(scope="session")
+def pid_px4(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    return _flight(tmp_path_factory, "pid_px4", "pid", PID_GAINS)

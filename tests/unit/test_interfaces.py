@@ -1,0 +1,228 @@
+"""Conformance: every registered implementation of an interface, driven through that interface.
+
+Controllers (every ControllerKind), the estimator, the plant model, the setpoint sources and the
+UDP transport. Each check is small, but each would fail if the implementation broke its
+contract (wrong signal count, a rotor outside its limits, a reset that forgets nothing, a jump
+in a trajectory, a lost message).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from autopilot.build import build_stack, load_setup
+from autopilot.control.interface import Controller
+from autopilot.control.registry import ControllerKind, make_controller
+from autopilot.estimation.interface import VehicleEstimate
+from autopilot.estimation.truth import TruthEstimator
+from autopilot.mission.files import load_mission
+from autopilot.navigation.planner import plan_trajectory
+from autopilot.navigation.setpoint import Setpoint, Trajectory, hold
+from autopilot.navigation.trajectory import SampledTrajectory
+from mavlink_link.udp import UdpEndpoint
+from plant.build import build_plant
+from plant.model import PLANT_COLUMNS
+from sitl.common.airframe import load_vehicle
+from sitl.common.frames import Home, euler_from_quaternion, quaternion_from_euler
+from sitl.common.samples import ActuatorCommand, ImuSample, SensorFrame, TruthSample
+from sitl.common.scenario import load_scenario
+from sitl.simulate import InProcessAutopilot, Simulation
+from tests.paths import MISSIONS, PAPER_GAINS, PID_GAINS, PLANS, SCENARIO, VEHICLE
+
+MODEL = load_vehicle(VEHICLE)
+KINDS = list(ControllerKind)
+
+
+def controller(kind: ControllerKind) -> Controller:
+    setup = load_setup(load_scenario(SCENARIO), controller=kind.value)
+    return make_controller(kind, setup.model, setup.gains)
+
+
+def estimate(position: tuple[float, float, float], euler: tuple[float, float, float],
+             velocity: tuple[float, float, float] = (0.0, 0.0, 0.0),
+             rates: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> VehicleEstimate:
+    q = quaternion_from_euler(*euler)
+    return VehicleEstimate(0, position, velocity, q, euler_from_quaternion(q), rates)
+
+
+HOVER = estimate((0.0, 0.0, 2.0), (0.0, 0.0, 0.0))
+AT_HOVER = hold((0.0, 0.0, 2.0), 0.0)
+# Far from the setpoint, tilted, spinning: drives every controller into its rotor limits.
+WILD = estimate((30.0, -20.0, 0.5), (0.9, -0.7, 2.5), (8.0, -5.0, -6.0), (6.0, -4.0, 3.0))
+WILD_SP = Setpoint((0.0, 0.0, 40.0), (3.0, 0.0, 2.0), (2.0, -1.0, 5.0), -2.0, 1.0)
+
+
+# --------------------------------------------------------------------------- controllers
+
+
+@pytest.mark.parametrize("kind", KINDS, ids=lambda k: k.value)
+def test_controller_signals_match_their_names(kind: ControllerKind) -> None:
+    c = controller(kind)
+    names = c.signal_names
+    assert len(set(names)) == len(names), "signal names must be unique"
+    # merge_logs keeps the plant's column when both logs have one: a clash would be lost
+    assert not set(names) & set(PLANT_COLUMNS)
+    for t, (state, sp) in enumerate([(HOVER, AT_HOVER), (WILD, WILD_SP)]):
+        out = c.update(t * 1e-3, state, sp)
+        assert len(out.signals) == len(names)
+        assert all(math.isfinite(v) for v in out.signals)
+    assert c.name == kind.value
+
+
+@pytest.mark.parametrize("kind", KINDS, ids=lambda k: k.value)
+def test_controller_rotor_speeds_stay_within_limits(kind: ControllerKind) -> None:
+    c = controller(kind)
+    w_max = MODEL.max_rotor_speed
+    clipped = 0
+    for k in range(50):
+        out = c.update(k * 1e-3, WILD, WILD_SP)
+        assert len(out.rotor_speeds) == 4
+        assert all(0.0 <= w <= w_max for w in out.rotor_speeds)
+        clipped += any(w in (0.0, w_max) for w in out.rotor_speeds)
+    assert clipped, "the wild state should drive at least one rotor into a limit"
+
+
+@pytest.mark.parametrize("kind", KINDS, ids=lambda k: k.value)
+def test_controller_reset_forgets_its_state(kind: ControllerKind) -> None:
+    """After reset() the controller answers as a fresh one does: its observers, integrators,
+    filters and clock are all forgotten (the ticks in between leave them far from fresh)."""
+    fresh = controller(kind).update(0.0, HOVER, AT_HOVER)
+    c = controller(kind)
+    for k in range(200):
+        c.update(k * 1e-3, WILD, WILD_SP)
+    assert c.update(0.2, HOVER, AT_HOVER) != fresh  # the state it built up shows
+    c.reset()
+    assert c.update(0.0, HOVER, AT_HOVER) == fresh
+
+
+@pytest.fixture(scope="module")
+def hover_scenario(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """At rest at 2 m, no disturbance, the setpoint right there, the autopilot's model exact."""
+    d = tmp_path_factory.mktemp("hover")
+    (d / "hover.csv").write_text("t,x,y,z,yaw\n" + "".join(f"{t},0,0,2,0\n" for t in range(7)))
+    (d / "hover.toml").write_text(
+        f'[scenario]\nname = "hover"\nduration_s = 3.0\nvehicle = "{VEHICLE}"\n'
+        '[plant.initial_state]\nposition = [0.0, 0.0, 2.0]\n'
+        '[plant.disturbance]\nmodel = "none"\n'
+        f'[autopilot]\ntrajectory = "{d / "hover.csv"}"\n'
+        f'gains = ["{PAPER_GAINS}", "{PID_GAINS}"]\n')
+    return d / "hover.toml"
+
+
+@pytest.mark.parametrize("kind", KINDS, ids=lambda k: k.value)
+def test_controller_holds_a_hover(kind: ControllerKind, hover_scenario: Path) -> None:
+    """3 s from a hover start, in the in-process loop. With an exact model and no disturbance
+    the only excitation is the link's float32 rounding: the worst measured drift is 11 um
+    (composite; traditional 0.06 um, pid 0.01 um). The 1 mm bound is 100 times that, and below
+    what a 1 % error in the hover thrust would cause, so any bias in a loop fails it."""
+    scenario = load_scenario(hover_scenario)
+    plant = build_plant(scenario)
+    stack = build_stack(load_setup(scenario, controller=kind.value))
+    assert stack.controller.name == kind.value
+    sim = Simulation(plant, InProcessAutopilot(stack))
+    worst = 0.0
+    for _ in range(3000):
+        sim.step()
+        worst = max(worst, math.dist(plant.body.state.position, (0.0, 0.0, 2.0)))
+    assert worst < 1e-3
+    assert abs(euler_from_quaternion(plant.body.state.attitude)[2]) < 1e-3
+
+
+# --------------------------------------------------------------------------- estimator
+
+
+def imu(time_usec: int) -> ImuSample:
+    return ImuSample(time_usec, (0.0, 0.0, 9.81), (0.0, 0.0, 0.0), (0.2, 0.0, 0.4), 1013.25,
+                     0.0, 15.0)
+
+
+def test_truth_estimator_needs_truth_and_passes_it_through() -> None:
+    est = TruthEstimator()
+    assert est.update(SensorFrame(imu(1000))) is None
+    q = quaternion_from_euler(0.1, -0.2, 0.3)
+    truth = TruthSample(2000, (1.0, 2.0, 3.0), (0.1, 0.2, 0.3), q, (0.01, 0.02, 0.03))
+    s = est.update(SensorFrame(imu(2000), truth=truth))
+    assert s is not None
+    assert (s.time_usec, s.position, s.velocity, s.attitude, s.angular_rate) == (
+        2000, truth.position, truth.velocity, q, truth.angular_rate)
+    assert s.euler == pytest.approx((0.1, -0.2, 0.3), abs=1e-12)
+
+
+# --------------------------------------------------------------------------- plant model
+
+
+def test_quadrotor_plant_follows_the_plant_model_protocol() -> None:
+    plant = build_plant(load_scenario(SCENARIO))
+    dt = plant.dt_usec
+    assert dt == 1000 and len(plant.log_columns) == len(PLANT_COLUMNS)
+    for k in range(3):
+        frame = plant.sense(k)
+        assert frame.time_usec == k * dt
+        assert frame.truth is not None and frame.truth.time_usec == k * dt
+        plant.apply(ActuatorCommand(k * dt, (0.5, 0.5, 0.5, 0.5), armed=True))
+        row = plant.log_row()
+        assert len(row) == len(plant.log_columns) and row[0] == pytest.approx(k * dt * 1e-6)
+        assert row[plant.log_columns.index("w1")] == pytest.approx(0.5 * MODEL.max_rotor_speed)
+        plant.advance()
+    assert plant.sense(3).truth.position[2] > 0.0  # half speed (1.5 g) lifts it off
+
+
+# --------------------------------------------------------------------------- trajectories
+
+
+def assert_continuous_at(trajectory: Trajectory, times: list[float]) -> None:
+    """Position and velocity agree on both sides of each time (to the first order in eps)."""
+    eps = 1e-7
+    assert times
+    for t in times:
+        a, b = trajectory.sample(t - eps), trajectory.sample(t + eps)
+        assert math.dist(a.position, b.position) < 1e-5, t
+        assert math.dist(a.velocity, b.velocity) < 1e-4, t
+
+
+def test_sampled_trajectory_is_continuous_at_its_rows() -> None:
+    path = MISSIONS / "trajectories" / "zhao2020_spiral.csv"
+    traj = SampledTrajectory.from_csv(path)
+    lines = [ln for ln in path.read_text().splitlines() if ln and not ln.startswith("#")]
+    times = [float(ln.split(",")[0]) for ln in lines[1:]]  # the rows after the header
+    assert traj.duration == pytest.approx(times[-1]) == pytest.approx(30.0)
+    assert_continuous_at(traj, times[1:-1])  # the ends join the holds at rest
+    start, end = traj.sample(0.0), traj.sample(traj.duration + 1.0)
+    assert start.position == pytest.approx((0.0, 1.0, 2.0), abs=1e-9)
+    assert end.velocity == (0.0, 0.0, 0.0)  # holds the last row at rest
+
+
+def test_waypoint_trajectory_is_continuous_between_segments() -> None:
+    mission = load_mission(PLANS / "takeoff_square_land.waypoints")
+    home = Home()
+    traj = plan_trajectory(mission.items, home.lat_deg, home.lon_deg, home.alt_m,
+                           (0.0, 0.0, 0.0), 0.0)
+    assert traj.duration == pytest.approx(traj.segments[-1].end) and traj.duration > 10.0
+    assert_continuous_at(traj, [s.end for s in traj.segments])
+    assert traj.sample(traj.duration).velocity == (0.0, 0.0, 0.0)
+
+
+# --------------------------------------------------------------------------- transport
+
+
+def test_udp_endpoint_carries_a_message_on_loopback() -> None:
+    a = UdpEndpoint("127.0.0.1", 0, system_id=1, component_id=1)
+    b = UdpEndpoint("127.0.0.1", 0, system_id=2, component_id=1)
+    try:
+        assert a.address[1] != 0 and a.address != b.address  # free ports, chosen by the OS
+        sent = mavlink.MAVLink_hil_actuator_controls_message(
+            123456, [0.25, 0.5, 0.75, 1.0] + [0.0] * 12, 0, 0)
+        a.send_message(sent, b.address)
+        assert b.wait(2.0)
+        (got, sender), = b.receive()
+        assert sender == a.address
+        assert got.get_type() == "HIL_ACTUATOR_CONTROLS" and got.time_usec == 123456
+        assert list(got.controls[:4]) == [0.25, 0.5, 0.75, 1.0]
+        assert got.get_srcSystem() == 1 and b.stats.bad_datagrams == 0
+    finally:
+        a.close()
+        b.close()
