@@ -100,7 +100,7 @@ def _controllers(scenario: Scenario, names: str | None) -> list[ControllerKind]:
     else the paper's pair. Raises ConfigError listing the registered names."""
     where = f"{scenario.path}: [autopilot] compare"
     if names:
-        chosen: object = names.split(",")
+        chosen: object = [name.strip() for name in names.split(",")]
         where = "--controllers"
     else:
         chosen = scenario.autopilot.get("compare", [k.value for k in DEFAULT_COMPARISON])
