@@ -63,6 +63,11 @@ from autopilot.navigation.setpoint import Setpoint
 from sitl.common.airframe import VehicleParams, rotor_wrench
 from sitl.common.frames import Vector3, quaternion_from_euler, rotate, rotate_inverse
 
+# Logged per tick. Names shared with the HSMO controller mean the same thing, so the report
+# overlays them: the setpoint (xd ... azd), the acceleration setpoint a_u (PX4's acc_sp: the
+# acceleration the thrust is asked for, gravity excluded, as Eq. 5's a_u), the attitude setpoint
+# (ZYX roll and pitch; its yaw is psid), lift, torques and rotor speeds as commanded. Then the
+# PID's own: the velocity and rate setpoints and the velocity and rate integrators.
 SIGNAL_NAMES = tuple((
     "xd yd zd psid vxd vyd vzd axd ayd azd vx_sp vy_sp vz_sp a_xu a_yu a_zu phid thetad "
     "U_L_cmd p_sp q_sp r_sp tau_x_cmd tau_y_cmd tau_z_cmd w1_cmd w2_cmd w3_cmd w4_cmd "
