@@ -26,6 +26,8 @@ import numpy as np  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from sitl.common.frames import wrap_pi_array  # noqa: E402
+
 Timeseries = dict[str, np.ndarray]
 
 AXES_XYZ = ("x", "y", "z")
@@ -40,11 +42,6 @@ DPI = 110
 
 
 # --------------------------------------------------------------------------- CSV input/output
-
-
-def wrap_angle(a: np.ndarray | float) -> np.ndarray:
-    """Wrap angles to (-pi, pi] so heading differences across the +-pi seam stay small."""
-    return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), 2.0 * math.pi)
 
 
 def _read_csv(path: Path) -> Timeseries:
@@ -105,7 +102,7 @@ def merge_logs(plant_csv: Path, autopilot_csv: Path, out_csv: Path) -> Timeserie
         if axis in merged and f"{axis}d" in merged:
             merged[f"e{axis}"] = merged[axis] - merged[f"{axis}d"]
     if "psi" in merged and "psid" in merged:
-        merged["epsi"] = wrap_angle(merged["psi"] - merged["psid"])
+        merged["epsi"] = wrap_pi_array(merged["psi"] - merged["psid"])
 
     out_csv = Path(out_csv)
     out_csv.parent.mkdir(parents=True, exist_ok=True)
@@ -170,7 +167,7 @@ def heading_error(ts: Timeseries) -> np.ndarray | None:
     if "epsi" in ts:
         return np.asarray(ts["epsi"], dtype=float)
     if "psi" in ts and "psid" in ts:
-        return wrap_angle(ts["psi"] - ts["psid"])
+        return wrap_pi_array(ts["psi"] - ts["psid"])
     return None
 
 
@@ -189,7 +186,7 @@ def attitude_error_rates(ts: Timeseries) -> dict[str, np.ndarray]:
             continue
         e = ts[ang] - ts[f"{ang}d"]
         if ang == "psi":
-            e = np.unwrap(wrap_angle(e))
+            e = np.unwrap(wrap_pi_array(e))
         out[ang] = np.gradient(e, t)
     return out
 

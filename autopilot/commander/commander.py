@@ -28,7 +28,7 @@ from autopilot.mission.items import (
 from autopilot.navigation.planner import WaypointTrajectory, plan_trajectory
 from autopilot.navigation.setpoint import Setpoint, Trajectory
 from autopilot.settings import FlightSettings
-from sitl.common.frames import Home, Vector3
+from sitl.common.frames import Home, Vector3, wrap_pi
 
 FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 FRAME_MISSION = 2
@@ -76,7 +76,7 @@ class ReferenceFilter:
 
     def set_target(self, position: Vector3, yaw: float, velocity: Vector3 = (0.0, 0.0, 0.0)):
         self.target, self.target_velocity = list(position), list(velocity)
-        self.target_yaw = self.yaw + math.remainder(yaw - self.yaw, 2 * math.pi)
+        self.target_yaw = self.yaw + wrap_pi(yaw - self.yaw)
 
     def sample(self, t: float) -> Setpoint:
         dt = 0.0 if self._t is None else max(0.0, t - self._t)

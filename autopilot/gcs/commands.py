@@ -15,7 +15,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.commander.commander import Commander, Mode
 from autopilot.gcs.link import Outbox, Peer
 from autopilot.gcs.telemetry import Telemetry, autopilot_version
-from sitl.common.frames import Home, flip
+from sitl.common.frames import Home, flip, yaw_from_mavlink_deg, yaw_from_ned
 
 M = mavlink
 FORCE_MAGIC = 21196  # param2 of ARM_DISARM that forces it, as in PX4
@@ -96,7 +96,7 @@ class CommandHandler:
         mask = msg.type_mask
         position = None if mask & IGNORE_POSITION else flip((msg.x, msg.y, msg.z))
         velocity = None if mask & IGNORE_VELOCITY else flip((msg.vx, msg.vy, msg.vz))
-        yaw = None if mask & IGNORE_YAW or not math.isfinite(msg.yaw) else -msg.yaw
+        yaw = None if mask & IGNORE_YAW or not math.isfinite(msg.yaw) else yaw_from_ned(msg.yaw)
         if position is not None and not all(math.isfinite(c) for c in position):
             position = None
         if velocity is not None and not all(math.isfinite(c) for c in velocity):
@@ -163,7 +163,7 @@ class CommandHandler:
         else:
             x, y = here[0], here[1]
         z = alt - self.home.alt_m if math.isfinite(alt) else here[2]
-        yaw = -math.radians(msg.param4) if math.isfinite(msg.param4) else None
+        yaw = yaw_from_mavlink_deg(msg.param4) if math.isfinite(msg.param4) else None
         if math.isfinite(msg.param1) and msg.param1 > 0:
             c.change_speed(float(msg.param1))
         return self._result(c.reposition((x, y, z), yaw))

@@ -18,7 +18,7 @@ from autopilot.battery import Battery, rotor_power
 from autopilot.commander.commander import Commander, Mode
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.flight_stack import FlightStack
-from sitl.common.frames import Home, flip, flip_euler, flip_quaternion
+from sitl.common.frames import Home, flip, flip_euler, flip_quaternion, heading_deg
 from sitl.common.samples import GpsSample
 
 M = mavlink
@@ -134,7 +134,7 @@ def global_position_int(v: VehicleView) -> M.MAVLink_message | None:
         return None
     lat, lon, alt = v.home.to_geodetic(s.position)
     vn, ve, vd = flip(s.velocity)
-    heading = math.degrees(-s.euler[2]) % 360.0
+    heading = heading_deg(s.euler[2])
     return M.MAVLink_global_position_int_message(
         _ms(v), round(float(lat) * 1e7), round(float(lon) * 1e7), round(float(alt) * 1000),
         round(s.position[2] * 1000), round(vn * 100), round(ve * 100), round(vd * 100),
@@ -179,7 +179,7 @@ def vfr_hud(v: VehicleView) -> M.MAVLink_message | None:
     if s is None:
         return None
     speed = math.hypot(s.velocity[0], s.velocity[1])
-    heading = round(math.degrees(-s.euler[2]) % 360.0) % 360
+    heading = round(heading_deg(s.euler[2])) % 360
     return M.MAVLink_vfr_hud_message(speed, speed, heading, round(100 * v.rotor_fraction),
                                      v.home.alt_m + s.position[2], s.velocity[2])
 

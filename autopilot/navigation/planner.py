@@ -34,7 +34,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import pymap3d
 
 from autopilot.mission.items import (
     AMSL_FRAMES,
@@ -52,6 +51,7 @@ from autopilot.mission.items import (
     validate_item,
 )
 from autopilot.navigation.setpoint import Setpoint
+from sitl.common.frames import Home, wrap_pi, yaw_from_mavlink_deg
 
 # Peak of the smoothstep's slope: a ramp changing speed by dv in time T peaks at 1.875 dv / T.
 _PEAK = 1.875
@@ -71,11 +71,6 @@ def _smoothstep(u: float) -> tuple[float, float, float]:
 def _smoothstep_integral(u: float) -> float:
     """Integral of the smoothstep from 0 to u (distance covered during a speed ramp)."""
     return u**4 * (2.5 - 3.0 * u + u * u)
-
-
-def _wrap(angle: float) -> float:
-    """Wrap an angle to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
@@ -153,7 +148,7 @@ class Segment:
             position=_vec(self.origin + distance * direction),
             velocity=_vec(speed * direction),
             acceleration=_vec(accel * direction),
-            yaw=_wrap(yaw),
+            yaw=wrap_pi(yaw),
             yaw_rate=yaw_rate,
         )
 
@@ -171,7 +166,7 @@ class WaypointTrajectory:
         self.segments = tuple(segments)
         self.duration = self.segments[-1].end if self.segments else 0.0
         self._starts = [segment.start for segment in self.segments]
-        self._final = Setpoint(_vec(position), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), _wrap(yaw), 0.0)
+        self._final = Setpoint(_vec(position), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), wrap_pi(yaw), 0.0)
 
     def sample(self, t: float) -> Setpoint:
         """Setpoint at time ``t`` s after the mission start."""
@@ -234,14 +229,14 @@ class _Builder:
                 limit = min(limit, self.climb_speed / climb)
             elif climb < -_EPS:
                 limit = min(limit, self.descent_speed / -climb)
-        yaw_change = 0.0 if yaw is None else _wrap(yaw - self.yaw)
+        yaw_change = 0.0 if yaw is None else wrap_pi(yaw - self.yaw)
         min_duration = max(min_duration, _PEAK * abs(yaw_change) / self.max_yaw_rate)
         profile = LegProfile.fit(length, limit, self.max_acceleration, min_duration)
         end = self.time + profile.duration
         self.segments.append(
             Segment(self.time, end, seq, self.position, target, self.yaw, yaw_change, profile)
         )
-        self.time, self.position, self.yaw = end, target, _wrap(self.yaw + yaw_change)
+        self.time, self.position, self.yaw = end, target, wrap_pi(self.yaw + yaw_change)
 
     def hold(self, seq: int, duration: float) -> None:
         """Stay where the vehicle is for ``duration`` s (zero: just mark the item reached)."""
@@ -301,12 +296,11 @@ def plan_trajectory(
         max_yaw_rate,
     )
 
+    home = Home(home_lat, home_lon, home_alt)
+
     def to_paper(item: MissionItem, altitude: float) -> np.ndarray:
         """Item lat/lon at ``altitude`` above home, in the paper frame (x north, y west, z up)."""
-        n, e, d = pymap3d.geodetic2ned(
-            item.lat, item.lon, home_alt + altitude, home_lat, home_lon, home_alt
-        )
-        return np.array([n, -e, -d], dtype=float)
+        return np.array(home.to_local(item.lat, item.lon, home_alt + altitude), dtype=float)
 
     def altitude(item: MissionItem) -> float:
         """Item altitude above home."""
@@ -314,7 +308,7 @@ def plan_trajectory(
 
     def item_yaw(item: MissionItem) -> float | None:
         """Yaw param4 (deg clockwise) in the paper frame, or None if NaN."""
-        return None if math.isnan(item.param4) else -math.radians(item.param4)
+        return None if math.isnan(item.param4) else yaw_from_mavlink_deg(item.param4)
 
     def land(seq: int, yaw: float | None) -> None:
         """Descend vertically to z = 0, the last metres at the land speed."""

@@ -11,6 +11,11 @@ MAVLink speaks NED (world) and FRD (body). NWU -> NED and FLU -> FRD are the sam
 F = diag(1, -1, -1), a rotation by pi about x. So for vectors v_ned = F v_nwu, for rotations
 R_ned = F R_nwu F, which for a quaternion (w, x, y, z) is (w, x, -y, -z) and for Euler angles is
 (phi, -theta, -psi). Everything here is its own inverse.
+
+Yaw crosses the link in three forms, each with a named conversion here: NED yaw in rad
+(ATTITUDE, SET_POSITION_TARGET_LOCAL_NED), yaw parameters in degrees clockwise from north
+(MISSION_ITEM param4, DO_REPOSITION param4) and compass headings in degrees 0..360
+(GLOBAL_POSITION_INT, VFR_HUD). No other module negates a yaw or a z.
 """
 
 from __future__ import annotations
@@ -19,7 +24,9 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
 import pymap3d
+from numpy.typing import ArrayLike
 
 Vector3 = tuple[float, float, float]
 Quaternion = tuple[float, float, float, float]  # (w, x, y, z), body -> world
@@ -40,6 +47,28 @@ def flip_quaternion(q: Sequence[float]) -> Quaternion:
 def flip_euler(roll: float, pitch: float, yaw: float) -> Vector3:
     """ZYX Euler angles paper <-> NED/FRD: roll keeps its sign, pitch and yaw change sign."""
     return (roll, -pitch, -yaw)
+
+
+def yaw_to_ned(yaw: float) -> float:
+    """Paper-frame yaw (counter-clockwise from north) -> NED yaw (clockwise from north), rad."""
+    return -yaw
+
+
+def yaw_from_ned(yaw_ned: float) -> float:
+    """NED yaw (clockwise from north) -> paper-frame yaw (counter-clockwise from north), rad."""
+    return -yaw_ned
+
+
+def yaw_from_mavlink_deg(degrees: float) -> float:
+    """A MAVLink yaw parameter (degrees clockwise from north, e.g. MISSION_ITEM or
+    DO_REPOSITION param4) -> paper-frame yaw in rad."""
+    return yaw_from_ned(math.radians(degrees))
+
+
+def heading_deg(yaw: float) -> float:
+    """Compass heading in degrees, [0, 360), of a paper-frame yaw (GLOBAL_POSITION_INT.hdg,
+    VFR_HUD.heading)."""
+    return math.degrees(yaw_to_ned(yaw)) % 360.0
 
 
 def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> Quaternion:
@@ -90,6 +119,11 @@ def wrap_pi(angle: float) -> float:
     if a <= 0:
         a += 2 * math.pi
     return a - math.pi
+
+
+def wrap_pi_array(angles: ArrayLike) -> np.ndarray:
+    """:func:`wrap_pi` for numpy arrays (logs and reports): every element to (-pi, pi]."""
+    return math.pi - np.mod(math.pi - np.asarray(angles, dtype=float), 2.0 * math.pi)
 
 
 @dataclass(frozen=True)

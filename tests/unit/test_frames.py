@@ -122,6 +122,21 @@ def test_wrap_pi():
         assert -math.pi < w <= math.pi
         k = (a - w) / (2 * math.pi)
         assert k == pytest.approx(round(k), abs=1e-9)
+    angles = rng.uniform(-50, 50, 500)
+    np.testing.assert_allclose(frames.wrap_pi_array(angles),
+                               [frames.wrap_pi(a) for a in angles], atol=1e-12)
+    assert frames.wrap_pi_array(-math.pi) == pytest.approx(math.pi)
+
+
+def test_yaw_and_heading_conversions():
+    west = math.radians(90.0)  # paper yaw: counter-clockwise from north
+    assert frames.yaw_to_ned(west) == -west and frames.yaw_from_ned(-west) == west
+    assert frames.heading_deg(west) == pytest.approx(270.0)
+    assert frames.heading_deg(-west) == pytest.approx(90.0)  # east
+    assert frames.heading_deg(0.0) == 0.0 and 0.0 <= frames.heading_deg(-1e-18) < 360.0
+    assert frames.yaw_from_mavlink_deg(90.0) == pytest.approx(-west)  # param4 90: east
+    for yaw in (0.3, -2.0, 3.1):  # the same rotation as flip_euler's yaw
+        assert frames.yaw_to_ned(yaw) == frames.flip_euler(0.0, 0.0, yaw)[2]
 
 
 # ---------------------------------------------------------------------------------- geodetic

@@ -16,6 +16,7 @@ if str(ROOT) not in sys.path:  # the project is not installed in the venv
     sys.path.insert(0, str(ROOT))
 
 from sitl import report  # noqa: E402
+from sitl.common.frames import wrap_pi_array  # noqa: E402
 
 DT = 0.01
 T_END = 30.01  # plant rows 0..30.01; autopilot rows 0.01..30.00 (lacks first and last)
@@ -67,8 +68,8 @@ def _signals(t: np.ndarray) -> dict[str, np.ndarray]:
     s["x"], s["y"], s["z"] = s["xd"] + _ex(t), s["yd"] + _ey(t), s["zd"] + _ez(t)
     for k in ("vx", "vy", "vz", "vxd", "vyd", "vzd", "axd", "ayd", "azd", "a_xu", "a_yu", "a_zu"):
         s[k] = np.zeros_like(t)
-    s["psid"] = report.wrap_angle(3.0 + 0.1 * t)  # crosses the +-pi seam at t ~ 1.4 s
-    s["psi"] = report.wrap_angle(s["psid"] + _epsi(t))
+    s["psid"] = wrap_pi_array(3.0 + 0.1 * t)  # crosses the +-pi seam at t ~ 1.4 s
+    s["psi"] = wrap_pi_array(s["psid"] + _epsi(t))
     s["phid"], s["thetad"] = 0.1 * np.sin(t), -0.05 * np.cos(t)
     e_phi, e_theta = 0.2 * np.exp(-t) * np.sin(3 * t), 0.1 * np.exp(-0.5 * t)
     de_phi = 0.2 * np.exp(-t) * (3 * np.cos(3 * t) - np.sin(3 * t))
@@ -153,7 +154,7 @@ def test_merge_wraps_heading_error(merged: dict) -> None:
     assert np.abs(raw).max() > 6.0  # the seam really is crossed in the raw difference
     np.testing.assert_allclose(merged["epsi"], _epsi(t), atol=1e-9)
     assert np.all(merged["epsi"] > -math.pi) and np.all(merged["epsi"] <= math.pi)
-    assert report.wrap_angle(-math.pi) == pytest.approx(math.pi)
+    assert wrap_pi_array(-math.pi) == pytest.approx(math.pi)
 
 
 def test_timeseries_csv_roundtrip(merged: dict) -> None:
