@@ -8,7 +8,12 @@ trajectory file is flown as an externally supplied trajectory and shown as Offbo
 Setpoints always come from a trajectory (``sample(t)``) started at the mode change, so every
 mode hands the controller smooth position, velocity and acceleration: planned legs for
 takeoff, mission, return, land and reposition (``autopilot.navigation.planner``), and a critically
-damped reference filter for hold and offboard targets, which brakes from the current motion.
+damped reference filter for hold and offboard targets, which brakes from the current motion
+(``autopilot.navigation.reference``).
+
+The commander decides; its helpers observe and report: the land detector
+(``land_detector``) says whether the vehicle is on the ground, and what happened goes into an
+event queue (``events``) that the ground-station server sends as STATUSTEXT.
 """
 
 from __future__ import annotations
@@ -17,6 +22,8 @@ import math
 from dataclasses import dataclass, field, replace
 from enum import Enum
 
+from autopilot.commander.events import EventQueue
+from autopilot.commander.land_detector import LandDetector, LandedState
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.mission.items import (
     MAV_CMD_NAV_LAND,
@@ -26,12 +33,14 @@ from autopilot.mission.items import (
     MissionItem,
 )
 from autopilot.navigation.planner import WaypointTrajectory, plan_trajectory
+from autopilot.navigation.reference import ReferenceFilter
 from autopilot.navigation.setpoint import Setpoint, Trajectory
 from autopilot.settings import FlightSettings
-from sitl.common.frames import Home, Vector3, wrap_pi
+from sitl.common.frames import Home, Vector3
 
 FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 FRAME_MISSION = 2
+SPIN_UP_TIME = 2.0  # s after a climb-out starts in which resting on the ground is not landing
 
 
 class Mode(Enum):
@@ -62,39 +71,6 @@ class Mode(Enum):
         return self.name.capitalize()
 
 
-class ReferenceFilter:
-    """Critically damped second-order reference: follows a target with smooth position,
-    velocity and acceleration (natural frequency ``omega``), starting from a given motion."""
-
-    def __init__(self, position: Vector3, velocity: Vector3, yaw: float, omega: float = 1.2):
-        self.p, self.v = list(position), list(velocity)
-        self.target, self.target_velocity = list(position), [0.0, 0.0, 0.0]
-        self.yaw = self.target_yaw = yaw
-        self.omega = omega
-        self.duration = math.inf
-        self._t: float | None = None
-
-    def set_target(self, position: Vector3, yaw: float, velocity: Vector3 = (0.0, 0.0, 0.0)):
-        self.target, self.target_velocity = list(position), list(velocity)
-        self.target_yaw = self.yaw + wrap_pi(yaw - self.yaw)
-
-    def sample(self, t: float) -> Setpoint:
-        dt = 0.0 if self._t is None else max(0.0, t - self._t)
-        self._t = t
-        w = self.omega
-        acc = [0.0, 0.0, 0.0]
-        for i in range(3):
-            # moving target: the filter tracks target + target_velocity * t
-            self.target[i] += self.target_velocity[i] * dt
-            acc[i] = w * w * (self.target[i] - self.p[i]) + 2 * w * (self.target_velocity[i]
-                                                                      - self.v[i])
-            self.v[i] += acc[i] * dt
-            self.p[i] += self.v[i] * dt
-        yaw_rate = 2.0 * (self.target_yaw - self.yaw)
-        self.yaw += yaw_rate * dt
-        return Setpoint(tuple(self.p), tuple(self.v), tuple(acc), self.yaw, yaw_rate)  # type: ignore
-
-
 @dataclass
 class _Active:
     """The running setpoint source and when it started (trajectories run in their own time)."""
@@ -103,6 +79,7 @@ class _Active:
     start: float
     then: Mode | None = None  # mode to switch to when the trajectory ends
     reached: list[tuple[int, float]] = field(default_factory=list)  # (seq, trajectory time)
+    destination: Vector3 | None = None  # where the trajectory ends (None: it never ends)
 
 
 class Commander:
@@ -113,17 +90,16 @@ class Commander:
         self.home = home
         self.armed = False
         self.mode = Mode.HOLD
-        self.landed = True
+        self.land_detector = LandDetector()
         self.mission: list[MissionItem] = []
         self.mission_current = 0
-        self.events: list[tuple[int, str]] = []  # (MAV_SEVERITY, text) for STATUSTEXT
+        self.events = EventQueue()  # for STATUSTEXT
         self.reached: list[int] = []  # mission seqs reached since last drained
         self.state: VehicleEstimate | None = None
         self.t = 0.0
         self._active: _Active | None = None
-        self._landed_since: float | None = 0.0
+        self._armed_at = 0.0
         self._flown_since_arming = False
-        self._climbing_out = False
         self._last_offboard = -math.inf
         self._offboard_filter: ReferenceFilter | None = None
 
@@ -137,24 +113,14 @@ class Commander:
         return self._active is None or self.mode in (Mode.HOLD, Mode.POSITION, Mode.LAND)
 
     @property
-    def landed_state(self) -> str:
-        """"on_ground", "takeoff", "landing" or "in_air" (EXTENDED_SYS_STATE), from the motion
-        the setpoint asks for: climbing out after leaving the ground, or descending on a
-        trajectory that ends on the ground."""
-        if self.landed:
-            return "on_ground"
-        a = self._active
-        if a is None or not self.armed:
-            return "in_air"
-        sp = self.setpoint()
-        if sp.velocity[2] > 0.1 and self._climbing_out:
-            return "takeoff"
-        self._climbing_out = False
-        end = a.trajectory.sample(a.trajectory.duration + 1.0) if math.isfinite(
-            a.trajectory.duration) else None
-        if sp.velocity[2] < -0.1 and end is not None and end.position[2] < 0.05:
-            return "landing"
-        return "in_air"
+    def landed(self) -> bool:
+        """On the ground, as the land detector last saw it."""
+        return self.land_detector.landed
+
+    @property
+    def landed_state(self) -> LandedState:
+        """EXTENDED_SYS_STATE's landed state at the last ``update``."""
+        return self.land_detector.state
 
     def setpoint(self) -> Setpoint:
         if self._active is None:
@@ -164,54 +130,60 @@ class Commander:
     # --- per tick ---------------------------------------------------------------------------
 
     def update(self, t: float, state: VehicleEstimate) -> None:
-        """Advance time: landed detection, trajectory completion, reached items, timeouts."""
+        """Advance time: trajectory completion, reached items, timeouts, landing detection and
+        auto-disarm."""
         self.t, self.state = t, state
-        a = self._active
-        if a is not None:
-            while a.reached and a.reached[0][1] <= t - a.start:
-                seq, _ = a.reached.pop(0)
-                if seq < 0:  # an item the commander added itself (e.g. an automatic takeoff)
-                    continue
-                self.reached.append(seq)
-                self.mission_current = seq + 1
-                self.events.append((6, f"Mission item {seq} reached"))
-            if t - a.start > a.trajectory.duration and a.then is not None:
-                nxt, a.then = a.then, None
-                if self.mode is Mode.MISSION:
-                    self.events.append((6, "Mission finished"))
-                self._enter(nxt)
+        self._follow_trajectory(t)
         if self.mode is Mode.OFFBOARD and t - self._last_offboard > self.settings.offboard_timeout:
-            self.events.append((4, "Offboard setpoints lost: holding position"))
+            self.events.warning("Offboard setpoints lost: holding position")
             self._enter(Mode.HOLD)
-        self._detect_landed(t, state)
+        self._detect_landing(t, state)
 
-    def _detect_landed(self, t: float, s: VehicleEstimate) -> None:
-        speed = math.sqrt(sum(v * v for v in s.velocity))
-        on_ground = s.position[2] < 0.05 and speed < 0.3
-        climbing = self._active is not None and self.mode in (
+    def _follow_trajectory(self, t: float) -> None:
+        """Report the mission items reached by now; at the end, switch to the next mode."""
+        a = self._active
+        if a is None:
+            return
+        while a.reached and a.reached[0][1] <= t - a.start:
+            seq, _ = a.reached.pop(0)
+            if seq < 0:  # an item the commander added itself (e.g. an automatic takeoff)
+                continue
+            self.reached.append(seq)
+            self.mission_current = seq + 1
+            self.events.info(f"Mission item {seq} reached")
+        if t - a.start > a.trajectory.duration and a.then is not None:
+            nxt, a.then = a.then, None
+            if self.mode is Mode.MISSION:
+                self.events.info("Mission finished")
+            self._enter(nxt)
+
+    def _detect_landing(self, t: float, state: VehicleEstimate) -> None:
+        """Run the land detector, report takeoff and landing, and disarm once landed."""
+        detector, a = self.land_detector, self._active
+        following = a is not None and self.armed
+        spinning_up = a is not None and self.mode in (
             Mode.TAKEOFF, Mode.MISSION, Mode.OFFBOARD, Mode.RETURN
-        ) and t - self._active.start < 2.0
-        if on_ground and not climbing:
-            if not self.landed:
-                self.landed = True
-                self._landed_since = t
-                self.events.append((6, "Landing detected"))
-            delay = (self.settings.auto_disarm_delay if self._flown_since_arming
-                     else self.settings.preflight_disarm_delay)
-            if (self.armed and self._landed_since is not None
-                    and t - self._landed_since > delay
-                    and self.mode in (Mode.LAND, Mode.RETURN, Mode.MISSION, Mode.HOLD)
-                    and self._active_finished()):
-                self.armed = False
-                self.events.append((6, "Disarmed (landed)" if self._flown_since_arming
-                                    else "Disarmed (no takeoff)"))
-        elif not on_ground:
-            if self.landed:
-                self.events.append((6, "Takeoff detected"))
-                self._climbing_out = True
-            self.landed = False
+        ) and t - a.start < SPIN_UP_TIME
+        if detector.update(t, state, spinning_up=spinning_up,
+                           setpoint=self.setpoint if following else None,
+                           destination=a.destination if a is not None else None):
+            self.events.info("Landing detected" if detector.landed else "Takeoff detected")
+        if not detector.landed:
             self._flown_since_arming = True
-            self._landed_since = None
+        elif not spinning_up:
+            self._auto_disarm(t)
+
+    def _auto_disarm(self, t: float) -> None:
+        """Disarm after resting on the ground long enough in a mode that has nothing left to
+        fly (PX4's COM_DISARM_LAND after a flight, COM_DISARM_PRFLT without one)."""
+        flown = self._flown_since_arming
+        delay = self.settings.auto_disarm_delay if flown else self.settings.preflight_disarm_delay
+        since = max(self.land_detector.landed_since, self._armed_at)
+        if (self.armed and t - since > delay
+                and self.mode in (Mode.LAND, Mode.RETURN, Mode.MISSION, Mode.HOLD)
+                and self._active_finished()):
+            self.armed = False
+            self.events.info("Disarmed (landed)" if flown else "Disarmed (no takeoff)")
 
     def _active_finished(self) -> bool:
         a = self._active
@@ -236,10 +208,10 @@ class Commander:
         if reason is not None and (not force or self.state is None):
             return reason
         self.armed = True
-        self._landed_since = self.t
+        self._armed_at = self.t
         self._flown_since_arming = False
         self._active = None
-        self.events.append((6, "Armed"))
+        self.events.info("Armed")
         if self.mode in (Mode.MISSION, Mode.TAKEOFF, Mode.RETURN) and (
                 self.mode is not Mode.MISSION or self.mission):
             self._enter(self.mode)  # a mode chosen while disarmed starts once armed, as in PX4
@@ -251,7 +223,7 @@ class Commander:
         if not force and not self.landed:
             return "in the air (land first, or force)"
         self.armed = False
-        self.events.append((6, "Disarmed"))
+        self.events.info("Disarmed")
         return None
 
     def set_mode(self, mode: Mode) -> str | None:
@@ -263,7 +235,7 @@ class Commander:
             # PX4 accepts the mode while disarmed; it starts once armed
             self.mode = mode
             self._active = None
-            self.events.append((6, f"Mode {mode.label}"))
+            self.events.info(f"Mode {mode.label}")
             return None
         self._enter(mode)
         return None
@@ -306,14 +278,14 @@ class Commander:
         item = self._item(MAV_CMD_NAV_WAYPOINT, position, yaw)
         self._run(self._plan([item], start, start_yaw), then=Mode.HOLD)
         self.mode = Mode.HOLD
-        self.events.append((6, "Repositioning"))
+        self.events.info("Repositioning")
         return None
 
     def change_speed(self, speed: float) -> str | None:
         if not 0.1 <= speed <= self.settings.max_speed:
             return f"speed {speed:.1f} m/s outside [0.1, {self.settings.max_speed:.1f}]"
         self.settings = replace(self.settings, cruise_speed=speed)
-        self.events.append((6, f"Cruise speed {speed:.1f} m/s"))
+        self.events.info(f"Cruise speed {speed:.1f} m/s")
         if self.mode is Mode.MISSION and self.armed and not self.landed:
             self._enter(Mode.MISSION)  # re-plan the rest of the mission at the new speed
         return None
@@ -339,13 +311,13 @@ class Commander:
         self.mission_current = 0
         if self.mode is Mode.MISSION and self.armed and not self.landed:
             self._enter(Mode.HOLD)
-            self.events.append((4, "Mission changed in flight: holding"))
+            self.events.warning("Mission changed in flight: holding")
 
     def fly_trajectory(self, trajectory: Trajectory) -> None:
         """Fly an externally supplied trajectory from t = 0 of simulated time (scenarios)."""
         self.mode = Mode.OFFBOARD
         self._last_offboard = math.inf
-        self._active = _Active(trajectory, 0.0, None)
+        self._active = _Active(trajectory, 0.0, None, destination=_destination(trajectory))
 
     # --- internals -------------------------------------------------------------------------
 
@@ -379,7 +351,7 @@ class Commander:
     def _run(self, trajectory: Trajectory, then: Mode | None = None) -> None:
         reached = trajectory.item_reached_times() if isinstance(
             trajectory, WaypointTrajectory) else []
-        self._active = _Active(trajectory, self.t, then, list(reached))
+        self._active = _Active(trajectory, self.t, then, list(reached), _destination(trajectory))
 
     def _hold_here(self) -> Setpoint:
         s = self.state
@@ -425,4 +397,11 @@ class Commander:
                 self._offboard_filter = f
             self._run(f)
         if changed:
-            self.events.append((6, f"Mode {mode.label}"))
+            self.events.info(f"Mode {mode.label}")
+
+
+def _destination(trajectory: Trajectory) -> Vector3 | None:
+    """Where a trajectory ends; None for one that never ends (a reference filter)."""
+    if not math.isfinite(trajectory.duration):
+        return None
+    return trajectory.sample(trajectory.duration + 1.0).position

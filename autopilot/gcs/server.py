@@ -109,9 +109,8 @@ class GcsServer:
             self.link.broadcast(msg)
         c = self.commander
         self.missions.in_mission_mode = c.mode is Mode.MISSION
-        for severity, text in c.events:
-            self.link.statustext(severity, text)
-        c.events.clear()
+        for event in c.events.drain():
+            self.link.statustext(event.severity, event.text)
         for seq in c.reached:
             self.missions.report_reached(seq)
         c.reached.clear()

@@ -163,15 +163,9 @@ def home_position(v: VehicleView) -> M.MAVLink_message:
     )
 
 
-LANDED_STATES = {
-    "on_ground": M.MAV_LANDED_STATE_ON_GROUND, "takeoff": M.MAV_LANDED_STATE_TAKEOFF,
-    "landing": M.MAV_LANDED_STATE_LANDING, "in_air": M.MAV_LANDED_STATE_IN_AIR,
-}
-
-
 def extended_sys_state(v: VehicleView) -> M.MAVLink_message:
     return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED,
-                                                LANDED_STATES[v.commander.landed_state])
+                                                v.commander.landed_state)
 
 
 def vfr_hud(v: VehicleView) -> M.MAVLink_message | None:

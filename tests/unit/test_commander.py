@@ -9,6 +9,7 @@ import pytest
 
 from autopilot.build import build_stack, load_setup
 from autopilot.commander.commander import Mode
+from autopilot.commander.land_detector import LandedState
 from autopilot.mission.files import load_mission
 from plant.build import build_plant
 from sitl.common.frames import euler_from_quaternion
@@ -21,7 +22,8 @@ SCENARIO = load_scenario(GROUND_STATION)  # the Table 1 quadrotor on the ground,
 
 class Flight:
     """The ground-station scenario's plant and flight stack on the shared loop, recording the
-    largest tilt and the largest distance from the setpoint in the air."""
+    largest tilt, the largest distance from the setpoint in the air and the landed states
+    (EXTENDED_SYS_STATE) in the order they appeared."""
 
     def __init__(self) -> None:
         self.stack = build_stack(load_setup(SCENARIO))
@@ -30,6 +32,7 @@ class Flight:
         self.commander = self.stack.commander
         self.max_tilt = 0.0
         self.track_error = 0.0
+        self.landed_states: list[LandedState] = []
         self.step()  # the commander has a vehicle state from here on
 
     @property
@@ -44,6 +47,10 @@ class Flight:
         self.max_tilt = max(self.max_tilt, abs(s.euler[0]), abs(s.euler[1]))
         if not c.idle and not c.landed:
             self.track_error = max(self.track_error, math.dist(c.setpoint().position, s.position))
+        state = c.landed_state
+        assert c.landed_state is state  # a pure read
+        if not self.landed_states or self.landed_states[-1] is not state:
+            self.landed_states.append(state)
 
     def run(self, seconds: float, until=None) -> bool:
         """Fly ``seconds`` (stopping early once ``until()`` holds: then True)."""
@@ -73,6 +80,12 @@ def test_arm_takeoff_hold_land_disarm() -> None:
                      "Landing detected", "Disarmed (landed)"):
         assert expected in texts
     assert f.max_tilt < math.radians(20)
+    # In order of first appearance: the last centimetres of a landing flicker between on the
+    # ground and landing (idling when landed drops the vehicle, which then counts as flying).
+    appeared = list(dict.fromkeys(f.landed_states))
+    assert appeared == [LandedState.ON_GROUND, LandedState.TAKEOFF, LandedState.IN_AIR,
+                        LandedState.LANDING]
+    assert f.landed_states[-1] is LandedState.ON_GROUND
 
 
 def test_mission_file_flies_every_item_and_lands() -> None:

@@ -1,0 +1,82 @@
+"""Landing detection: whether the vehicle rests on the ground, and the landed state ground
+stations show (EXTENDED_SYS_STATE: on ground, taking off, in the air, landing).
+
+Like PX4's land detector it works from the vehicle's motion (low, and nearly still) and is
+told by the commander when a climb-out has just started, since a vehicle whose rotors are
+still spinning up rests on the ground without having landed. Taking off and landing are read
+from the setpoint, as PX4 reads them from the navigator's setpoint type: climbing out after
+leaving the ground, or descending on a trajectory that ends on the ground.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from enum import IntEnum
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from autopilot.estimation.interface import VehicleEstimate
+from autopilot.navigation.setpoint import Setpoint
+from sitl.common.frames import Vector3
+
+GROUND_HEIGHT = 0.05  # m: below this height above home the vehicle can be on the ground
+REST_SPEED = 0.3  # m/s: ... if it is also slower than this
+CLIMB_SPEED = 0.1  # m/s: a setpoint climbing or descending faster than this takes off or lands
+
+
+class LandedState(IntEnum):
+    """MAV_LANDED_STATE, as EXTENDED_SYS_STATE.landed_state carries it."""
+
+    ON_GROUND = mavlink.MAV_LANDED_STATE_ON_GROUND
+    IN_AIR = mavlink.MAV_LANDED_STATE_IN_AIR
+    TAKEOFF = mavlink.MAV_LANDED_STATE_TAKEOFF
+    LANDING = mavlink.MAV_LANDED_STATE_LANDING
+
+
+class LandDetector:
+    """Landed or flying, and the landed state, updated once per control tick."""
+
+    def __init__(self) -> None:
+        self.landed = True  # the vehicle starts on the ground
+        self.landed_since = 0.0  # s, when it last landed
+        self.state = LandedState.ON_GROUND
+        self._climbing_out = False  # took off and the setpoint has been climbing ever since
+
+    def update(self, t: float, estimate: VehicleEstimate, *, spinning_up: bool,
+               setpoint: Callable[[], Setpoint] | None, destination: Vector3 | None) -> bool:
+        """Take the estimate at time ``t``; True if ``landed`` changed.
+
+        ``spinning_up``: a climb-out started moments ago (resting on the ground is not landing
+        then). ``setpoint``: the commander's setpoint while it flies a trajectory armed, else
+        None; it is called only in the air (sampling a reference filter advances it).
+        ``destination``: where that trajectory ends (None if it never ends).
+        """
+        changed = self._detect(t, estimate, spinning_up)
+        self.state = self._landed_state(setpoint, destination)
+        return changed
+
+    def _detect(self, t: float, s: VehicleEstimate, spinning_up: bool) -> bool:
+        speed = math.sqrt(sum(v * v for v in s.velocity))
+        on_ground = s.position[2] < GROUND_HEIGHT and speed < REST_SPEED
+        if on_ground and not spinning_up and not self.landed:
+            self.landed, self.landed_since = True, t
+            return True
+        if not on_ground and self.landed:
+            self.landed, self._climbing_out = False, True
+            return True
+        return False
+
+    def _landed_state(self, setpoint: Callable[[], Setpoint] | None,
+                      destination: Vector3 | None) -> LandedState:
+        if self.landed:
+            return LandedState.ON_GROUND
+        if setpoint is None:
+            return LandedState.IN_AIR
+        climb = setpoint().velocity[2]
+        if climb > CLIMB_SPEED and self._climbing_out:
+            return LandedState.TAKEOFF
+        self._climbing_out = False
+        if climb < -CLIMB_SPEED and destination is not None and destination[2] < GROUND_HEIGHT:
+            return LandedState.LANDING
+        return LandedState.IN_AIR
