@@ -25,21 +25,15 @@ from enum import Enum
 from autopilot.commander.events import EventQueue
 from autopilot.commander.land_detector import LandDetector, LandedState
 from autopilot.estimation.interface import VehicleEstimate
-from autopilot.mission.items import (
-    MAV_CMD_NAV_LAND,
-    MAV_CMD_NAV_RETURN_TO_LAUNCH,
-    MAV_CMD_NAV_TAKEOFF,
-    MAV_CMD_NAV_WAYPOINT,
-    MissionItem,
-)
+from autopilot.mission.items import MissionItem
+from autopilot.mission.targets import nav_targets
 from autopilot.navigation.planner import WaypointTrajectory, plan_trajectory
 from autopilot.navigation.reference import ReferenceFilter
 from autopilot.navigation.setpoint import Setpoint, Trajectory
+from autopilot.navigation.targets import Land, NavTarget, Return, Takeoff, Waypoint
 from autopilot.settings import FlightSettings
 from sitl.common.frames import Home, Vector3
 
-FRAME_GLOBAL_RELATIVE_ALT_INT = 6
-FRAME_MISSION = 2
 SPIN_UP_TIME = 2.0  # s after a climb-out starts in which resting on the ground is not landing
 
 
@@ -275,8 +269,7 @@ class Commander:
         if not self.armed or self.landed:
             return "not flying"
         start, start_yaw = self._start()
-        item = self._item(MAV_CMD_NAV_WAYPOINT, position, yaw)
-        self._run(self._plan([item], start, start_yaw), then=Mode.HOLD)
+        self._run(self._plan([Waypoint(position, yaw)], start, start_yaw), then=Mode.HOLD)
         self.mode = Mode.HOLD
         self.events.info("Repositioning")
         return None
@@ -330,21 +323,13 @@ class Commander:
         assert s is not None
         return s.position, s.euler[2]
 
-    def _item(self, command: int, position: Vector3, yaw: float | None = None,
-              param1: float = 0.0) -> MissionItem:
-        lat, lon, _ = self.home.to_geodetic(position)
-        return MissionItem(
-            seq=-1, frame=FRAME_GLOBAL_RELATIVE_ALT_INT, command=command, param1=param1,
-            param4=math.nan if yaw is None else -math.degrees(yaw),
-            x=round(float(lat) * 1e7), y=round(float(lon) * 1e7), z=float(position[2]),
-        )
-
-    def _plan(self, items: list[MissionItem], start: Vector3, yaw: float) -> WaypointTrajectory:
+    def _plan(self, targets: list[NavTarget], start: Vector3, yaw: float) -> WaypointTrajectory:
+        """The planner's trajectory through ``targets`` from rest at ``start``, ``yaw``."""
         s = self.settings
         return plan_trajectory(
-            items, self.home.lat_deg, self.home.lon_deg, self.home.alt_m, start, yaw,
-            s.cruise_speed, max_speed=s.max_speed, max_acceleration=s.max_acceleration,
-            climb_speed=s.climb_speed, descent_speed=s.descent_speed, land_speed=s.land_speed,
+            targets, start, yaw, s.cruise_speed, max_speed=s.max_speed,
+            max_acceleration=s.max_acceleration, climb_speed=s.climb_speed,
+            descent_speed=s.descent_speed, land_speed=s.land_speed,
             rtl_altitude=s.rtl_altitude, max_yaw_rate=s.max_yaw_rate,
         )
 
@@ -372,23 +357,13 @@ class Commander:
                 self._run(f)
         elif mode is Mode.TAKEOFF:
             alt = altitude if altitude is not None else self.settings.takeoff_altitude
-            item = self._item(MAV_CMD_NAV_TAKEOFF, (start[0], start[1], alt))
-            self._run(self._plan([item], start, yaw), then=Mode.HOLD)
+            self._run(self._plan([Takeoff(alt)], start, yaw), then=Mode.HOLD)
         elif mode is Mode.LAND:
-            self._run(self._plan([self._item(MAV_CMD_NAV_LAND, (start[0], start[1], 0.0))],
-                                 start, yaw), then=None)
+            self._run(self._plan([Land()], start, yaw), then=None)
         elif mode is Mode.RETURN:
-            self._run(self._plan([self._item(MAV_CMD_NAV_RETURN_TO_LAUNCH, (0.0, 0.0, 0.0))],
-                                 start, yaw), then=None)
+            self._run(self._plan([Return()], start, yaw), then=None)
         elif mode is Mode.MISSION:
-            items = list(self.mission[self.mission_current:])
-            if self.landed and not any(i.command == MAV_CMD_NAV_TAKEOFF for i in items[:1]):
-                # PX4: climb first, to the higher of MIS_TAKEOFF_ALT and the first item's altitude
-                first_alt = items[0].z if items and items[0].frame in (3, 6) else 0.0
-                climb = max(self.settings.takeoff_altitude, first_alt)
-                items = [self._item(MAV_CMD_NAV_TAKEOFF, (start[0], start[1], climb))] + items
-            trajectory = self._plan(items, start, yaw)
-            self._run(trajectory, then=Mode.HOLD)
+            self._run(self._plan(self._mission_targets(), start, yaw), then=Mode.HOLD)
         elif mode is Mode.OFFBOARD:
             f = self._offboard_filter
             if f is None:
@@ -398,6 +373,16 @@ class Commander:
             self._run(f)
         if changed:
             self.events.info(f"Mode {mode.label}")
+
+    def _mission_targets(self) -> list[NavTarget]:
+        """The rest of the mission as targets; from the ground, PX4 climbs first if it does not
+        start with a takeoff: to the higher of MIS_TAKEOFF_ALT and the first item's altitude."""
+        targets = nav_targets(self.mission[self.mission_current:], self.home)
+        first = targets[0] if targets else None
+        if self.landed and not isinstance(first, Takeoff):
+            first_alt = first.position[2] if isinstance(first, Waypoint) else 0.0
+            targets.insert(0, Takeoff(max(self.settings.takeoff_altitude, first_alt)))
+        return targets
 
 
 def _destination(trajectory: Trajectory) -> Vector3 | None:

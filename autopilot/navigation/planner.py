@@ -1,4 +1,4 @@
-"""Turn mission items into a smooth, time-parameterised trajectory in the paper frame.
+"""Turn navigation targets into a smooth, time-parameterised trajectory in the paper frame.
 
 Path design (and why):
 
@@ -18,12 +18,12 @@ Path design (and why):
 * Yaw moves along the shortest way with the same smoothstep over the leg's duration; a leg is
   stretched (flown slower) if the turn would otherwise exceed ``max_yaw_rate``.
 
-Item handling: NAV_WAYPOINT and NAV_LOITER_TIME fly to the point and hold param1 seconds;
-NAV_TAKEOFF climbs vertically from the current position; NAV_LAND flies over its point (if
-given) and descends vertically to z = 0, the last ``land_slow_altitude`` at ``land_speed``;
-NAV_RETURN_TO_LAUNCH climbs to ``rtl_altitude`` if lower, flies over home and lands. A yaw
-param (param4, degrees clockwise, NaN = none) is honoured; without one the vehicle faces
-along horizontal legs and keeps its yaw otherwise. ``autocontinue`` is always assumed.
+Targets (``autopilot.navigation.targets``, all local): a Waypoint is flown to and held; a
+Takeoff climbs vertically from the current position; a Land flies over its point (if given)
+and descends vertically to z = 0, the last ``land_slow_altitude`` at ``land_speed``; a Return
+climbs to ``rtl_altitude`` if lower, flies over home and lands; a ChangeSpeed applies to the
+legs after it. A target's yaw is honoured; without one the vehicle faces along horizontal legs
+and keeps its yaw otherwise. Mission items become targets in ``autopilot.mission.targets``.
 """
 
 from __future__ import annotations
@@ -35,23 +35,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autopilot.mission.items import (
-    AMSL_FRAMES,
-    MAV_CMD_DO_CHANGE_SPEED,
-    MAV_CMD_NAV_LAND,
-    MAV_CMD_NAV_LOITER_TIME,
-    MAV_CMD_NAV_RETURN_TO_LAUNCH,
-    MAV_CMD_NAV_TAKEOFF,
-    MAV_CMD_NAV_WAYPOINT,
-    SPEED_DEFAULT,
-    SPEED_NO_CHANGE,
-    SPEED_TYPE_CLIMB,
-    SPEED_TYPE_DESCENT,
-    MissionItem,
-    validate_item,
-)
 from autopilot.navigation.setpoint import Setpoint
-from sitl.common.frames import Home, wrap_pi, yaw_from_mavlink_deg
+from autopilot.navigation.targets import (
+    ChangeSpeed,
+    Hold,
+    Land,
+    NavTarget,
+    Return,
+    SpeedKind,
+    Takeoff,
+    Waypoint,
+)
+from sitl.common.frames import wrap_pi
 
 # Peak of the smoothstep's slope: a ramp changing speed by dv in time T peaks at 1.875 dv / T.
 _PEAK = 1.875
@@ -247,25 +242,19 @@ class _Builder:
         dx, dy = target[0] - self.position[0], target[1] - self.position[1]
         return math.atan2(dy, dx) if math.hypot(dx, dy) >= _FACE_ALONG_MIN else None
 
-    def change_speed(self, item: MissionItem) -> None:
-        """Apply DO_CHANGE_SPEED to the following legs (-1: no change, -2: default)."""
-        kind, value = item.param1, item.param2
-        if value == SPEED_NO_CHANGE:
-            return
+    def change_speed(self, change: ChangeSpeed) -> None:
+        """Apply a speed change to the following legs (speed None: back to the default)."""
         default_cruise, default_climb, default_descent = self.defaults
-        if kind == SPEED_TYPE_CLIMB:
-            self.climb_speed = default_climb if value == SPEED_DEFAULT else value
-        elif kind == SPEED_TYPE_DESCENT:
-            self.descent_speed = default_descent if value == SPEED_DEFAULT else value
-        else:  # air or ground speed: a multicopter treats both as its cruise speed
-            self.cruise_speed = default_cruise if value == SPEED_DEFAULT else value
+        if change.kind is SpeedKind.CLIMB:
+            self.climb_speed = default_climb if change.speed is None else change.speed
+        elif change.kind is SpeedKind.DESCENT:
+            self.descent_speed = default_descent if change.speed is None else change.speed
+        else:
+            self.cruise_speed = default_cruise if change.speed is None else change.speed
 
 
 def plan_trajectory(
-    items: Sequence[MissionItem],
-    home_lat: float,
-    home_lon: float,
-    home_alt: float,
+    targets: Sequence[NavTarget],
     start_position: Sequence[float],
     start_yaw: float,
     cruise_speed: float = 5.0,
@@ -279,11 +268,10 @@ def plan_trajectory(
     rtl_altitude: float = 15.0,
     max_yaw_rate: float = math.radians(45.0),
 ) -> WaypointTrajectory:
-    """Plan the trajectory that flies ``items`` from rest at ``start_position``/``start_yaw``.
+    """Plan the trajectory that flies ``targets`` from rest at ``start_position``/``start_yaw``.
 
-    Home (deg, deg, m AMSL) is the paper-frame origin; speeds in m/s, acceleration in m/s^2,
-    altitudes in m above home, yaw in rad (paper frame). Raises ValueError for an item that
-    ``validate_item`` rejects.
+    Paper frame, origin at home: positions in m, yaw in rad; speeds in m/s, acceleration in
+    m/s^2, altitudes in m above home.
     """
     builder = _Builder(
         np.asarray(start_position, dtype=float),
@@ -296,20 +284,6 @@ def plan_trajectory(
         max_yaw_rate,
     )
 
-    home = Home(home_lat, home_lon, home_alt)
-
-    def to_paper(item: MissionItem, altitude: float) -> np.ndarray:
-        """Item lat/lon at ``altitude`` above home, in the paper frame (x north, y west, z up)."""
-        return np.array(home.to_local(item.lat, item.lon, home_alt + altitude), dtype=float)
-
-    def altitude(item: MissionItem) -> float:
-        """Item altitude above home."""
-        return item.z - home_alt if item.frame in AMSL_FRAMES else item.z
-
-    def item_yaw(item: MissionItem) -> float | None:
-        """Yaw param4 (deg clockwise) in the paper frame, or None if NaN."""
-        return None if math.isnan(item.param4) else yaw_from_mavlink_deg(item.param4)
-
     def land(seq: int, yaw: float | None) -> None:
         """Descend vertically to z = 0, the last metres at the land speed."""
         x, y, z = builder.position
@@ -318,35 +292,33 @@ def plan_trajectory(
             yaw = None
         builder.move(seq, np.array([x, y, 0.0]), yaw, speed=land_speed)
 
-    for item in items:
-        reason = validate_item(item)
-        if reason is not None:
-            raise ValueError(f"mission item {item.seq}: {reason}")
-        seq, command = item.seq, item.command
-        if command == MAV_CMD_NAV_TAKEOFF:
-            x, y, _ = builder.position
-            builder.move(seq, np.array([x, y, altitude(item)]), item_yaw(item))
-        elif command in (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME):
-            target = to_paper(item, altitude(item))
-            # LOITER_TIME's param4 is a fixed-wing exit setting, not a yaw.
-            yaw = item_yaw(item) if command == MAV_CMD_NAV_WAYPOINT else None
-            builder.move(seq, target, yaw if yaw is not None else builder.facing(target))
-            if item.param1 > 0:
-                builder.hold(seq, item.param1)
-        elif command == MAV_CMD_NAV_LAND:
-            if item.x != 0 or item.y != 0:  # 0, 0 means "land where you are"
-                target = to_paper(item, 0.0)
-                target[2] = builder.position[2]
-                builder.move(seq, target, builder.facing(target))
-            land(seq, item_yaw(item))
-        elif command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            x, y, z = builder.position
-            if z < rtl_altitude:
-                builder.move(seq, np.array([x, y, rtl_altitude]))
-            target = np.array([0.0, 0.0, max(z, rtl_altitude)])
-            builder.move(seq, target, builder.facing(target))
-            land(seq, None)
-        elif command == MAV_CMD_DO_CHANGE_SPEED:
-            builder.change_speed(item)
-            builder.hold(seq, 0.0)
+    for target in targets:
+        seq = target.seq
+        match target:
+            case Takeoff():
+                x, y, _ = builder.position
+                builder.move(seq, np.array([x, y, target.altitude]), target.yaw)
+            case Waypoint():
+                point = np.asarray(target.position, dtype=float)
+                yaw = target.yaw if target.yaw is not None else builder.facing(point)
+                builder.move(seq, point, yaw)
+                if target.hold > 0:
+                    builder.hold(seq, target.hold)
+            case Land():
+                if target.over is not None:
+                    point = np.array([*target.over, builder.position[2]])
+                    builder.move(seq, point, builder.facing(point))
+                land(seq, target.yaw)
+            case Return():
+                x, y, z = builder.position
+                if z < rtl_altitude:
+                    builder.move(seq, np.array([x, y, rtl_altitude]))
+                point = np.array([0.0, 0.0, max(z, rtl_altitude)])
+                builder.move(seq, point, builder.facing(point))
+                land(seq, None)
+            case ChangeSpeed():
+                builder.change_speed(target)
+                builder.hold(seq, 0.0)
+            case Hold():
+                builder.hold(seq, target.seconds)
     return WaypointTrajectory(builder.segments, builder.position, builder.yaw)

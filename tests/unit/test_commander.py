@@ -4,6 +4,7 @@ modes and mission flights end to end, fast, with the same pieces the two process
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -25,9 +26,12 @@ class Flight:
     largest tilt, the largest distance from the setpoint in the air and the landed states
     (EXTENDED_SYS_STATE) in the order they appeared."""
 
-    def __init__(self) -> None:
-        self.stack = build_stack(load_setup(SCENARIO))
-        self.plant = build_plant(SCENARIO)
+    def __init__(self, start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        """The vehicle at rest on the ground at ``start`` (paper frame; home is the origin)."""
+        scenario = replace(SCENARIO, plant={**SCENARIO.plant,
+                                            "initial_state": {"position": list(start)}})
+        self.stack = build_stack(load_setup(scenario))
+        self.plant = build_plant(scenario)
         self.sim = Simulation(self.plant, InProcessAutopilot(self.stack))
         self.commander = self.stack.commander
         self.max_tilt = 0.0
@@ -122,3 +126,25 @@ def test_offboard_needs_a_stream_and_falls_back_to_hold() -> None:
     assert c.mode is Mode.HOLD
     assert any("Offboard setpoints lost" in t for _, t in c.events)
     assert math.dist(f.position, (2.0, -1.0, 3.0)) < 0.2
+
+
+def test_land_at_the_current_position_moves_the_setpoint_by_zero() -> None:
+    """LAND descends straight down from the setpoint it starts at. (Made as a mission item,
+    the target used to go through 1e-7 deg latitude/longitude: off that grid, the vehicle
+    first flew a leg of a few millimetres, the rounding.)"""
+    f = Flight(start=(12.3456789, -9.87654321, 0.0))
+    c = f.commander
+    c.arm()
+    c.takeoff(3.0)
+    f.run(15, until=lambda: c.mode is Mode.HOLD)
+    f.run(1)
+    here = c.setpoint().position
+    assert c.land() is None
+    moved = 0.0
+    for _ in range(30_000):
+        f.step()
+        moved = max(moved, math.dist(c.setpoint().position[:2], here[:2]))
+        if not c.armed:
+            break
+    assert not c.armed and f.position[2] == 0.0
+    assert moved == 0.0

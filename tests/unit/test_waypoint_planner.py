@@ -20,7 +20,10 @@ from autopilot.mission.items import (
     MAV_CMD_NAV_WAYPOINT,
     MissionItem,
 )
+from autopilot.mission.targets import nav_targets
 from autopilot.navigation.planner import WaypointTrajectory, plan_trajectory
+from autopilot.navigation.targets import Land
+from sitl.common.frames import Home
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions" / "plans"
 HOME = (47.397742, 8.545594, 488.0)
@@ -54,7 +57,8 @@ def square() -> list[MissionItem]:
 
 
 def plan(items: list[MissionItem], start_yaw: float = 0.0, **kwargs: float) -> WaypointTrajectory:
-    return plan_trajectory(items, *HOME, (0.0, 0.0, 0.0), start_yaw, **kwargs)
+    """Plan ``items`` from rest at home, converted to targets as the commander does."""
+    return plan_trajectory(nav_targets(items, Home(*HOME)), (0.0, 0.0, 0.0), start_yaw, **kwargs)
 
 
 def samples(trajectory: WaypointTrajectory) -> tuple[np.ndarray, ...]:
@@ -183,7 +187,8 @@ def test_example_missions_plan() -> None:
     for name in ("takeoff_square_land.waypoints", "survey.plan"):
         mission = load_mission(MISSIONS / name)
         assert mission.home is not None
-        trajectory = plan_trajectory(mission.items, *mission.home, (0.0, 0.0, 0.0), 0.0)
+        targets = nav_targets(mission.items, Home(*mission.home))
+        trajectory = plan_trajectory(targets, (0.0, 0.0, 0.0), 0.0)
         assert trajectory.sample(trajectory.duration).position[2] == pytest.approx(0.0)
         assert len(trajectory.item_reached_times()) == len(mission.items)
 
@@ -202,3 +207,11 @@ def test_big_turn_on_a_short_leg_slows_the_leg_down() -> None:
     assert trajectory.duration == pytest.approx(1.875 * 4.0)  # 180 deg at a 45 deg/s peak
     np.testing.assert_allclose(pos[-1], (1, 0, 0), atol=0.01)
     assert np.abs(np.diff(acc, axis=0)).max() < 1e-3
+
+
+def test_land_here_descends_vertically_from_the_start() -> None:
+    start = (12.3456789, -9.87654321, 4.0)  # any position, not one on the 1e-7 deg grid
+    trajectory = plan_trajectory([Land()], start, 0.3)
+    _, pos, *_ = samples(trajectory)
+    assert (pos[:, :2] == start[:2]).all()  # exactly: no horizontal leg at all
+    assert pos[-1, 2] == 0.0
