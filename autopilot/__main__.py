@@ -97,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     stack = build_stack(setup)
     commander = stack.commander
+    if mission is not None:
+        commander.mission.replace(mission.items)  # as if uploaded (the loader validated it)
     view = VehicleView(scenario.home, stack)
     gcs = None
     if not args.no_gcs:
@@ -109,20 +111,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.params and args.params.exists():
             for problem in load_params(table, args.params):
                 print(f"autopilot: {args.params}: {problem}", file=sys.stderr)
-        missions = MissionServer(
-            link,
-            on_mission_changed=lambda kind, items: (
-                commander.set_mission(list(items))
-                if kind == mavlink.MAV_MISSION_TYPE_MISSION else None),
-            on_current_changed=lambda seq: setattr(commander, "mission_current", max(seq, 0)),
-        )
+        missions = MissionServer(commander.mission, link)
         param_server = ParameterServer(table, link)
         gcs = GcsServer(link, commander, view, param_server, missions, CAPABILITIES,
                         _storage(table, param_server, args.params))
-        if mission is not None:
-            missions.set_items(mission.items)  # the commander hears of it by on_mission_changed
-    elif mission is not None:
-        commander.set_mission(mission.items)
     autopilot = Autopilot(stack, config, view, gcs)
     signal.signal(signal.SIGTERM, lambda *_: autopilot.stop())
     signal.signal(signal.SIGINT, lambda *_: autopilot.stop())

@@ -7,13 +7,15 @@ trajectory file is flown as an externally supplied trajectory and shown as Offbo
 
 Setpoints always come from a trajectory (``sample(t)``) started at the mode change, so every
 mode hands the controller smooth position, velocity and acceleration: planned legs for
-takeoff, mission, return, land and reposition (``autopilot.navigation.planner``), and a critically
-damped reference filter for hold and offboard targets, which brakes from the current motion
-(``autopilot.navigation.reference``).
+takeoff, mission, return, land and reposition (``autopilot.navigation.planner``, through local
+targets), and a critically damped reference filter for hold and offboard targets, which brakes
+from the current motion (``autopilot.navigation.reference``).
 
 The commander decides; its helpers observe and report: the land detector
 (``land_detector``) says whether the vehicle is on the ground, and what happened goes into an
-event queue (``events``) that the ground-station server sends as STATUSTEXT.
+event queue (``events``) that the ground-station server sends as STATUSTEXT. The mission and
+its current item live in the ``MissionStore`` (``autopilot.mission.store``) the commander
+shares with the MAVLink mission protocol.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from autopilot.commander.events import EventQueue
 from autopilot.commander.land_detector import LandDetector, LandedState
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.mission.items import MissionItem
+from autopilot.mission.store import MISSION, MissionStore
 from autopilot.mission.targets import nav_targets
 from autopilot.navigation.planner import WaypointTrajectory, plan_trajectory
 from autopilot.navigation.reference import ReferenceFilter
@@ -85,10 +88,9 @@ class Commander:
         self.armed = False
         self.mode = Mode.HOLD
         self.land_detector = LandDetector()
-        self.mission: list[MissionItem] = []
-        self.mission_current = 0
+        self.mission = MissionStore()  # shared with the mission protocol (autopilot.gcs)
+        self.mission.listeners.append(self._mission_replaced)
         self.events = EventQueue()  # for STATUSTEXT
-        self.reached: list[int] = []  # mission seqs reached since last drained
         self.state: VehicleEstimate | None = None
         self.t = 0.0
         self._active: _Active | None = None
@@ -142,8 +144,7 @@ class Commander:
             seq, _ = a.reached.pop(0)
             if seq < 0:  # an item the commander added itself (e.g. an automatic takeoff)
                 continue
-            self.reached.append(seq)
-            self.mission_current = seq + 1
+            self.mission.item_reached(seq)
             self.events.info(f"Mission item {seq} reached")
         if t - a.start > a.trajectory.duration and a.then is not None:
             nxt, a.then = a.then, None
@@ -207,7 +208,7 @@ class Commander:
         self._active = None
         self.events.info("Armed")
         if self.mode in (Mode.MISSION, Mode.TAKEOFF, Mode.RETURN) and (
-                self.mode is not Mode.MISSION or self.mission):
+                self.mode is not Mode.MISSION or self.mission.items()):
             self._enter(self.mode)  # a mode chosen while disarmed starts once armed, as in PX4
         return None
 
@@ -223,7 +224,7 @@ class Commander:
     def set_mode(self, mode: Mode) -> str | None:
         if mode is Mode.OFFBOARD and self.t - self._last_offboard > self.settings.offboard_timeout:
             return "no offboard setpoints (stream SET_POSITION_TARGET_LOCAL_NED first)"
-        if mode is Mode.MISSION and not self.mission:
+        if mode is Mode.MISSION and not self.mission.items():
             return "no mission uploaded"
         if mode in (Mode.MISSION, Mode.TAKEOFF, Mode.RETURN) and not self.armed:
             # PX4 accepts the mode while disarmed; it starts once armed
@@ -253,13 +254,13 @@ class Commander:
         return None
 
     def start_mission(self, first: int | None = None) -> str | None:
-        """MISSION_START from item ``first`` (None: the current item)."""
-        if not self.mission:
+        """MISSION_START from item ``first`` (None: where the mission stands)."""
+        if not self.mission.items():
             return "no mission uploaded"
-        first = self.mission_current if first is None else first
-        if not 0 <= first < len(self.mission):
+        first = self.mission.next_seq if first is None else first
+        if not 0 <= first < len(self.mission.items()):
             return f"mission item {first} does not exist"
-        self.mission_current = first
+        self.mission.set_current(first)
         if not self.armed:
             return "not armed"
         self._enter(Mode.MISSION)
@@ -299,10 +300,10 @@ class Commander:
                                            or self._active.trajectory is not f):
             self._run(f)
 
-    def set_mission(self, items: list[MissionItem]) -> None:
-        self.mission = [i for i in items if i.mission_type == 0]
-        self.mission_current = 0
-        if self.mode is Mode.MISSION and self.armed and not self.landed:
+    def _mission_replaced(self, mission_type: int, items: tuple[MissionItem, ...]) -> None:
+        """A new mission (upload, clear) while flying the old one: stop and hold."""
+        if (mission_type == MISSION and self.mode is Mode.MISSION and self.armed
+                and not self.landed):
             self._enter(Mode.HOLD)
             self.events.warning("Mission changed in flight: holding")
 
@@ -377,7 +378,7 @@ class Commander:
     def _mission_targets(self) -> list[NavTarget]:
         """The rest of the mission as targets; from the ground, PX4 climbs first if it does not
         start with a takeoff: to the higher of MIS_TAKEOFF_ALT and the first item's altitude."""
-        targets = nav_targets(self.mission[self.mission_current:], self.home)
+        targets = nav_targets(self.mission.remaining(), self.home)
         first = targets[0] if targets else None
         if self.landed and not isinstance(first, Takeoff):
             first_alt = first.position[2] if isinstance(first, Waypoint) else 0.0

@@ -3,7 +3,9 @@
 https://mavlink.io/en/services/mission.html. Ground stations upload, download and clear the
 mission, the geofence and the rally points, and set the current mission item. The vehicle
 flies only the mission; fence and rally points are stored and handed back so a ground station
-that manages them (QGroundControl always downloads all three) works.
+that manages them (QGroundControl always downloads all three) works. The lists and the current
+item live in the vehicle's ``MissionStore`` (``autopilot.mission.store``), which the commander
+reads and writes too; this module is the protocol in front of it.
 
 Rules that are easy to get wrong:
 
@@ -35,11 +37,8 @@ from autopilot.mission.items import (
     validate_coordinates,
     validate_item,
 )
+from autopilot.mission.store import FENCE, MISSION, MISSION_TYPES, RALLY, MissionStore
 
-MISSION = mavlink.MAV_MISSION_TYPE_MISSION
-FENCE = mavlink.MAV_MISSION_TYPE_FENCE
-RALLY = mavlink.MAV_MISSION_TYPE_RALLY
-MISSION_TYPES = (MISSION, FENCE, RALLY)
 MAX_ITEMS = 1000  # per mission type; a larger MISSION_COUNT gets MAV_MISSION_NO_SPACE
 
 # MISSION_CURRENT.mission_mode values (common.xml has no enum for them)
@@ -66,8 +65,6 @@ _GEO_COMMANDS = {
     RALLY: frozenset({mavlink.MAV_CMD_NAV_RALLY_POINT}),
 }
 
-MissionChanged = Callable[[int, tuple[MissionItem, ...]], None]
-CurrentChanged = Callable[[int], None]
 _Handler = Callable[[mavlink.MAVLink_message, Peer, float], None]
 
 
@@ -207,35 +204,23 @@ class _Finished:
 
 
 class MissionServer:
-    """Mission, fence and rally storage with the MAVLink mission protocol in front of it.
+    """The MAVLink mission protocol in front of a ``MissionStore``.
 
-    ``on_mission_changed(mission_type, items)`` runs after a list was replaced (upload, clear,
-    ``set_items``); ``on_current_changed(seq)`` after ``set_current`` (MISSION_SET_CURRENT or
-    the command handler) changed the current item.
-    Both run inside ``handle`` and must not raise.
+    A completed upload, a clear or ``set_items`` replaces a list in the store (whose listeners
+    run inside ``handle`` then, and must not raise); ``tick`` announces the items the
+    commander marked reached.
     """
 
     def __init__(
-        self,
-        outbox: Outbox,
-        on_mission_changed: MissionChanged | None = None,
-        timeout: float = 1.5,
-        retries: int = 5,
-        *,
-        on_current_changed: CurrentChanged | None = None,
+        self, store: MissionStore, outbox: Outbox, timeout: float = 1.5, retries: int = 5
     ) -> None:
+        self.store = store
         self.outbox = outbox
-        self.on_mission_changed = on_mission_changed
-        self.on_current_changed = on_current_changed
         self.timeout = timeout
         self.retries = retries
         # Set by the flight-mode logic: True in the modes that fly mission items (PX4: mission,
         # takeoff, land), for MISSION_CURRENT.mission_mode/mission_state.
         self.in_mission_mode = False
-        self._lists: dict[int, tuple[MissionItem, ...]] = {t: () for t in MISSION_TYPES}
-        self._current = 0
-        self._last_reached = -1
-        self._complete = False
         self._upload: _Upload | None = None
         self._finished: _Finished | None = None
         self._downloads: dict[tuple[Peer, int], _Download] = {}
@@ -255,12 +240,12 @@ class MissionServer:
 
     def items(self, mission_type: int = MISSION) -> tuple[MissionItem, ...]:
         """The stored list of ``mission_type`` (empty if none)."""
-        return self._lists[mission_type]
+        return self.store.items(mission_type)
 
     @property
     def current(self) -> int:
         """Seq of the current mission item (0 when there is no mission)."""
-        return self._current
+        return self.store.current
 
     @property
     def upload_in_progress(self) -> bool:
@@ -277,8 +262,7 @@ class MissionServer:
         if problem is not None:
             seq, reason = problem
             raise ValueError(f"{_KIND[mission_type].lower()} item {seq}: {reason}")
-        self._replace(mission_type, stored)
-        self._changed(mission_type)
+        self.store.replace(stored, mission_type)
 
     # -- messages --------------------------------------------------------------------------
 
@@ -294,7 +278,9 @@ class MissionServer:
         return True
 
     def tick(self, now: float) -> None:
-        """Re-send a lost item request, give up after ``retries`` re-sends, drop idle downloads."""
+        """Announce reached items; re-send a lost item request, give up after ``retries``
+        re-sends, drop idle downloads."""
+        self._announce_reached()
         up = self._upload
         if up is not None and now - up.requested_at >= self.timeout:
             self._retry(up, now)
@@ -324,9 +310,8 @@ class MissionServer:
             return
         if msg.count == 0:
             self._finished = _Finished(peer, mission_type, 0, mavlink.MAV_MISSION_ACCEPTED)
-            self._replace(mission_type, ())
+            self.store.replace((), mission_type)
             self._ack(peer, mission_type, mavlink.MAV_MISSION_ACCEPTED)
-            self._changed(mission_type)
             return
         self._upload = _Upload(peer, mission_type, msg.count)
         self._request(self._upload, now)
@@ -369,9 +354,8 @@ class MissionServer:
             return
         items = tuple(i for i in up.received if isinstance(i, MissionItem))
         self._finished = _Finished(up.peer, up.mission_type, up.count, mavlink.MAV_MISSION_ACCEPTED)
-        self._replace(up.mission_type, items)
+        self.store.replace(items, up.mission_type)
         self._ack(up.peer, up.mission_type, mavlink.MAV_MISSION_ACCEPTED)
-        self._changed(up.mission_type)
 
     def _reack(self, msg: mavlink.MAVLink_message, peer: Peer) -> None:
         """Answer a repeat of the last item of a finished upload with its MISSION_ACK again.
@@ -440,7 +424,7 @@ class MissionServer:
         if mission_type not in MISSION_TYPES:
             self._ack(peer, mission_type, mavlink.MAV_MISSION_UNSUPPORTED)
             return
-        items = self._lists[mission_type]
+        items = self.store.items(mission_type)
         self._downloads[(peer, mission_type)] = _Download(items, now)
         self.outbox.reply(
             peer,
@@ -460,7 +444,7 @@ class MissionServer:
             download.last_seen = now
             items = download.items
         else:
-            items = self._lists[mission_type]
+            items = self.store.items(mission_type)
         if not 0 <= msg.seq < len(items):
             self._ack(peer, mission_type, mavlink.MAV_MISSION_INVALID_SEQUENCE)
             return
@@ -504,10 +488,8 @@ class MissionServer:
                 return
             self._upload = None  # the uploader changed its mind
         for t in types:
-            self._replace(t, ())
+            self.store.replace((), t)
         self._ack(peer, mission_type, mavlink.MAV_MISSION_ACCEPTED)
-        for t in types:
-            self._changed(t)
 
     def _on_set_current(self, msg: mavlink.MAVLink_message, peer: Peer, now: float) -> None:
         """MISSION_SET_CURRENT (deprecated, still sent by MAVProxy and older tools)."""
@@ -520,73 +502,42 @@ class MissionServer:
         ``reset`` is param2 == 1 (a completed mission becomes resumable). Returns False, with a
         STATUSTEXT and nothing changed, if ``seq`` is not in the mission.
         """
-        total = len(self._lists[MISSION])
-        if not (-1 <= seq < total) or total == 0:
+        if not self.store.set_current(seq, reset):
+            total = len(self.store.items())
             self._error(f"Set current: item {seq} is not in the mission ({total} items)")
             return False
-        if seq >= 0:
-            self._current = seq
-            self._complete = False
-        elif reset:
-            self._complete = False
-        self.outbox.broadcast(self.mission_current_message())
-        if self.on_current_changed is not None:
-            self.on_current_changed(self._current)
-        return True
-
-    def report_reached(self, seq: int) -> bool:
-        """The vehicle reached item ``seq``: broadcast MISSION_ITEM_REACHED and advance.
-
-        The next item becomes current; reaching the last one completes the mission. A seq not
-        in the mission (a report about a mission just replaced) is ignored: returns False.
-        """
-        total = len(self._lists[MISSION])
-        if not 0 <= seq < total:
-            return False
-        self._last_reached = seq
-        self.outbox.broadcast(mavlink.MAVLink_mission_item_reached_message(seq))
-        if seq + 1 < total:
-            self._current = seq + 1
-        else:
-            self._current = seq
-            self._complete = True
         self.outbox.broadcast(self.mission_current_message())
         return True
+
+    def _announce_reached(self) -> None:
+        """MISSION_ITEM_REACHED for each item reached since the last tick, then the new
+        MISSION_CURRENT."""
+        reached = self.store.take_reached()
+        for seq in reached:
+            self.outbox.broadcast(mavlink.MAVLink_mission_item_reached_message(seq))
+        if reached:
+            self.outbox.broadcast(self.mission_current_message())
 
     def mission_current_message(self) -> mavlink.MAVLink_mission_current_message:
         """MISSION_CURRENT as PX4 fills it (stream it at ~1 Hz; QGC and MAVSDK rely on it)."""
-        total = len(self._lists[MISSION])
+        store = self.store
+        total = len(store.items())
         mode = MISSION_MODE_ACTIVE if self.in_mission_mode else MISSION_MODE_SUSPENDED
         if total == 0:
             state = mavlink.MISSION_STATE_NO_MISSION
-        elif self._complete:
+        elif store.complete:
             state = mavlink.MISSION_STATE_COMPLETE
         elif self.in_mission_mode:
             state = mavlink.MISSION_STATE_ACTIVE
-        elif self._last_reached >= 0:
+        elif store.started:
             state = mavlink.MISSION_STATE_PAUSED
         else:
             state = mavlink.MISSION_STATE_NOT_STARTED
         return mavlink.MAVLink_mission_current_message(
-            self._current, total or _NO_MISSION_TOTAL, state, mode
+            store.current, total or _NO_MISSION_TOTAL, state, mode
         )
 
     # -- helpers ---------------------------------------------------------------------------
-
-    def _replace(self, mission_type: int, items: tuple[MissionItem, ...]) -> None:
-        """Store a validated list; a new mission starts at its item flagged current, else 0."""
-        self._lists[mission_type] = items
-        if mission_type != MISSION:
-            return
-        flagged = [i.seq for i in self._lists[MISSION] if i.current]
-        self._current = flagged[0] if flagged else 0
-        self._last_reached = -1
-        self._complete = False
-
-    def _changed(self, mission_type: int) -> None:
-        """Run the on_mission_changed callback for one list."""
-        if self.on_mission_changed is not None:
-            self.on_mission_changed(mission_type, self._lists[mission_type])
 
     def _ack(self, peer: Peer, mission_type: int, result: int) -> None:
         """MISSION_ACK to ``peer``."""

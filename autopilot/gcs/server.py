@@ -1,6 +1,7 @@
 """The ground-station server: routes every message from a ground station or API client to
 its protocol (commands, parameters, missions, offboard, time sync, ping) and sends telemetry,
-events (STATUSTEXT) and mission progress."""
+events (STATUSTEXT) and mission progress (the mission server announces what the commander
+marked reached in the shared mission store)."""
 
 from __future__ import annotations
 
@@ -43,13 +44,9 @@ class GcsServer:
         self.telemetry = Telemetry(view, extra)
         self.telemetry.intervals[M.MAVLINK_MSG_ID_MISSION_CURRENT] = 1.0
         self.commands = CommandHandler(commander, self.telemetry, link, view.home,
-                                       self._set_mission_current, param_storage)
+                                       missions.set_current, param_storage)
         self.commands.capabilities = capabilities
         self._start_ns = time.monotonic_ns()
-
-    def _set_mission_current(self, seq: int, reset: bool = False) -> bool:
-        """DO_SET_MISSION_CURRENT (the commander follows through ``on_current_changed``)."""
-        return self.missions.set_current(seq, reset)
 
     def poll(self) -> None:
         """Handle everything the ground stations sent (never blocks)."""
@@ -111,8 +108,5 @@ class GcsServer:
         self.missions.in_mission_mode = c.mode is Mode.MISSION
         for event in c.events.drain():
             self.link.statustext(event.severity, event.text)
-        for seq in c.reached:
-            self.missions.report_reached(seq)
-        c.reached.clear()
         self.params.tick(now)
         self.missions.tick(now)

@@ -96,12 +96,15 @@ def test_mission_file_flies_every_item_and_lands() -> None:
     mission = load_mission(PLANS / "takeoff_square_land.waypoints")
     f = Flight()
     c = f.commander
-    c.set_mission(mission.items)
+    c.mission.replace(mission.items)
     assert c.arm() is None
     assert c.set_mode(Mode.MISSION) is None
     assert f.run(120, until=lambda: not c.armed)
     reached = [t for _, t in c.events if t.startswith("Mission item")]
     assert reached == [f"Mission item {i} reached" for i in range(len(mission.items))]
+    # the progress is in the mission store the mission protocol announces from
+    assert c.mission.take_reached() == list(range(len(mission.items)))
+    assert c.mission.complete and c.start_mission() is not None  # nothing left to fly
     assert f.track_error < 0.3  # m, following the planned path with feed-forward
     assert math.hypot(*f.position[:2]) < 15
 
@@ -148,3 +151,20 @@ def test_land_at_the_current_position_moves_the_setpoint_by_zero() -> None:
             break
     assert not c.armed and f.position[2] == 0.0
     assert moved == 0.0
+
+
+
+def test_mission_replaced_in_flight_holds_and_start_picks_the_store_current_item() -> None:
+    mission = load_mission(PLANS / "takeoff_square_land.waypoints")
+    f = Flight()
+    c = f.commander
+    c.mission.replace(mission.items)
+    c.arm()
+    c.set_mode(Mode.MISSION)
+    assert f.run(30, until=lambda: c.mission.current == 2)  # items 0 and 1 reached
+    c.mission.replace(mission.items)  # a ground station uploads again
+    assert c.mode is Mode.HOLD and c.mission.current == 0
+    assert "Mission changed in flight: holding" in [t for _, t in c.events]
+    assert c.mission.set_current(3)  # MISSION_SET_CURRENT
+    assert c.start_mission() is None and c.mode is Mode.MISSION
+    assert f.run(30, until=lambda: c.mission.current == 4)  # flew on from item 3

@@ -15,8 +15,9 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.gcs.link import Peer
-from autopilot.gcs.missions import FENCE, MAX_ITEMS, MISSION, RALLY, MissionServer
+from autopilot.gcs.missions import MAX_ITEMS, MissionServer
 from autopilot.mission.items import MissionItem
+from autopilot.mission.store import FENCE, MISSION, RALLY, MissionStore
 
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 LAT, LON = 473977419, 85455938  # degE7, PX4's SITL home near Zurich
@@ -144,8 +145,15 @@ def outbox() -> FakeOutbox:
 
 
 @pytest.fixture
-def server(outbox: FakeOutbox, changes: Changes) -> MissionServer:
-    return MissionServer(outbox, on_mission_changed=lambda t, i: changes.append((t, i)))
+def store(changes: Changes) -> MissionStore:
+    store = MissionStore()
+    store.listeners.append(lambda t, i: changes.append((t, i)))
+    return store
+
+
+@pytest.fixture
+def server(store: MissionStore, outbox: FakeOutbox) -> MissionServer:
+    return MissionServer(store, outbox)
 
 
 @pytest.fixture
@@ -452,14 +460,14 @@ def test_messages_for_another_vehicle_are_ignored(
 # -- current item ---------------------------------------------------------------------------------
 
 
-def test_set_current(server: MissionServer, gcs: Gcs, outbox: FakeOutbox) -> None:
-    seen: list[int] = []
-    server.on_current_changed = seen.append
+def test_set_current(
+    server: MissionServer, store: MissionStore, gcs: Gcs, outbox: FakeOutbox
+) -> None:
     server.set_items(ITEMS)
     gcs.send(mavlink.MAVLink_mission_set_current_message(1, 1, 3))
     (cur,) = gcs.receive()
     assert (cur.get_type(), cur.seq, cur.total) == ("MISSION_CURRENT", 3, len(ITEMS))
-    assert server.current == 3 and seen == [3]
+    assert server.current == 3 and store.current == 3  # the commander reads the same store
     assert not server.set_current(len(ITEMS))
     assert server.current == 3 and gcs.receive() == []
     assert outbox.texts[-1][0] == mavlink.MAV_SEVERITY_ERROR
@@ -474,7 +482,9 @@ def test_uploaded_current_flag_sets_the_current_item(server: MissionServer, gcs:
     assert gcs.download()[1].current == 1  # sent back as stored
 
 
-def test_reached_and_mission_current(server: MissionServer, gcs: Gcs) -> None:
+def test_reached_and_mission_current(
+    server: MissionServer, store: MissionStore, gcs: Gcs
+) -> None:
     cur = server.mission_current_message()
     assert (cur.seq, cur.total, cur.mission_state) == (0, 0xFFFF, mavlink.MISSION_STATE_NO_MISSION)
     server.set_items(ITEMS[:2])
@@ -482,18 +492,22 @@ def test_reached_and_mission_current(server: MissionServer, gcs: Gcs) -> None:
     assert (cur.seq, cur.total, cur.mission_state, cur.mission_mode) == (
         0, 2, mavlink.MISSION_STATE_NOT_STARTED, 2)
     server.in_mission_mode = True
-    assert server.report_reached(0)
+    assert store.item_reached(0)  # as the commander marks it
+    assert gcs.receive() == []  # announced on the next tick
+    server.tick(0.0)
     reached, cur = gcs.receive()
     assert (reached.get_type(), reached.seq) == ("MISSION_ITEM_REACHED", 0)
     assert (cur.get_type(), cur.seq, cur.mission_state, cur.mission_mode) == (
         "MISSION_CURRENT", 1, mavlink.MISSION_STATE_ACTIVE, 1)
     server.in_mission_mode = False
     assert server.mission_current_message().mission_state == mavlink.MISSION_STATE_PAUSED
-    assert server.report_reached(1)
+    assert store.item_reached(1)
+    server.tick(0.0)
     gcs.receive()
     assert server.mission_current_message().mission_state == mavlink.MISSION_STATE_COMPLETE
     assert server.current == 1
-    assert not server.report_reached(2)  # stale report about a replaced mission: ignored
+    assert not store.item_reached(2)  # stale report about a replaced mission: ignored
+    server.tick(0.0)
     assert gcs.receive() == [] and server.current == 1
     server.set_current(0)
     assert server.mission_current_message().mission_state != mavlink.MISSION_STATE_COMPLETE
