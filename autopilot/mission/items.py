@@ -205,8 +205,8 @@ def validate_coordinates(item: MissionItem) -> Rejection | None:
 def validate_item(item: MissionItem) -> Rejection | None:
     """Return None if the vehicle can fly ``item``, else a Rejection (reason + result code).
 
-    AMSL frames are accepted here; converting them needs the home altitude, which the planner
-    gets from the caller.
+    AMSL frames are accepted here; converting them needs the home altitude, which
+    ``autopilot.mission.targets`` gets from the caller.
     """
     command = enum_name("MAV_CMD", item.command)
     if item.mission_type != mavlink.MAV_MISSION_TYPE_MISSION:

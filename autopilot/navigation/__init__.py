@@ -1,2 +1,2 @@
 """Navigation: setpoints and the trajectories that produce them (trajectory files, waypoint
-plans, reference filters)."""
+plans through local navigation targets, reference filters)."""
