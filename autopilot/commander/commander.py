@@ -94,6 +94,7 @@ class Commander:
         self.state: VehicleEstimate | None = None
         self.t = 0.0
         self._active: _Active | None = None
+        self._sampled: tuple[_Active, float, Setpoint] | None = None  # setpoint() of a tick
         self._armed_at = 0.0
         self._flown_since_arming = False
         self._last_offboard = -math.inf
@@ -119,9 +120,14 @@ class Commander:
         return self.land_detector.state
 
     def setpoint(self) -> Setpoint:
-        if self._active is None:
+        """The setpoint at the time of the last ``update``. It is sampled once per tick and
+        source (the land detector and the controller both read it every tick)."""
+        a = self._active
+        if a is None:
             return self._hold_here()
-        return self._active.trajectory.sample(self.t - self._active.start)
+        if self._sampled is None or self._sampled[0] is not a or self._sampled[1] != self.t:
+            self._sampled = (a, self.t, a.trajectory.sample(self.t - a.start))
+        return self._sampled[2]
 
     # --- per tick ---------------------------------------------------------------------------
 
