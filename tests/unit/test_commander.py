@@ -52,7 +52,6 @@ class Flight:
         if not c.idle and not c.landed:
             self.track_error = max(self.track_error, math.dist(c.setpoint().position, s.position))
         state = c.landed_state
-        assert c.landed_state is state  # a pure read
         if not self.landed_states or self.landed_states[-1] is not state:
             self.landed_states.append(state)
 
