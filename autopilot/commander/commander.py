@@ -7,8 +7,15 @@ trajectory file is flown as an externally supplied trajectory and shown as Offbo
 
 Setpoints always come from a trajectory (``sample(t)``) started at the mode change, so every
 mode hands the controller smooth position, velocity and acceleration: planned legs for
-takeoff, mission, return, land and reposition (``autopilot.navigation.planner``), and a critically
-damped reference filter for hold and offboard targets, which brakes from the current motion.
+takeoff, mission, return, land and reposition (``autopilot.navigation.planner``, through local
+targets), and a critically damped reference filter for hold and offboard targets, which brakes
+from the current motion (``autopilot.navigation.reference``).
+
+The commander decides; its helpers observe and report: the land detector
+(``land_detector``) says whether the vehicle is on the ground, and what happened goes into an
+event queue (``events``) that the ground-station server sends as STATUSTEXT. The mission and
+its current item live in the ``MissionStore`` (``autopilot.mission.store``) the commander
+shares with the MAVLink mission protocol.
 """
 
 from __future__ import annotations
@@ -17,21 +24,20 @@ import math
 from dataclasses import dataclass, field, replace
 from enum import Enum
 
+from autopilot.commander.events import EventQueue
+from autopilot.commander.land_detector import LandDetector, LandedState
 from autopilot.estimation.interface import VehicleEstimate
-from autopilot.mission.items import (
-    MAV_CMD_NAV_LAND,
-    MAV_CMD_NAV_RETURN_TO_LAUNCH,
-    MAV_CMD_NAV_TAKEOFF,
-    MAV_CMD_NAV_WAYPOINT,
-    MissionItem,
-)
+from autopilot.mission.items import MissionItem
+from autopilot.mission.store import MISSION, MissionStore
+from autopilot.mission.targets import nav_targets
 from autopilot.navigation.planner import WaypointTrajectory, plan_trajectory
+from autopilot.navigation.reference import ReferenceFilter
 from autopilot.navigation.setpoint import Setpoint, Trajectory
+from autopilot.navigation.targets import Land, NavTarget, Return, Takeoff, Waypoint
 from autopilot.settings import FlightSettings
 from sitl.common.frames import Home, Vector3
 
-FRAME_GLOBAL_RELATIVE_ALT_INT = 6
-FRAME_MISSION = 2
+SPIN_UP_TIME = 2.0  # s after a climb-out starts in which resting on the ground is not landing
 
 
 class Mode(Enum):
@@ -62,39 +68,6 @@ class Mode(Enum):
         return self.name.capitalize()
 
 
-class ReferenceFilter:
-    """Critically damped second-order reference: follows a target with smooth position,
-    velocity and acceleration (natural frequency ``omega``), starting from a given motion."""
-
-    def __init__(self, position: Vector3, velocity: Vector3, yaw: float, omega: float = 1.2):
-        self.p, self.v = list(position), list(velocity)
-        self.target, self.target_velocity = list(position), [0.0, 0.0, 0.0]
-        self.yaw = self.target_yaw = yaw
-        self.omega = omega
-        self.duration = math.inf
-        self._t: float | None = None
-
-    def set_target(self, position: Vector3, yaw: float, velocity: Vector3 = (0.0, 0.0, 0.0)):
-        self.target, self.target_velocity = list(position), list(velocity)
-        self.target_yaw = self.yaw + math.remainder(yaw - self.yaw, 2 * math.pi)
-
-    def sample(self, t: float) -> Setpoint:
-        dt = 0.0 if self._t is None else max(0.0, t - self._t)
-        self._t = t
-        w = self.omega
-        acc = [0.0, 0.0, 0.0]
-        for i in range(3):
-            # moving target: the filter tracks target + target_velocity * t
-            self.target[i] += self.target_velocity[i] * dt
-            acc[i] = w * w * (self.target[i] - self.p[i]) + 2 * w * (self.target_velocity[i]
-                                                                      - self.v[i])
-            self.v[i] += acc[i] * dt
-            self.p[i] += self.v[i] * dt
-        yaw_rate = 2.0 * (self.target_yaw - self.yaw)
-        self.yaw += yaw_rate * dt
-        return Setpoint(tuple(self.p), tuple(self.v), tuple(acc), self.yaw, yaw_rate)  # type: ignore
-
-
 @dataclass
 class _Active:
     """The running setpoint source and when it started (trajectories run in their own time)."""
@@ -103,6 +76,7 @@ class _Active:
     start: float
     then: Mode | None = None  # mode to switch to when the trajectory ends
     reached: list[tuple[int, float]] = field(default_factory=list)  # (seq, trajectory time)
+    destination: Vector3 | None = None  # where the trajectory ends (None: it never ends)
 
 
 class Commander:
@@ -113,17 +87,16 @@ class Commander:
         self.home = home
         self.armed = False
         self.mode = Mode.HOLD
-        self.landed = True
-        self.mission: list[MissionItem] = []
-        self.mission_current = 0
-        self.events: list[tuple[int, str]] = []  # (MAV_SEVERITY, text) for STATUSTEXT
-        self.reached: list[int] = []  # mission seqs reached since last drained
+        self.land_detector = LandDetector()
+        self.mission = MissionStore()  # shared with the mission protocol (autopilot.gcs)
+        self.mission.listeners.append(self._mission_replaced)
+        self.events = EventQueue()  # for STATUSTEXT
         self.state: VehicleEstimate | None = None
         self.t = 0.0
         self._active: _Active | None = None
-        self._landed_since: float | None = 0.0
+        self._sampled: tuple[_Active, float, Setpoint] | None = None  # setpoint() of a tick
+        self._armed_at = 0.0
         self._flown_since_arming = False
-        self._climbing_out = False
         self._last_offboard = -math.inf
         self._offboard_filter: ReferenceFilter | None = None
 
@@ -137,81 +110,81 @@ class Commander:
         return self._active is None or self.mode in (Mode.HOLD, Mode.POSITION, Mode.LAND)
 
     @property
-    def landed_state(self) -> str:
-        """"on_ground", "takeoff", "landing" or "in_air" (EXTENDED_SYS_STATE), from the motion
-        the setpoint asks for: climbing out after leaving the ground, or descending on a
-        trajectory that ends on the ground."""
-        if self.landed:
-            return "on_ground"
-        a = self._active
-        if a is None or not self.armed:
-            return "in_air"
-        sp = self.setpoint()
-        if sp.velocity[2] > 0.1 and self._climbing_out:
-            return "takeoff"
-        self._climbing_out = False
-        end = a.trajectory.sample(a.trajectory.duration + 1.0) if math.isfinite(
-            a.trajectory.duration) else None
-        if sp.velocity[2] < -0.1 and end is not None and end.position[2] < 0.05:
-            return "landing"
-        return "in_air"
+    def landed(self) -> bool:
+        """On the ground, as the land detector last saw it."""
+        return self.land_detector.landed
+
+    @property
+    def landed_state(self) -> LandedState:
+        """EXTENDED_SYS_STATE's landed state at the last ``update``."""
+        return self.land_detector.state
 
     def setpoint(self) -> Setpoint:
-        if self._active is None:
+        """The setpoint at the time of the last ``update``. It is sampled once per tick and
+        source (the land detector and the controller both read it every tick)."""
+        a = self._active
+        if a is None:
             return self._hold_here()
-        return self._active.trajectory.sample(self.t - self._active.start)
+        if self._sampled is None or self._sampled[0] is not a or self._sampled[1] != self.t:
+            self._sampled = (a, self.t, a.trajectory.sample(self.t - a.start))
+        return self._sampled[2]
 
     # --- per tick ---------------------------------------------------------------------------
 
     def update(self, t: float, state: VehicleEstimate) -> None:
-        """Advance time: landed detection, trajectory completion, reached items, timeouts."""
+        """Advance time: trajectory completion, reached items, timeouts, landing detection and
+        auto-disarm."""
         self.t, self.state = t, state
-        a = self._active
-        if a is not None:
-            while a.reached and a.reached[0][1] <= t - a.start:
-                seq, _ = a.reached.pop(0)
-                if seq < 0:  # an item the commander added itself (e.g. an automatic takeoff)
-                    continue
-                self.reached.append(seq)
-                self.mission_current = seq + 1
-                self.events.append((6, f"Mission item {seq} reached"))
-            if t - a.start > a.trajectory.duration and a.then is not None:
-                nxt, a.then = a.then, None
-                if self.mode is Mode.MISSION:
-                    self.events.append((6, "Mission finished"))
-                self._enter(nxt)
+        self._follow_trajectory(t)
         if self.mode is Mode.OFFBOARD and t - self._last_offboard > self.settings.offboard_timeout:
-            self.events.append((4, "Offboard setpoints lost: holding position"))
+            self.events.warning("Offboard setpoints lost: holding position")
             self._enter(Mode.HOLD)
-        self._detect_landed(t, state)
+        self._detect_landing(t, state)
 
-    def _detect_landed(self, t: float, s: VehicleEstimate) -> None:
-        speed = math.sqrt(sum(v * v for v in s.velocity))
-        on_ground = s.position[2] < 0.05 and speed < 0.3
-        climbing = self._active is not None and self.mode in (
+    def _follow_trajectory(self, t: float) -> None:
+        """Report the mission items reached by now; at the end, switch to the next mode."""
+        a = self._active
+        if a is None:
+            return
+        while a.reached and a.reached[0][1] <= t - a.start:
+            seq, _ = a.reached.pop(0)
+            if seq < 0:  # an item the commander added itself (e.g. an automatic takeoff)
+                continue
+            self.mission.item_reached(seq)
+            self.events.info(f"Mission item {seq} reached")
+        if t - a.start > a.trajectory.duration and a.then is not None:
+            nxt, a.then = a.then, None
+            if self.mode is Mode.MISSION:
+                self.events.info("Mission finished")
+            self._enter(nxt)
+
+    def _detect_landing(self, t: float, state: VehicleEstimate) -> None:
+        """Run the land detector, report takeoff and landing, and disarm once landed."""
+        detector, a = self.land_detector, self._active
+        following = a is not None and self.armed
+        spinning_up = a is not None and self.mode in (
             Mode.TAKEOFF, Mode.MISSION, Mode.OFFBOARD, Mode.RETURN
-        ) and t - self._active.start < 2.0
-        if on_ground and not climbing:
-            if not self.landed:
-                self.landed = True
-                self._landed_since = t
-                self.events.append((6, "Landing detected"))
-            delay = (self.settings.auto_disarm_delay if self._flown_since_arming
-                     else self.settings.preflight_disarm_delay)
-            if (self.armed and self._landed_since is not None
-                    and t - self._landed_since > delay
-                    and self.mode in (Mode.LAND, Mode.RETURN, Mode.MISSION, Mode.HOLD)
-                    and self._active_finished()):
-                self.armed = False
-                self.events.append((6, "Disarmed (landed)" if self._flown_since_arming
-                                    else "Disarmed (no takeoff)"))
-        elif not on_ground:
-            if self.landed:
-                self.events.append((6, "Takeoff detected"))
-                self._climbing_out = True
-            self.landed = False
+        ) and t - a.start < SPIN_UP_TIME
+        if detector.update(t, state, spinning_up=spinning_up,
+                           setpoint=self.setpoint if following else None,
+                           destination=a.destination if a is not None else None):
+            self.events.info("Landing detected" if detector.landed else "Takeoff detected")
+        if not detector.landed:
             self._flown_since_arming = True
-            self._landed_since = None
+        elif not spinning_up:
+            self._auto_disarm(t)
+
+    def _auto_disarm(self, t: float) -> None:
+        """Disarm after resting on the ground long enough in a mode that has nothing left to
+        fly (PX4's COM_DISARM_LAND after a flight, COM_DISARM_PRFLT without one)."""
+        flown = self._flown_since_arming
+        delay = self.settings.auto_disarm_delay if flown else self.settings.preflight_disarm_delay
+        since = max(self.land_detector.landed_since, self._armed_at)
+        if (self.armed and t - since > delay
+                and self.mode in (Mode.LAND, Mode.RETURN, Mode.MISSION, Mode.HOLD)
+                and self._active_finished()):
+            self.armed = False
+            self.events.info("Disarmed (landed)" if flown else "Disarmed (no takeoff)")
 
     def _active_finished(self) -> bool:
         a = self._active
@@ -236,12 +209,12 @@ class Commander:
         if reason is not None and (not force or self.state is None):
             return reason
         self.armed = True
-        self._landed_since = self.t
+        self._armed_at = self.t
         self._flown_since_arming = False
         self._active = None
-        self.events.append((6, "Armed"))
+        self.events.info("Armed")
         if self.mode in (Mode.MISSION, Mode.TAKEOFF, Mode.RETURN) and (
-                self.mode is not Mode.MISSION or self.mission):
+                self.mode is not Mode.MISSION or self.mission.items()):
             self._enter(self.mode)  # a mode chosen while disarmed starts once armed, as in PX4
         return None
 
@@ -251,19 +224,19 @@ class Commander:
         if not force and not self.landed:
             return "in the air (land first, or force)"
         self.armed = False
-        self.events.append((6, "Disarmed"))
+        self.events.info("Disarmed")
         return None
 
     def set_mode(self, mode: Mode) -> str | None:
         if mode is Mode.OFFBOARD and self.t - self._last_offboard > self.settings.offboard_timeout:
             return "no offboard setpoints (stream SET_POSITION_TARGET_LOCAL_NED first)"
-        if mode is Mode.MISSION and not self.mission:
+        if mode is Mode.MISSION and not self.mission.items():
             return "no mission uploaded"
         if mode in (Mode.MISSION, Mode.TAKEOFF, Mode.RETURN) and not self.armed:
             # PX4 accepts the mode while disarmed; it starts once armed
             self.mode = mode
             self._active = None
-            self.events.append((6, f"Mode {mode.label}"))
+            self.events.info(f"Mode {mode.label}")
             return None
         self._enter(mode)
         return None
@@ -287,13 +260,13 @@ class Commander:
         return None
 
     def start_mission(self, first: int | None = None) -> str | None:
-        """MISSION_START from item ``first`` (None: the current item)."""
-        if not self.mission:
+        """MISSION_START from item ``first`` (None: where the mission stands)."""
+        if not self.mission.items():
             return "no mission uploaded"
-        first = self.mission_current if first is None else first
-        if not 0 <= first < len(self.mission):
+        first = self.mission.next_seq if first is None else first
+        if not 0 <= first < len(self.mission.items()):
             return f"mission item {first} does not exist"
-        self.mission_current = first
+        self.mission.set_current(first)
         if not self.armed:
             return "not armed"
         self._enter(Mode.MISSION)
@@ -303,17 +276,16 @@ class Commander:
         if not self.armed or self.landed:
             return "not flying"
         start, start_yaw = self._start()
-        item = self._item(MAV_CMD_NAV_WAYPOINT, position, yaw)
-        self._run(self._plan([item], start, start_yaw), then=Mode.HOLD)
+        self._run(self._plan([Waypoint(position, yaw)], start, start_yaw), then=Mode.HOLD)
         self.mode = Mode.HOLD
-        self.events.append((6, "Repositioning"))
+        self.events.info("Repositioning")
         return None
 
     def change_speed(self, speed: float) -> str | None:
         if not 0.1 <= speed <= self.settings.max_speed:
             return f"speed {speed:.1f} m/s outside [0.1, {self.settings.max_speed:.1f}]"
         self.settings = replace(self.settings, cruise_speed=speed)
-        self.events.append((6, f"Cruise speed {speed:.1f} m/s"))
+        self.events.info(f"Cruise speed {speed:.1f} m/s")
         if self.mode is Mode.MISSION and self.armed and not self.landed:
             self._enter(Mode.MISSION)  # re-plan the rest of the mission at the new speed
         return None
@@ -334,18 +306,18 @@ class Commander:
                                            or self._active.trajectory is not f):
             self._run(f)
 
-    def set_mission(self, items: list[MissionItem]) -> None:
-        self.mission = [i for i in items if i.mission_type == 0]
-        self.mission_current = 0
-        if self.mode is Mode.MISSION and self.armed and not self.landed:
+    def _mission_replaced(self, mission_type: int, items: tuple[MissionItem, ...]) -> None:
+        """A new mission (upload, clear) while flying the old one: stop and hold."""
+        if (mission_type == MISSION and self.mode is Mode.MISSION and self.armed
+                and not self.landed):
             self._enter(Mode.HOLD)
-            self.events.append((4, "Mission changed in flight: holding"))
+            self.events.warning("Mission changed in flight: holding")
 
     def fly_trajectory(self, trajectory: Trajectory) -> None:
         """Fly an externally supplied trajectory from t = 0 of simulated time (scenarios)."""
         self.mode = Mode.OFFBOARD
         self._last_offboard = math.inf
-        self._active = _Active(trajectory, 0.0, None)
+        self._active = _Active(trajectory, 0.0, None, destination=_destination(trajectory))
 
     # --- internals -------------------------------------------------------------------------
 
@@ -358,28 +330,20 @@ class Commander:
         assert s is not None
         return s.position, s.euler[2]
 
-    def _item(self, command: int, position: Vector3, yaw: float | None = None,
-              param1: float = 0.0) -> MissionItem:
-        lat, lon, _ = self.home.to_geodetic(position)
-        return MissionItem(
-            seq=-1, frame=FRAME_GLOBAL_RELATIVE_ALT_INT, command=command, param1=param1,
-            param4=math.nan if yaw is None else -math.degrees(yaw),
-            x=round(float(lat) * 1e7), y=round(float(lon) * 1e7), z=float(position[2]),
-        )
-
-    def _plan(self, items: list[MissionItem], start: Vector3, yaw: float) -> WaypointTrajectory:
+    def _plan(self, targets: list[NavTarget], start: Vector3, yaw: float) -> WaypointTrajectory:
+        """The planner's trajectory through ``targets`` from rest at ``start``, ``yaw``."""
         s = self.settings
         return plan_trajectory(
-            items, self.home.lat_deg, self.home.lon_deg, self.home.alt_m, start, yaw,
-            s.cruise_speed, max_speed=s.max_speed, max_acceleration=s.max_acceleration,
-            climb_speed=s.climb_speed, descent_speed=s.descent_speed, land_speed=s.land_speed,
+            targets, start, yaw, s.cruise_speed, max_speed=s.max_speed,
+            max_acceleration=s.max_acceleration, climb_speed=s.climb_speed,
+            descent_speed=s.descent_speed, land_speed=s.land_speed,
             rtl_altitude=s.rtl_altitude, max_yaw_rate=s.max_yaw_rate,
         )
 
     def _run(self, trajectory: Trajectory, then: Mode | None = None) -> None:
         reached = trajectory.item_reached_times() if isinstance(
             trajectory, WaypointTrajectory) else []
-        self._active = _Active(trajectory, self.t, then, list(reached))
+        self._active = _Active(trajectory, self.t, then, list(reached), _destination(trajectory))
 
     def _hold_here(self) -> Setpoint:
         s = self.state
@@ -400,23 +364,13 @@ class Commander:
                 self._run(f)
         elif mode is Mode.TAKEOFF:
             alt = altitude if altitude is not None else self.settings.takeoff_altitude
-            item = self._item(MAV_CMD_NAV_TAKEOFF, (start[0], start[1], alt))
-            self._run(self._plan([item], start, yaw), then=Mode.HOLD)
+            self._run(self._plan([Takeoff(alt)], start, yaw), then=Mode.HOLD)
         elif mode is Mode.LAND:
-            self._run(self._plan([self._item(MAV_CMD_NAV_LAND, (start[0], start[1], 0.0))],
-                                 start, yaw), then=None)
+            self._run(self._plan([Land()], start, yaw), then=None)
         elif mode is Mode.RETURN:
-            self._run(self._plan([self._item(MAV_CMD_NAV_RETURN_TO_LAUNCH, (0.0, 0.0, 0.0))],
-                                 start, yaw), then=None)
+            self._run(self._plan([Return()], start, yaw), then=None)
         elif mode is Mode.MISSION:
-            items = list(self.mission[self.mission_current:])
-            if self.landed and not any(i.command == MAV_CMD_NAV_TAKEOFF for i in items[:1]):
-                # PX4: climb first, to the higher of MIS_TAKEOFF_ALT and the first item's altitude
-                first_alt = items[0].z if items and items[0].frame in (3, 6) else 0.0
-                climb = max(self.settings.takeoff_altitude, first_alt)
-                items = [self._item(MAV_CMD_NAV_TAKEOFF, (start[0], start[1], climb))] + items
-            trajectory = self._plan(items, start, yaw)
-            self._run(trajectory, then=Mode.HOLD)
+            self._run(self._plan(self._mission_targets(), start, yaw), then=Mode.HOLD)
         elif mode is Mode.OFFBOARD:
             f = self._offboard_filter
             if f is None:
@@ -425,4 +379,21 @@ class Commander:
                 self._offboard_filter = f
             self._run(f)
         if changed:
-            self.events.append((6, f"Mode {mode.label}"))
+            self.events.info(f"Mode {mode.label}")
+
+    def _mission_targets(self) -> list[NavTarget]:
+        """The rest of the mission as targets; from the ground, PX4 climbs first if it does not
+        start with a takeoff: to the higher of MIS_TAKEOFF_ALT and the first item's altitude."""
+        targets = nav_targets(self.mission.remaining(), self.home)
+        first = targets[0] if targets else None
+        if self.landed and not isinstance(first, Takeoff):
+            first_alt = first.position[2] if isinstance(first, Waypoint) else 0.0
+            targets.insert(0, Takeoff(max(self.settings.takeoff_altitude, first_alt)))
+        return targets
+
+
+def _destination(trajectory: Trajectory) -> Vector3 | None:
+    """Where a trajectory ends; None for one that never ends (a reference filter)."""
+    if not math.isfinite(trajectory.duration):
+        return None
+    return trajectory.sample(trajectory.duration + 1.0).position

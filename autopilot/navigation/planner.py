@@ -1,4 +1,4 @@
-"""Turn mission items into a smooth, time-parameterised trajectory in the paper frame.
+"""Turn navigation targets into a smooth, time-parameterised trajectory in the paper frame.
 
 Path design (and why):
 
@@ -18,12 +18,12 @@ Path design (and why):
 * Yaw moves along the shortest way with the same smoothstep over the leg's duration; a leg is
   stretched (flown slower) if the turn would otherwise exceed ``max_yaw_rate``.
 
-Item handling: NAV_WAYPOINT and NAV_LOITER_TIME fly to the point and hold param1 seconds;
-NAV_TAKEOFF climbs vertically from the current position; NAV_LAND flies over its point (if
-given) and descends vertically to z = 0, the last ``land_slow_altitude`` at ``land_speed``;
-NAV_RETURN_TO_LAUNCH climbs to ``rtl_altitude`` if lower, flies over home and lands. A yaw
-param (param4, degrees clockwise, NaN = none) is honoured; without one the vehicle faces
-along horizontal legs and keeps its yaw otherwise. ``autocontinue`` is always assumed.
+Targets (``autopilot.navigation.targets``, all local): a Waypoint is flown to and held; a
+Takeoff climbs vertically from the current position; a Land flies over its point (if given)
+and descends vertically to z = 0, the last ``land_slow_altitude`` at ``land_speed``; a Return
+climbs to ``rtl_altitude`` if lower, flies over home and lands; a ChangeSpeed applies to the
+legs after it. A target's yaw is honoured; without one the vehicle faces along horizontal legs
+and keeps its yaw otherwise. Mission items become targets in ``autopilot.mission.targets``.
 """
 
 from __future__ import annotations
@@ -34,24 +34,19 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import pymap3d
 
-from autopilot.mission.items import (
-    AMSL_FRAMES,
-    MAV_CMD_DO_CHANGE_SPEED,
-    MAV_CMD_NAV_LAND,
-    MAV_CMD_NAV_LOITER_TIME,
-    MAV_CMD_NAV_RETURN_TO_LAUNCH,
-    MAV_CMD_NAV_TAKEOFF,
-    MAV_CMD_NAV_WAYPOINT,
-    SPEED_DEFAULT,
-    SPEED_NO_CHANGE,
-    SPEED_TYPE_CLIMB,
-    SPEED_TYPE_DESCENT,
-    MissionItem,
-    validate_item,
-)
 from autopilot.navigation.setpoint import Setpoint
+from autopilot.navigation.targets import (
+    ChangeSpeed,
+    Hold,
+    Land,
+    NavTarget,
+    Return,
+    SpeedKind,
+    Takeoff,
+    Waypoint,
+)
+from sitl.common.frames import wrap_pi
 
 # Peak of the smoothstep's slope: a ramp changing speed by dv in time T peaks at 1.875 dv / T.
 _PEAK = 1.875
@@ -71,11 +66,6 @@ def _smoothstep(u: float) -> tuple[float, float, float]:
 def _smoothstep_integral(u: float) -> float:
     """Integral of the smoothstep from 0 to u (distance covered during a speed ramp)."""
     return u**4 * (2.5 - 3.0 * u + u * u)
-
-
-def _wrap(angle: float) -> float:
-    """Wrap an angle to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
@@ -153,7 +143,7 @@ class Segment:
             position=_vec(self.origin + distance * direction),
             velocity=_vec(speed * direction),
             acceleration=_vec(accel * direction),
-            yaw=_wrap(yaw),
+            yaw=wrap_pi(yaw),
             yaw_rate=yaw_rate,
         )
 
@@ -171,7 +161,7 @@ class WaypointTrajectory:
         self.segments = tuple(segments)
         self.duration = self.segments[-1].end if self.segments else 0.0
         self._starts = [segment.start for segment in self.segments]
-        self._final = Setpoint(_vec(position), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), _wrap(yaw), 0.0)
+        self._final = Setpoint(_vec(position), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), wrap_pi(yaw), 0.0)
 
     def sample(self, t: float) -> Setpoint:
         """Setpoint at time ``t`` s after the mission start."""
@@ -234,14 +224,14 @@ class _Builder:
                 limit = min(limit, self.climb_speed / climb)
             elif climb < -_EPS:
                 limit = min(limit, self.descent_speed / -climb)
-        yaw_change = 0.0 if yaw is None else _wrap(yaw - self.yaw)
+        yaw_change = 0.0 if yaw is None else wrap_pi(yaw - self.yaw)
         min_duration = max(min_duration, _PEAK * abs(yaw_change) / self.max_yaw_rate)
         profile = LegProfile.fit(length, limit, self.max_acceleration, min_duration)
         end = self.time + profile.duration
         self.segments.append(
             Segment(self.time, end, seq, self.position, target, self.yaw, yaw_change, profile)
         )
-        self.time, self.position, self.yaw = end, target, _wrap(self.yaw + yaw_change)
+        self.time, self.position, self.yaw = end, target, wrap_pi(self.yaw + yaw_change)
 
     def hold(self, seq: int, duration: float) -> None:
         """Stay where the vehicle is for ``duration`` s (zero: just mark the item reached)."""
@@ -252,25 +242,19 @@ class _Builder:
         dx, dy = target[0] - self.position[0], target[1] - self.position[1]
         return math.atan2(dy, dx) if math.hypot(dx, dy) >= _FACE_ALONG_MIN else None
 
-    def change_speed(self, item: MissionItem) -> None:
-        """Apply DO_CHANGE_SPEED to the following legs (-1: no change, -2: default)."""
-        kind, value = item.param1, item.param2
-        if value == SPEED_NO_CHANGE:
-            return
+    def change_speed(self, change: ChangeSpeed) -> None:
+        """Apply a speed change to the following legs (speed None: back to the default)."""
         default_cruise, default_climb, default_descent = self.defaults
-        if kind == SPEED_TYPE_CLIMB:
-            self.climb_speed = default_climb if value == SPEED_DEFAULT else value
-        elif kind == SPEED_TYPE_DESCENT:
-            self.descent_speed = default_descent if value == SPEED_DEFAULT else value
-        else:  # air or ground speed: a multicopter treats both as its cruise speed
-            self.cruise_speed = default_cruise if value == SPEED_DEFAULT else value
+        if change.kind is SpeedKind.CLIMB:
+            self.climb_speed = default_climb if change.speed is None else change.speed
+        elif change.kind is SpeedKind.DESCENT:
+            self.descent_speed = default_descent if change.speed is None else change.speed
+        else:
+            self.cruise_speed = default_cruise if change.speed is None else change.speed
 
 
 def plan_trajectory(
-    items: Sequence[MissionItem],
-    home_lat: float,
-    home_lon: float,
-    home_alt: float,
+    targets: Sequence[NavTarget],
     start_position: Sequence[float],
     start_yaw: float,
     cruise_speed: float = 5.0,
@@ -284,11 +268,10 @@ def plan_trajectory(
     rtl_altitude: float = 15.0,
     max_yaw_rate: float = math.radians(45.0),
 ) -> WaypointTrajectory:
-    """Plan the trajectory that flies ``items`` from rest at ``start_position``/``start_yaw``.
+    """Plan the trajectory that flies ``targets`` from rest at ``start_position``/``start_yaw``.
 
-    Home (deg, deg, m AMSL) is the paper-frame origin; speeds in m/s, acceleration in m/s^2,
-    altitudes in m above home, yaw in rad (paper frame). Raises ValueError for an item that
-    ``validate_item`` rejects.
+    Paper frame, origin at home: positions in m, yaw in rad; speeds in m/s, acceleration in
+    m/s^2, altitudes in m above home.
     """
     builder = _Builder(
         np.asarray(start_position, dtype=float),
@@ -301,21 +284,6 @@ def plan_trajectory(
         max_yaw_rate,
     )
 
-    def to_paper(item: MissionItem, altitude: float) -> np.ndarray:
-        """Item lat/lon at ``altitude`` above home, in the paper frame (x north, y west, z up)."""
-        n, e, d = pymap3d.geodetic2ned(
-            item.lat, item.lon, home_alt + altitude, home_lat, home_lon, home_alt
-        )
-        return np.array([n, -e, -d], dtype=float)
-
-    def altitude(item: MissionItem) -> float:
-        """Item altitude above home."""
-        return item.z - home_alt if item.frame in AMSL_FRAMES else item.z
-
-    def item_yaw(item: MissionItem) -> float | None:
-        """Yaw param4 (deg clockwise) in the paper frame, or None if NaN."""
-        return None if math.isnan(item.param4) else -math.radians(item.param4)
-
     def land(seq: int, yaw: float | None) -> None:
         """Descend vertically to z = 0, the last metres at the land speed."""
         x, y, z = builder.position
@@ -324,35 +292,33 @@ def plan_trajectory(
             yaw = None
         builder.move(seq, np.array([x, y, 0.0]), yaw, speed=land_speed)
 
-    for item in items:
-        reason = validate_item(item)
-        if reason is not None:
-            raise ValueError(f"mission item {item.seq}: {reason}")
-        seq, command = item.seq, item.command
-        if command == MAV_CMD_NAV_TAKEOFF:
-            x, y, _ = builder.position
-            builder.move(seq, np.array([x, y, altitude(item)]), item_yaw(item))
-        elif command in (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME):
-            target = to_paper(item, altitude(item))
-            # LOITER_TIME's param4 is a fixed-wing exit setting, not a yaw.
-            yaw = item_yaw(item) if command == MAV_CMD_NAV_WAYPOINT else None
-            builder.move(seq, target, yaw if yaw is not None else builder.facing(target))
-            if item.param1 > 0:
-                builder.hold(seq, item.param1)
-        elif command == MAV_CMD_NAV_LAND:
-            if item.x != 0 or item.y != 0:  # 0, 0 means "land where you are"
-                target = to_paper(item, 0.0)
-                target[2] = builder.position[2]
-                builder.move(seq, target, builder.facing(target))
-            land(seq, item_yaw(item))
-        elif command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            x, y, z = builder.position
-            if z < rtl_altitude:
-                builder.move(seq, np.array([x, y, rtl_altitude]))
-            target = np.array([0.0, 0.0, max(z, rtl_altitude)])
-            builder.move(seq, target, builder.facing(target))
-            land(seq, None)
-        elif command == MAV_CMD_DO_CHANGE_SPEED:
-            builder.change_speed(item)
-            builder.hold(seq, 0.0)
+    for target in targets:
+        seq = target.seq
+        match target:
+            case Takeoff():
+                x, y, _ = builder.position
+                builder.move(seq, np.array([x, y, target.altitude]), target.yaw)
+            case Waypoint():
+                point = np.asarray(target.position, dtype=float)
+                yaw = target.yaw if target.yaw is not None else builder.facing(point)
+                builder.move(seq, point, yaw)
+                if target.hold > 0:
+                    builder.hold(seq, target.hold)
+            case Land():
+                if target.over is not None:
+                    point = np.array([*target.over, builder.position[2]])
+                    builder.move(seq, point, builder.facing(point))
+                land(seq, target.yaw)
+            case Return():
+                x, y, z = builder.position
+                if z < rtl_altitude:
+                    builder.move(seq, np.array([x, y, rtl_altitude]))
+                point = np.array([0.0, 0.0, max(z, rtl_altitude)])
+                builder.move(seq, point, builder.facing(point))
+                land(seq, None)
+            case ChangeSpeed():
+                builder.change_speed(target)
+                builder.hold(seq, 0.0)
+            case Hold():
+                builder.hold(seq, target.seconds)
     return WaypointTrajectory(builder.segments, builder.position, builder.yaw)

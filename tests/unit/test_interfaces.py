@@ -20,7 +20,9 @@ from autopilot.control.registry import ControllerKind, make_controller
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.estimation.truth import TruthEstimator
 from autopilot.mission.files import load_mission
+from autopilot.mission.targets import nav_targets
 from autopilot.navigation.planner import plan_trajectory
+from autopilot.navigation.reference import ReferenceFilter
 from autopilot.navigation.setpoint import Setpoint, Trajectory, hold
 from autopilot.navigation.trajectory import SampledTrajectory
 from mavlink_link.udp import UdpEndpoint
@@ -199,11 +201,22 @@ def test_sampled_trajectory_is_continuous_at_its_rows() -> None:
 def test_waypoint_trajectory_is_continuous_between_segments() -> None:
     mission = load_mission(PLANS / "takeoff_square_land.waypoints")
     home = Home()
-    traj = plan_trajectory(mission.items, home.lat_deg, home.lon_deg, home.alt_m,
-                           (0.0, 0.0, 0.0), 0.0)
+    traj = plan_trajectory(nav_targets(mission.items, home), (0.0, 0.0, 0.0), 0.0)
     assert traj.duration == pytest.approx(traj.segments[-1].end) and traj.duration > 10.0
     assert_continuous_at(traj, [s.end for s in traj.segments])
     assert traj.sample(traj.duration).velocity == (0.0, 0.0, 0.0)
+
+
+def test_reference_filter_is_a_smooth_setpoint_source_that_settles() -> None:
+    f = ReferenceFilter((0.0, 0.0, 2.0), (1.0, 0.0, 0.0), 0.0)
+    f.set_target((3.0, -2.0, 4.0), math.radians(90.0))
+    assert f.duration == math.inf
+    samples = [f.sample(0.001 * k) for k in range(20_000)]
+    for a, b in zip(samples, samples[1:], strict=False):
+        assert math.dist(a.position, b.position) < 0.01 and math.dist(a.velocity, b.velocity) < 0.01
+    assert f.sample(20.0) is f.sample(20.0)  # sampling twice at one time: the same setpoint
+    assert samples[-1].position == pytest.approx((3.0, -2.0, 4.0), abs=1e-3)
+    assert samples[-1].yaw == pytest.approx(math.radians(90.0), abs=1e-3)
 
 
 # --------------------------------------------------------------------------- transport
