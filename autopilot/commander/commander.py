@@ -372,12 +372,10 @@ class Commander:
         elif mode is Mode.MISSION:
             self._run(self._plan(self._mission_targets(), start, yaw), then=Mode.HOLD)
         elif mode is Mode.OFFBOARD:
-            f = self._offboard_filter
-            if f is None:
+            if self._offboard_filter is None:
                 sp = self.setpoint()
-                f = ReferenceFilter(sp.position, sp.velocity, sp.yaw)
-                self._offboard_filter = f
-            self._run(f)
+                self._offboard_filter = ReferenceFilter(sp.position, sp.velocity, sp.yaw)
+            self._run(self._offboard_filter)
         if changed:
             self.events.info(f"Mode {mode.label}")
 

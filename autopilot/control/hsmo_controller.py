@@ -12,6 +12,8 @@ still run, so their estimates are logged for comparison, but the baseline does n
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from autopilot.control.attitude import (
     body_torque,
     cntsm_virtual_torque,
@@ -144,6 +146,8 @@ class HsmoController:
         # Observer inputs over the coming interval (Eq. 11-13, 17-19): the virtual controls as
         # commanded (the paper: the observers then estimate the lumped disturbance, attitude-loop
         # lag included) or as the limited rotors really apply them at the measured attitude.
+        a_obs: Sequence[float]
+        virtual_obs: Sequence[float]
         if g.observer_input == "commanded":
             a_obs, virtual_obs = a_u, virtual
         else:

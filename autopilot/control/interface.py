@@ -41,7 +41,11 @@ class ControlOutput:
 
 
 class Controller(Protocol):
-    name: str
+    @property
+    def name(self) -> str:
+        """The controller's registered name (:class:`autopilot.control.registry.ControllerKind`)."""
+        ...
+
     signal_names: tuple[str, ...]  # column names of ``ControlOutput.signals`` in autopilot.csv
 
     def update(self, t: float, state: VehicleEstimate, setpoint: Setpoint) -> ControlOutput:

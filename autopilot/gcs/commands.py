@@ -10,14 +10,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from pymavlink.dialects.v20 import common as mavlink
+from pymavlink.dialects.v20 import common as M
 
 from autopilot.commander.commander import Commander, Mode
 from autopilot.gcs.link import Outbox, Peer
 from autopilot.gcs.telemetry import Telemetry, autopilot_version
 from sitl.common.frames import Home, flip, yaw_from_mavlink_deg, yaw_from_ned
 
-M = mavlink
 FORCE_MAGIC = 21196  # param2 of ARM_DISARM that forces it, as in PX4
 
 # Offboard type_mask bits of SET_POSITION_TARGET_LOCAL_NED

@@ -9,14 +9,12 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from pymavlink.dialects.v20 import common as mavlink
+from pymavlink.dialects.v20 import common as M
 
 from autopilot.commander.commander import Commander, Mode
 from autopilot.gcs.commands import CommandHandler
 from autopilot.gcs.link import GcsLink, Peer, addressed_to_us
 from autopilot.gcs.telemetry import Telemetry, VehicleView
-
-M = mavlink
 
 FTP_NAK = 129
 FTP_ERROR_FILE_NOT_FOUND = 10

@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from pymavlink.dialects.v20 import common as mavlink
+from pymavlink.dialects.v20 import common as M
 
 from autopilot.battery import Battery, rotor_power
 from autopilot.commander.commander import Commander, Mode
@@ -21,7 +21,6 @@ from autopilot.flight_stack import FlightStack
 from sitl.common.frames import Home, flip, flip_euler, flip_quaternion, heading_deg
 from sitl.common.samples import GpsSample
 
-M = mavlink
 FLIGHT_SW_VERSION = (1 << 24) | (14 << 16) | (0 << 8) | 255  # "1.14.0 release", as PX4 encodes
 
 

@@ -106,7 +106,7 @@ def _field_param(section: Section, f: dataclasses.Field[Any], spec: ParamSpec,
 
     def write(s: ParamState, v: Value) -> None:
         values = getattr(s, section)
-        new = spec.field_value(float(v))
+        new: Any = spec.field_value(float(v))
         if isinstance(element(values[f.name]), int):
             new = round(new)  # an int field stays an int
         if is_tuple:
@@ -165,7 +165,7 @@ def _controller_switches(gains_type: type) -> list[ParamDef]:
     family (the composite law and its traditional baseline share them)."""
     switches = []
     observer_input = {f.name: f for f in fields(gains_type)}.get("observer_input")
-    if observer_input is not None:
+    if observer_input is not None and isinstance(observer_input.default, str):
         switches.append(_observer_input(observer_input.default))
     if issubclass(gains_type, Gains):
         switches.append(CTRL_COMPOSITE)

@@ -32,11 +32,12 @@ class ParameterTable:
     def __init__(self, gains: Any = None, settings: FlightSettings | None = None,
                  composite: bool = True,
                  definitions: tuple[ParamDef, ...] | None = None) -> None:
-        self._gains = gains if gains is not None else Gains()
+        self._gains: Any = gains if gains is not None else Gains()
         self._settings = settings if settings is not None else FlightSettings()
         self._composite = composite
+        gains_type: type = type(self._gains)
         self.definitions = (tuple(definitions) if definitions is not None
-                            else definitions_for(type(self._gains)))
+                            else definitions_for(gains_type))
         self._index = {d.name: i for i, d in enumerate(self.definitions)}
         if len(self._index) != len(self.definitions):
             raise ValueError("duplicate parameter names")
