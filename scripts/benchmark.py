@@ -257,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     print("\n| mode | steps/s (median) | real time (median) | range | us/step | of floor |")
     print("|---|---:|---:|---:|---:|---:|")
     for s in summaries:
-        print(s.row(None if s is summaries[0] else floor))
+        print(s.row(floor if s.title.startswith("Pair") else None))
     print(f"\n{scenario.name}, {args.duration:g} s simulated per run, median of {args.runs}; "
           f"{machine()}.")
     return 0

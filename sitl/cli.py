@@ -196,6 +196,19 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_paper_table(args: argparse.Namespace) -> int:
+    """Fly the README's paper-table columns and print the table (or write it into a file)."""
+    from sitl import paper_table
+
+    table = paper_table.render(paper_table.fly_columns())
+    if args.write:
+        paper_table.write_into(args.write, table)
+        print(f"sitl: table written into {args.write}", file=sys.stderr)
+    else:
+        print(table)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sitl", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -234,6 +247,11 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--duration", type=float, help="simulated seconds (default: scenario's)")
     live.add_argument("--out", type=Path, help="log folder")
     live.set_defaults(func=cmd_fly)
+    table = sub.add_parser("paper-table", help="fly the paper's experiment for each README "
+                           "column (in one process) and print the claims table")
+    table.add_argument("--write", type=Path, metavar="README",
+                       help="replace the table between the markers in this file")
+    table.set_defaults(func=cmd_paper_table)
     rep = sub.add_parser("report", help="recompute metrics and plots of a run folder")
     rep.add_argument("run_dir", type=Path)
     rep.set_defaults(func=cmd_report)

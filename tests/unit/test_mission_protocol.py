@@ -65,7 +65,7 @@ class Gcs:
     """A ground station on the wire: packs what it sends, parses what the vehicle sent it."""
 
     def __init__(self, server: MissionServer, outbox: FakeOutbox, sysid: int = 255,
-                 compid: int = 190, port: int = 14550) -> None:
+                 compid: int = 190, port: int = 50001) -> None:
         self.server, self.outbox = server, outbox
         self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.address = ("127.0.0.1", port)
@@ -355,7 +355,7 @@ def test_download_snapshot_is_not_mixed_by_a_concurrent_upload(
     server.set_items(ITEMS)
     gcs.send(mavlink.MAVLink_mission_request_list_message(1, 1, MISSION))
     assert gcs.receive()[0].count == len(ITEMS)
-    other = Gcs(server, outbox, sysid=245, compid=190, port=14540)
+    other = Gcs(server, outbox, sysid=245, compid=190, port=50002)
     assert other.upload(OLD).type == mavlink.MAV_MISSION_ACCEPTED
     gcs.send(mavlink.MAVLink_mission_request_int_message(1, 1, 4, MISSION))
     (item,) = gcs.receive()
@@ -425,7 +425,7 @@ def test_count_zero_clears(server: MissionServer, gcs: Gcs, changes: Changes) ->
 def test_second_uploader_is_denied_and_the_first_unaffected(
     server: MissionServer, outbox: FakeOutbox, gcs: Gcs
 ) -> None:
-    other = Gcs(server, outbox, sysid=245, compid=190, port=14540)
+    other = Gcs(server, outbox, sysid=245, compid=190, port=50002)
     gcs.send(mavlink.MAVLink_mission_count_message(1, 1, 2, MISSION))
     gcs.send(ITEMS[0].to_message(1, 1))
     other.send(mavlink.MAVLink_mission_count_message(1, 1, 1, MISSION))

@@ -32,8 +32,8 @@ from autopilot.settings import FlightSettings
 from sitl.common.airframe import load_vehicle
 
 ROOT = Path(__file__).resolve().parents[2]
-GCS = Peer("gcs", ("127.0.0.1", 14550), 255, mavlink.MAV_COMP_ID_MISSIONPLANNER)
-API = Peer("api", ("127.0.0.1", 14540), 245, mavlink.MAV_COMP_ID_MISSIONPLANNER)
+GCS = Peer("gcs", ("127.0.0.1", 50001), 255, mavlink.MAV_COMP_ID_MISSIONPLANNER)
+API = Peer("api", ("127.0.0.1", 50002), 245, mavlink.MAV_COMP_ID_MISSIONPLANNER)
 
 
 def _wire(msg: mavlink.MAVLink_message, src: tuple[int, int]) -> mavlink.MAVLink_message:
