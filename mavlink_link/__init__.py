@@ -1,5 +1,3 @@
-"""What the plant and the autopilot share: frames, the vehicle description, the HIL codec,
-UDP endpoints, the lockstep protocol and log recording.
-
-Neither ``plant`` nor ``autopilot`` imports the other; both import this package.
-"""
+"""The MAVLink simulator link between the plant and the autopilot (DESIGN.md, "The simulator
+link"): the codec (typed samples <-> MAVLink), the UDP endpoint, the lockstep protocol and the
+link's tlog. Nothing else lives here; the shared vocabulary is in :mod:`sitl.common`."""

@@ -11,10 +11,10 @@ from mavlink_link.lockstep import LinkTimeout, RemoteAutopilot, wait_for_heartbe
 from mavlink_link.tlog import TlogWriter
 from mavlink_link.udp import UdpEndpoint
 from plant.build import build_plant
+from plant.loop import simulate
 from sitl.common.config import ConfigError
 from sitl.common.logs import CsvLog
 from sitl.common.scenario import load_scenario
-from sitl.simulate import simulate
 
 WAIT_FOR_AUTOPILOT_S = 60.0
 

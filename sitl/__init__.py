@@ -1,1 +1,3 @@
-"""The launcher: runs the plant and the autopilot as two OS processes and reports the flight."""
+"""The system around the two halves: ``sitl.common`` (the vocabulary both share: frames, the
+airframe, typed samples, scenario files), the in-process flight (``simulate``), the ``sitl``
+launcher (``cli``) and the report."""

@@ -1,0 +1,102 @@
+"""The simulation loop: one plant, one autopilot, stepped in lockstep (DESIGN.md, "The loop").
+
+Every flight runs this loop, and the plant's clock drives it. In one process the autopilot is
+the flight stack itself (:class:`sitl.simulate.InProcessAutopilot`); in the plant process it is
+the far end of the MAVLink simulator link (:class:`mavlink_link.lockstep.RemoteAutopilot`), and
+the autopilot process answers with the same flight stack. Per step k (t = k dt)::
+
+    frame = plant.sense(k)              # sensors (and truth) at t
+    command = autopilot.exchange(frame) # the autopilot's answer for step k
+    plant.apply(command)                # rotors over [t, t + dt]
+    log.append(plant.log_row())         # the truth at t
+    plant.advance()                     # RK4 to t + dt
+
+This module imports nothing of the autopilot: the plant process runs it with a port.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+from plant.model import PlantModel
+from sitl.common.logs import CsvLog
+from sitl.common.samples import ActuatorCommand, SensorFrame
+
+
+class AutopilotPort(Protocol):
+    """The autopilot as the loop sees it: one step's sensor frame in, its command out."""
+
+    def exchange(self, frame: SensorFrame) -> ActuatorCommand: ...
+
+
+@dataclass
+class SimulationStats:
+    steps: int = 0
+    wall_time: float = 0.0  # s spent in the loop
+
+    def real_time_factor(self, dt_usec: int) -> float:
+        return self.steps * dt_usec * 1e-6 / max(self.wall_time, 1e-9)
+
+
+class Simulation:
+    """The loop, one step at a time (tests and tools that act between steps use this;
+    :func:`simulate` runs it to the end)."""
+
+    def __init__(self, plant: PlantModel, autopilot: AutopilotPort,
+                 log: CsvLog | None = None) -> None:
+        self.plant = plant
+        self.autopilot = autopilot
+        self.log = log
+        self.k = 0  # the next step to fly
+        self.last_command: ActuatorCommand | None = None
+
+    @property
+    def time(self) -> float:
+        """Simulated time of the next step [s]."""
+        return self.k * self.plant.dt_usec * 1e-6
+
+    def step(self, advance: bool = True) -> ActuatorCommand:
+        """Fly step k: sense, exchange, apply, log, then (unless it is the last) integrate."""
+        plant = self.plant
+        frame = plant.sense(self.k)
+        command = self.autopilot.exchange(frame)
+        plant.apply(command)
+        if self.log is not None:
+            self.log.append(plant.log_row())
+        if advance:
+            plant.advance()
+        self.k += 1
+        self.last_command = command
+        return command
+
+    def run(self, seconds: float, until: Callable[[], bool] | None = None) -> bool:
+        """Fly ``seconds`` more (stopping early when ``until()`` becomes true; then True)."""
+        for _ in range(int(round(seconds * 1e6 / self.plant.dt_usec))):
+            self.step()
+            if until is not None and until():
+                return True
+        return until is None
+
+
+def simulate(plant: PlantModel, autopilot: AutopilotPort, duration: float, *,
+             log: CsvLog | None = None, progress: str | None = None,
+             progress_every: float = 5.0) -> SimulationStats:
+    """Fly ``duration`` simulated seconds: steps 0..n with n = duration / dt, each answered by
+    ``autopilot``. ``progress`` is a prefix for a progress line on stderr every
+    ``progress_every`` simulated seconds (None: quiet)."""
+    n_steps = int(round(duration * 1e6 / plant.dt_usec))
+    every = max(1, int(round(progress_every * 1e6 / plant.dt_usec)))
+    sim = Simulation(plant, autopilot, log)
+    started = time.monotonic()
+    for k in range(n_steps + 1):
+        sim.step(advance=k < n_steps)
+        if progress is not None and k and k % every == 0:
+            t = k * plant.dt_usec * 1e-6
+            wall = time.monotonic() - started
+            print(f"{progress}: t = {t:6.1f} / {duration:.1f} s  ({t / wall:5.1f}x real time)",
+                  file=sys.stderr, flush=True)
+    return SimulationStats(n_steps + 1, time.monotonic() - started)

@@ -1,0 +1,22 @@
+"""The two halves stay apart (DESIGN.md, "The pieces"): the plant process loads nothing of the
+autopilot and the autopilot process nothing of the plant, so either can be replaced by someone
+else's program that speaks the simulator link."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from tests.paths import ROOT
+
+
+@pytest.mark.parametrize("entry, forbidden", [("plant.__main__", "autopilot"),
+                                              ("autopilot.__main__", "plant")])
+def test_a_process_imports_nothing_of_the_other_half(entry: str, forbidden: str) -> None:
+    code = (f"import sys, {entry}; "
+            f"print(sorted(m for m in sys.modules if m.split('.')[0] == {forbidden!r}))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, check=True).stdout.strip()
+    assert out == "[]", f"{entry} imports {out}"
