@@ -129,3 +129,23 @@ def check_declared(obj: Any) -> None:
         reason = spec.field_problem(getattr(obj, f.name))
         if reason is not None:
             raise ConfigError(f"'{f.name}' {reason}")
+
+
+def with_parameter(obj: Any, name: str, wire_value: float) -> Any:
+    """A copy of the dataclass ``obj`` with the parameter ``name`` set to ``wire_value`` (in
+    wire units, as a ground station or a sweep file gives it); checked as a PARAM_SET is.
+    Raises ConfigError for an unknown name or a value the declaration does not allow."""
+    for f, spec in declared(obj):
+        if name in spec.names:
+            value: Any = spec.field_value(float(wire_value))
+            if spec.integer:
+                value = float(round(value))
+            current = getattr(obj, f.name)
+            if isinstance(current, tuple):
+                items = list(current)
+                items[spec.names.index(name)] = value
+                value = tuple(items)
+            return dataclasses.replace(obj, **{f.name: value})
+    names = [n for _, spec in declared(obj) for n in spec.names]
+    raise ConfigError(f"unknown parameter {name!r} for {type(obj).__name__} "
+                      f"(one of: {', '.join(names)})")

@@ -3,7 +3,8 @@
 Each model has ``evaluate(t) -> (force, torque)``; swap one by naming it in the scenario's
 ``[plant.disturbance]`` table:
 
-* ``model = "zhao2020_sec41"`` - the profile of Section 4.1 of the paper;
+* ``model = "zhao2020_sec41"`` - the profile of Section 4.1 of the paper (optional ``scale``
+  and ``phase_rad``, 1 and 0 by default);
 * ``model = "none"``;
 * ``model = "constant"`` with ``force = [..]``, ``torque = [..]``;
 * ``model = "sinusoid"`` with per-axis ``force_offset``, ``force_amplitude``,
@@ -67,15 +68,22 @@ class SinusoidalDisturbance:
 class Zhao2020Disturbance:
     """Section 4.1: F_d = (-4, 2.4, -2.4) [1 + sin(0.3 pi t)] N and
     tau_d = (-J_x, J_y, -2 J_z) [1 + sin(0.2 pi t)] N m (an angular-acceleration disturbance
-    tau_d / J of (-1, 1, -2) [1 + sin(0.2 pi t)] rad/s^2)."""
+    tau_d / J of (-1, 1, -2) [1 + sin(0.2 pi t)] rad/s^2).
+
+    ``scale`` multiplies both, ``phase_rad`` shifts both sines (for sweeps over the
+    disturbance); 1 and 0 are the paper's profile exactly.
+    """
 
     jx: float
     jy: float
     jz: float
+    scale: float = 1.0
+    phase_rad: float = 0.0
 
     def evaluate(self, t: float) -> tuple[Vector3, Vector3]:
-        sf = 1.0 + math.sin(0.3 * math.pi * t)
-        st = 1.0 + math.sin(0.2 * math.pi * t)
+        k = self.scale
+        sf = k * (1.0 + math.sin(0.3 * math.pi * t + self.phase_rad))
+        st = k * (1.0 + math.sin(0.2 * math.pi * t + self.phase_rad))
         return (-4.0 * sf, 2.4 * sf, -2.4 * sf), (-self.jx * st, self.jy * st, -2 * self.jz * st)
 
 
@@ -91,6 +99,13 @@ class SumDisturbance:
         return (fx, fy, fz), (mx, my, mz)
 
 
+def _number(cfg: Mapping[str, Any], key: str, default: float) -> float:
+    value = cfg.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"disturbance '{key}' must be a finite number, got {value!r}")
+    return float(value)
+
+
 def _vector(cfg: Mapping[str, Any], key: str) -> Vector3:
     return read_vector3(cfg, key, "disturbance")
 
@@ -101,7 +116,10 @@ def disturbance_from_config(cfg: Mapping[str, Any], vehicle: VehicleParams) -> D
     if model == "none":
         return NoDisturbance()
     if model == "zhao2020_sec41":
-        return Zhao2020Disturbance(vehicle.jx, vehicle.jy, vehicle.jz)
+        scale, phase = _number(cfg, "scale", 1.0), _number(cfg, "phase_rad", 0.0)
+        if scale < 0:
+            raise ConfigError(f"disturbance 'scale' must be >= 0, got {scale}")
+        return Zhao2020Disturbance(vehicle.jx, vehicle.jy, vehicle.jz, scale, phase)
     if model == "constant":
         return ConstantDisturbance(_vector(cfg, "force"), _vector(cfg, "torque"))
     if model == "sinusoid":

@@ -17,6 +17,7 @@ import socket
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from datetime import datetime
 from pathlib import Path
 
@@ -209,6 +210,31 @@ def cmd_paper_table(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Fly a sweep file's variants and report each figure as a distribution."""
+    from sitl import sweep as sweeps
+
+    plan = sweeps.load_sweep(args.sweep_file)
+    if args.runs is not None:
+        if not 1 <= args.runs <= sweeps.MAX_RUNS:
+            raise ConfigError(f"--runs must be in [1, {sweeps.MAX_RUNS}], got {args.runs}")
+        plan = replace(plan, runs=args.runs)
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    if args.cluster is not None:
+        try:
+            import distributed  # noqa: F401
+        except ImportError as exc:
+            raise ConfigError("--cluster needs Dask: pip install 'hsmo-sitl[cluster]'") from exc
+    out = args.out or Path("runs") / "sweeps" / plan.name
+    rows = sweeps.run_sweep(plan, out, args.workers, args.cluster)
+    summary = sweeps.summarize(plan, rows)
+    print(sweeps.markdown(summary))
+    failed = sum(1 for r in rows if r.get("error"))
+    print(f"\nsweep folder: {out} ({len(rows)} runs, {failed} failed)")
+    return 1 if failed else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sitl", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -252,6 +278,16 @@ def build_parser() -> argparse.ArgumentParser:
     table.add_argument("--write", type=Path, metavar="README",
                        help="replace the table between the markers in this file")
     table.set_defaults(func=cmd_paper_table)
+    sw = sub.add_parser("sweep", help="fly a sweep file's variants many times and report each "
+                        "figure as a distribution (in-process flights, all local cores)")
+    sw.add_argument("sweep_file", type=Path, help="sweep TOML file, e.g. missions/sweeps/*.toml")
+    sw.add_argument("--out", type=Path, help="sweep folder (default: runs/sweeps/<name>); an "
+                    "existing one is resumed: finished runs are not flown again")
+    sw.add_argument("--runs", type=int, help="draws per variant (default: the file's)")
+    sw.add_argument("--workers", type=int, help="local processes (default: every core)")
+    sw.add_argument("--cluster", metavar="ADDRESS", help="a Dask scheduler, e.g. "
+                    "tcp://scheduler:8786: the runs go to its workers instead")
+    sw.set_defaults(func=cmd_sweep)
     rep = sub.add_parser("report", help="recompute metrics and plots of a run folder")
     rep.add_argument("run_dir", type=Path)
     rep.set_defaults(func=cmd_report)

@@ -131,6 +131,11 @@ def _max_abs(a: np.ndarray | None, mask: np.ndarray | None = None) -> float | No
     return float(a.max()) if a.size else None
 
 
+def _first_abs(a: np.ndarray | None) -> float | None:
+    """|a[0]|, or None for a missing or empty column."""
+    return None if a is None or not a.size else _finite_or_none(abs(a[0]))
+
+
 def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float | None:
     """First time after which |err| stays <= band to the end of the run (absolute t).
 
@@ -263,6 +268,7 @@ def compute_metrics(
 
     return {
         "max_abs_error_m": max_err,
+        "initial_abs_error_m": {a: _first_abs(perr[a]) for a in AXES_XYZ},
         "steady_state_abs_error_m": ss_err,
         "position_settling_time_s": settle,
         "heading": heading,

@@ -10,16 +10,17 @@ pair's.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
-from autopilot.build import build_stack, load_setup
+from autopilot.build import AutopilotSetup, build_stack, load_setup
 from autopilot.flight_stack import FlightStack
 from mavlink_link.codec import as_received, command_as_received
 from plant.build import build_plant
 from plant.loop import Simulation, SimulationStats, simulate
 from sitl.common.logs import CsvLog
 from sitl.common.samples import ActuatorCommand, SensorFrame
-from sitl.common.scenario import load_scenario
+from sitl.common.scenario import Scenario, load_scenario
 
 __all__ = ["InProcessAutopilot", "Simulation", "SimulationStats", "fly_in_process", "simulate"]
 
@@ -51,14 +52,18 @@ class InProcessAutopilot:
         return command_as_received(command) if self.wire_rounding else command
 
 
-def fly_in_process(scenario: Path, out_dir: Path | None, controller: str | None = None,
-                   gains: Path | None = None, duration: float | None = None,
-                   progress: str | None = None) -> SimulationStats:
+def fly_in_process(scenario: Path | Scenario, out_dir: Path | None,
+                   controller: str | None = None, gains: Path | None = None,
+                   duration: float | None = None, progress: str | None = None,
+                   adjust: Callable[[AutopilotSetup], AutopilotSetup] | None = None,
+                   ) -> SimulationStats:
     """One flight of a scenario in this process, writing the same ``plant.csv`` and
-    ``autopilot.csv`` as the pair does (``out_dir`` None: no logs)."""
-    sc = load_scenario(scenario)
+    ``autopilot.csv`` as the pair does (``out_dir`` None: no logs). ``adjust`` may change the
+    autopilot's setup before its stack is built (a sweep's model error or gain overrides)."""
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     plant = build_plant(sc)
-    stack = build_stack(load_setup(sc, controller=controller, gains=gains))
+    setup = load_setup(sc, controller=controller, gains=gains)
+    stack = build_stack(adjust(setup) if adjust else setup)
     if out_dir is None:
         return simulate(plant, InProcessAutopilot(stack), duration or sc.duration,
                         progress=progress)

@@ -1,0 +1,548 @@
+"""Sweeps: fly N variants of a scenario and report each figure as a distribution.
+
+A figure of a chaotic loop is a distribution, not one run: a sign() in the attitude loop flips
+on a difference of 1e-8 and two runs part. ``sitl sweep FILE`` flies every variant of a sweep
+file ``runs`` times, each run with its own draw of the perturbations, and reports the median,
+the 5th and 95th percentiles, the extremes, and the fraction of runs that meet each claim.
+
+Every run is one flight of the in-process loop (``sitl.simulate.fly_in_process``), which flies
+the two-process pair's numbers bit for bit (``tests/flight/test_in_process.py``), and its
+metrics are computed from its logs exactly as ``sitl run`` computes them.
+
+A sweep file (TOML; paths relative to the file)::
+
+    [sweep]
+    name = "chaos"
+    scenario = "../scenarios/zhao2020_sec4.toml"
+    runs = 50                 # draws per variant
+    seed = 20201103           # the draws are this seed's, the same for every variant (paired)
+    duration_s = 30.0         # optional: the scenario's by default
+
+    [[variant]]               # what is compared; each is flown `runs` times
+    label = "paper gains"
+    controller = "composite"
+    gains = "../gains/paper_sec41.toml"
+    parameters = { NTSM_K_Y = 5.0 }          # optional: gains set by MAVLink name
+    disturbance = { model = "none" }          # optional: replaces [plant.disturbance]
+
+    [perturb]                 # drawn per run: a number, {uniform = [lo, hi]},
+                              # {normal = [mean, sd]} or {choice = [a, b, ...]}
+    initial_position_m = { uniform = [-6e-9, 6e-9] }  # added to each axis independently
+    initial_euler_deg = { normal = [0.0, 0.01] }      # added to roll, pitch and yaw
+    disturbance_scale = { uniform = [0.8, 1.2] }      # zhao2020_sec41 amplitude factor
+    disturbance_phase_rad = { uniform = [0.0, 6.283185307] }
+    model = { mass = { uniform = [0.8, 1.2] } }       # the controller's model / the plant's:
+                                                      # mass, inertia, lift_coefficient,
+                                                      # drag_coefficient (factors)
+    parameters = { NTSM_K_Y = { uniform = [1.0, 10.0] } }  # single gains, by MAVLink name
+
+Results: ``results.jsonl`` (one line per finished run, appended as it finishes, so a killed
+sweep loses no finished run and resumes where it stopped), ``results.csv`` (the tidy table: one
+row per run, its draws and its metrics), ``summary.md`` / ``summary.json`` (the distributions
+and the claims) and a box-and-strip plot per claim.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from autopilot.build import AutopilotSetup
+from autopilot.parameters import with_parameter
+from sitl import claims, report
+from sitl.common.config import ConfigError, read_toml
+from sitl.common.scenario import Scenario, load_scenario
+from sitl.simulate import fly_in_process
+
+MODEL_FACTORS = ("mass", "inertia", "lift_coefficient", "drag_coefficient")
+PERTURBATIONS = ("initial_position_m", "initial_euler_deg", "disturbance_scale",
+                 "disturbance_phase_rad", "model", "parameters")
+MAX_RUNS = 100_000
+
+
+# --------------------------------------------------------------------------- the sweep file
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """One perturbation: a constant, or a draw from uniform, normal or choice."""
+
+    kind: str  # "constant", "uniform", "normal", "choice"
+    args: tuple[float, ...]
+
+    def draw(self, rng: np.random.Generator) -> float:
+        if self.kind == "constant":
+            return self.args[0]
+        if self.kind == "uniform":
+            return float(rng.uniform(self.args[0], self.args[1]))
+        if self.kind == "normal":
+            return float(rng.normal(self.args[0], self.args[1]))
+        return float(self.args[int(rng.integers(len(self.args)))])
+
+
+@dataclass(frozen=True)
+class Variant:
+    label: str
+    controller: str
+    gains: Path | None
+    parameters: tuple[tuple[str, float], ...] = ()
+    disturbance: Mapping[str, Any] | None = None
+
+
+@dataclass(frozen=True)
+class Sweep:
+    path: Path
+    name: str
+    scenario: Path
+    runs: int
+    seed: int
+    duration: float | None
+    variants: tuple[Variant, ...]
+    perturb: Mapping[str, Any] = field(default_factory=dict)  # name -> Distribution or dict
+
+
+def _distribution(value: object, where: str) -> Distribution:
+    if isinstance(value, bool):
+        raise ConfigError(f"{where}: expected a number or a distribution, got {value!r}")
+    if isinstance(value, int | float):
+        return Distribution("constant", (_finite(value, where),))
+    if not isinstance(value, Mapping) or len(value) != 1:
+        raise ConfigError(f"{where}: expected a number or one of {{uniform = [lo, hi]}}, "
+                          f"{{normal = [mean, sd]}}, {{choice = [...]}}, got {value!r}")
+    (kind, args), = value.items()
+    if kind not in ("uniform", "normal", "choice") or not isinstance(args, list) or not args:
+        raise ConfigError(f"{where}: unknown distribution {value!r}")
+    numbers = tuple(_finite(a, f"{where}.{kind}") for a in args)
+    if kind in ("uniform", "normal") and len(numbers) != 2:
+        raise ConfigError(f"{where}: {kind} takes two numbers, got {args!r}")
+    if kind == "uniform" and not numbers[0] <= numbers[1]:
+        raise ConfigError(f"{where}: uniform needs lo <= hi, got {args!r}")
+    if kind == "normal" and numbers[1] < 0:
+        raise ConfigError(f"{where}: normal needs sd >= 0, got {args!r}")
+    return Distribution(kind, numbers)
+
+
+def _finite(value: object, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"{where}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _table(parent: Mapping[str, Any], key: str, where: str) -> Mapping[str, Any]:
+    value = parent.get(key, {})
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{where}: [{key}] must be a table, got {value!r}")
+    return value
+
+
+def _path(value: object, base: Path, where: str) -> Path:
+    if not isinstance(value, str) or not value:
+        raise ConfigError(f"{where} must be a file name, got {value!r}")
+    p = Path(value)
+    p = p if p.is_absolute() else (base / p).resolve()
+    if not p.is_file():
+        raise ConfigError(f"{where}: no such file {p}")
+    return p
+
+
+def _variant(table: object, base: Path, where: str) -> Variant:
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where} must be a table")
+    unknown = set(table) - {"label", "controller", "gains", "parameters", "disturbance"}
+    if unknown:
+        raise ConfigError(f"{where} has unknown keys {sorted(unknown)}")
+    label = table.get("label")
+    if not isinstance(label, str) or not label:
+        raise ConfigError(f"{where} needs a 'label'")
+    controller = table.get("controller", "composite")
+    if not isinstance(controller, str):
+        raise ConfigError(f"{where}.controller must be a name, got {controller!r}")
+    gains = _path(table["gains"], base, f"{where}.gains") if "gains" in table else None
+    params = _table(table, "parameters", where)
+    parameters = tuple((str(k), _finite(v, f"{where}.parameters.{k}"))
+                       for k, v in params.items())
+    disturbance = table.get("disturbance")
+    if disturbance is not None and not isinstance(disturbance, Mapping):
+        raise ConfigError(f"{where}.disturbance must be a table")
+    return Variant(label, controller, gains, parameters, disturbance)
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Read and check a sweep file. Raises ConfigError naming the file and key."""
+    path = Path(path).resolve()
+    data = read_toml(path, "sweep file")
+    base = path.parent
+    head = _table(data, "sweep", str(path))
+    where = f"{path}: [sweep]"
+    runs, seed = head.get("runs", 1), head.get("seed", 0)
+    if isinstance(runs, bool) or not isinstance(runs, int) or not 1 <= runs <= MAX_RUNS:
+        raise ConfigError(f"{where} runs must be an integer in [1, {MAX_RUNS}], got {runs!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"{where} seed must be a non-negative integer, got {seed!r}")
+    duration = head.get("duration_s")
+    if duration is not None and not 0 < _finite(duration, f"{where} duration_s") <= 3600:
+        raise ConfigError(f"{where} duration_s must be in (0, 3600], got {duration!r}")
+    raw_variants = data.get("variant")
+    if not isinstance(raw_variants, list) or not raw_variants:
+        raise ConfigError(f"{path}: needs at least one [[variant]]")
+    variants = tuple(_variant(v, base, f"{path}: variant {i + 1}")
+                     for i, v in enumerate(raw_variants))
+    labels = [v.label for v in variants]
+    if len(set(labels)) != len(labels):
+        raise ConfigError(f"{path}: variant labels must be unique, got {labels}")
+    return Sweep(path, str(head.get("name", path.stem)),
+                 _path(head.get("scenario"), base, f"{where} scenario"), runs, seed,
+                 None if duration is None else float(duration), variants,
+                 _perturbations(_table(data, "perturb", str(path)), f"{path}: [perturb]"))
+
+
+def _perturbations(table: Mapping[str, Any], where: str) -> dict[str, Any]:
+    unknown = set(table) - set(PERTURBATIONS)
+    if unknown:
+        raise ConfigError(f"{where} has unknown keys {sorted(unknown)} "
+                          f"(expected {', '.join(PERTURBATIONS)})")
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        if key == "model":
+            model = _table(table, "model", where)
+            bad = set(model) - set(MODEL_FACTORS)
+            if bad:
+                raise ConfigError(f"{where}.model has unknown keys {sorted(bad)}")
+            out[key] = {k: _distribution(v, f"{where}.model.{k}") for k, v in model.items()}
+        elif key == "parameters":
+            params = _table(table, "parameters", where)
+            out[key] = {k: _distribution(v, f"{where}.parameters.{k}") for k, v in params.items()}
+        else:
+            out[key] = _distribution(value, f"{where}.{key}")
+    return out
+
+
+# --------------------------------------------------------------------------- the runs
+
+
+@dataclass(frozen=True)
+class Job:
+    """One flight of a sweep: a variant and one draw of the perturbations (plain data, so a
+    worker process or a cluster worker can take it)."""
+
+    key: str
+    variant: Variant
+    run: int
+    scenario: Path
+    duration: float | None
+    draws: Mapping[str, float]
+
+
+def draw(perturb: Mapping[str, Any], seed: int, run: int) -> dict[str, float]:
+    """Run ``run``'s draws: the same for every variant (paired comparisons), in a fixed order."""
+    rng = np.random.default_rng([seed, run])
+    out: dict[str, float] = {}
+    for key in PERTURBATIONS:
+        spec = perturb.get(key)
+        if spec is None:
+            continue
+        if key in ("initial_position_m", "initial_euler_deg"):
+            for axis in ("x", "y", "z") if key == "initial_position_m" else ("roll", "pitch",
+                                                                           "yaw"):
+                out[f"{key}.{axis}"] = spec.draw(rng)
+        elif isinstance(spec, Mapping):
+            for name, dist in spec.items():
+                out[f"{key}.{name}"] = dist.draw(rng)
+        else:
+            out[key] = spec.draw(rng)
+    return out
+
+
+def jobs(sweep: Sweep) -> list[Job]:
+    """Every flight of the sweep, run-major (run 0 of every variant first)."""
+    return [Job(f"{v.label}#{r}", v, r, sweep.scenario, sweep.duration,
+                draw(sweep.perturb, sweep.seed, r))
+            for r in range(sweep.runs) for v in sweep.variants]
+
+
+def _perturbed_scenario(scenario: Scenario, job: Job) -> Scenario:
+    plant = dict(scenario.plant)
+    d = job.draws
+    initial = dict(plant.get("initial_state", {}))
+    for key, axes in (("position", ("x", "y", "z")), ("euler_deg", ("roll", "pitch", "yaw"))):
+        draw_key = "initial_position_m" if key == "position" else "initial_euler_deg"
+        if f"{draw_key}.{axes[0]}" in d:
+            base = [float(c) for c in initial.get(key, [0.0, 0.0, 0.0])]
+            initial[key] = [b + d[f"{draw_key}.{a}"] for b, a in zip(base, axes, strict=True)]
+    plant["initial_state"] = initial
+    disturbance = dict(job.variant.disturbance if job.variant.disturbance is not None
+                       else plant.get("disturbance", {}))
+    for key in ("scale", "phase_rad"):
+        if f"disturbance_{key}" in d:
+            disturbance[key] = d[f"disturbance_{key}"]
+    plant["disturbance"] = disturbance
+    return replace(scenario, plant=plant)
+
+
+def _perturbed_setup(setup: AutopilotSetup, job: Job) -> AutopilotSetup:
+    model, gains = setup.model, setup.gains
+    factors = {k.split(".", 1)[1]: v for k, v in job.draws.items() if k.startswith("model.")}
+    if factors:
+        changes: dict[str, Any] = {
+            name: getattr(model, name) * factors[name]
+            for name in ("mass", "lift_coefficient", "drag_coefficient") if name in factors}
+        if "inertia" in factors:
+            changes |= {j: getattr(model, j) * factors["inertia"] for j in ("jx", "jy", "jz")}
+        model = replace(model, **changes)
+    for name, value in job.variant.parameters:
+        gains = with_parameter(gains, name, value)
+    for key, value in job.draws.items():
+        if key.startswith("parameters."):
+            gains = with_parameter(gains, key.split(".", 1)[1], value)
+    return replace(setup, model=model, gains=gains)
+
+
+def fly_job(job: Job) -> dict[str, Any]:
+    """Fly one job in this process and return its result row (an error is a row too)."""
+    started = time.monotonic()
+    row: dict[str, Any] = {"key": job.key, "variant": job.variant.label, "run": job.run,
+                           "controller": job.variant.controller, "draws": dict(job.draws)}
+    try:
+        scenario = _perturbed_scenario(load_scenario(job.scenario), job)
+        with tempfile.TemporaryDirectory(prefix="sweep-") as tmp:
+            folder = Path(tmp)
+            fly_in_process(scenario, folder, job.variant.controller, job.variant.gains,
+                           job.duration, adjust=lambda s: _perturbed_setup(s, job))
+            ts = report.merge_logs(folder / "plant.csv", folder / "autopilot.csv",
+                                   folder / "timeseries.csv")
+            metrics = report.compute_metrics(ts)
+        row["metrics"] = report._jsonable(metrics)  # noqa: SLF001 - the report's JSON form
+        row["claims"] = claims.evaluate(row["metrics"], job.variant.controller)
+        row["error"] = None
+    except (ConfigError, RuntimeError, ValueError, ArithmeticError) as exc:
+        row["metrics"], row["claims"], row["error"] = {}, {}, f"{type(exc).__name__}: {exc}"
+    row["wall_s"] = round(time.monotonic() - started, 3)
+    return row
+
+
+# --------------------------------------------------------------------------- running a sweep
+
+
+def _done(results: Path) -> dict[str, dict[str, Any]]:
+    """The rows already in ``results`` (a cut-off last line, from a kill, is ignored)."""
+    rows: dict[str, dict[str, Any]] = {}
+    if not results.exists():
+        return rows
+    for line in results.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(row, dict) and "key" in row:
+            rows[row["key"]] = row
+    return rows
+
+
+def _execute(todo: list[Job], workers: int, cluster: str | None
+             ) -> Iterator[dict[str, Any]]:
+    """The rows of ``todo`` as they finish: in this process, a pool of processes, or Dask."""
+    if cluster is not None:
+        from distributed import Client, as_completed
+
+        with Client(cluster) as client:
+            futures = client.map(fly_job, todo, pure=False)
+            for future in as_completed(futures):
+                yield future.result()
+        return
+    if workers <= 1 or len(todo) <= 1:
+        yield from map(fly_job, todo)
+        return
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import as_completed as done_first
+
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for future in done_first([pool.submit(fly_job, job) for job in todo]):
+            yield future.result()
+
+
+def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
+              cluster: str | None = None, progress: bool = True) -> list[dict[str, Any]]:
+    """Fly every job not yet in ``out_dir/results.jsonl`` and return all rows in job order."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results = out_dir / "results.jsonl"
+    done = _done(results)
+    all_jobs = jobs(sweep)
+    todo = [j for j in all_jobs if j.key not in done]
+    workers = workers or os.cpu_count() or 1
+    if progress:
+        where = cluster or f"{min(workers, max(len(todo), 1))} local process(es)"
+        print(f"sweep {sweep.name}: {len(all_jobs)} runs ({len(sweep.variants)} variants x "
+              f"{sweep.runs}), {len(done)} already done, {len(todo)} to fly on {where}",
+              file=sys.stderr, flush=True)
+    started = time.monotonic()
+    with results.open("a") as out:
+        for i, row in enumerate(_execute(todo, workers, cluster), start=1):
+            out.write(json.dumps(row, allow_nan=False) + "\n")
+            out.flush()
+            done[row["key"]] = row
+            if progress:
+                left = (time.monotonic() - started) / i * (len(todo) - i)
+                flag = f"  ERROR {row['error']}" if row["error"] else ""
+                print(f"sweep: {len(done)}/{len(all_jobs)} {row['key']} "
+                      f"({row['wall_s']:.1f} s; about {left:.0f} s left){flag}",
+                      file=sys.stderr, flush=True)
+    rows = [done[j.key] for j in all_jobs]
+    write_outputs(sweep, out_dir, rows)
+    return rows
+
+
+# --------------------------------------------------------------------------- outputs
+
+
+def flatten(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, float | None]:
+    """Nested metrics as dotted names (``max_abs_error_m.x``); lists are indexed."""
+    out: dict[str, float | None] = {}
+    for key, value in metrics.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out |= flatten(value, name + ".")
+        elif isinstance(value, list):
+            out |= flatten({str(i): v for i, v in enumerate(value)}, name + ".")
+        elif isinstance(value, bool):
+            out[name] = float(value)
+        elif isinstance(value, int | float) or value is None:
+            out[name] = None if value is None else float(value)
+    return out
+
+
+def tidy(rows: Iterable[Mapping[str, Any]]) -> tuple[list[str], list[list[Any]]]:
+    """The results as one table: a row per run, its draws, its claims and its metrics."""
+    rows = list(rows)
+    flat = [{"variant": r["variant"], "run": r["run"], "controller": r["controller"],
+             **{f"draw.{k}": v for k, v in r["draws"].items()},
+             **{f"claim.{k}": (None if v is None else float(v)) for k, v in r["claims"].items()},
+             **flatten(r["metrics"]), "error": r.get("error") or ""} for r in rows]
+    columns: list[str] = []
+    for f in flat:
+        columns += [c for c in f if c not in columns]
+    return columns, [[f.get(c) for c in columns] for f in flat]
+
+
+def distribution(values: Iterable[float | None]) -> dict[str, float | None]:
+    """Median, 5th/95th percentiles, min and max of the finite values (None if there are none)."""
+    a = np.array([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if not a.size:
+        return {k: None for k in ("median", "p5", "p95", "min", "max")} | {"n": 0}
+    return {"median": float(np.median(a)), "p5": float(np.percentile(a, 5)),
+            "p95": float(np.percentile(a, 95)), "min": float(a.min()), "max": float(a.max()),
+            "n": int(a.size)}
+
+
+def summarize(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per variant: each claim's metric as a distribution, and the fraction meeting the claim."""
+    out: dict[str, Any] = {"sweep": sweep.name, "runs": sweep.runs, "seed": sweep.seed,
+                           "variants": {}}
+    for v in sweep.variants:
+        mine = [r for r in rows if r["variant"] == v.label]
+        ok = [r for r in mine if not r.get("error")]
+        entry: dict[str, Any] = {"controller": v.controller, "runs": len(mine),
+                                 "failed": len(mine) - len(ok), "claims": {}}
+        for claim in claims.CLAIMS:
+            if not claim.applies(v.controller):
+                continue
+            values = [claim.value(r["metrics"]) for r in ok]
+            met = [r["claims"].get(claim.key) for r in ok]
+            known = [m for m in met if m is not None]
+            entry["claims"][claim.key] = distribution(values) | {
+                "fraction_met": (sum(known) / len(known)) if known else None}
+        out["variants"][v.label] = entry
+    return out
+
+
+def markdown(summary: Mapping[str, Any]) -> str:
+    """The summary as a Markdown table: one row per claim, one column per variant."""
+    labels = list(summary["variants"])
+    lines = ["| claim | bound | " + " | ".join(labels) + " |",
+             "|---|---|" + "---|" * len(labels)]
+    for claim in claims.CLAIMS:
+        cells = []
+        for label in labels:
+            c = summary["variants"][label]["claims"].get(claim.key)
+            if c is None:
+                cells.append("-")
+            elif c["median"] is None:
+                cells.append("never" if c["fraction_met"] == 0 else "no value")
+            else:
+                met = "" if c["fraction_met"] is None else f", met {c['fraction_met']:.0%}"
+                cells.append(f"{claims.fmt(c['median'], claim.scale)} "
+                             f"[{claims.fmt(c['p5'], claim.scale)}, "
+                             f"{claims.fmt(c['p95'], claim.scale)}]{met}")
+        title = claim.title.replace("|", "\\|")
+        lines.append(f"| {title} | {claim.bound_text} | " + " | ".join(cells) + " |")
+    n = summary["runs"]
+    lines.append("")
+    lines.append(f"Median [5th, 95th percentile] over {n} runs per variant, and the fraction of "
+                 "runs meeting the claim.")
+    return "\n".join(lines)
+
+
+def write_outputs(sweep: Sweep, out_dir: Path, rows: list[dict[str, Any]],
+                  plots: bool = True) -> dict[str, Any]:
+    """results.csv, summary.json, summary.md and the plots."""
+    columns, table = tidy(rows)
+    with (out_dir / "results.csv").open("w") as f:
+        f.write(",".join(columns) + "\n")
+        for r in table:
+            f.write(",".join("" if v is None else (f"{v!r}" if isinstance(v, float)
+                                                   else str(v).replace(",", ";"))
+                             for v in r) + "\n")
+    summary = summarize(sweep, rows)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out_dir / "summary.md").write_text(markdown(summary) + "\n")
+    if plots:
+        plot_claims(sweep, rows, out_dir)
+    return summary
+
+
+def plot_claims(sweep: Sweep, rows: list[dict[str, Any]], out_dir: Path) -> list[Path]:
+    """A box-and-strip plot per claim: each variant's runs as dots over its box, the bound as
+    a dashed line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for claim in claims.CLAIMS:
+        variants = [v for v in sweep.variants if claim.applies(v.controller)]
+        data = [[x * claim.scale for r in rows if r["variant"] == v.label and not r.get("error")
+                 if (x := claim.value(r["metrics"])) is not None and math.isfinite(x)]
+                for v in variants]
+        if not any(data):
+            continue
+        fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(variants), 4.2))
+        ax.boxplot([d if d else [math.nan] for d in data], showfliers=False)
+        rng = np.random.default_rng(0)
+        for i, d in enumerate(data, start=1):
+            ax.plot(i + rng.uniform(-0.15, 0.15, len(d)), d, "o", ms=3, alpha=0.5)
+        ax.axhline(claim.bound * claim.scale, ls="--", color="k", lw=1, label="paper's bound")
+        ax.set_xticks(range(1, len(variants) + 1), [v.label for v in variants], fontsize=8,
+                      rotation=15)
+        ax.set_ylabel(f"{claim.title} [{claim.unit}]")
+        ax.set_title(f"{sweep.name}: {claim.title} ({sweep.runs} runs each)", fontsize=9)
+        ax.legend(fontsize=8)
+        ax.grid(True, alpha=0.3)
+        path = out_dir / f"claim_{claim.key}.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+Runner = Callable[[Sweep, Path], list[dict[str, Any]]]
