@@ -2,7 +2,15 @@
 with SET_MESSAGE_INTERVAL and one-off with MAV_CMD_REQUEST_MESSAGE.
 
 Rates run on the wall clock (a ground station lives in wall time), so a lockstep run faster
-than real time sends fewer messages per simulated second, never more per wall second.
+than real time sends fewer messages per simulated second, never more per wall second. Each
+stream keeps its phase (the next message is due one interval after the last was due, not after
+it went out), so a requested rate is the delivered rate although the server ticks only every
+few milliseconds.
+
+Builders give integer fields as real numbers in the field's units (``lat * 1e7`` for degE7,
+``speed * 100`` for cm/s): ``autopilot.gcs.wire.fit`` rounds and clamps them when the message
+is packed, so no state, however far out of range, can crash an encoder (a NaN state skips the
+message).
 """
 
 from __future__ import annotations
@@ -93,8 +101,8 @@ def sys_status(v: VehicleView) -> M.MAVLink_message:
         healthy &= ~M.MAV_SYS_STATUS_SENSOR_GPS
     b = v.battery
     return M.MAVLink_sys_status_message(
-        present, present, healthy, 200, int(b.voltage * 1000),
-        int(b.current(_rotor_power(v)) * 100), int(b.remaining * 100), 0, 0, 0, 0, 0, 0,
+        present, present, healthy, 200, b.voltage * 1000, b.current(_rotor_power(v)) * 100,
+        b.remaining * 100, 0, 0, 0, 0, 0, 0,
     )
 
 
@@ -133,12 +141,15 @@ def global_position_int(v: VehicleView) -> M.MAVLink_message | None:
         return None
     lat, lon, alt = v.home.to_geodetic(s.position)
     vn, ve, vd = flip(s.velocity)
-    heading = heading_deg(s.euler[2])
     return M.MAVLink_global_position_int_message(
-        _ms(v), round(float(lat) * 1e7), round(float(lon) * 1e7), round(float(alt) * 1000),
-        round(s.position[2] * 1000), round(vn * 100), round(ve * 100), round(vd * 100),
-        round(heading * 100) % 36000,
+        _ms(v), float(lat) * 1e7, float(lon) * 1e7, float(alt) * 1000, s.position[2] * 1000,
+        vn * 100, ve * 100, vd * 100, _centidegrees(heading_deg(s.euler[2])),
     )
+
+
+def _centidegrees(heading: float) -> int:
+    """A compass heading in cdeg, 0..35999, or UINT16_MAX ("unknown") if it is not finite."""
+    return round(heading * 100) % 36000 if math.isfinite(heading) else 65535
 
 
 def gps_raw_int(v: VehicleView) -> M.MAVLink_message | None:
@@ -147,17 +158,17 @@ def gps_raw_int(v: VehicleView) -> M.MAVLink_message | None:
         return None
     vn, ve, vd = flip(g.velocity)
     speed = math.hypot(vn, ve)
-    cog = round(math.degrees(math.atan2(ve, vn)) % 360 * 100) if speed > 0.05 else 65535
+    cog = _centidegrees(math.degrees(math.atan2(ve, vn)) % 360) if speed > 0.05 else 65535
     return M.MAVLink_gps_raw_int_message(
-        g.time_usec, g.fix_type, round(g.lat_deg * 1e7), round(g.lon_deg * 1e7),
-        round(g.alt_m * 1000), 30, 40, round(speed * 100), cog, g.satellites,
+        g.time_usec, g.fix_type, g.lat_deg * 1e7, g.lon_deg * 1e7, g.alt_m * 1000, 30, 40,
+        speed * 100, cog, g.satellites,
     )
 
 
 def home_position(v: VehicleView) -> M.MAVLink_message:
     h = v.home
     return M.MAVLink_home_position_message(
-        round(h.lat_deg * 1e7), round(h.lon_deg * 1e7), round(h.alt_m * 1000), 0.0, 0.0, 0.0,
+        h.lat_deg * 1e7, h.lon_deg * 1e7, h.alt_m * 1000, 0.0, 0.0, 0.0,
         [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(v.sim_time * 1e6),
     )
 
@@ -172,18 +183,18 @@ def vfr_hud(v: VehicleView) -> M.MAVLink_message | None:
     if s is None:
         return None
     speed = math.hypot(s.velocity[0], s.velocity[1])
-    heading = round(heading_deg(s.euler[2])) % 360
-    return M.MAVLink_vfr_hud_message(speed, speed, heading, round(100 * v.rotor_fraction),
+    heading = heading_deg(s.euler[2])
+    degrees = round(heading) % 360 if math.isfinite(heading) else 0
+    return M.MAVLink_vfr_hud_message(speed, speed, degrees, 100 * v.rotor_fraction,
                                      v.home.alt_m + s.position[2], s.velocity[2])
 
 
 def battery_status(v: VehicleView) -> M.MAVLink_message:
     b = v.battery
-    cells = [round(b.cell_voltage * 1000)] * b.cells + [65535] * (10 - b.cells)
+    cells = [b.cell_voltage * 1000] * b.cells + [65535] * (10 - b.cells)
     return M.MAVLink_battery_status_message(
         0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, cells,
-        round(b.current(_rotor_power(v)) * 100), round(b.consumed_mah), -1,
-        round(b.remaining * 100),
+        b.current(_rotor_power(v)) * 100, b.consumed_mah, -1, b.remaining * 100,
     )
 
 
@@ -226,6 +237,7 @@ class Telemetry:
         self.builders.update(extra or {})
         self.intervals: dict[int, float] = {k: i for k, (_, i) in STREAMS.items()}
         self._next: dict[int, float] = {}
+        self.failures = 0  # builder calls that raised
 
     def set_interval(self, msg_id: int, interval_us: float) -> str | None:
         """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 stops, 0 restores the default."""
@@ -243,18 +255,32 @@ class Telemetry:
         return None
 
     def build(self, msg_id: int) -> M.MAVLink_message | None:
+        """The message now, or None (no builder, nothing to say yet, or the builder failed:
+        counted in ``failures``, and the vehicle flies on)."""
         builder = self.builders.get(msg_id)
-        return builder(self.view) if builder else None
+        if builder is None:
+            return None
+        try:
+            return builder(self.view)
+        except Exception:  # a state no builder foresaw must cost one message, not the vehicle
+            self.failures += 1
+            return None
 
     def due(self, now: float) -> list[M.MAVLink_message]:
-        """The messages whose interval has elapsed at wall time ``now``."""
+        """The messages whose interval has elapsed at wall time ``now``.
+
+        The next one is due an interval after this one was due (the phase is kept); after a
+        stall of more than an interval it is due at once, so at most one catches up.
+        """
         out = []
         for msg_id, interval in self.intervals.items():
             if interval <= 0:
                 continue
-            if now >= self._next.get(msg_id, 0.0):
-                self._next[msg_id] = now + interval
-                msg = self.build(msg_id)
-                if msg is not None:
-                    out.append(msg)
+            due_at = self._next.get(msg_id, now)
+            if now < due_at:
+                continue
+            self._next[msg_id] = max(due_at + interval, now)
+            msg = self.build(msg_id)
+            if msg is not None:
+                out.append(msg)
         return out
