@@ -1,10 +1,16 @@
 """The ground-station server: routes every message from a ground station or API client to
-its protocol (commands, parameters, missions, offboard, time sync, ping) and sends telemetry,
-events (STATUSTEXT) and mission progress (the mission server announces what the commander
-marked reached in the shared mission store)."""
+its protocol (commands, parameters, missions, offboard, signing, time sync, ping) and sends
+telemetry, events (STATUSTEXT) and mission progress (the mission server announces what the
+commander marked reached in the shared mission store).
+
+Nothing a ground station sends can stop the vehicle: ``poll`` and ``tick`` survive any error of
+a handler or a socket (counted in ``errors``, said on stderr at most every few seconds), so the
+flight stack keeps being served whatever arrives.
+"""
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from typing import Any
@@ -16,6 +22,7 @@ from autopilot.gcs.commands import CommandHandler
 from autopilot.gcs.link import GcsLink, Peer, addressed_to_us
 from autopilot.gcs.telemetry import Telemetry, VehicleView
 
+ERROR_REPORT_INTERVAL = 5.0  # s between two stderr lines about ground-station errors
 FTP_NAK = 129
 FTP_ERROR_FILE_NOT_FOUND = 10
 PARAM_MESSAGES = {M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST, M.MAVLINK_MSG_ID_PARAM_REQUEST_READ,
@@ -45,16 +52,37 @@ class GcsServer:
                                        missions.set_current, param_storage)
         self.commands.capabilities = capabilities
         self._start_ns = time.monotonic_ns()
+        self.errors = 0  # exceptions caught in poll and tick
+        self._reported_at = -ERROR_REPORT_INTERVAL
 
     def poll(self) -> None:
-        """Handle everything the ground stations sent (never blocks)."""
+        """Handle everything the ground stations sent (never blocks, never raises)."""
         now = time.monotonic()
-        for msg, peer in self.link.poll():
+        try:
+            received = self.link.poll()
+        except Exception as exc:  # a socket error must not stop the vehicle
+            self._failed("receiving", exc, now)
+            return
+        for msg, peer in received:
             try:
                 self._dispatch(msg, peer, now)
             except Exception as exc:  # a message we cannot digest must not stop the vehicle
-                self.link.statustext(M.MAV_SEVERITY_ERROR,
-                                     f"Rejected {msg.get_type()}: {exc}")
+                self._failed(f"handling {msg.get_type()}", exc, now)
+                self._say(M.MAV_SEVERITY_ERROR, f"Rejected {msg.get_type()}: internal error")
+
+    def _failed(self, what: str, exc: Exception, now: float) -> None:
+        """Count an error; say it on stderr unless one was said in the last few seconds."""
+        self.errors += 1
+        if now - self._reported_at >= ERROR_REPORT_INTERVAL:
+            self._reported_at = now
+            print(f"autopilot: ground-station link: error {what}: {exc!r} "
+                  f"({self.errors} so far)", file=sys.stderr, flush=True)
+
+    def _say(self, severity: int, text: str) -> None:
+        try:
+            self.link.statustext(severity, text)
+        except Exception as exc:
+            self._failed("sending STATUSTEXT", exc, time.monotonic())
 
     def _dispatch(self, msg: M.MAVLink_message, peer: Peer, now: float) -> None:
         msg_id = msg.get_msgId()
@@ -68,7 +96,9 @@ class GcsServer:
         elif msg_id == M.MAVLINK_MSG_ID_SET_MODE:
             self.commands.handle_set_mode(msg, peer)
         elif msg_id == M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED:
-            self.commands.handle_offboard(msg, peer)
+            self.commands.handle_offboard(msg, peer, now)
+        elif msg_id == M.MAVLINK_MSG_ID_SETUP_SIGNING:
+            self._setup_signing(msg)
         elif msg_id in PARAM_MESSAGES:
             self.params.handle(msg, peer)
         elif msg_id == M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL:
@@ -81,6 +111,16 @@ class GcsServer:
             if msg.target_system == 0 and msg.target_component == 0:
                 self.link.reply(peer, M.MAVLink_ping_message(
                     msg.time_usec, msg.seq, peer.system_id, peer.component_id))
+
+    def _setup_signing(self, msg: M.MAVLink_message) -> None:
+        """SETUP_SIGNING as PX4 handles it (``autopilot.gcs.signing``); MAVLink has no
+        acknowledgement for it, so the outcome is a STATUSTEXT."""
+        signing = self.link.signing
+        if signing is None:
+            self.link.statustext(M.MAV_SEVERITY_WARNING, "SETUP_SIGNING ignored: signing is "
+                                 "not configured (start the autopilot with --signing-key FILE)")
+            return
+        self.link.statustext(M.MAV_SEVERITY_NOTICE, signing.setup(msg))
 
     def _refuse_ftp(self, msg: M.MAVLink_message, peer: Peer) -> None:
         """MAVLink FTP is not offered: answer every request with NAK "file not found" at once,
@@ -98,8 +138,16 @@ class GcsServer:
             0, peer.system_id, peer.component_id, list(nak)))
 
     def tick(self) -> None:
-        """Telemetry that is due, events as STATUSTEXT, mission progress, protocol timeouts."""
+        """Telemetry that is due, events as STATUSTEXT, mission progress, protocol timeouts,
+        silent peers forgotten (never raises)."""
         now = time.monotonic()
+        try:
+            self._tick(now)
+        except Exception as exc:  # telemetry must not stop the vehicle either
+            self._failed("in the periodic tick", exc, now)
+
+    def _tick(self, now: float) -> None:
+        self.link.expire(now)
         for msg in self.telemetry.due(now):
             self.link.broadcast(msg)
         c = self.commander
