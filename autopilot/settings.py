@@ -51,6 +51,14 @@ class FlightSettings:
     preflight_disarm_delay: float = param(
         10.0, "COM_DISARM_PRFLT", min=0.0, max=600.0, unit="s",
         doc="Time armed on the ground without taking off before disarming [s]")
+    # What a ground station may ask for, checked at the door (autopilot.gcs.checks); PX4's
+    # geofence distances, but always on (PX4's 0 = unlimited is not offered).
+    max_distance: float = param(
+        1000.0, "GF_MAX_HOR_DIST", min=1.0, max=100_000.0, unit="m",
+        doc="Farthest from home a commanded target or mission item may be [m]")
+    max_altitude: float = param(
+        500.0, "GF_MAX_VER_DIST", min=1.0, max=10_000.0, unit="m",
+        doc="Highest above home a commanded target or mission item may be [m]")
 
     def __post_init__(self) -> None:
         check_declared(self)

@@ -2,7 +2,14 @@
 
 Every command is answered with exactly one COMMAND_ACK to the system and component that sent it;
 a refusal also goes out as a STATUSTEXT saying why. Commands this vehicle does not know are
-answered MAV_RESULT_UNSUPPORTED, never with silence.
+answered MAV_RESULT_UNSUPPORTED, never with silence. Every parameter is checked before the
+commander is called (``autopilot.gcs.checks``): a value that is not finite, off the globe or
+outside the vehicle's limits is MAV_RESULT_DENIED and changes nothing.
+
+DO_REPOSITION follows PX4: param1 ground speed (<= 0 or NaN: unchanged), param4 yaw in
+radians (NaN: unchanged), lat/lon NaN (COMMAND_INT: x and y both INT32_MAX) unchanged, altitude
+NaN unchanged; COMMAND_INT honours its frame (GLOBAL AMSL, GLOBAL_RELATIVE_ALT above home),
+COMMAND_LONG is AMSL.
 """
 
 from __future__ import annotations
@@ -13,16 +20,14 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as M
 
 from autopilot.commander.commander import Commander, Mode
+from autopilot.gcs.checks import GlobalTarget, global_target, inside_limits, number
 from autopilot.gcs.link import Outbox, Peer
+from autopilot.gcs.offboard import offboard_setpoint
 from autopilot.gcs.telemetry import Telemetry, autopilot_version
-from sitl.common.frames import Home, flip, yaw_from_mavlink_deg, yaw_from_ned
+from sitl.common.frames import Home, Vector3, yaw_from_ned
 
 FORCE_MAGIC = 21196  # param2 of ARM_DISARM that forces it, as in PX4
-
-# Offboard type_mask bits of SET_POSITION_TARGET_LOCAL_NED
-IGNORE_POSITION = 0b111
-IGNORE_VELOCITY = 0b111 << 3
-IGNORE_YAW = 1 << 10
+REFUSAL_REPEAT = 1.0  # s between two STATUSTEXTs giving the same offboard refusal
 
 
 def whole(value: float, default: int = 0) -> int:
@@ -41,6 +46,7 @@ class CommandHandler:
         self.set_mission_current = set_mission_current
         self.param_storage = param_storage
         self.capabilities = 0
+        self._last_refusal: dict[str, float] = {}  # offboard refusal text -> when it was said
         self._after_ack: list[tuple[Peer, M.MAVLink_message]] = []  # replies that follow the ACK
         self._handlers: dict[int, Callable[[M.MAVLink_message, Peer, bool], tuple[int, str]]] = {
             M.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
@@ -87,20 +93,27 @@ class CommandHandler:
         if reason:
             self.outbox.statustext(M.MAV_SEVERITY_WARNING, reason)
 
-    def handle_offboard(self, msg: M.MAVLink_message, peer: Peer) -> None:
-        if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
-            self.outbox.statustext(M.MAV_SEVERITY_WARNING,
-                                   "Offboard: only MAV_FRAME_LOCAL_NED is supported")
+    def handle_offboard(self, msg: M.MAVLink_message, peer: Peer, now: float) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED (``autopilot.gcs.offboard``). A refused setpoint is
+        dropped (the stream times out into Hold as PX4's does) and said at most once a second
+        per reason, since clients stream them at 10-50 Hz."""
+        state = self.commander.state
+        if state is None:
+            self._refuse_offboard("Offboard: no vehicle state yet", now)
             return
-        mask = msg.type_mask
-        position = None if mask & IGNORE_POSITION else flip((msg.x, msg.y, msg.z))
-        velocity = None if mask & IGNORE_VELOCITY else flip((msg.vx, msg.vy, msg.vz))
-        yaw = None if mask & IGNORE_YAW or not math.isfinite(msg.yaw) else yaw_from_ned(msg.yaw)
-        if position is not None and not all(math.isfinite(c) for c in position):
-            position = None
-        if velocity is not None and not all(math.isfinite(c) for c in velocity):
-            velocity = None
-        self.commander.offboard_setpoint(position, velocity, yaw)
+        setpoint = offboard_setpoint(msg, state, self.commander.settings)
+        if isinstance(setpoint, str):
+            self._refuse_offboard(setpoint, now)
+            return
+        self.commander.offboard_setpoint(setpoint.position, setpoint.velocity, setpoint.yaw)
+
+    def _refuse_offboard(self, reason: str, now: float) -> None:
+        if now - self._last_refusal.get(reason, -math.inf) < REFUSAL_REPEAT:
+            return
+        if len(self._last_refusal) > 64:  # reasons carry values: keep the memory bounded
+            self._last_refusal.clear()
+        self._last_refusal[reason] = now
+        self.outbox.statustext(M.MAV_SEVERITY_WARNING, reason)
 
     # --- commands ----------------------------------------------------------------------------
 
@@ -111,8 +124,11 @@ class CommandHandler:
         return M.MAV_RESULT_DENIED, reason
 
     def _arm_disarm(self, msg, peer, is_int) -> tuple[int, str]:
+        """param1 1 arms, 0 disarms (anything else is refused, as PX4 does)."""
+        if msg.param1 not in (0.0, 1.0):
+            return M.MAV_RESULT_DENIED, f"Unsupported ARM_DISARM param1: {msg.param1}"
         force = whole(msg.param2) == FORCE_MAGIC
-        if whole(msg.param1) == 1:
+        if msg.param1 == 1.0:
             reason = self.commander.arm(force)
             return self._result(None if reason is None else f"Arming denied: {reason}")
         reason = self.commander.disarm(force)
@@ -131,12 +147,19 @@ class CommandHandler:
         return self._mode(whole(msg.param2), whole(msg.param3))
 
     def _takeoff(self, msg, peer, is_int) -> tuple[int, str]:
-        altitude = None
-        if math.isfinite(msg.z if is_int else msg.param7):
-            amsl = msg.z if is_int else msg.param7
-            altitude = amsl - self.home.alt_m
-            if altitude < 0.5:
-                altitude = None  # PX4 treats a takeoff altitude at or below home as "default"
+        """NAV_TAKEOFF straight up to param7 (AMSL; COMMAND_INT: its frame's altitude; NaN or
+        at most 0.5 m above home: MIS_TAKEOFF_ALT, as PX4). A given latitude and longitude
+        must be valid; a multicopter here climbs where it stands."""
+        target = global_target(msg, is_int, self.home, "Takeoff")
+        if isinstance(target, str):
+            return M.MAV_RESULT_DENIED, target
+        altitude = target.altitude
+        if altitude is not None and altitude < 0.5:
+            altitude = None  # PX4 treats a takeoff altitude at or below home as "default"
+        if altitude is not None:
+            reason = inside_limits((0.0, 0.0, altitude), self.commander.settings)
+            if reason is not None:
+                return M.MAV_RESULT_DENIED, f"Takeoff denied: {reason}"
         if not self.commander.armed:
             return M.MAV_RESULT_DENIED, "Takeoff denied: not armed"
         return self._result(self.commander.takeoff(altitude))
@@ -147,29 +170,44 @@ class CommandHandler:
         return self._result(None if reason is None else f"Mission start denied: {reason}")
 
     def _reposition(self, msg, peer, is_int) -> tuple[int, str]:
+        """DO_REPOSITION with PX4's semantics (module docstring), checked against the limits
+        before anything changes."""
         c = self.commander
         if c.state is None:
             return M.MAV_RESULT_DENIED, "Reposition denied: no state"
-        if is_int:
-            lat, lon, alt = msg.x * 1e-7, msg.y * 1e-7, msg.z
-            valid = msg.x != 0 or msg.y != 0
-        else:
-            lat, lon, alt = msg.param5, msg.param6, msg.param7
-            valid = math.isfinite(lat) and math.isfinite(lon)
-        here = c.state.position
-        if valid:
-            x, y, _ = self.home.to_local(lat, lon, alt if math.isfinite(alt) else self.home.alt_m)
-        else:
-            x, y = here[0], here[1]
-        z = alt - self.home.alt_m if math.isfinite(alt) else here[2]
-        yaw = yaw_from_mavlink_deg(msg.param4) if math.isfinite(msg.param4) else None
-        if math.isfinite(msg.param1) and msg.param1 > 0:
-            c.change_speed(float(msg.param1))
-        return self._result(c.reposition((x, y, z), yaw))
+        target = global_target(msg, is_int, self.home, "Reposition")
+        if isinstance(target, str):
+            return M.MAV_RESULT_DENIED, target
+        for value, name in ((msg.param1, "speed"), (msg.param4, "yaw")):
+            reason = None if math.isnan(value) else number(value, name)
+            if reason is not None:
+                return M.MAV_RESULT_DENIED, f"Reposition: {reason}"
+        position = self._local(target, c.state.position)
+        reason = inside_limits(position, c.settings)
+        if reason is not None:
+            return M.MAV_RESULT_DENIED, f"Reposition denied: {reason}"
+        if msg.param1 > 0:
+            reason = c.change_speed(float(msg.param1))
+            if reason is not None:
+                return M.MAV_RESULT_DENIED, f"Reposition denied: {reason}"
+        yaw = None if math.isnan(msg.param4) else yaw_from_ned(msg.param4)
+        return self._result(c.reposition(position, yaw))
+
+    def _local(self, target: GlobalTarget, here: Vector3) -> Vector3:
+        """The paper-frame position of a global target, its unchanged parts from ``here``."""
+        x, y = here[0], here[1]
+        if target.lat is not None and target.lon is not None:
+            x, y, _ = self.home.to_local(target.lat, target.lon, self.home.alt_m)
+        z = here[2] if target.altitude is None else target.altitude
+        return (float(x), float(y), float(z))
 
     def _change_speed(self, msg, peer, is_int) -> tuple[int, str]:
-        if not math.isfinite(msg.param2) or msg.param2 == -1:
+        """DO_CHANGE_SPEED param2 in m/s; -1 or NaN: no change (MAVLink)."""
+        if math.isnan(msg.param2) or msg.param2 == -1:
             return M.MAV_RESULT_ACCEPTED, ""
+        reason = number(msg.param2, "speed")
+        if reason is not None:
+            return M.MAV_RESULT_DENIED, f"Change speed: {reason}"
         return self._result(self.commander.change_speed(float(msg.param2)))
 
     def _request_message(self, msg, peer, is_int) -> tuple[int, str]:

@@ -13,8 +13,9 @@ R_ned = F R_nwu F, which for a quaternion (w, x, y, z) is (w, x, -y, -z) and for
 (phi, -theta, -psi). Everything here is its own inverse.
 
 Yaw crosses the link in three forms, each with a named conversion here: NED yaw in rad
-(ATTITUDE, SET_POSITION_TARGET_LOCAL_NED), yaw parameters in degrees clockwise from north
-(MISSION_ITEM param4, DO_REPOSITION param4) and compass headings in degrees 0..360
+(ATTITUDE, SET_POSITION_TARGET_LOCAL_NED, DO_REPOSITION param4 as PX4 and MAVSDK send it),
+yaw parameters in degrees clockwise from north (MISSION_ITEM param4) and compass headings in
+degrees 0..360
 (GLOBAL_POSITION_INT, VFR_HUD). No other module negates a yaw or a z.
 """
 
@@ -60,8 +61,8 @@ def yaw_from_ned(yaw_ned: float) -> float:
 
 
 def yaw_from_mavlink_deg(degrees: float) -> float:
-    """A MAVLink yaw parameter (degrees clockwise from north, e.g. MISSION_ITEM or
-    DO_REPOSITION param4) -> paper-frame yaw in rad."""
+    """A MAVLink yaw parameter in degrees clockwise from north (MISSION_ITEM param4) ->
+    paper-frame yaw in rad."""
     return yaw_from_ned(math.radians(degrees))
 
 
@@ -69,6 +70,15 @@ def heading_deg(yaw: float) -> float:
     """Compass heading in degrees, [0, 360), of a paper-frame yaw (GLOBAL_POSITION_INT.hdg,
     VFR_HUD.heading)."""
     return math.degrees(yaw_to_ned(yaw)) % 360.0
+
+
+def heading_frd_to_world(v_frd: Sequence[float], yaw: float) -> Vector3:
+    """A vector in the vehicle's heading frame as MAVLink's body frames carry it (x forward,
+    y right, z down, turned by the yaw only: MAV_FRAME_BODY_NED, BODY_OFFSET_NED, as PX4 reads
+    offboard velocities) -> paper-frame world vector, for the paper-frame ``yaw`` in rad."""
+    x, y, z = flip(v_frd)  # forward, left, up
+    c, s = math.cos(yaw), math.sin(yaw)
+    return (c * x - s * y, s * x + c * y, z)
 
 
 def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> Quaternion:
