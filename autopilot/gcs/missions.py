@@ -13,10 +13,18 @@ Rules that are easy to get wrong:
   ``validate_item``; any failure (invalid item, timeout, cancel) leaves the old list in place.
 * Stored items are sent back exactly as received or loaded, so a ground station downloads what
   it uploaded (and what a loaded mission file contained).
-* One upload at a time: another ground station gets MAV_MISSION_DENIED until it finishes.
+* One upload at a time: another ground station gets MAV_MISSION_DENIED while it makes
+  progress. An upload that stalls (no new item for ``timeout`` seconds) gives way to another
+  station's MISSION_COUNT, and one with no new item for ``timeout * (retries + 1)`` seconds is
+  cancelled, as PX4 times out a stalled transfer; repeating MISSION_COUNT does not count as
+  progress. So nobody can hold the upload slot without uploading.
+* Mission items are checked against the vehicle's limits as well (``limits``: GF_MAX_HOR_DIST,
+  GF_MAX_VER_DIST through ``autopilot.gcs.checks.item_limits``), so no stored item leads
+  somewhere a command could not.
 * Downloads are answered for any in-range seq in any order (MAVProxy requests several items at
   once) from a snapshot taken at MISSION_REQUEST_LIST, so an upload finishing meanwhile cannot
-  mix two missions in one download.
+  mix two missions in one download. Replies are budgeted (``replies``, a token bucket): a
+  request loop cannot turn the vehicle into a flood source.
 """
 
 from __future__ import annotations
@@ -29,6 +37,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.gcs.link import SYSTEM_ID, Outbox, Peer, addressed_to_us
+from autopilot.gcs.ratelimit import TokenBucket
 from autopilot.mission.items import (
     GLOBAL_FRAMES,
     MissionItem,
@@ -66,6 +75,9 @@ _GEO_COMMANDS = {
 }
 
 _Handler = Callable[[mavlink.MAVLink_message, Peer, float], None]
+ItemLimits = Callable[[MissionItem], Rejection | None]  # None: the item is within limits
+REPLY_RATE = 500.0  # download replies per second, on average
+REPLY_BURST = 100.0
 
 
 def validate_for_type(item: MissionItem, mission_type: int) -> Rejection | None:
@@ -178,6 +190,7 @@ class _Upload:
     int_mode: bool = True  # request with MISSION_REQUEST_INT (False: legacy MISSION_REQUEST)
     requested_at: float = 0.0
     resends: int = 0
+    progress_at: float = 0.0  # when it started, or its last new item arrived
 
     @property
     def seq(self) -> int:
@@ -212,12 +225,15 @@ class MissionServer:
     """
 
     def __init__(
-        self, store: MissionStore, outbox: Outbox, timeout: float = 1.5, retries: int = 5
+        self, store: MissionStore, outbox: Outbox, timeout: float = 1.5, retries: int = 5,
+        limits: ItemLimits | None = None,
     ) -> None:
         self.store = store
         self.outbox = outbox
         self.timeout = timeout
         self.retries = retries
+        self.limits = limits
+        self.replies = TokenBucket(REPLY_RATE, REPLY_BURST)
         # Set by the flight-mode logic: True in the modes that fly mission items (PX4: mission,
         # takeoff, land), for MISSION_CURRENT.mission_mode/mission_state.
         self.in_mission_mode = False
@@ -282,7 +298,9 @@ class MissionServer:
         re-sends, drop idle downloads."""
         self._announce_reached()
         up = self._upload
-        if up is not None and now - up.requested_at >= self.timeout:
+        if up is not None and now - up.progress_at > self.stall_limit:
+            self._cancel(up, f"no new item for {self.stall_limit:.0f} s")
+        elif up is not None and now - up.requested_at >= self.timeout:
             self._retry(up, now)
         idle = self.timeout * (self.retries + 1)
         for key in [k for k, d in self._downloads.items() if now - d.last_seen > idle]:
@@ -290,15 +308,38 @@ class MissionServer:
 
     # -- upload ----------------------------------------------------------------------------
 
+    @property
+    def stall_limit(self) -> float:
+        """Seconds without a new item after which an upload is cancelled."""
+        return self.timeout * (self.retries + 1)
+
+    def _busy(self, peer: Peer, now: float) -> bool:
+        """True if another peer's upload holds the slot: it is making progress. A stalled one
+        is cancelled here, so the slot is free for ``peer``."""
+        up = self._upload
+        if up is None or up.peer == peer:
+            return False
+        if now - up.progress_at < self.timeout:
+            return True
+        self._cancel(up, "stalled, another station is uploading")
+        return False
+
+    def _cancel(self, up: _Upload, why: str) -> None:
+        """End ``up`` without storing anything: the old list stays."""
+        self._upload = None
+        self._ack(up.peer, up.mission_type, mavlink.MAV_MISSION_OPERATION_CANCELLED)
+        self._error(f"{_KIND[up.mission_type]} upload cancelled: {why}")
+
     def _on_count(self, msg: mavlink.MAVLink_message, peer: Peer, now: float) -> None:
         """Start (or restart, for the same peer) an upload of ``msg.count`` items."""
         mission_type = msg.mission_type
-        if self._upload is not None and self._upload.peer != peer:
+        if self._busy(peer, now):
             self._ack(peer, mission_type, mavlink.MAV_MISSION_DENIED)
             self.outbox.statustext(
                 mavlink.MAV_SEVERITY_WARNING, "Mission upload denied: another upload is active"
             )
             return
+        previous = self._upload  # a restart by the same peer: progress is not reset
         self._upload = None
         self._finished = None
         if mission_type not in MISSION_TYPES:
@@ -313,7 +354,9 @@ class MissionServer:
             self.store.replace((), mission_type)
             self._ack(peer, mission_type, mavlink.MAV_MISSION_ACCEPTED)
             return
-        self._upload = _Upload(peer, mission_type, msg.count)
+        self._upload = _Upload(peer, mission_type, msg.count, progress_at=now)
+        if previous is not None and not previous.received:
+            self._upload.progress_at = previous.progress_at
         self._request(self._upload, now)
 
     def _on_item(self, msg: mavlink.MAVLink_message, peer: Peer, now: float) -> None:
@@ -337,6 +380,7 @@ class MissionServer:
             return
         up.received.append(item_from_legacy(msg) if legacy else MissionItem.from_message(msg))
         up.resends = 0
+        up.progress_at = now
         if up.seq < up.count:
             self._request(up, now)
         else:
@@ -398,11 +442,11 @@ class MissionServer:
         self.outbox.reply(up.peer, cls(*target, up.seq, up.mission_type))
         up.requested_at = now
 
-    @staticmethod
     def _first_problem(
-        items: Iterable[MissionItem | Rejection], mission_type: int
+        self, items: Iterable[MissionItem | Rejection], mission_type: int
     ) -> tuple[int, Rejection] | None:
-        """The first item (seq, reason) that cannot be stored, checking seq 0..n-1 too."""
+        """The first item (seq, reason) that cannot be stored, checking seq 0..n-1 and the
+        vehicle's limits too."""
         for seq, item in enumerate(items):
             if isinstance(item, Rejection):
                 return seq, item
@@ -412,6 +456,8 @@ class MissionServer:
                     mavlink.MAV_MISSION_INVALID_SEQUENCE,
                 )
             reason = validate_for_type(item, mission_type)
+            if reason is None and mission_type == MISSION and self.limits is not None:
+                reason = self.limits(item)
             if reason is not None:
                 return seq, reason
         return None
@@ -423,6 +469,8 @@ class MissionServer:
         mission_type = msg.mission_type
         if mission_type not in MISSION_TYPES:
             self._ack(peer, mission_type, mavlink.MAV_MISSION_UNSUPPORTED)
+            return
+        if not self.replies.take(now):
             return
         items = self.store.items(mission_type)
         self._downloads[(peer, mission_type)] = _Download(items, now)
@@ -447,6 +495,8 @@ class MissionServer:
             items = self.store.items(mission_type)
         if not 0 <= msg.seq < len(items):
             self._ack(peer, mission_type, mavlink.MAV_MISSION_INVALID_SEQUENCE)
+            return
+        if not self.replies.take(now):
             return
         item = items[msg.seq]
         if msg.get_type() == "MISSION_REQUEST":
@@ -482,11 +532,10 @@ class MissionServer:
         else:
             self._ack(peer, mission_type, mavlink.MAV_MISSION_UNSUPPORTED)
             return
-        if self._upload is not None:
-            if self._upload.peer != peer:
-                self._ack(peer, mission_type, mavlink.MAV_MISSION_DENIED)
-                return
-            self._upload = None  # the uploader changed its mind
+        if self._busy(peer, now):
+            self._ack(peer, mission_type, mavlink.MAV_MISSION_DENIED)
+            return
+        self._upload = None  # no upload, a stalled one, or the uploader changed its mind
         for t in types:
             self.store.replace((), t)
         self._ack(peer, mission_type, mavlink.MAV_MISSION_ACCEPTED)

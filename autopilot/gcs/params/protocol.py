@@ -59,17 +59,22 @@ class ParameterServer:
 
     A list request is streamed by :meth:`tick`, at most ``batch`` PARAM_VALUEs per call (and a
     call at most every ``interval`` seconds), round-robin over the requesters, so a full list
-    never floods the socket and other traffic keeps flowing.
+    never floods the socket and other traffic keeps flowing. That is also the bound on what
+    PARAM_REQUEST_LIST can make the vehicle send (one small request buys a whole list): at most
+    ``batch / interval`` PARAM_VALUEs a second however many ask, and at most ``max_streams``
+    requesters at once (another one's request is dropped; it asks again, as for a lost reply).
     """
 
     def __init__(self, table: ParameterTable, outbox: Outbox, *, batch: int = 50,
-                 interval: float = 0.0) -> None:
-        if batch < 1:
-            raise ValueError("batch must be at least 1")
+                 interval: float = 0.0, max_streams: int = 8) -> None:
+        if batch < 1 or max_streams < 1:
+            raise ValueError("batch and max_streams must be at least 1")
         self.table = table
         self.outbox = outbox
         self.batch = batch
         self.interval = interval
+        self.max_streams = max_streams
+        self.refused_lists = 0  # list requests dropped: max_streams were streaming
         self._streams: dict[Peer, int] = {}  # requester -> next index to send
         self._last_batch = -math.inf
 
@@ -85,6 +90,9 @@ class ParameterServer:
         if not addressed_to_us(msg):
             return False
         if kind == "PARAM_REQUEST_LIST":
+            if peer not in self._streams and len(self._streams) >= self.max_streams:
+                self.refused_lists += 1
+                return True
             self._streams.pop(peer, None)  # a repeated request restarts, at the back
             self._streams[peer] = 0
         elif kind == "PARAM_REQUEST_READ":
