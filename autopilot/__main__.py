@@ -4,6 +4,7 @@ controller of Zhao et al. 2020 by default) over MAVLink."""
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import signal
 import sys
 from pathlib import Path
@@ -13,13 +14,15 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.build import AutopilotSetup, build_stack, load_setup
 from autopilot.control.registry import HSMO_KINDS, ControllerKind
 from autopilot.flight_stack import FlightStack
-from autopilot.gcs.link import Channel, GcsLink
+from autopilot.gcs.checks import item_limits
+from autopilot.gcs.link import Channel, GcsLink, LinkSettings
 from autopilot.gcs.missions import MissionServer
 from autopilot.gcs.params.encoding import PARAM_ENCODING_CAPABILITY
 from autopilot.gcs.params.files import load_params, save_params
 from autopilot.gcs.params.protocol import ParameterServer
 from autopilot.gcs.params.table import ParameterTable
 from autopilot.gcs.server import GcsServer
+from autopilot.gcs.signing import Signing, SigningKeyError
 from autopilot.gcs.telemetry import VehicleView
 from autopilot.mission.files import MissionFileError, load_mission
 from autopilot.runner import Autopilot, AutopilotConfig
@@ -56,6 +59,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--api", default="127.0.0.1:14540",
                    help="API-client address telemetry goes to (MAVSDK)")
     p.add_argument("--no-gcs", action="store_true", help="no ground-station link at all")
+    p.add_argument("--gcs-bind", default="127.0.0.1", metavar="HOST",
+                   help="local address of the ground-station and API sockets (default "
+                   "127.0.0.1: this machine only; 0.0.0.0 opens them to the network, on "
+                   "purpose: anyone who can reach them can fly the vehicle unless signing is on)")
+    p.add_argument("--signing-key", type=Path, metavar="FILE",
+                   help="MAVLink 2 signing on the ground-station link: FILE holds the key (64 hex "
+                   "digits, or a passphrase as for MAVProxy's 'signing setup'); unsigned "
+                   "messages are then dropped. A missing or empty FILE: signing off until a "
+                   "SETUP_SIGNING provides a key, which is written to FILE (as PX4)")
+    p.add_argument("--peer-timeout", type=float, default=LinkSettings.peer_timeout,
+                   metavar="S", help="seconds of silence after which a ground station stops "
+                   "getting telemetry (default %(default)s)")
+    p.add_argument("--max-peers", type=int, default=LinkSettings.max_peers, metavar="N",
+                   help="ground stations per socket that get telemetry (default %(default)s)")
     p.add_argument("--model", type=Path,
                    help="vehicle file the controller assumes (default: the scenario's vehicle)")
     p.add_argument("--log-dir", type=Path, help="write autopilot.csv here")
@@ -94,26 +111,42 @@ def main(argv: list[str] | None = None) -> int:
         )
         mission = load_mission(args.mission) if args.mission else None
         gcs_address, api_address = _address(args.gcs), _address(args.api)
-    except (ConfigError, MissionFileError) as exc:
+        link_settings = _link_settings(args, (gcs_address, api_address))
+        signing = Signing(args.signing_key) if args.signing_key and not args.no_gcs else None
+    except (ConfigError, MissionFileError, SigningKeyError) as exc:
         print(f"autopilot: error: {exc}", file=sys.stderr)
         return 2
     stack = build_stack(setup)
     commander = stack.commander
-    if mission is not None:
-        commander.mission.replace(mission.items)  # as if uploaded (the loader validated it)
     view = VehicleView(scenario.home, stack)
     gcs = None
-    if not args.no_gcs:
-        link = GcsLink([Channel("gcs", ("0.0.0.0", 0), gcs_address),
-                        Channel("api", ("0.0.0.0", 0), api_address)])
+    if args.no_gcs:
+        if mission is not None:
+            commander.mission.replace(mission.items)  # as if uploaded (the loader validated it)
+    else:
+        try:
+            link = GcsLink([Channel("gcs", gcs_address), Channel("api", api_address)],
+                           link_settings, signing)
+        except OSError as exc:
+            print(f"autopilot: error: --gcs-bind {args.gcs_bind}: {exc.strerror}",
+                  file=sys.stderr)
+            return 2
         table = _parameter_table(setup, stack)
         if args.params and args.params.exists():
             for problem in load_params(table, args.params):
                 print(f"autopilot: {args.params}: {problem}", file=sys.stderr)
-        missions = MissionServer(commander.mission, link)
-        param_server = ParameterServer(table, link)
+        missions = MissionServer(commander.mission, link, limits=lambda item: item_limits(
+            item, scenario.home, commander.settings))
+        if mission is not None:
+            try:
+                missions.set_items(mission.items)  # as if uploaded: the same checks
+            except ValueError as exc:
+                print(f"autopilot: error: {args.mission}: {exc}", file=sys.stderr)
+                return 2
+        param_server = ParameterServer(table, link, batch=10, interval=0.02)
         gcs = GcsServer(link, commander, view, param_server, missions, CAPABILITIES,
                         _storage(table, param_server, args.params))
+        _say_link(link)
     autopilot = Autopilot(stack, config, view, gcs)
     signal.signal(signal.SIGTERM, lambda *_: autopilot.stop())
     signal.signal(signal.SIGINT, lambda *_: autopilot.stop())
@@ -122,7 +155,62 @@ def main(argv: list[str] | None = None) -> int:
     autopilot.run()
     print(f"autopilot: stopped after {autopilot.steps} steps "
           f"({autopilot.cache.repeats} repeated steps answered from cache)", file=sys.stderr)
+    if gcs is not None:
+        _say_stats(gcs)
     return 0
+
+
+def _link_settings(args: argparse.Namespace,
+                   destinations: tuple[tuple[str, int], ...]) -> LinkSettings:
+    """The ground-station link's settings; a socket bound to loopback cannot send off the
+    machine, so a destination elsewhere needs ``--gcs-bind`` (an error here, not silence)."""
+    try:
+        settings = LinkSettings(args.gcs_bind, args.peer_timeout, args.max_peers)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
+    if _loopback(args.gcs_bind):
+        for host, port in destinations:
+            if not _loopback(host):
+                raise ConfigError(f"{host}:{port} cannot be reached from --gcs-bind "
+                                  f"{args.gcs_bind}; open the link with --gcs-bind 0.0.0.0")
+    return settings
+
+
+def _loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
+
+
+def _say_link(link: GcsLink) -> None:
+    """Where the ground-station sockets listen, and whether anyone else can reach them."""
+    where = ", ".join(f"{c.name} udp {c.address[0]}:{c.address[1]}"
+                      for c in link.channels.values())
+    signing = link.signing
+    state = "off" if signing is None else ("on" if signing.enabled else "off until provisioned")
+    print(f"autopilot: ground-station link: {where}; signing {state}", file=sys.stderr)
+    if not _loopback(link.settings.bind_host) and (signing is None or not signing.enabled):
+        print("autopilot: warning: the ground-station link is open to the network without "
+              "signing: anyone who reaches it can fly the vehicle", file=sys.stderr)
+
+
+def _say_stats(gcs: GcsServer) -> None:
+    """What the link dropped at the door, if anything."""
+    link, stats = gcs.link, gcs.link.stats
+    dropped = {
+        "malformed datagrams": stats.bad_datagrams, "datagrams from port 0": stats.port_zero,
+        "messages from peers over the limit": stats.peers_refused,
+        "send errors": stats.send_errors, "unsendable messages": stats.unsendable,
+        "handler errors": gcs.errors,
+    }
+    if link.signing is not None:
+        s = link.signing.stats
+        dropped |= {"unsigned messages": s.unsigned, "badly signed messages": s.bad_signature,
+                    "replayed messages": s.replayed}
+    said = ", ".join(f"{n} {what}" for what, n in dropped.items() if n)
+    if said:
+        print(f"autopilot: ground-station link dropped {said}", file=sys.stderr)
 
 
 def _parameter_table(setup: AutopilotSetup, stack: FlightStack) -> ParameterTable:
