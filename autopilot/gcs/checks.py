@@ -106,7 +106,7 @@ def distance_limit(position: Vector3, settings: FlightSettings) -> str | None:
     if not math.isfinite(distance):
         return f"target {position[:2]} is not finite"
     if distance > settings.max_distance:
-        return (f"target {distance:.0f} m from home is beyond GF_MAX_HOR_DIST "
+        return (f"target {_shown(distance)} m from home is beyond GF_MAX_HOR_DIST "
                 f"{settings.max_distance:.0f} m")
     return None
 
@@ -116,10 +116,10 @@ def altitude_limit(altitude: float, settings: FlightSettings) -> str | None:
     if not math.isfinite(altitude):
         return f"altitude {altitude} is not finite"
     if altitude > settings.max_altitude:
-        return (f"altitude {altitude:.1f} m is above GF_MAX_VER_DIST "
+        return (f"altitude {_shown(altitude)} m is above GF_MAX_VER_DIST "
                 f"{settings.max_altitude:.0f} m")
     if altitude < 0.0:
-        return f"altitude {altitude:.1f} m is below home"
+        return f"altitude {_shown(altitude)} m is below home"
     return None
 
 
@@ -129,14 +129,20 @@ def velocity_limits(velocity: Vector3, settings: FlightSettings) -> str | None:
         return f"velocity {velocity} is not finite"
     horizontal = math.hypot(velocity[0], velocity[1])
     if horizontal > settings.max_speed:
-        return (f"horizontal speed {horizontal:.1f} m/s is above MPC_XY_VEL_MAX "
+        return (f"horizontal speed {_shown(horizontal)} m/s is above MPC_XY_VEL_MAX "
                 f"{settings.max_speed:.1f}")
     if velocity[2] > settings.climb_speed:
-        return f"climb {velocity[2]:.1f} m/s is above MPC_Z_VEL_MAX_UP {settings.climb_speed:.1f}"
+        return (f"climb {_shown(velocity[2])} m/s is above MPC_Z_VEL_MAX_UP "
+                f"{settings.climb_speed:.1f}")
     if -velocity[2] > settings.descent_speed:
-        return (f"descent {-velocity[2]:.1f} m/s is above MPC_Z_VEL_MAX_DN "
+        return (f"descent {_shown(-velocity[2])} m/s is above MPC_Z_VEL_MAX_DN "
                 f"{settings.descent_speed:.1f}")
     return None
+
+
+def _shown(value: float) -> str:
+    """A number for a person: one decimal, or three significant digits when it is huge."""
+    return f"{value:.1f}" if abs(value) < 1e6 else f"{value:.3g}"
 
 
 def item_limits(item: MissionItem, home: Home, settings: FlightSettings) -> Rejection | None:
