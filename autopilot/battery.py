@@ -42,5 +42,7 @@ class Battery:
 
 
 def rotor_power(rotor_fraction: float, armed: bool) -> float:
-    """Rough mechanical power [W] of four rotors at a mean throttle (hover ~ 30 W)."""
-    return 4 * 110.0 * rotor_fraction**3 if armed else 0.0
+    """Rough mechanical power [W] of four rotors at a mean throttle (hover ~ 30 W). The throttle
+    is taken within [0, 1], as the plant clips rotor commands (a diverging controller's 1e300
+    must not overflow here)."""
+    return 4 * 110.0 * min(max(rotor_fraction, 0.0), 1.0) ** 3 if armed else 0.0

@@ -25,6 +25,7 @@ import struct
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.gcs.wire import FLOAT32_MAX
 from autopilot.parameters import PARAM_ID_LEN
 
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32  # 9
@@ -80,6 +81,8 @@ def float32_decimal(x: float) -> float:
     target = struct.pack("<f", x)
     for digits in range(1, 10):
         candidate = float(f"{x:.{digits}g}")
+        if abs(candidate) > FLOAT32_MAX:  # rounded up past float32 (x near its largest)
+            continue
         if struct.pack("<f", candidate) == target:
             return candidate
     return struct.unpack("<f", target)[0]
