@@ -1,0 +1,105 @@
+"""MAVSDK's guided calls against the running pair (issue 7): ``goto_location(..., yaw_deg=90)``
+ends facing east (MAVSDK sends DO_REPOSITION's yaw in radians, as PX4 reads it; it used to end
+at 1.57 deg), and ``offboard.set_velocity_body`` (MAV_FRAME_BODY_NED) flies forward along that
+heading instead of being refused 12-20 times a second and falling back to Hold."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+mavsdk = pytest.importorskip("mavsdk", reason="mavsdk is in the test extra")
+
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
+from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
+from mavsdk.asyncio.plugins.offboard import OffboardAsync  # noqa: E402
+from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync  # noqa: E402
+from mavsdk.plugins.offboard import VelocityBodyYawspeed  # noqa: E402
+
+from tests.flight.live_pair import live_pair  # noqa: E402
+from tests.flight.test_mavsdk import HOME, Record, _action, _first, _follow, _offset  # noqa: E402
+
+BUDGET = 120.0  # wall seconds for the whole test
+ALTITUDE = 5.0  # m above home
+
+
+def _angle(a: float, b: float) -> float:
+    return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+async def _guided(api_port: int, rec: Record) -> None:
+    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(config) as sdk:
+        await sdk.add_any_connection(f"udpin://127.0.0.1:{api_port}")
+        system = await sdk.first_autopilot(timeout_s=20.0)
+        assert system is not None
+        telemetry, action, offboard = (TelemetryAsync(system), ActionAsync(system),
+                                       OffboardAsync(system))
+        headings: list[float] = []
+
+        def position(p: Any) -> None:
+            rec.position = p
+
+        tasks = [asyncio.create_task(_follow(stream, sink)) for stream, sink in (
+            (telemetry.subscribe_flight_mode(), rec.modes.append),
+            (telemetry.subscribe_position(), position),
+            (telemetry.subscribe_heading(), lambda h: headings.append(h.heading_deg)),
+            (telemetry.subscribe_status_text(), lambda s: rec.texts.append(s.text)),
+        )]
+        try:
+            await _first(telemetry.subscribe_health(), lambda h: h.is_global_position_ok
+                         and h.is_home_position_ok, 20.0, "global position ok", rec)
+            await action.set_takeoff_altitude(ALTITUDE)
+            await _action("arm", action.arm(), rec)
+            await _action("takeoff", action.takeoff(), rec)
+            await _first(telemetry.subscribe_position(),
+                         lambda p: p.relative_altitude_m > ALTITUDE - 0.3, 30.0, "takeoff", rec)
+
+            # --- goto_location with a yaw: MAVSDK sends param4 in radians ---------------------
+            lat, lon = _offset(3.0, 0.0)
+            await _action("goto_location",
+                          action.goto_location(lat, lon, HOME[2] + ALTITUDE, 90.0), rec)
+            deadline = time.monotonic() + 20.0
+            while not (headings and _angle(headings[-1], 90.0) < 2.0):
+                assert time.monotonic() < deadline, f"heading {headings[-1:]}: {rec.summary()}"
+                await asyncio.sleep(0.1)
+
+            # --- body-frame velocity: forward (east, at heading 90) at 2 m/s -----------------
+            forward = VelocityBodyYawspeed(2.0, 0.0, 0.0, 0.0)
+            await offboard.set_velocity_body(forward)
+            await offboard.start()
+            start = rec.position
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 3.0:  # MAVSDK re-sends the setpoint at 20 Hz
+                await offboard.set_velocity_body(forward)
+                await asyncio.sleep(0.05)
+            now = rec.position
+            assert rec.modes[-1] == FlightMode.OFFBOARD, rec.summary()
+            east = math.radians(now.longitude_deg - start.longitude_deg) * 6_378_137.0 * (
+                math.cos(math.radians(HOME[0])))
+            north = math.radians(now.latitude_deg - start.latitude_deg) * 6_378_137.0
+            assert east > 3.0 and abs(north) < 0.5, (east, north, rec.summary())
+            assert not [t for t in rec.texts if t.startswith("Offboard:")], rec.texts
+            await offboard.stop()
+            await _action("land", action.land(), rec)
+        finally:
+            for task in tasks:
+                task.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+
+
+def test_mavsdk_goto_yaw_and_body_velocity(tmp_path: Path) -> None:
+    rec = Record()
+    mavsdk.log_subscribe(rec.on_log)
+    try:
+        with live_pair(tmp_path) as pair:
+            asyncio.run(asyncio.wait_for(_guided(pair.api_port, rec), BUDGET))
+    except TimeoutError:
+        pytest.fail(f"over {BUDGET:.0f} s: {rec.summary()}")
+    finally:
+        mavsdk.log_unsubscribe()
