@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from autopilot.parameters import ParamSpec, check_declared, declared, param
 from sitl.common.config import ConfigError, read_toml
@@ -81,6 +81,9 @@ class Gains:
     # controls (the paper's a_u of Eq. 21 and tau_i of Eq. 23) or "applied" ones (what the
     # limited rotors produce at the measured attitude).
     observer_input: str = "commanded"
+    # Fields whose rule involves both, so they may have to change together (from (3, 5) no
+    # single change reaches (5, 7)): the parameter table lets one wait for the other.
+    PAIRS: ClassVar[tuple[tuple[str, str], ...]] = (("m", "n"),)
 
     def __post_init__(self) -> None:
         check_declared(self)
@@ -235,6 +238,7 @@ class PidGains:
     rate_deriv_cutoff: float = param(30.0, "IMU_DGYRO_CUTOFF", min=1.0, max=500.0, unit="Hz",
                                      doc="Low-pass cutoff of the measured angular acceleration "
                                      "for the D term (PX4 30)")
+    PAIRS: ClassVar[tuple[tuple[str, str], ...]] = (("thrust_min", "thrust_max"),)
 
     def __post_init__(self) -> None:
         check_declared(self)

@@ -236,8 +236,6 @@ def test_accepted_set_broadcasts_and_reaches_the_controller() -> None:
     ("CTRL_COMPOSITE", 2, INT32, "CTRL_COMPOSITE: 2 out of range [0, 1]"),
     ("HSMO_LAO_R", 3, INT32, "HSMO_LAO_R: is REAL32, not an integer type"),
     ("NTSM_M_R", 4, INT32, "NTSM_M_R: 4 must be odd"),
-    ("NTSM_M_R", 7, INT32, "NTSM_M_R: need m < n < 2m, got m=7 n=5"),
-    ("NTSM_N_Y", 3, INT32, "NTSM_N_Y: need m < n < 2m, got m=3 n=3"),
     ("SYS_AUTOSTART", 4001, INT32, "SYS_AUTOSTART: read-only"),
 ])
 def test_rejected_set_echoes_the_unchanged_value_and_says_why(name: str, value: float,
@@ -253,6 +251,35 @@ def test_rejected_set_echoes_the_unchanged_value_and_says_why(name: str, value: 
     assert table.get(name) == before and table.gains() == Gains()
     assert outbox.texts == [(mavlink.MAV_SEVERITY_WARNING, reason)]
     assert len(reason) <= 50
+
+
+def test_an_ntsm_pair_reaches_every_valid_state_one_param_set_at_a_time() -> None:
+    """From (m, n) = (3, 5) no single change keeps m < n < 2m on the way to (5, 7): the first
+    PARAM_SET is stored and echoed, the controller keeps the valid pair until the second one
+    arrives, and STATUSTEXT says so both times."""
+    table, server, outbox = _server()
+    applied: list[Gains] = []
+    table.on_change.append(lambda gains, *_: applied.append(gains))
+    server.handle(_set("NTSM_N_R", 7, INT32), GCS)
+    assert _value(outbox.broadcasts[-1]) == 7 and table.get("NTSM_N_R") == 7  # as set
+    assert table.gains().n[0] == 5 and not applied  # still flying (3, 5)
+    assert table.pending() == "need m < n < 2m, got m=3 n=7"
+    assert outbox.texts == [(mavlink.MAV_SEVERITY_INFO,
+                             "NTSM_N_R waits: need m < n < 2m, got m=3 n=7")]
+    server.handle(_set("NTSM_M_R", 5, INT32), GCS)
+    assert _value(outbox.broadcasts[-1]) == 5
+    assert table.gains().m[0] == 5 and table.gains().n[0] == 7 and applied[-1] == table.gains()
+    assert table.pending() is None
+    assert outbox.texts[-1] == (mavlink.MAV_SEVERITY_INFO, "NTSM_M_R: pair valid, now in use")
+    # the other order works the same way, and other parameters set meanwhile apply at once
+    server.handle(_set("NTSM_M_P", 7, INT32), GCS)
+    server.handle(_set("HSMO_LPO_X", 30.0, REAL32), GCS)
+    assert table.gains().l_po[0] == 30.0 and table.gains().m[1] == 3
+    server.handle(_set("NTSM_N_P", 9, INT32), GCS)
+    assert (table.gains().m[1], table.gains().n[1]) == (7, 9)
+    # a value that is wrong on its own is still refused at once
+    server.handle(_set("NTSM_M_R", 4, INT32), GCS)
+    assert table.get("NTSM_M_R") == 5 and outbox.texts[-1][1] == "NTSM_M_R: 4 must be odd"
 
 
 def test_set_of_unknown_parameter_and_of_a_read_only_one_to_its_value() -> None:
@@ -366,14 +393,16 @@ def test_load_reports_bad_lines_and_applies_the_rest(tmp_path: Path) -> None:
         assert table.get(name) == untouched[name]
 
 
-def test_load_falls_back_to_line_by_line_when_the_combination_is_invalid(tmp_path: Path) -> None:
+def test_load_keeps_half_a_pair_waiting_and_applies_the_rest(tmp_path: Path) -> None:
     path = tmp_path / "pair.parm"
     path.write_text("HSMO_LPO_X 30\nNTSM_M_P 7\nNTSM_C_P 0.25\n")  # m=7 needs n >= 9
     table = ParameterTable()
-    errors = load_params(table, path)
-    assert errors == ["line 2: NTSM_M_P: need m < n < 2m, got m=7 n=5"]
+    assert load_params(table, path) == []
     assert table.get("HSMO_LPO_X") == 30.0 and table.get("NTSM_C_P") == 0.25
-    assert table.get("NTSM_M_P") == 3
+    assert table.get("NTSM_M_P") == 7 and table.gains().m[1] == 3  # stored, not flown
+    assert table.pending() == "need m < n < 2m, got m=7 n=5"
+    (tmp_path / "bad.parm").write_text("HSMO_LPO_X 30\nMPC_THR_MIN 0.9\n")  # not a PID table
+    assert load_params(table, tmp_path / "bad.parm") == ["line 2: MPC_THR_MIN: unknown parameter"]
     assert load_params(table, tmp_path / "missing.params")[0].startswith(str(tmp_path))
 
 
@@ -388,7 +417,7 @@ def test_table_set_reasons_and_typed_objects() -> None:
     assert table.set("NTSM_C_R", "0.5") is None and table.gains().c[0] == 0.5
     assert table.set("NTSM_M_R", 3.0) is None and table.get("NTSM_M_R") == 3
     assert table.gains().name == "tuned"
-    assert table.set_many({"NTSM_M_R": 7, "MPC_XY_CRUISE": 4.0}) is not None
+    assert table.set_many({"NTSM_C_R": -1.0, "MPC_XY_CRUISE": 4.0}) is not None
     assert table.get("MPC_XY_CRUISE") == 3.0  # all or nothing
     with pytest.raises(KeyError):
         table.get("NO_SUCH")

@@ -142,6 +142,8 @@ class ParameterServer:
             reason = self.table.set(name, value)
         if reason is None:
             self.outbox.broadcast(param_value_message(self.table, index))
+            for notice in self.table.take_notices():  # a pair waiting for its partner
+                self.outbox.statustext(mavlink.MAV_SEVERITY_INFO, notice)
         else:
             self.outbox.reply(peer, param_value_message(self.table, index))
             self.outbox.statustext(mavlink.MAV_SEVERITY_WARNING, reason)

@@ -1,5 +1,13 @@
 """The parameter table: the definitions in wire order and the configuration they expose and
-change, validated by the typed dataclasses that declare them."""
+change, validated by the typed dataclasses that declare them.
+
+Some parameters must change together: a pair whose rule involves both (NTSM m < n < 2m, where
+from (3, 5) no single change reaches (5, 7); MPC_THR_MIN < MPC_THR_MAX). A gains or settings
+dataclass names such pairs in its ``PAIRS``. A PARAM_SET of one of them that breaks the rule
+alone is accepted and stored, as PX4 stores any in-range value, but it is *validated at use*:
+the controller keeps flying the last valid combination until its partner is set too, and the
+table says so (``take_notices``, sent as STATUSTEXT). Ground stations read back what they set.
+"""
 
 from __future__ import annotations
 
@@ -35,6 +43,10 @@ class ParameterTable:
         self._gains: Any = gains if gains is not None else Gains()
         self._settings = settings if settings is not None else FlightSettings()
         self._composite = composite
+        # what ground stations set and read: the configuration in use, plus any pair change
+        # that waits for its partner
+        self._requested = ParamState.of(self._gains, self._settings, composite)
+        self._notices: list[str] = []
         gains_type: type = type(self._gains)
         self.definitions = (tuple(definitions) if definitions is not None
                             else definitions_for(gains_type))
@@ -60,18 +72,31 @@ class ParameterTable:
         return self.definitions[self._index[name]]
 
     def get(self, name: str) -> Value:
-        """The current value of ``name`` in wire units (int for INT32; KeyError if unknown)."""
-        return self.definition(name).read(self._state())
+        """The value of ``name`` as last set, in wire units (int for INT32; KeyError if
+        unknown). For one half of a pair waiting for its partner this is the value set, not
+        the one in use."""
+        return self.definition(name).read(self._requested)
 
     def values(self) -> dict[str, Value]:
-        state = self._state()
-        return {d.name: d.read(state) for d in self.definitions}
+        return {d.name: d.read(self._requested) for d in self.definitions}
 
     def gains(self) -> Any:
+        """The gains in use."""
         return self._gains
 
     def settings(self) -> FlightSettings:
+        """The flight settings in use."""
         return self._settings
+
+    def pending(self) -> str | None:
+        """Which pair waits for its partner, and why (None: what was set is what flies)."""
+        built = self._build(self._requested)
+        return built if isinstance(built, str) else None
+
+    def take_notices(self) -> list[str]:
+        """What the last changes left to say (a pair waiting, a pair now in use)."""
+        notices, self._notices = self._notices, []
+        return notices
 
     def composite(self) -> bool:
         return self._composite
@@ -83,7 +108,7 @@ class ParameterTable:
         """
         if name not in self._index:
             return f"{name}: unknown parameter"
-        _, reason = self._coerce(self.definition(name), value, self._state())
+        _, reason = self._coerce(self.definition(name), value, self._requested)
         return None if reason is None else f"{name}: {reason}"
 
     def set(self, name: str, value: object) -> str | None:
@@ -94,9 +119,11 @@ class ParameterTable:
         """Set several parameters at once, all or none: None on success, else the first reason.
 
         The combined result is validated once, by the dataclasses (range and cross-field
-        checks), so an NTSM pair (m, n) can move together.
+        checks), so an NTSM pair (m, n) can move together. A change that breaks only a rule of
+        one of the dataclass's ``PAIRS`` is kept until the pair is valid again (see the module
+        docstring); the rest of the change takes effect at once.
         """
-        draft = self._state()
+        draft = self._copy(self._requested)
         for name, raw in values.items():
             if name not in self._index:
                 return f"{name}: unknown parameter"
@@ -106,16 +133,36 @@ class ParameterTable:
                 return f"{name}: {reason}"
             if defn.write is not None:
                 defn.write(draft, value)
+        was_pending = self.pending() is not None
         built = self._build(draft)
         if isinstance(built, str):
-            return f"{', '.join(values)}: {built}"
-        self._gains, self._settings, self._composite = built
-        for callback in self.on_change:
-            callback(*built)
+            in_use = self._build(self._without_pairs(draft))
+            if isinstance(in_use, str):
+                return f"{', '.join(values)}: {built}"
+            self._notices.append(f"{', '.join(values)} waits: {built}")
+            built = in_use
+        elif was_pending:
+            self._notices.append(f"{', '.join(values)}: pair valid, now in use")
+        self._requested = draft
+        if built != (self._gains, self._settings, self._composite):
+            self._gains, self._settings, self._composite = built
+            for callback in self.on_change:
+                callback(*built)
         return None
 
-    def _state(self) -> ParamState:
-        return ParamState.of(self._gains, self._settings, self._composite)
+    def _without_pairs(self, draft: ParamState) -> ParamState:
+        """``draft`` with every field of a declared pair back at its value in use."""
+        kept = self._copy(draft)
+        in_use = ParamState.of(self._gains, self._settings, self._composite)
+        for section, obj in (("gains", self._gains), ("settings", self._settings)):
+            for pair in getattr(type(obj), "PAIRS", ()):
+                for field_name in pair:
+                    getattr(kept, section)[field_name] = getattr(in_use, section)[field_name]
+        return kept
+
+    @staticmethod
+    def _copy(state: ParamState) -> ParamState:
+        return ParamState(dict(state.gains), dict(state.settings), state.composite)
 
     @staticmethod
     def _coerce(defn: ParamDef, raw: object, state: ParamState) -> tuple[Value, str | None]:
