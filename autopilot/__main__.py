@@ -22,6 +22,7 @@ from autopilot.gcs.params.table import ParameterTable
 from autopilot.gcs.server import GcsServer
 from autopilot.gcs.telemetry import VehicleView
 from autopilot.mission.files import MissionFileError, load_mission
+from autopilot.mission.store import FENCE, RALLY
 from autopilot.runner import Autopilot, AutopilotConfig
 from autopilot.settings import FlightSettings
 from sitl.common.config import ConfigError
@@ -99,8 +100,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     stack = build_stack(setup)
     commander = stack.commander
-    if mission is not None:
-        commander.mission.replace(mission.items)  # as if uploaded (the loader validated it)
+    if mission is not None:  # as if uploaded (the loader validated it)
+        commander.mission.replace(mission.items)
+        commander.mission.replace(mission.fence, FENCE)
+        commander.mission.replace(mission.rally, RALLY)
     view = VehicleView(scenario.home, stack)
     gcs = None
     if not args.no_gcs:

@@ -22,7 +22,7 @@ from autopilot.control.registry import (
 from autopilot.estimation.truth import TruthEstimator
 from autopilot.flight_stack import FlightStack
 from autopilot.navigation.trajectory import SampledTrajectory
-from autopilot.settings import FlightSettings
+from autopilot.settings import FlightSettings, settings_from_params
 from sitl.common.airframe import VehicleParams, load_vehicle
 from sitl.common.config import ConfigError
 from sitl.common.frames import Home
@@ -41,6 +41,7 @@ class AutopilotSetup:
     trajectory: SampledTrajectory | None = None
     autostart: bool = True  # armed and flying the trajectory from t = 0
     gains_file: Path | None = None  # where the gains came from; None: the dataclass defaults
+    settings: FlightSettings = FlightSettings()  # the scenario's [autopilot.params] applied
 
 
 def load_setup(scenario: Scenario, *, controller: str | None = None, gains: Path | None = None,
@@ -63,6 +64,9 @@ def load_setup(scenario: Scenario, *, controller: str | None = None, gains: Path
     autostart = cfg.get("autostart", True)
     if not isinstance(autostart, bool):
         raise ConfigError(f"{where} autostart must be true or false, got {autostart!r}")
+    params = cfg.get("params", {})
+    if not isinstance(params, dict):
+        raise ConfigError(f"{where} params must be a table of PX4 parameter names")
     return AutopilotSetup(
         home=scenario.home,
         model=load_vehicle(model_path),
@@ -71,6 +75,7 @@ def load_setup(scenario: Scenario, *, controller: str | None = None, gains: Path
         trajectory=SampledTrajectory.from_csv(trajectory) if trajectory else None,
         autostart=autostart,
         gains_file=gains_file,
+        settings=settings_from_params(params, f"{scenario.path}: [autopilot.params]"),
     )
 
 
@@ -113,7 +118,7 @@ def _path_value(value: object, where: str) -> str:
 
 def build_stack(setup: AutopilotSetup, settings: FlightSettings | None = None) -> FlightStack:
     """A flight stack ready for its first step (flying the trajectory if ``autostart``)."""
-    commander = Commander(settings or FlightSettings(), setup.home)
+    commander = Commander(settings or setup.settings, setup.home)
     stack = FlightStack(setup.model, make_controller(setup.kind, setup.model, setup.gains),
                         TruthEstimator(), commander)
     if setup.trajectory is not None and setup.autostart:

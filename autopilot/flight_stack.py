@@ -37,6 +37,7 @@ class FlightStack:
                  commander: Commander, battery: Battery | None = None) -> None:
         self.model = model
         self.controller = controller
+        controller.tilt_max = commander.settings.tilt_max  # the envelope's, for every controller
         self.estimator = estimator
         self.commander = commander
         self.battery = battery or Battery()
@@ -84,6 +85,7 @@ class FlightStack:
 
     def configure(self, gains: object, settings: FlightSettings, kind: ControllerKind) -> None:
         """New gains, flight settings or controller kind (a parameter change): they take
-        effect on the next step."""
+        effect on the next step (the controller's tilt limit is the settings' MPC_TILTMAX_AIR)."""
         self.controller = retarget(self.controller, kind, self.model, gains)
+        self.controller.tilt_max = settings.tilt_max
         self.commander.settings = settings

@@ -1,15 +1,21 @@
 """Flight settings a user tunes besides the controller gains (all MAVLink parameters too).
 
 Each setting is declared once on its field (:func:`autopilot.parameters.param`): its PX4 name,
-range (in the units a ground station shows), unit and description.
+range (in the units a ground station shows), unit and description. The flight envelope is
+among them: speeds, accelerations and jerk every setpoint keeps (:meth:`FlightSettings.limits`,
+used by :mod:`autopilot.navigation`), and the tilt every controller's attitude reference keeps
+(MPC_TILTMAX_AIR, read by the controllers through the flight stack).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 
-from autopilot.parameters import check_declared, param
+from autopilot.navigation.smoothing import Limits
+from autopilot.parameters import check_declared, declared, param
+from sitl.common.config import ConfigError
 
 SPEED_MIN, SPEED_MAX = 0.1, 20.0  # m/s
 ALT_MIN, ALT_MAX = 1.0, 500.0  # m above home
@@ -17,14 +23,15 @@ ALT_MIN, ALT_MAX = 1.0, 500.0  # m above home
 
 @dataclass(frozen=True)
 class FlightSettings:
-    """Speeds, altitudes and timeouts of missions, offboard control and disarming (PX4 names)."""
+    """Speeds, altitudes and timeouts of missions, offboard control and disarming, the flight
+    envelope and the geofence (PX4 names)."""
 
     cruise_speed: float = param(5.0, "MPC_XY_CRUISE", min=SPEED_MIN, max=SPEED_MAX, unit="m/s",
                                 doc="Horizontal speed on mission legs [m/s]")
     max_speed: float = param(12.0, "MPC_XY_VEL_MAX", min=SPEED_MIN, max=SPEED_MAX, unit="m/s",
                              doc="Maximum horizontal speed [m/s]")
     max_acceleration: float = param(3.0, "MPC_ACC_HOR", min=0.1, max=20.0, unit="m/s^2",
-                                    doc="Horizontal acceleration along a leg [m/s^2]")
+                                    doc="Maximum horizontal acceleration of setpoints [m/s^2]")
     climb_speed: float = param(3.0, "MPC_Z_VEL_MAX_UP", min=SPEED_MIN, max=SPEED_MAX,
                                unit="m/s", doc="Maximum climb speed [m/s]")
     descent_speed: float = param(1.5, "MPC_Z_VEL_MAX_DN", min=SPEED_MIN, max=SPEED_MAX,
@@ -36,7 +43,8 @@ class FlightSettings:
     rtl_altitude: float = param(15.0, "RTL_RETURN_ALT", min=ALT_MIN, max=ALT_MAX, unit="m",
                                 doc="Return-to-launch altitude above home [m]")
     acceptance_radius: float = param(0.5, "NAV_ACC_RAD", min=0.05, max=200.0, unit="m",
-                                     doc="Default waypoint acceptance radius [m]")
+                                     doc="Horizontal distance within which an item counts as "
+                                     "reached [m]")
     offboard_timeout: float = param(
         0.5, "COM_OF_LOSS_T", min=0.1, max=60.0, unit="s",
         doc="Time without offboard setpoints before leaving offboard [s]")
@@ -52,5 +60,64 @@ class FlightSettings:
         10.0, "COM_DISARM_PRFLT", min=0.0, max=600.0, unit="s",
         doc="Time armed on the ground without taking off before disarming [s]")
 
+    # The flight envelope's and the geofence's parameters, after the older ones (new
+    # parameters go at the end so the wire indices of the others stay).
+    acc_up: float = param(4.0, "MPC_ACC_UP_MAX", min=0.1, max=15.0, unit="m/s^2",
+                          doc="Maximum upward acceleration of setpoints [m/s^2]")
+    acc_down: float = param(3.0, "MPC_ACC_DOWN_MAX", min=0.1, max=15.0, unit="m/s^2",
+                            doc="Maximum downward acceleration of setpoints [m/s^2]")
+    jerk: float = param(4.0, "MPC_JERK_AUTO", min=0.5, max=80.0, unit="m/s^3",
+                        doc="Maximum jerk of setpoints, per axis [m/s^3]")
+    # rad in the field, deg on the wire
+    tilt_max: float = param(
+        math.radians(45.0), "MPC_TILTMAX_AIR", min=20.0, max=89.0, unit="deg",
+        to_wire=math.degrees, from_wire=math.radians,
+        doc="Maximum tilt of every controller's attitude reference [deg]")
+    altitude_radius: float = param(0.8, "NAV_MC_ALT_RAD", min=0.05, max=200.0, unit="m",
+                                   doc="Vertical distance within which an item counts as "
+                                   "reached [m]")
+    geofence_action: int = param(
+        2, "GF_ACTION", min=0, max=5, integer=True,
+        doc="Geofence breach action: 0 none, 1 warning, 2 hold, 3 return, 4 terminate "
+        "(rotors off), 5 land")
+    geofence_max_distance: float = param(
+        0.0, "GF_MAX_HOR_DIST", min=0.0, max=10000.0, unit="m",
+        doc="Geofence: largest horizontal distance from home, 0 for none [m]")
+    geofence_max_height: float = param(
+        0.0, "GF_MAX_VER_DIST", min=0.0, max=10000.0, unit="m",
+        doc="Geofence: largest height above home, 0 for none [m]")
+
     def __post_init__(self) -> None:
         check_declared(self)
+
+    @property
+    def limits(self) -> Limits:
+        """The envelope the setpoint generators keep."""
+        return Limits(self.max_speed, self.climb_speed, self.descent_speed,
+                      self.max_acceleration, self.acc_up, self.acc_down, self.jerk,
+                      self.max_yaw_rate)
+
+
+def settings_from_params(values: Mapping[str, object], where: str,
+                         base: FlightSettings | None = None) -> FlightSettings:
+    """``base`` (default: the defaults) with the parameters ``values`` set, by their PX4 names
+    in wire units (as a scenario's ``[autopilot.params]`` writes them). A ConfigError names
+    ``where`` and the key for an unknown name or a value out of its range."""
+    by_name = {spec.names[0]: (f.name, spec) for f, spec in declared(FlightSettings)}
+    changes: dict[str, object] = {}
+    for key, value in values.items():
+        if key not in by_name:
+            raise ConfigError(f"{where}: unknown flight parameter {key!r} (expected one of: "
+                              f"{', '.join(by_name)})")
+        attr, spec = by_name[key]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{where}: {key} must be a number, got {value!r}")
+        field_value = spec.field_value(float(value))
+        reason = spec.problem(field_value)
+        if reason is not None:
+            raise ConfigError(f"{where}: {key}: {reason}")
+        changes[attr] = round(field_value) if spec.integer else field_value
+    try:
+        return replace(base or FlightSettings(), **changes)  # type: ignore[arg-type]
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from exc

@@ -5,17 +5,28 @@ Hold (AUTO.LOITER), Mission (AUTO.MISSION), Return (AUTO.RTL), Land (AUTO.LAND),
 (AUTO.TAKEOFF), Offboard and Position (POSCTL; with no sticks it holds position). A scenario's
 trajectory file is flown as an externally supplied trajectory and shown as Offboard.
 
-Setpoints always come from a trajectory (``sample(t)``) started at the mode change, so every
-mode hands the controller smooth position, velocity and acceleration: planned legs for
-takeoff, mission, return, land and reposition (``autopilot.navigation.planner``, through local
-targets), and a critically damped reference filter for hold and offboard targets, which brakes
-from the current motion (``autopilot.navigation.reference``).
+Every change of target (a mode, a pause, a goto, a Return or Land, a new current item, a
+mission changed or cleared, an offboard jump) starts from the setpoint the controller is
+following at that moment, its position, velocity and acceleration, and reaches the new target
+within the flight envelope (FlightSettings: MPC_ACC_HOR, MPC_ACC_UP_MAX / _DOWN_MAX,
+MPC_JERK_AUTO, MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP / _DN): planned legs for takeoff, mission,
+return, land, hold and reposition, braking to rest first if the vehicle moves
+(``autopilot.navigation.planner``), and a jerk-limited follower for offboard targets
+(``autopilot.navigation.reference``). If the vehicle is far from its setpoint (more than
+RESTART_DISTANCE), the new plan starts from the vehicle instead.
+
+A mission item counts as reached when the plan gets there and the vehicle is within
+NAV_ACC_RAD horizontally and NAV_MC_ALT_RAD vertically of it; until then the plan waits there,
+as PX4 waits for the vehicle. A vehicle that comes to rest on the ground while its setpoint is
+in the air (a crash, or pushed down) has landed off the plan: the commander says so and stops
+flying the plan (nothing more is reported reached), then disarms as after any landing.
 
 The commander decides; its helpers observe and report: the land detector
-(``land_detector``) says whether the vehicle is on the ground, and what happened goes into an
-event queue (``events``) that the ground-station server sends as STATUSTEXT. The mission and
-its current item live in the ``MissionStore`` (``autopilot.mission.store``) the commander
-shares with the MAVLink mission protocol.
+(``land_detector``) says whether the vehicle is on the ground, the geofence (``geofence``)
+whether it is inside its fence, and what happened goes into an event queue (``events``) that
+the ground-station server sends as STATUSTEXT. The mission and its current item live in the
+``MissionStore`` (``autopilot.mission.store``) the commander shares with the MAVLink mission
+protocol.
 """
 
 from __future__ import annotations
@@ -24,20 +35,23 @@ import math
 from dataclasses import dataclass, field, replace
 from enum import Enum
 
-from autopilot.commander.events import EventQueue
-from autopilot.commander.land_detector import LandDetector, LandedState
+from autopilot.commander.events import EventQueue, Severity
+from autopilot.commander.geofence import Geofence, GeofenceAction
+from autopilot.commander.land_detector import GROUND_HEIGHT, LandDetector, LandedState
 from autopilot.estimation.interface import VehicleEstimate
-from autopilot.mission.items import MissionItem
-from autopilot.mission.store import MISSION, MissionStore
-from autopilot.mission.targets import nav_targets
+from autopilot.mission.items import MissionItem, validate_mission
+from autopilot.mission.store import FENCE, MISSION, RALLY, MissionStore
+from autopilot.mission.targets import flight_order
 from autopilot.navigation.planner import WaypointTrajectory, plan_trajectory
-from autopilot.navigation.reference import ReferenceFilter
-from autopilot.navigation.setpoint import Setpoint, Trajectory
-from autopilot.navigation.targets import Land, NavTarget, Return, Takeoff, Waypoint
+from autopilot.navigation.reference import TargetFollower
+from autopilot.navigation.setpoint import Setpoint, Trajectory, hold
+from autopilot.navigation.targets import Action, Land, NavTarget, Return, Takeoff, Waypoint
 from autopilot.settings import FlightSettings
 from sitl.common.frames import Home, Vector3
 
 SPIN_UP_TIME = 2.0  # s after a climb-out starts in which resting on the ground is not landing
+RESTART_DISTANCE = 2.0  # m from the setpoint beyond which a new plan starts from the vehicle
+OFF_PLAN_HEIGHT = 1.0  # m: landing while the setpoint is this high is landing off the plan
 
 
 class Mode(Enum):
@@ -69,14 +83,26 @@ class Mode(Enum):
 
 
 @dataclass
+class _Visit:
+    """A target of a plan: when the plan is done with it, the mission item it flies (-1 for
+    the commander's own), what it reports and which item becomes current after it."""
+
+    time: float  # s of trajectory time
+    seq: int
+    target: NavTarget
+    next_seq: int  # the item current after this one (past the last: the mission is complete)
+
+
+@dataclass
 class _Active:
     """The running setpoint source and when it started (trajectories run in their own time)."""
 
     trajectory: Trajectory
     start: float
     then: Mode | None = None  # mode to switch to when the trajectory ends
-    reached: list[tuple[int, float]] = field(default_factory=list)  # (seq, trajectory time)
-    destination: Vector3 | None = None  # where the trajectory ends (None: it never ends)
+    visits: list[_Visit] = field(default_factory=list)  # still to be reached, in order
+    resume: int | None = None  # a mission planned in parts: the item its next part starts at
+    landing_from: float | None = None  # trajectory time its final descent to the ground starts
 
 
 class Commander:
@@ -88,8 +114,10 @@ class Commander:
         self.armed = False
         self.mode = Mode.HOLD
         self.land_detector = LandDetector()
+        self.geofence = Geofence(home)
         self.mission = MissionStore()  # shared with the mission protocol (autopilot.gcs)
-        self.mission.listeners.append(self._mission_replaced)
+        self.mission.listeners.append(self._list_replaced)
+        self.mission.current_listeners.append(self._current_set)
         self.events = EventQueue()  # for STATUSTEXT
         self.state: VehicleEstimate | None = None
         self.t = 0.0
@@ -98,7 +126,8 @@ class Commander:
         self._armed_at = 0.0
         self._flown_since_arming = False
         self._last_offboard = -math.inf
-        self._offboard_filter: ReferenceFilter | None = None
+        self._offboard: TargetFollower | None = None
+        self._fence_breached = False
 
     # --- queries -------------------------------------------------------------------------
 
@@ -132,31 +161,57 @@ class Commander:
     # --- per tick ---------------------------------------------------------------------------
 
     def update(self, t: float, state: VehicleEstimate) -> None:
-        """Advance time: trajectory completion, reached items, timeouts, landing detection and
-        auto-disarm."""
+        """Advance time: reached items, trajectory completion, timeouts, landing detection,
+        the geofence and auto-disarm."""
         self.t, self.state = t, state
         self._follow_trajectory(t)
         if self.mode is Mode.OFFBOARD and t - self._last_offboard > self.settings.offboard_timeout:
             self.events.warning("Offboard setpoints lost: holding position")
             self._enter(Mode.HOLD)
         self._detect_landing(t, state)
+        self._check_fence(state)
 
     def _follow_trajectory(self, t: float) -> None:
-        """Report the mission items reached by now; at the end, switch to the next mode."""
+        """Report what the plan has reached by now, once the vehicle is there too (the plan
+        waits for it); at the end, go on with the mission or switch to the next mode."""
         a = self._active
         if a is None:
             return
-        while a.reached and a.reached[0][1] <= t - a.start:
-            seq, _ = a.reached.pop(0)
-            if seq < 0:  # an item the commander added itself (e.g. an automatic takeoff)
-                continue
-            self.mission.item_reached(seq)
-            self.events.info(f"Mission item {seq} reached")
-        if t - a.start > a.trajectory.duration and a.then is not None:
-            nxt, a.then = a.then, None
-            if self.mode is Mode.MISSION:
-                self.events.info("Mission finished")
-            self._enter(nxt)
+        while a.visits and a.visits[0].time <= t - a.start:
+            visit = a.visits[0]
+            if not self._vehicle_at(a.trajectory.sample(visit.time)):
+                a.start = t - visit.time  # hold the plan where it is until the vehicle arrives
+                return
+            a.visits.pop(0)
+            self._reached(visit)
+        if t - a.start > a.trajectory.duration:
+            if self.mode is Mode.MISSION and a.resume is not None:
+                self._enter(Mode.MISSION)  # the next part of a long mission
+            elif a.then is not None:
+                nxt, a.then = a.then, None
+                if self.mode is Mode.MISSION:
+                    self.events.info("Mission finished")
+                self._enter(nxt)
+
+    def _vehicle_at(self, sp: Setpoint) -> bool:
+        """The vehicle is within the acceptance radii (NAV_ACC_RAD, NAV_MC_ALT_RAD) of ``sp``."""
+        s = self.state
+        assert s is not None
+        return (math.hypot(s.position[0] - sp.position[0], s.position[1] - sp.position[1])
+                <= self.settings.acceptance_radius
+                and abs(s.position[2] - sp.position[2]) <= self.settings.altitude_radius)
+
+    def _reached(self, visit: _Visit) -> None:
+        """A target of the plan is done: report its item and what it does."""
+        target = visit.target
+        if isinstance(target, Action):
+            if target.jump_to is not None:
+                self.mission.jump_taken(visit.seq)
+            self.events.info(target.text)
+        if visit.seq < 0:  # a target the commander added itself (e.g. an automatic takeoff)
+            return
+        self.mission.item_reached(visit.seq, visit.next_seq)
+        self.events.info(f"Mission item {visit.seq} reached")
 
     def _detect_landing(self, t: float, state: VehicleEstimate) -> None:
         """Run the land detector, report takeoff and landing, and disarm once landed."""
@@ -165,14 +220,24 @@ class Commander:
         spinning_up = a is not None and self.mode in (
             Mode.TAKEOFF, Mode.MISSION, Mode.OFFBOARD, Mode.RETURN
         ) and t - a.start < SPIN_UP_TIME
+        landing = (a is not None and a.landing_from is not None
+                   and t - a.start >= a.landing_from)
         if detector.update(t, state, spinning_up=spinning_up,
-                           setpoint=self.setpoint if following else None,
-                           destination=a.destination if a is not None else None):
+                           setpoint=self.setpoint if following else None, landing=landing):
             self.events.info("Landing detected" if detector.landed else "Takeoff detected")
+            if detector.landed and following and self.setpoint().position[2] > OFF_PLAN_HEIGHT:
+                self._landed_off_plan()
         if not detector.landed:
             self._flown_since_arming = True
         elif not spinning_up:
             self._auto_disarm(t)
+
+    def _landed_off_plan(self) -> None:
+        """On the ground while the setpoint is in the air: stop flying the plan."""
+        height = self.setpoint().position[2]
+        self.events.report(Severity.CRITICAL,
+                           f"Landed off the plan (setpoint {height:.1f} m up): stopping")
+        self._active = None
 
     def _auto_disarm(self, t: float) -> None:
         """Disarm after resting on the ground long enough in a mode that has nothing left to
@@ -180,15 +245,38 @@ class Commander:
         flown = self._flown_since_arming
         delay = self.settings.auto_disarm_delay if flown else self.settings.preflight_disarm_delay
         since = max(self.land_detector.landed_since, self._armed_at)
-        if (self.armed and t - since > delay
-                and self.mode in (Mode.LAND, Mode.RETURN, Mode.MISSION, Mode.HOLD)
-                and self._active_finished()):
+        if (self.armed and t - since > delay and self._active_finished()
+                and (self.mode in (Mode.LAND, Mode.RETURN, Mode.MISSION, Mode.HOLD)
+                     or self._active is None)):
             self.armed = False
             self.events.info("Disarmed (landed)" if flown else "Disarmed (no takeoff)")
 
     def _active_finished(self) -> bool:
         a = self._active
         return a is None or self.t - a.start >= a.trajectory.duration
+
+    def _fence_breach(self, position: Vector3) -> str | None:
+        s = self.settings
+        return self.geofence.breach(position, s.geofence_max_distance, s.geofence_max_height)
+
+    def _check_fence(self, state: VehicleEstimate) -> None:
+        """The geofence's breach action (GF_ACTION), once per breach, in the air."""
+        breach = self._fence_breach(state.position)
+        new_breach = breach is not None and not self._fence_breached
+        self._fence_breached = breach is not None
+        action = GeofenceAction(self.settings.geofence_action)
+        if not new_breach or not self.armed or self.landed or action is GeofenceAction.NONE:
+            return
+        self.events.report(Severity.CRITICAL, f"Geofence breached: {breach}")
+        if action is GeofenceAction.HOLD:
+            self._enter(Mode.HOLD)
+        elif action is GeofenceAction.RETURN:
+            self._enter(Mode.RETURN)
+        elif action is GeofenceAction.LAND:
+            self._enter(Mode.LAND)
+        elif action is GeofenceAction.TERMINATE:
+            self.armed = False
+            self.events.report(Severity.EMERGENCY, "Flight termination: rotors off")
 
     # --- commands (each returns None on success or the reason it was refused) ---------------
 
@@ -200,6 +288,9 @@ class Commander:
             return "not landed"
         if abs(self.state.euler[0]) > 0.35 or abs(self.state.euler[1]) > 0.35:
             return "vehicle tilted more than 20 deg"
+        breach = self._fence_breach(self.state.position)
+        if breach is not None and self.settings.geofence_action != GeofenceAction.NONE:
+            return f"geofence: {breach}"
         return None
 
     def arm(self, force: bool = False) -> str | None:
@@ -230,8 +321,10 @@ class Commander:
     def set_mode(self, mode: Mode) -> str | None:
         if mode is Mode.OFFBOARD and self.t - self._last_offboard > self.settings.offboard_timeout:
             return "no offboard setpoints (stream SET_POSITION_TARGET_LOCAL_NED first)"
-        if mode is Mode.MISSION and not self.mission.items():
-            return "no mission uploaded"
+        if mode is Mode.MISSION:
+            reason = self._mission_problem()
+            if reason is not None:
+                return reason
         if mode in (Mode.MISSION, Mode.TAKEOFF, Mode.RETURN) and not self.armed:
             # PX4 accepts the mode while disarmed; it starts once armed
             self.mode = mode
@@ -261,24 +354,30 @@ class Commander:
 
     def start_mission(self, first: int | None = None) -> str | None:
         """MISSION_START from item ``first`` (None: where the mission stands)."""
-        if not self.mission.items():
-            return "no mission uploaded"
+        reason = self._mission_problem()
+        if reason is not None:
+            return reason
         first = self.mission.next_seq if first is None else first
         if not 0 <= first < len(self.mission.items()):
             return f"mission item {first} does not exist"
-        self.mission.set_current(first)
+        before = self._active
+        self.mission.set_current(first)  # in a flying mission this re-plans (_current_set)
         if not self.armed:
             return "not armed"
-        self._enter(Mode.MISSION)
+        if self._active is before:
+            self._enter(Mode.MISSION)
         return None
 
-    def reposition(self, position: Vector3, yaw: float | None) -> str | None:
+    def reposition(self, position: Vector3 | None, yaw: float | None) -> str | None:
+        """Fly to ``position`` and hold there (DO_REPOSITION); None: stop and hold where the
+        vehicle comes to rest (a pause)."""
         if not self.armed or self.landed:
             return "not flying"
-        start, start_yaw = self._start()
-        self._run(self._plan([Waypoint(position, yaw)], start, start_yaw), then=Mode.HOLD)
+        start = self._start()
+        targets: list[NavTarget] = [] if position is None else [Waypoint(position, yaw)]
+        self._run(self._plan(targets, start), then=Mode.HOLD)
         self.mode = Mode.HOLD
-        self.events.info("Repositioning")
+        self.events.info("Repositioning" if position is not None else "Pausing")
         return None
 
     def change_speed(self, speed: float) -> str | None:
@@ -292,106 +391,142 @@ class Commander:
 
     def offboard_setpoint(self, position: Vector3 | None, velocity: Vector3 | None,
                           yaw: float | None) -> None:
-        """A SET_POSITION_TARGET_LOCAL_NED (already in the paper frame; None = ignored)."""
+        """A SET_POSITION_TARGET_LOCAL_NED (already in the paper frame; None = ignored). With
+        a position, a velocity is the target's own (feed-forward); without, the target."""
         self._last_offboard = self.t
-        f = self._offboard_filter
+        f = self._offboard
         if f is None or self.mode is not Mode.OFFBOARD:
-            sp = self.setpoint()
-            f = ReferenceFilter(sp.position, sp.velocity, sp.yaw)
-            self._offboard_filter = f
-        target = position if position is not None else tuple(f.target)
-        f.set_target(target, f.target_yaw if yaw is None else yaw,  # type: ignore[arg-type]
-                     velocity if (position is None and velocity is not None) else (0, 0, 0))
+            f = self._offboard = TargetFollower(self._start(), self.settings.limits)
+        if position is None and velocity is None:
+            position = f.target if f.target is not None else self.setpoint().position
+        f.set_target(position, f.target_yaw if yaw is None else yaw, velocity or (0.0, 0.0, 0.0))
         if self.mode is Mode.OFFBOARD and (self._active is None
                                            or self._active.trajectory is not f):
             self._run(f)
 
-    def _mission_replaced(self, mission_type: int, items: tuple[MissionItem, ...]) -> None:
-        """A new mission (upload, clear) while flying the old one: stop and hold."""
+    def _list_replaced(self, mission_type: int, items: tuple[MissionItem, ...]) -> None:
+        """A new mission (upload, clear) while flying the old one: stop and hold. A new fence
+        or rally list: use it from now on."""
+        if mission_type == FENCE:
+            self.geofence.replace(items)
         if (mission_type == MISSION and self.mode is Mode.MISSION and self.armed
                 and not self.landed):
             self._enter(Mode.HOLD)
             self.events.warning("Mission changed in flight: holding")
 
+    def _current_set(self, seq: int) -> None:
+        """A ground station moved the current item (MISSION_SET_CURRENT,
+        DO_SET_MISSION_CURRENT): while flying the mission, fly to it from here."""
+        if (self.mode is Mode.MISSION and self.armed and not self.landed
+                and self._active is not None):
+            self._enter(Mode.MISSION)
+
     def fly_trajectory(self, trajectory: Trajectory) -> None:
         """Fly an externally supplied trajectory from t = 0 of simulated time (scenarios)."""
         self.mode = Mode.OFFBOARD
         self._last_offboard = math.inf
-        self._active = _Active(trajectory, 0.0, None, destination=_destination(trajectory))
+        self._active = _Active(trajectory, 0.0, None)
 
     # --- internals -------------------------------------------------------------------------
 
-    def _start(self) -> tuple[Vector3, float]:
-        """Where a new plan starts: the current setpoint while flying, else the vehicle."""
-        if self._active is not None and not self.landed:
-            sp = self.setpoint()
-            return sp.position, sp.yaw
+    def _start(self) -> Setpoint:
+        """Where a new plan starts: the setpoint being flown (its position, velocity,
+        acceleration and yaw rate) while flying close to it; else the vehicle's own motion."""
         s = self.state
         assert s is not None
-        return s.position, s.euler[2]
+        if self.landed:
+            return hold(s.position, s.euler[2])
+        if self._active is not None:
+            sp = self.setpoint()
+            if math.dist(sp.position, s.position) <= RESTART_DISTANCE:
+                return sp
+        return Setpoint(s.position, s.velocity, (0.0, 0.0, 0.0), s.euler[2], 0.0)
 
-    def _plan(self, targets: list[NavTarget], start: Vector3, yaw: float) -> WaypointTrajectory:
-        """The planner's trajectory through ``targets`` from rest at ``start``, ``yaw``."""
-        s = self.settings
-        return plan_trajectory(
-            targets, start, yaw, s.cruise_speed, max_speed=s.max_speed,
-            max_acceleration=s.max_acceleration, climb_speed=s.climb_speed,
-            descent_speed=s.descent_speed, land_speed=s.land_speed,
-            rtl_altitude=s.rtl_altitude, max_yaw_rate=s.max_yaw_rate,
-        )
+    def _plan(self, targets: list[NavTarget], start: Setpoint) -> WaypointTrajectory:
+        """The planner's trajectory through ``targets`` from ``start`` (braking first if it
+        moves); a Return goes to the closest of home and the rally points."""
+        rally = [self.home.to_local(i.lat, i.lon, self.home.alt_m)
+                 for i in self.mission.items(RALLY) if i.is_global]
+        return plan_trajectory(targets, start, self.settings, rally)
 
-    def _run(self, trajectory: Trajectory, then: Mode | None = None) -> None:
-        reached = trajectory.item_reached_times() if isinstance(
-            trajectory, WaypointTrajectory) else []
-        self._active = _Active(trajectory, self.t, then, list(reached), _destination(trajectory))
+    def _run(self, trajectory: Trajectory, then: Mode | None = None,
+             targets: list[NavTarget] | None = None, resume: int | None = None) -> None:
+        """Fly ``trajectory`` from now; ``targets`` are what it was planned from (their
+        visits are reported as they are reached)."""
+        visits = []
+        if isinstance(trajectory, WaypointTrajectory) and targets is not None:
+            times = [time for _, time in trajectory.item_reached_times()]
+            for i, (target, time) in enumerate(zip(targets, times, strict=True)):
+                later = [t.seq for t in targets[i + 1:] if t.seq >= 0]
+                nxt = getattr(target, "jump_to", None)
+                if nxt is None:
+                    nxt = later[0] if later else (resume if resume is not None
+                                                  else len(self.mission.items()))
+                visits.append(_Visit(time, target.seq, target, nxt))
+        landing_from = (trajectory.final_descent(GROUND_HEIGHT)
+                        if isinstance(trajectory, WaypointTrajectory) else None)
+        self._active = _Active(trajectory, self.t, then, visits, resume, landing_from)
 
     def _hold_here(self) -> Setpoint:
         s = self.state
         if s is None:
             return Setpoint((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0)
-        return Setpoint(s.position, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), s.euler[2], 0.0)
+        return hold(s.position, s.euler[2])
 
     def _enter(self, mode: Mode, altitude: float | None = None) -> None:
         changed = mode is not self.mode
         self.mode = mode
-        start, yaw = self._start()
-        if mode in (Mode.HOLD, Mode.POSITION):
-            if self.landed:
-                self._active = None
-            else:
-                sp = self.setpoint() if self._active is not None else self._hold_here()
-                f = ReferenceFilter(sp.position, sp.velocity, sp.yaw)
-                self._run(f)
-        elif mode is Mode.TAKEOFF:
-            alt = altitude if altitude is not None else self.settings.takeoff_altitude
-            self._run(self._plan([Takeoff(alt)], start, yaw), then=Mode.HOLD)
-        elif mode is Mode.LAND:
-            self._run(self._plan([Land()], start, yaw), then=None)
-        elif mode is Mode.RETURN:
-            self._run(self._plan([Return()], start, yaw), then=None)
-        elif mode is Mode.MISSION:
-            self._run(self._plan(self._mission_targets(), start, yaw), then=Mode.HOLD)
-        elif mode is Mode.OFFBOARD:
-            if self._offboard_filter is None:
-                sp = self.setpoint()
-                self._offboard_filter = ReferenceFilter(sp.position, sp.velocity, sp.yaw)
-            self._run(self._offboard_filter)
         if changed:
             self.events.info(f"Mode {mode.label}")
+        if self.landed and mode in (Mode.HOLD, Mode.POSITION):
+            self._active = None
+            return
+        start = self._start()
+        if mode in (Mode.HOLD, Mode.POSITION):
+            self._run(self._plan([], start))
+        elif mode is Mode.TAKEOFF:
+            alt = altitude if altitude is not None else self.settings.takeoff_altitude
+            self._fly([Takeoff(alt)], start, then=Mode.HOLD)
+        elif mode is Mode.LAND:
+            self._fly([Land()], start)
+        elif mode is Mode.RETURN:
+            self._fly([Return()], start)
+        elif mode is Mode.MISSION:
+            self._fly_mission(start)
+        elif mode is Mode.OFFBOARD:  # the streamed target, followed from here
+            old = self._offboard
+            self._offboard = TargetFollower(start, self.settings.limits)
+            if old is not None:
+                self._offboard.follow_as(old)
+            self._run(self._offboard)
 
-    def _mission_targets(self) -> list[NavTarget]:
-        """The rest of the mission as targets; from the ground, PX4 climbs first if it does not
+    def _fly(self, targets: list[NavTarget], start: Setpoint, then: Mode | None = None,
+             resume: int | None = None) -> None:
+        self._run(self._plan(targets, start), then, targets, resume)
+
+    def _fly_mission(self, start: Setpoint) -> None:
+        """The mission from its current item. From the ground, PX4 climbs first if it does not
         start with a takeoff: to the higher of MIS_TAKEOFF_ALT and the first item's altitude."""
-        targets = nav_targets(self.mission.remaining(), self.home)
+        items = self.mission.items()
+        try:
+            order = flight_order(items, self.mission.next_seq, self.mission.jumps_taken,
+                                 self.home)
+        except ValueError as exc:
+            self.events.report(Severity.ERROR, f"Mission not flyable: {exc}")
+            self._enter(Mode.HOLD)
+            return
+        targets = order.targets
         first = targets[0] if targets else None
         if self.landed and not isinstance(first, Takeoff):
             first_alt = first.position[2] if isinstance(first, Waypoint) else 0.0
             targets.insert(0, Takeoff(max(self.settings.takeoff_altitude, first_alt)))
-        return targets
+        self._fly(targets, start, then=Mode.HOLD, resume=order.resume)
 
+    def _mission_problem(self) -> str | None:
+        """Why the stored mission cannot be flown (None: it can)."""
+        items = self.mission.items()
+        if not items:
+            return "no mission uploaded"
+        problem = validate_mission(items)
+        return None if problem is None else f"mission item {problem[0]}: {problem[1]}"
 
-def _destination(trajectory: Trajectory) -> Vector3 | None:
-    """Where a trajectory ends; None for one that never ends (a reference filter)."""
-    if not math.isfinite(trajectory.duration):
-        return None
-    return trajectory.sample(trajectory.duration + 1.0).position

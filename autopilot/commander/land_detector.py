@@ -1,11 +1,15 @@
 """Landing detection: whether the vehicle rests on the ground, and the landed state ground
 stations show (EXTENDED_SYS_STATE: on ground, taking off, in the air, landing).
 
-Like PX4's land detector it works from the vehicle's motion (low, and nearly still) and is
-told by the commander when a climb-out has just started, since a vehicle whose rotors are
-still spinning up rests on the ground without having landed. Taking off and landing are read
-from the setpoint, as PX4 reads them from the navigator's setpoint type: climbing out after
-leaving the ground, or descending on a trajectory that ends on the ground.
+Like PX4's land detector it works from the vehicle's motion and is told by the commander when
+a climb-out has just started, since a vehicle whose rotors are still spinning up rests on the
+ground without having landed. It has hysteresis, as PX4's has (there in time): landed means
+low (below GROUND_HEIGHT) and nearly still; taken off means higher than TAKEOFF_HEIGHT. So the
+drop of the last centimetres when the rotors go to idle at touchdown, or a bounce, is not a
+takeoff, and "Landing detected" / "Takeoff detected" come once per touchdown and liftoff.
+Taking off and landing are read from the setpoint, as PX4 reads them from the navigator's
+setpoint type: climbing out after leaving the ground, or on the final descent of a trajectory
+that ends on the ground (the commander says when that has begun).
 """
 
 from __future__ import annotations
@@ -18,10 +22,10 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.navigation.setpoint import Setpoint
-from sitl.common.frames import Vector3
 
 GROUND_HEIGHT = 0.05  # m: below this height above home the vehicle can be on the ground
 REST_SPEED = 0.3  # m/s: ... if it is also slower than this
+TAKEOFF_HEIGHT = 0.15  # m: a landed vehicle has taken off once it is higher than this
 CLIMB_SPEED = 0.1  # m/s: a setpoint climbing or descending faster than this takes off or lands
 
 
@@ -44,31 +48,32 @@ class LandDetector:
         self._climbing_out = False  # took off and the setpoint has been climbing ever since
 
     def update(self, t: float, estimate: VehicleEstimate, *, spinning_up: bool,
-               setpoint: Callable[[], Setpoint] | None, destination: Vector3 | None) -> bool:
+               setpoint: Callable[[], Setpoint] | None, landing: bool = False) -> bool:
         """Take the estimate at time ``t``; True if ``landed`` changed.
 
         ``spinning_up``: a climb-out started moments ago (resting on the ground is not landing
         then). ``setpoint``: the commander's setpoint while it flies a trajectory armed, else
-        None; it is called only in the air (sampling a reference filter advances it).
-        ``destination``: where that trajectory ends (None if it never ends).
+        None; it is called only in the air. ``landing``: the trajectory is on its final
+        descent to the ground.
         """
         changed = self._detect(t, estimate, spinning_up)
-        self.state = self._landed_state(setpoint, destination)
+        self.state = self._landed_state(setpoint, landing)
         return changed
 
     def _detect(self, t: float, s: VehicleEstimate, spinning_up: bool) -> bool:
+        if self.landed:
+            if s.position[2] > TAKEOFF_HEIGHT:
+                self.landed, self._climbing_out = False, True
+                return True
+            return False
         speed = math.sqrt(sum(v * v for v in s.velocity))
-        on_ground = s.position[2] < GROUND_HEIGHT and speed < REST_SPEED
-        if on_ground and not spinning_up and not self.landed:
+        if s.position[2] < GROUND_HEIGHT and speed < REST_SPEED and not spinning_up:
             self.landed, self.landed_since = True, t
-            return True
-        if not on_ground and self.landed:
-            self.landed, self._climbing_out = False, True
             return True
         return False
 
     def _landed_state(self, setpoint: Callable[[], Setpoint] | None,
-                      destination: Vector3 | None) -> LandedState:
+                      landing: bool) -> LandedState:
         if self.landed:
             return LandedState.ON_GROUND
         if setpoint is None:
@@ -77,6 +82,4 @@ class LandDetector:
         if climb > CLIMB_SPEED and self._climbing_out:
             return LandedState.TAKEOFF
         self._climbing_out = False
-        if climb < -CLIMB_SPEED and destination is not None and destination[2] < GROUND_HEIGHT:
-            return LandedState.LANDING
-        return LandedState.IN_AIR
+        return LandedState.LANDING if landing else LandedState.IN_AIR

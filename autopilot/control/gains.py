@@ -185,8 +185,6 @@ class PidGains:
     vel_deriv_cutoff: float = param(5.0, "MPC_VELD_LP", min=0.5, max=100.0, unit="Hz",
                                     doc="Low-pass cutoff of the measured acceleration for the "
                                     "D term (PX4 5)")
-    tilt_max: float = param(math.radians(45.0), "MPC_TILTMAX_AIR", min=20.0, max=89.0,
-                            unit="deg", **_deg("Maximum tilt of the thrust axis (PX4 45)"))
     thrust_min: float = param(0.12, "MPC_THR_MIN", min=0.05, max=0.5, unit="",
                               doc="Minimum collective thrust, fraction of the rotors' maximum "
                               "(PX4 0.12)")
@@ -248,6 +246,7 @@ class PidGains:
 
 
 GainSet = Gains | PidGains
+MOVED_TO_SETTINGS = frozenset({"MPC_TILTMAX_AIR"})  # were PID gains, are FlightSettings now
 FAMILIES: dict[str, type[Gains] | type[PidGains]] = {"hsmo": Gains, "pid": PidGains}
 
 
@@ -267,6 +266,10 @@ def _load_declared(cls: type[PidGains], path: Path, data: dict[str, Any]) -> Pid
     for key, value in data.items():
         if key in ("family", "name"):
             continue
+        if key in MOVED_TO_SETTINGS:
+            raise ConfigError(f"{path}: {key} is a flight setting now, not a gain (the tilt "
+                              f"limit is the flight envelope's, shared by every controller): "
+                              f"set it as a parameter or in the scenario's [autopilot.params]")
         if key not in by_name:
             raise ConfigError(f"{path}: unknown {cls.__name__} parameter {key!r}")
         attr, spec = by_name[key]

@@ -1,8 +1,16 @@
 """The full control chain of Zhao et al. (2020), one ``update(t, state, setpoint)`` per tick.
 
-estimate -> setpoint -> position HSMOs (Eq. 11-13) and CNDI (Eq. 21) -> attitude reference and
-lift (Eq. 7) -> attitude HSMOs (Eq. 17-19) and CNTSM (Eq. 22-24) -> rotor speeds (Eq. 25),
-limited to [0, omega_max].
+estimate -> setpoint -> position HSMOs (Eq. 11-13) and CNDI (Eq. 21) -> tilt limit
+(MPC_TILTMAX_AIR, :func:`autopilot.control.position.limit_tilt`) -> attitude reference and lift
+(Eq. 7) -> attitude HSMOs (Eq. 17-19) and CNTSM (Eq. 22-24) -> rotor speeds (Eq. 25, with
+yaw given up first when the rotors saturate), limited to [0, omega_max].
+
+The tilt limit is the flight envelope's, not the paper's: Eq. 7 turns any a_u into an
+attitude, up to flipping over. A limited a_u is what the position observers are fed as the
+"commanded" input (the attitude loop is asked for it, not for the unreachable one), so the
+disturbance estimate does not wind up while the tilt is limited. Within the limit, and in the
+paper's experiment (its a_u tilts at most 52 deg, inside the 60 deg its scenario flies with),
+nothing changes. The logged a_u is Eq. 21's, before the limit.
 
 ``composite=False`` gives the paper's "traditional" baseline (Section 4.1): the same loops
 without the disturbance estimates F_hat and D_hat, with the attitude-error rate from a plain
@@ -24,9 +32,15 @@ from autopilot.control.gains import Gains
 from autopilot.control.hsmo import Hsmo
 from autopilot.control.interface import ControlOutput
 from autopilot.control.mixer import allocate
-from autopilot.control.position import attitude_reference, cndi_acceleration, thrust_acceleration
+from autopilot.control.position import (
+    attitude_reference,
+    cndi_acceleration,
+    limit_tilt,
+    thrust_acceleration,
+)
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.navigation.setpoint import Setpoint
+from autopilot.settings import FlightSettings
 from sitl.common.airframe import VehicleParams, rotor_wrench
 from sitl.common.frames import Vector3, wrap_pi
 
@@ -43,9 +57,11 @@ class HsmoController:
 
     signal_names = SIGNAL_NAMES
 
-    def __init__(self, vehicle: VehicleParams, gains: Gains, composite: bool = True) -> None:
+    def __init__(self, vehicle: VehicleParams, gains: Gains, composite: bool = True,
+                 tilt_max: float = FlightSettings().tilt_max) -> None:
         self.vehicle = vehicle
         self.composite = composite
+        self.tilt_max = tilt_max  # rad, MPC_TILTMAX_AIR (the flight stack keeps it current)
         self.position_observers = [Hsmo(g, input_level=1) for g in gains.l_po]
         self.attitude_observers = [Hsmo(g, input_level=2) for g in gains.l_ao]
         self.gains = gains
@@ -115,8 +131,9 @@ class HsmoController:
         f_used = f_hat if self.composite else (0.0, 0.0, 0.0)
         a_u = cndi_acceleration(e_p, e_v, state.velocity, sp.acceleration, f_used, g.k_p1,
                                 g.k_p2, v.mass, v.drag_coefficient)
-        # Eq. 7: attitude reference and total lift (with the measured heading).
-        roll_d, pitch_d, lift = attitude_reference(a_u, yaw_wrapped, v.mass, v.gravity)
+        # Eq. 7 within the tilt limit: attitude reference and lift (with the measured heading).
+        a_ref = limit_tilt(a_u, v.gravity, self.tilt_max)
+        roll_d, pitch_d, lift = attitude_reference(a_ref, yaw_wrapped, v.mass, v.gravity)
 
         # Attitude loop: errors, HSMO estimates (Eq. 17-19), CNTSM (Eq. 22-23), Eq. 24.
         e_att = (roll - roll_d, pitch - pitch_d, yaw - sp.yaw)
@@ -149,7 +166,7 @@ class HsmoController:
         a_obs: Sequence[float]
         virtual_obs: Sequence[float]
         if g.observer_input == "commanded":
-            a_obs, virtual_obs = a_u, virtual
+            a_obs, virtual_obs = a_ref, virtual
         else:
             a_obs, virtual_obs = a_applied, virtual_applied
         self._pending = [

@@ -10,9 +10,10 @@ The loops and their order follow PX4 (PX4-Autopilot, ``src/modules/mc_pos_contro
    while the thrust is limited and is bounded by g, the horizontal one has tracking anti-windup
    (gain 2 / MPC_XY_VEL_P_ACC, after Rundqwist 1990) (``PositionControl::_velocityControl``).
 3. Thrust direction from the acceleration setpoint and gravity, tilted at most
-   MPC_TILTMAX_AIR; the collective thrust gives the setpoint's vertical acceleration
-   (``PositionControl::_accelerationControl``). Attitude setpoint from that direction and the
-   setpoint's yaw (``ControlMath::bodyzToAttitude``).
+   MPC_TILTMAX_AIR (the flight envelope's, :class:`autopilot.settings.FlightSettings`; the
+   flight stack keeps ``tilt_max`` current); the collective thrust gives the setpoint's
+   vertical acceleration (``PositionControl::_accelerationControl``). Attitude setpoint from
+   that direction and the setpoint's yaw (``ControlMath::bodyzToAttitude``).
 4. Quaternion attitude P with reduced-attitude (tilt) priority: the tilt error is corrected
    first and only MC_YAW_WEIGHT of the heading error is mixed in (Brescianini, Hehn and
    D'Andrea 2013, "Nonlinear quadrocopter attitude control", ETH Zurich technical report), plus
@@ -60,6 +61,7 @@ from autopilot.control.quaternion import (
 )
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.navigation.setpoint import Setpoint
+from autopilot.settings import FlightSettings
 from sitl.common.airframe import VehicleParams, rotor_wrench
 from sitl.common.frames import Vector3, quaternion_from_euler, rotate, rotate_inverse
 
@@ -157,8 +159,10 @@ class PidController:
     name = "pid"
     signal_names = SIGNAL_NAMES
 
-    def __init__(self, vehicle: VehicleParams, gains: PidGains) -> None:
+    def __init__(self, vehicle: VehicleParams, gains: PidGains,
+                 tilt_max: float = FlightSettings().tilt_max) -> None:
         self.vehicle = vehicle
+        self.tilt_max = tilt_max  # rad, MPC_TILTMAX_AIR
         self.max_lift = 4.0 * vehicle.lift_coefficient * vehicle.max_rotor_speed ** 2
         self.gains = gains  # may be changed between ticks; integrators and filters are kept
         self.reset()
@@ -203,7 +207,7 @@ class PidController:
         acc_sp = tuple(
             af + k * e + i - d * a for af, k, e, i, d, a in
             zip(sp.acceleration, kv, vel_err, self.vel_int, kd, vel_dot, strict=True))
-        body_z = thrust_direction(acc_sp, v.gravity, g.tilt_max)
+        body_z = thrust_direction(acc_sp, v.gravity, self.tilt_max)
         lift = v.mass * (acc_sp[2] + v.gravity) / body_z[2]
         lift_min, lift_max = g.thrust_min * self.max_lift, g.thrust_max * self.max_lift
         limited_low, limited_high = lift <= lift_min, lift >= lift_max

@@ -1,5 +1,6 @@
 """Position loop: the composite nonlinear dynamic inversion (CNDI) law, Eq. 21, and the
-attitude reference and total lift it implies, Eq. 7. Paper frame (z up)."""
+attitude reference and total lift it implies, Eq. 7, within the flight envelope's tilt limit
+(MPC_TILTMAX_AIR). Paper frame (z up)."""
 
 from __future__ import annotations
 
@@ -31,6 +32,24 @@ def cndi_acceleration(
             velocity_error, k1, k2, strict=True,
         )
     )
+
+
+def limit_tilt(a_u: Vector3, gravity: float, tilt_max: float,
+               min_vertical: float = 0.05) -> Vector3:
+    """The virtual acceleration Eq. 7 may turn into an attitude: ``a_u`` itself if its thrust
+    direction (a_xu, a_yu, a_zu + g) is within ``tilt_max`` of the vertical, else ``a_u`` with
+    its horizontal part shortened until it is. The vertical part is kept, as PX4's
+    ControlMath::limitTilt keeps the thrust in its vertical plane and its vertical component:
+    height first, then horizontal acceleration. (``a_zu + g`` below ``min_vertical * g`` is
+    taken as that floor, as :func:`attitude_reference` does.)"""
+    ax, ay, az = a_u
+    vertical = max(az + gravity, min_vertical * gravity)
+    horizontal = math.hypot(ax, ay)
+    allowed = vertical * math.tan(tilt_max)
+    if horizontal <= allowed:
+        return a_u
+    scale = allowed / horizontal
+    return (ax * scale, ay * scale, az)
 
 
 def attitude_reference(

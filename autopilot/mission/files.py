@@ -9,9 +9,15 @@ Formats:
 
 * ``.plan``: JSON with ``fileType`` "Plan", ``version`` 1, and a ``mission`` section
   (``version`` 2) whose ``items`` are ``SimpleItem`` objects (``command``, ``frame``,
-  ``params`` [7, null = NaN], ``autoContinue``, ``doJumpId``) and whose
-  ``plannedHomePosition`` is [lat, lon, alt AMSL]. Complex items (survey, corridor scan,
-  structure scan) are rejected: QGC expands them only when it uploads.
+  ``params`` [7, null = NaN], ``autoContinue``, ``doJumpId``) or ``ComplexItem`` objects, and
+  whose ``plannedHomePosition`` is [lat, lon, alt AMSL]. A survey or a corridor scan is flown
+  through the simple items QGC embeds in it (``TransectStyleComplexItem.Items``: the
+  transects' waypoints and their camera commands), as QGC uploads it; a structure scan embeds
+  none (QGC computes its items only when it uploads) and is refused. A DO_JUMP's param1 is the
+  ``doJumpId`` of the item it jumps to, turned into that item's seq here. The optional
+  ``geoFence`` (``polygons`` with ``inclusion``, ``circles`` with ``center`` and ``radius``,
+  ``breachReturn``) and ``rallyPoints`` (``points``: [lat, lon, alt above home]) become the
+  fence and rally lists, as QGC uploads them.
 * WPL 110: header line ``QGC WPL 110``, then one tab-separated row per item: index, current,
   frame, command, param1..param4, lat/param5, lon/param6, alt/param7, autocontinue. Row 0
   is the home position, not a mission item (QGC turns it into the planned home). The older
@@ -20,6 +26,7 @@ Formats:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Sequence
@@ -29,7 +36,15 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.mission.items import MAV_CMD_NAV_WAYPOINT, MissionItem, validate_item
+from autopilot.mission.items import (
+    MAV_CMD_DO_JUMP,
+    MAV_CMD_NAV_WAYPOINT,
+    MissionItem,
+    validate_coordinates,
+    validate_item,
+    validate_mission,
+)
+from autopilot.mission.store import FENCE, RALLY
 
 _WPL_HEADER = "QGC WPL 110"
 _WPL_COLUMNS = (
@@ -55,6 +70,8 @@ class Mission:
 
     items: list[MissionItem] = field(default_factory=list)
     home: tuple[float, float, float] | None = None  # lat deg, lon deg, alt m AMSL
+    fence: list[MissionItem] = field(default_factory=list)  # MAV_MISSION_TYPE_FENCE items
+    rally: list[MissionItem] = field(default_factory=list)  # MAV_MISSION_TYPE_RALLY items
     cruise_speed: float | None = None  # .plan only, m/s (fixed-wing cruise)
     hover_speed: float | None = None  # .plan only, m/s (multicopter mission speed)
 
@@ -101,7 +118,7 @@ def _is_number(value: Any) -> bool:
 
 
 def load_plan(path: str | Path) -> Mission:
-    """Load the mission section of a QGroundControl ``.plan`` file (fence/rally are ignored)."""
+    """Load a QGroundControl ``.plan`` file: its mission, fence and rally points."""
     path = Path(path)
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
@@ -122,14 +139,69 @@ def load_plan(path: str | Path) -> Mission:
     if not isinstance(entries, list):
         raise MissionFileError(f"{path}: mission 'items' must be a list")
 
-    items = [_plan_item(path, seq, entry) for seq, entry in enumerate(entries)]
+    items = _resolve_jumps(path, _plan_items(path, entries))
     speeds = {}
     for key in ("cruiseSpeed", "hoverSpeed"):
         value = mission.get(key)
         if value is not None and not _is_number(value):
             raise MissionFileError(f"{path}: mission '{key}' must be a number, got {value!r}")
         speeds[key] = None if value is None else float(value)
-    return Mission(items, _plan_home(path, mission), speeds["cruiseSpeed"], speeds["hoverSpeed"])
+    return Mission(items, _plan_home(path, mission), _plan_fence(path, doc.get("geoFence")),
+                   _plan_rally(path, doc.get("rallyPoints")), speeds["cruiseSpeed"],
+                   speeds["hoverSpeed"])
+
+
+_TRANSECT_TYPES = ("survey", "CorridorScan")  # complex items that embed their simple items
+
+
+def _plan_items(path: Path, entries: list[Any]) -> list[tuple[MissionItem, int | None]]:
+    """Every item of ``mission.items`` in order, complex items expanded, each with its
+    doJumpId (a DO_JUMP's param1 is still a doJumpId here)."""
+    out: list[tuple[MissionItem, int | None]] = []
+    for number, entry in enumerate(entries):
+        if isinstance(entry, dict) and entry.get("type") == "ComplexItem":
+            for inner, sub in enumerate(_complex_items(path, number, entry)):
+                where = f"mission item {number} ({entry.get('complexItemType')}), item {inner}"
+                out.append(_plan_item(path, len(out), sub, where))
+        else:
+            out.append(_plan_item(path, len(out), entry, f"mission item {number}"))
+    return out
+
+
+def _complex_items(path: Path, number: int, entry: dict[str, Any]) -> list[Any]:
+    """The simple items a survey or corridor scan carries."""
+    kind = entry.get("complexItemType")
+    where = f"{path}: mission item {number}"
+    if kind not in _TRANSECT_TYPES:
+        raise MissionFileError(
+            f"{where}: complex item {kind!r} is not supported (a survey or a corridor scan is; "
+            "a structure scan's items exist only when QGroundControl uploads it: upload it "
+            "from QGroundControl)")
+    transect = entry.get("TransectStyleComplexItem")
+    inner = transect.get("Items") if isinstance(transect, dict) else None
+    if not isinstance(inner, list) or not inner:
+        raise MissionFileError(f"{where}: {kind} has no TransectStyleComplexItem 'Items' "
+                               "(save it again with QGroundControl)")
+    return inner
+
+
+def _resolve_jumps(path: Path, numbered: list[tuple[MissionItem, int | None]]
+                   ) -> list[MissionItem]:
+    """DO_JUMP param1 from the target's doJumpId to its seq, then the cross-item checks."""
+    seq_of = {jump_id: item.seq for item, jump_id in numbered if jump_id is not None}
+    items = []
+    for item, _ in numbered:
+        if item.command == MAV_CMD_DO_JUMP:
+            target = round(item.param1)
+            if target not in seq_of:
+                raise MissionFileError(f"{path}: mission item {item.seq}: DO_JUMP to doJumpId "
+                                       f"{target}, which no item has")
+            item = dataclasses.replace(item, param1=float(seq_of[target]))
+        items.append(item)
+    problem = validate_mission(items)
+    if problem is not None:
+        raise MissionFileError(f"{path}: mission item {problem[0]}: {problem[1]}")
+    return items
 
 
 def _plan_home(path: Path, mission: dict[str, Any]) -> tuple[float, float, float] | None:
@@ -144,9 +216,10 @@ def _plan_home(path: Path, mission: dict[str, Any]) -> tuple[float, float, float
     return _home_or_none(float(home[0]), float(home[1]), float(home[2]))
 
 
-def _plan_item(path: Path, seq: int, entry: Any) -> MissionItem:
-    """Convert one ``mission.items`` entry; only SimpleItem entries are supported."""
-    where = f"mission item {seq}"
+def _plan_item(path: Path, seq: int, entry: Any,
+               where: str) -> tuple[MissionItem, int | None]:
+    """Convert one SimpleItem entry (``where`` names it in errors) to the item ``seq`` and
+    its doJumpId."""
     if not isinstance(entry, dict):
         raise MissionFileError(f"{path}: {where}: expected an object, got {entry!r}")
     kind = entry.get("type")
@@ -168,6 +241,9 @@ def _plan_item(path: Path, seq: int, entry: Any) -> MissionItem:
     auto_continue = entry.get("autoContinue", True)
     if not isinstance(auto_continue, bool):
         raise MissionFileError(f"{path}: {where}: 'autoContinue' must be true or false")
+    jump_id = entry.get("doJumpId")
+    if jump_id is not None and not (_is_number(jump_id) and float(jump_id).is_integer()):
+        raise MissionFileError(f"{path}: {where}: 'doJumpId' must be an integer")
 
     values = [math.nan if p is None else float(p) for p in params]
     try:
@@ -176,7 +252,98 @@ def _plan_item(path: Path, seq: int, entry: Any) -> MissionItem:
         )
     except ValueError as exc:
         raise MissionFileError(f"{path}: {where}: {exc}") from exc
-    return _checked(path, where, item)
+    return _checked(path, where, item), None if jump_id is None else int(jump_id)
+
+
+def _plan_fence(path: Path, fence: Any) -> list[MissionItem]:
+    """The ``geoFence`` section as fence items (polygon vertices, circles, a return point)."""
+    if fence is None:
+        return []
+    where = f"{path}: geoFence"
+    if not isinstance(fence, dict):
+        raise MissionFileError(f"{where} must be an object")
+    items: list[MissionItem] = []
+    for n, polygon in enumerate(_list(fence, "polygons", where)):
+        points = polygon.get("polygon") if isinstance(polygon, dict) else None
+        if not isinstance(points, list) or len(points) < 3:
+            raise MissionFileError(f"{where}: polygon {n} needs 'polygon' with 3 or more points")
+        command = (mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
+                   if _inclusion(polygon, f"{where}: polygon {n}")
+                   else mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
+        for point in points:
+            lat, lon = _lat_lon(point, f"{where}: polygon {n}")
+            items.append(_geo_item(len(items), command, lat, lon, float(len(points)), FENCE,
+                                   f"{where}: polygon {n}"))
+    for n, circle in enumerate(_list(fence, "circles", where)):
+        spec = circle.get("circle") if isinstance(circle, dict) else None
+        radius: Any = spec.get("radius") if isinstance(spec, dict) else None
+        if not (_is_number(radius) and radius > 0) or not isinstance(spec, dict):
+            raise MissionFileError(f"{where}: circle {n} needs a 'circle' with a radius > 0")
+        command = (mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION
+                   if _inclusion(circle, f"{where}: circle {n}")
+                   else mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION)
+        lat, lon = _lat_lon(spec.get("center"), f"{where}: circle {n} center")
+        items.append(_geo_item(len(items), command, lat, lon, float(radius), FENCE,
+                               f"{where}: circle {n}"))
+    breach_return = fence.get("breachReturn")
+    if breach_return is not None:
+        lat, lon = _lat_lon(breach_return, f"{where}: breachReturn")
+        alt = float(breach_return[2]) if len(breach_return) > 2 else 0.0
+        items.append(_geo_item(len(items), mavlink.MAV_CMD_NAV_FENCE_RETURN_POINT, lat, lon,
+                               0.0, FENCE, f"{where}: breachReturn", alt))
+    return items
+
+
+def _plan_rally(path: Path, rally: Any) -> list[MissionItem]:
+    """The ``rallyPoints`` section as rally items ([lat, lon, alt above home] each)."""
+    if rally is None:
+        return []
+    where = f"{path}: rallyPoints"
+    if not isinstance(rally, dict):
+        raise MissionFileError(f"{where} must be an object")
+    items: list[MissionItem] = []
+    for n, point in enumerate(_list(rally, "points", where)):
+        lat, lon = _lat_lon(point, f"{where}: point {n}")
+        if len(point) != 3 or not _is_number(point[2]):
+            raise MissionFileError(f"{where}: point {n} must be [lat, lon, alt]")
+        items.append(_geo_item(len(items), mavlink.MAV_CMD_NAV_RALLY_POINT, lat, lon, 0.0, RALLY,
+                               f"{where}: point {n}", float(point[2])))
+    return items
+
+
+def _list(section: dict[str, Any], key: str, where: str) -> list[Any]:
+    value = section.get(key, [])
+    if not isinstance(value, list):
+        raise MissionFileError(f"{where}: '{key}' must be a list")
+    return value
+
+
+def _inclusion(entry: dict[str, Any], where: str) -> bool:
+    value = entry.get("inclusion", True)
+    if not isinstance(value, bool):
+        raise MissionFileError(f"{where}: 'inclusion' must be true or false")
+    return value
+
+
+def _lat_lon(point: Any, where: str) -> tuple[float, float]:
+    if not (isinstance(point, list) and len(point) >= 2
+            and all(_is_number(v) for v in point[:2])):
+        raise MissionFileError(f"{where}: expected [lat, lon, ...] numbers, got {point!r}")
+    return float(point[0]), float(point[1])
+
+
+def _geo_item(seq: int, command: int, lat: float, lon: float, param1: float, mission_type: int,
+              where: str, alt: float = 0.0) -> MissionItem:
+    """A fence or rally item as QGC uploads it (fence: MAV_FRAME_GLOBAL, rally: relative)."""
+    frame = (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT if mission_type == RALLY
+             else mavlink.MAV_FRAME_GLOBAL)
+    item = dataclasses.replace(
+        MissionItem.from_params(seq, frame, command, (param1, 0, 0, 0, lat, lon, alt)),
+        mission_type=mission_type)
+    reason = validate_coordinates(item)
+    if reason is not None:
+        raise MissionFileError(f"{where}: {reason}")
+    return item
 
 
 def save_plan(mission: Mission, path: str | Path) -> None:
@@ -195,10 +362,10 @@ def save_plan(mission: Mission, path: str | Path) -> None:
         plan_mission["hoverSpeed"] = mission.hover_speed
     doc = {
         "fileType": "Plan",
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "geoFence": _fence_section(mission.fence),
         "groundStation": "QGroundControl",
         "mission": plan_mission,
-        "rallyPoints": {"points": [], "version": 2},
+        "rallyPoints": {"points": [[i.lat, i.lon, i.z] for i in mission.rally], "version": 2},
         "version": 1,
     }
     text = json.dumps(doc, indent=4, sort_keys=True, allow_nan=False)
@@ -206,15 +373,42 @@ def save_plan(mission: Mission, path: str | Path) -> None:
 
 
 def _plan_entry(seq: int, item: MissionItem) -> dict[str, Any]:
-    """One SimpleItem; NaN params become null as QGC writes them."""
+    """One SimpleItem; NaN params become null as QGC writes them; doJumpId is seq + 1 (so a
+    DO_JUMP's param1 is its target's seq + 1)."""
+    params = [p if math.isfinite(p) else None for p in item.params]
+    if item.command == MAV_CMD_DO_JUMP:
+        params[0] = item.param1 + 1
     return {
         "autoContinue": bool(item.autocontinue),
         "command": item.command,
         "doJumpId": seq + 1,
         "frame": item.frame,
-        "params": [p if math.isfinite(p) else None for p in item.params],
+        "params": params,
         "type": "SimpleItem",
     }
+
+
+def _fence_section(fence: Sequence[MissionItem]) -> dict[str, Any]:
+    """Fence items back as a ``geoFence`` section (vertices regrouped by their count)."""
+    section: dict[str, Any] = {"circles": [], "polygons": [], "version": 2}
+    vertices: list[list[float]] = []
+    for item in fence:
+        if item.command == mavlink.MAV_CMD_NAV_FENCE_RETURN_POINT:
+            section["breachReturn"] = [item.lat, item.lon, item.z]
+        elif item.command in (mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+                              mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION):
+            section["circles"].append({
+                "circle": {"center": [item.lat, item.lon], "radius": item.param1},
+                "inclusion": item.command == mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+                "version": 1})
+        else:
+            vertices.append([item.lat, item.lon])
+            if len(vertices) >= round(item.param1):
+                inclusion = item.command == mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
+                section["polygons"].append({"inclusion": inclusion, "polygon": vertices,
+                                            "version": 1})
+                vertices = []
+    return section
 
 
 # ---------------------------------------------------------------------------------------------
@@ -249,6 +443,9 @@ def load_waypoints(path: str | Path) -> Mission:
         except ValueError as exc:
             raise MissionFileError(f"{path}: {where}: {exc}") from exc
         mission.items.append(_checked(path, where, item))
+    problem = validate_mission(mission.items)
+    if problem is not None:
+        raise MissionFileError(f"{path}: item {problem[0]}: {problem[1]}")
     return mission
 
 

@@ -20,17 +20,58 @@ MAV_CMD_NAV_RETURN_TO_LAUNCH = mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
 MAV_CMD_NAV_LAND = mavlink.MAV_CMD_NAV_LAND
 MAV_CMD_NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
 MAV_CMD_DO_CHANGE_SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED
+MAV_CMD_DO_JUMP = mavlink.MAV_CMD_DO_JUMP
+MAV_CMD_NAV_DELAY = mavlink.MAV_CMD_NAV_DELAY
+MAV_CMD_DO_SET_ROI_LOCATION = mavlink.MAV_CMD_DO_SET_ROI_LOCATION
+MAV_CMD_DO_SET_ROI_NONE = mavlink.MAV_CMD_DO_SET_ROI_NONE
+MAV_CMD_CONDITION_YAW = mavlink.MAV_CMD_CONDITION_YAW
+
+# Camera and gimbal commands (QGroundControl's surveys put them between the transects): the
+# vehicle has no camera or gimbal, so it flies past them and reports each as an event.
+PAYLOAD_COMMANDS = frozenset(
+    {
+        mavlink.MAV_CMD_DO_DIGICAM_CONFIGURE,
+        mavlink.MAV_CMD_DO_DIGICAM_CONTROL,
+        mavlink.MAV_CMD_DO_MOUNT_CONFIGURE,
+        mavlink.MAV_CMD_DO_MOUNT_CONTROL,
+        mavlink.MAV_CMD_DO_MOUNT_CONTROL_QUAT,
+        mavlink.MAV_CMD_DO_SET_CAM_TRIGG_DIST,
+        mavlink.MAV_CMD_DO_SET_CAM_TRIGG_INTERVAL,
+        mavlink.MAV_CMD_DO_TRIGGER_CONTROL,
+        mavlink.MAV_CMD_IMAGE_START_CAPTURE,
+        mavlink.MAV_CMD_IMAGE_STOP_CAPTURE,
+        mavlink.MAV_CMD_VIDEO_START_CAPTURE,
+        mavlink.MAV_CMD_VIDEO_STOP_CAPTURE,
+        mavlink.MAV_CMD_SET_CAMERA_MODE,
+        mavlink.MAV_CMD_SET_CAMERA_ZOOM,
+        mavlink.MAV_CMD_SET_CAMERA_FOCUS,
+        mavlink.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+        mavlink.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE,
+    }
+)
+MAX_JUMP_REPEATS = 1000  # DO_JUMP repeat counts the vehicle takes (the plan is unrolled)
+
+# Items without a position: QGC sends them in MAV_FRAME_MISSION, others in a global frame.
+_NO_POSITION_COMMANDS = frozenset(
+    {
+        MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        MAV_CMD_DO_CHANGE_SPEED,
+        MAV_CMD_DO_JUMP,
+        MAV_CMD_NAV_DELAY,
+        MAV_CMD_DO_SET_ROI_NONE,
+        MAV_CMD_CONDITION_YAW,
+    }
+) | PAYLOAD_COMMANDS
 
 SUPPORTED_COMMANDS = frozenset(
     {
         MAV_CMD_NAV_WAYPOINT,
         MAV_CMD_NAV_LOITER_TIME,
-        MAV_CMD_NAV_RETURN_TO_LAUNCH,
         MAV_CMD_NAV_LAND,
         MAV_CMD_NAV_TAKEOFF,
-        MAV_CMD_DO_CHANGE_SPEED,
+        MAV_CMD_DO_SET_ROI_LOCATION,
     }
-)
+) | _NO_POSITION_COMMANDS
 
 # Frames whose x/y are latitude/longitude in degE7 and z an altitude in metres.
 RELATIVE_ALT_FRAMES = frozenset(
@@ -217,15 +258,16 @@ def validate_item(item: MissionItem) -> Rejection | None:
     if item.command not in SUPPORTED_COMMANDS:
         return Rejection(f"command {command} is not supported", mavlink.MAV_MISSION_UNSUPPORTED)
 
-    has_position = item.command not in (MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_DO_CHANGE_SPEED)
+    has_position = item.command not in _NO_POSITION_COMMANDS
     frames = GLOBAL_FRAMES if has_position else _NO_POSITION_FRAMES
     if item.frame not in frames:
         return Rejection(
             f"frame {enum_name('MAV_FRAME', item.frame)} is not supported for {command}",
             mavlink.MAV_MISSION_UNSUPPORTED_FRAME,
         )
-    if item.command == MAV_CMD_DO_CHANGE_SPEED:
-        return _validate_change_speed(item)
+    special = _SPECIAL_CHECKS.get(item.command)
+    if special is not None:
+        return special(item)
     if not has_position:
         return None
 
@@ -251,6 +293,72 @@ def validate_item(item: MissionItem) -> Rejection | None:
     return None
 
 
+def validate_mission(items: Sequence[MissionItem]) -> tuple[int, Rejection] | None:
+    """What ``validate_item`` cannot see alone: every DO_JUMP must jump to an item of this
+    mission that is not itself a DO_JUMP. None, or the first bad item's (seq, reason)."""
+    for item in items:
+        if item.command != MAV_CMD_DO_JUMP:
+            continue
+        target = round(item.param1)
+        if not 0 <= target < len(items):
+            return item.seq, Rejection(
+                f"DO_JUMP to item {target}, which is not in the mission ({len(items)} items)",
+                mavlink.MAV_MISSION_INVALID_PARAM1)
+        if items[target].command == MAV_CMD_DO_JUMP:
+            return item.seq, Rejection(f"DO_JUMP to item {target}, which is a DO_JUMP too",
+                                       mavlink.MAV_MISSION_INVALID_PARAM1)
+    return None
+
+
+def _validate_jump(item: MissionItem) -> Rejection | None:
+    """DO_JUMP: param1 the item to jump to, param2 how often (0..MAX_JUMP_REPEATS)."""
+    if not (math.isfinite(item.param1) and item.param1 >= 0 and item.param1.is_integer()):
+        return Rejection(f"DO_JUMP target {item.param1} must be an item number",
+                         mavlink.MAV_MISSION_INVALID_PARAM1)
+    if not (math.isfinite(item.param2) and item.param2.is_integer()
+            and 0 <= item.param2 <= MAX_JUMP_REPEATS):
+        return Rejection(f"DO_JUMP repeat count {item.param2} must be a whole number in "
+                         f"[0, {MAX_JUMP_REPEATS}] (the vehicle plans every repeat ahead; it "
+                         "cannot jump forever)", mavlink.MAV_MISSION_INVALID_PARAM2)
+    return None
+
+
+def _validate_delay(item: MissionItem) -> Rejection | None:
+    """NAV_DELAY: param1 seconds (PX4's -1, a time of day in params 2-4, is not supported)."""
+    if not (math.isfinite(item.param1) and item.param1 >= 0):
+        return Rejection(f"NAV_DELAY of {item.param1} s: give a delay >= 0 s (a time of day "
+                         "is not supported)", mavlink.MAV_MISSION_INVALID_PARAM1)
+    return None
+
+
+def _validate_condition_yaw(item: MissionItem) -> Rejection | None:
+    """CONDITION_YAW: param1 angle [deg], param2 rate [deg/s], param3 -1 counter-clockwise,
+    1 clockwise, 0 the short way; param4 0 absolute, 1 relative."""
+    checks = (
+        (math.isfinite(item.param1) and 0 <= item.param1 <= 360,
+         f"angle {item.param1} deg is outside [0, 360]", mavlink.MAV_MISSION_INVALID_PARAM1),
+        (math.isfinite(item.param2) and item.param2 >= 0,
+         f"yaw rate {item.param2} deg/s must be >= 0", mavlink.MAV_MISSION_INVALID_PARAM2),
+        (item.param3 in (-1, 0, 1), f"direction {item.param3} must be -1, 0 or 1",
+         mavlink.MAV_MISSION_INVALID_PARAM3),
+        (item.param4 in (0, 1), f"param4 {item.param4} must be 0 (absolute) or 1 (relative)",
+         mavlink.MAV_MISSION_INVALID_PARAM4),
+    )
+    for ok, reason, result in checks:
+        if not ok:
+            return Rejection(f"CONDITION_YAW {reason}", result)
+    return None
+
+
+def _validate_roi(item: MissionItem) -> Rejection | None:
+    """DO_SET_ROI_LOCATION: a position on the globe with a finite altitude."""
+    bad = validate_coordinates(item)
+    if bad is None and not math.isfinite(item.z):
+        return Rejection(f"ROI altitude {item.z} is not a number",
+                         mavlink.MAV_MISSION_INVALID_PARAM7)
+    return bad
+
+
 def _validate_change_speed(item: MissionItem) -> Rejection | None:
     """Check DO_CHANGE_SPEED: a known speed type and a positive speed, -1 or -2."""
     if item.param1 not in (
@@ -271,3 +379,12 @@ def _validate_change_speed(item: MissionItem) -> Rejection | None:
             mavlink.MAV_MISSION_INVALID_PARAM2,
         )
     return None
+
+
+_SPECIAL_CHECKS = {
+    MAV_CMD_DO_CHANGE_SPEED: _validate_change_speed,
+    MAV_CMD_DO_JUMP: _validate_jump,
+    MAV_CMD_NAV_DELAY: _validate_delay,
+    MAV_CMD_CONDITION_YAW: _validate_condition_yaw,
+    MAV_CMD_DO_SET_ROI_LOCATION: _validate_roi,
+}

@@ -3,9 +3,10 @@ mission has got (its current item).
 
 The MAVLink mission protocol (``autopilot.gcs.missions``) and the commander both read and
 write it: an upload replaces a list, MISSION_SET_CURRENT and MISSION_START move the current
-item, the commander marks items reached as it flies them. Nobody keeps a copy. Listeners hear
-of a replaced list (the commander stops flying a mission that changed under it), and the
-protocol server takes the reached items to announce them as MISSION_ITEM_REACHED.
+item, the commander marks items reached as it flies them (and counts the DO_JUMPs it takes).
+Nobody keeps a copy. Listeners hear of a replaced list (the commander stops flying a mission
+that changed under it) and of a current item set from outside (the commander re-plans to it),
+and the protocol server takes the reached items to announce them as MISSION_ITEM_REACHED.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ RALLY = mavlink.MAV_MISSION_TYPE_RALLY
 MISSION_TYPES = (MISSION, FENCE, RALLY)
 
 ListReplaced = Callable[[int, tuple[MissionItem, ...]], None]  # (mission_type, items)
+CurrentSet = Callable[[int], None]  # the new current item
 
 
 class MissionStore:
@@ -37,7 +39,9 @@ class MissionStore:
         self._last_reached = -1
         self._complete = False
         self._unannounced: list[int] = []
+        self._jumps: dict[int, int] = {}  # DO_JUMP seq -> jumps taken (PX4's do_jump count)
         self.listeners: list[ListReplaced] = []  # run after a list was replaced
+        self.current_listeners: list[CurrentSet] = []  # run after set_current moved the item
 
     # -- reading ---------------------------------------------------------------------------
 
@@ -69,6 +73,10 @@ class MissionStore:
         """The mission items still to fly, from ``next_seq`` on."""
         return self._lists[MISSION][self.next_seq:]
 
+    def jumps_taken(self, seq: int) -> int:
+        """How often the DO_JUMP at ``seq`` has jumped since the mission was (re)started."""
+        return self._jumps.get(seq, 0)
+
     # -- writing ---------------------------------------------------------------------------
 
     def replace(self, items: Iterable[MissionItem], mission_type: int = MISSION) -> None:
@@ -82,6 +90,7 @@ class MissionStore:
             self._last_reached = -1
             self._complete = False
             self._unannounced.clear()
+            self._jumps.clear()
         for listener in self.listeners:
             listener(mission_type, stored)
 
@@ -92,27 +101,37 @@ class MissionStore:
         total = len(self._lists[MISSION])
         if not (-1 <= seq < total) or total == 0:
             return False
+        if self._complete and (seq >= 0 or reset):
+            self._jumps.clear()  # a finished mission starts over: its jumps count again
         if seq >= 0:
             self._current = seq
             self._complete = False
         elif reset:
             self._complete = False
+        for listener in self.current_listeners:
+            listener(self._current)
         return True
 
-    def item_reached(self, seq: int) -> bool:
-        """The vehicle reached item ``seq``: the next becomes current; the last completes the
-        mission. False, and nothing changed, for a seq not in the mission."""
+    def item_reached(self, seq: int, next_seq: int | None = None) -> bool:
+        """The vehicle reached item ``seq``: ``next_seq`` (default seq + 1; a DO_JUMP's target
+        after a jump) becomes current; past the last item the mission is complete. False, and
+        nothing changed, for a seq not in the mission."""
         total = len(self._lists[MISSION])
         if not 0 <= seq < total:
             return False
+        nxt = seq + 1 if next_seq is None else next_seq
         self._last_reached = seq
         self._unannounced.append(seq)
-        if seq + 1 < total:
-            self._current = seq + 1
+        if nxt < total:
+            self._current = nxt
         else:
             self._current = seq
             self._complete = True
         return True
+
+    def jump_taken(self, seq: int) -> None:
+        """The DO_JUMP at ``seq`` jumped once more."""
+        self._jumps[seq] = self._jumps.get(seq, 0) + 1
 
     def take_reached(self) -> list[int]:
         """The items reached since the last call, in order (for MISSION_ITEM_REACHED)."""

@@ -1,16 +1,27 @@
 """Mission items -> navigation targets: the one place a mission's latitudes, longitudes,
 altitude frames and MAVLink yaw parameters become paper-frame positions and yaws.
 
-The commander converts the mission once, when it plans it; the planner sees only targets.
+The commander converts the mission once, when it plans it (:func:`flight_order`: from the
+current item on, DO_JUMPs followed as often as they still repeat); the planner sees only
+targets.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.mission.items import (
     AMSL_FRAMES,
+    MAV_CMD_CONDITION_YAW,
+    MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_DO_JUMP,
+    MAV_CMD_DO_SET_ROI_LOCATION,
+    MAV_CMD_DO_SET_ROI_NONE,
+    MAV_CMD_NAV_DELAY,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_LOITER_TIME,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
@@ -21,19 +32,66 @@ from autopilot.mission.items import (
     SPEED_TYPE_CLIMB,
     SPEED_TYPE_DESCENT,
     MissionItem,
+    enum_name,
     validate_item,
+    validate_mission,
 )
 from autopilot.navigation.targets import (
+    Action,
     ChangeSpeed,
+    FaceRegion,
     Hold,
     Land,
     NavTarget,
     Return,
     SpeedKind,
     Takeoff,
+    Turn,
     Waypoint,
 )
 from sitl.common.frames import Home, Vector3, yaw_from_mavlink_deg
+
+MAX_PLANNED = 1000  # targets in one plan; a longer unrolled mission is planned in parts
+
+
+@dataclass(frozen=True)
+class FlightOrder:
+    """The targets that fly a mission from an item on, and where the mission goes on after
+    them (None: it ends; else the plan stopped at MAX_PLANNED targets)."""
+
+    targets: list[NavTarget]
+    resume: int | None
+
+
+def flight_order(items: Sequence[MissionItem], first: int, jumps_taken: Callable[[int], int],
+                 home: Home, limit: int = MAX_PLANNED) -> FlightOrder:
+    """The targets that fly ``items`` from item ``first``, in the order flown: a DO_JUMP that
+    has jumped fewer times than its repeat count (``jumps_taken`` says how often it has
+    already) becomes an Action that jumps, one that has not is passed, as PX4 does. Raises
+    ValueError for an item or a jump the vehicle cannot fly."""
+    problem = validate_mission(items)
+    if problem is not None:
+        raise ValueError(f"mission item {problem[0]}: {problem[1]}")
+    targets: list[NavTarget] = []
+    planned: dict[int, int] = {}  # jumps this plan takes, on top of those already taken
+    seq = first
+    while seq < len(items):
+        if len(targets) >= limit:
+            return FlightOrder(targets, seq)
+        item = items[seq]
+        if item.command != MAV_CMD_DO_JUMP:
+            targets.append(nav_target(item, home))
+            seq += 1
+            continue
+        done, repeats = jumps_taken(seq) + planned.get(seq, 0), round(item.param2)
+        if done >= repeats:
+            seq += 1
+            continue
+        planned[seq] = planned.get(seq, 0) + 1
+        to = round(item.param1)
+        targets.append(Action(f"Jump to item {to} ({done + 1} of {repeats})", seq, jump_to=to))
+        seq = to
+    return FlightOrder(targets, None)
 
 
 def nav_targets(items: Sequence[MissionItem], home: Home) -> list[NavTarget]:
@@ -61,7 +119,19 @@ def nav_target(item: MissionItem, home: Home) -> NavTarget:
         return Land(over, _yaw(item), seq)
     if command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
         return Return(seq)
-    return _change_speed(item)  # validate_item accepts no other command
+    if command == MAV_CMD_NAV_DELAY:
+        return Hold(item.param1, seq)
+    if command == MAV_CMD_DO_SET_ROI_LOCATION:
+        return FaceRegion(_position(item, home), seq)
+    if command == MAV_CMD_DO_SET_ROI_NONE:
+        return FaceRegion(None, seq)
+    if command == MAV_CMD_CONDITION_YAW:
+        return _turn(item)
+    if command == MAV_CMD_DO_JUMP:  # flown through flight_order; alone it does nothing
+        return Action(f"Jump to item {round(item.param1)}", seq)
+    if command == MAV_CMD_DO_CHANGE_SPEED:
+        return _change_speed(item)
+    return Action(payload_text(item), seq)  # validate_item accepts no other command
 
 
 def _altitude(item: MissionItem, home: Home) -> float:
@@ -88,3 +158,39 @@ def _change_speed(item: MissionItem) -> ChangeSpeed | Hold:
         int(item.param1), SpeedKind.CRUISE)  # air or ground speed: a multicopter's cruise
     speed = None if item.param2 == SPEED_DEFAULT else item.param2
     return ChangeSpeed(kind, speed, item.seq)
+
+
+def _turn(item: MissionItem) -> Turn:
+    """CONDITION_YAW: param1 angle [deg], param2 rate [deg/s, 0: the envelope's], param3
+    -1 counter-clockwise / 1 clockwise (seen from above) / 0 the short way, param4 1 relative
+    (a relative turn without a direction goes clockwise)."""
+    rate = math.radians(item.param2) if item.param2 > 0 else None
+    direction = -round(item.param3)  # clockwise from above is a negative paper-frame yaw
+    if item.param4 == 1:
+        return Turn(math.radians(item.param1), rate, direction or -1, True, item.seq)
+    return Turn(yaw_from_mavlink_deg(item.param1), rate, direction, False, item.seq)
+
+
+_PAYLOAD_TEXTS: dict[int, Callable[[MissionItem], str]] = {
+    mavlink.MAV_CMD_DO_SET_CAM_TRIGG_DIST:
+        lambda i: f"Camera: trigger every {i.param1:g} m" if i.param1 > 0
+        else "Camera: distance trigger off",
+    mavlink.MAV_CMD_DO_SET_CAM_TRIGG_INTERVAL: lambda i: f"Camera: trigger every {i.param1:g} ms",
+    mavlink.MAV_CMD_IMAGE_START_CAPTURE: lambda i: f"Camera: capture, {i.param2:g} s apart",
+    mavlink.MAV_CMD_IMAGE_STOP_CAPTURE: lambda i: "Camera: stop capturing",
+    mavlink.MAV_CMD_VIDEO_START_CAPTURE: lambda i: "Camera: start video",
+    mavlink.MAV_CMD_VIDEO_STOP_CAPTURE: lambda i: "Camera: stop video",
+    mavlink.MAV_CMD_DO_DIGICAM_CONTROL: lambda i: "Camera: shoot",
+    mavlink.MAV_CMD_DO_MOUNT_CONTROL:
+        lambda i: f"Gimbal: pitch {i.param1:g} roll {i.param2:g} yaw {i.param3:g} deg",
+    mavlink.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW:
+        lambda i: f"Gimbal: pitch {i.param1:g} yaw {i.param2:g} deg",
+}
+
+
+def payload_text(item: MissionItem) -> str:
+    """What the vehicle reports for a camera or gimbal item (it carries neither)."""
+    text = _PAYLOAD_TEXTS.get(item.command)
+    if text is not None:
+        return text(item)
+    return enum_name("MAV_CMD", item.command).removeprefix("MAV_CMD_")

@@ -50,7 +50,8 @@ class Land:
 
 @dataclass(frozen=True)
 class Return:
-    """Climb to the return altitude (if lower), fly over home and land."""
+    """Climb to the return altitude (if lower), fly over the closest of home and the rally
+    points the plan is given, and land there."""
 
     seq: int = -1
 
@@ -80,4 +81,35 @@ class Hold:
     seq: int = -1
 
 
-NavTarget = Takeoff | Waypoint | Land | Return | ChangeSpeed | Hold
+@dataclass(frozen=True)
+class Turn:
+    """Turn in place to ``yaw`` (rad, paper frame) at no more than ``rate`` rad/s (None: the
+    envelope's yaw rate); ``direction`` +1 counter-clockwise, -1 clockwise, 0 the short way."""
+
+    yaw: float
+    rate: float | None = None
+    direction: int = 0
+    relative: bool = False  # ``yaw`` is a change from the current yaw (its sign is ignored)
+    seq: int = -1
+
+
+@dataclass(frozen=True)
+class FaceRegion:
+    """From here on, face ``point`` (a region of interest; None: stop facing one): turn to
+    face it now, and face it at the end of every leg after."""
+
+    point: Vector3 | None
+    seq: int = -1
+
+
+@dataclass(frozen=True)
+class Action:
+    """Something done at this point of the mission that does not move the vehicle (a camera
+    or gimbal command, a jump): ``text`` is what the vehicle reports when it gets here."""
+
+    text: str
+    seq: int = -1
+    jump_to: int | None = None  # a DO_JUMP taken here: the item flown next
+
+
+NavTarget = Takeoff | Waypoint | Land | Return | ChangeSpeed | Hold | Turn | FaceRegion | Action

@@ -4,64 +4,15 @@ modes and mission flights end to end, fast, with the same pieces the two process
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import pytest
 
-from autopilot.build import build_stack, load_setup
 from autopilot.commander.commander import Mode
 from autopilot.commander.land_detector import LandedState
 from autopilot.mission.files import load_mission
-from plant.build import build_plant
 from sitl.common.frames import euler_from_quaternion
-from sitl.common.scenario import load_scenario
-from sitl.simulate import InProcessAutopilot, Simulation
-from tests.paths import GROUND_STATION, PLANS
-
-SCENARIO = load_scenario(GROUND_STATION)  # the Table 1 quadrotor on the ground, disarmed
-
-
-class Flight:
-    """The ground-station scenario's plant and flight stack on the shared loop, recording the
-    largest tilt, the largest distance from the setpoint in the air and the landed states
-    (EXTENDED_SYS_STATE) in the order they appeared."""
-
-    def __init__(self, start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
-        """The vehicle at rest on the ground at ``start`` (paper frame; home is the origin)."""
-        scenario = replace(SCENARIO, plant={**SCENARIO.plant,
-                                            "initial_state": {"position": list(start)}})
-        self.stack = build_stack(load_setup(scenario))
-        self.plant = build_plant(scenario)
-        self.sim = Simulation(self.plant, InProcessAutopilot(self.stack))
-        self.commander = self.stack.commander
-        self.max_tilt = 0.0
-        self.track_error = 0.0
-        self.landed_states: list[LandedState] = []
-        self.step()  # the commander has a vehicle state from here on
-
-    @property
-    def position(self) -> tuple[float, float, float]:
-        """True position of the plant (paper frame)."""
-        return self.plant.body.state.position
-
-    def step(self) -> None:
-        self.sim.step()
-        c, s = self.commander, self.stack.state
-        assert s is not None
-        self.max_tilt = max(self.max_tilt, abs(s.euler[0]), abs(s.euler[1]))
-        if not c.idle and not c.landed:
-            self.track_error = max(self.track_error, math.dist(c.setpoint().position, s.position))
-        state = c.landed_state
-        if not self.landed_states or self.landed_states[-1] is not state:
-            self.landed_states.append(state)
-
-    def run(self, seconds: float, until=None) -> bool:
-        """Fly ``seconds`` (stopping early once ``until()`` holds: then True)."""
-        for _ in range(round(seconds / self.sim.plant.dt_usec * 1e6)):
-            self.step()
-            if until is not None and until():
-                return True
-        return until is None
+from tests.paths import PLANS
+from tests.unit.inprocess import Flight, takeoff, waypoint
 
 
 def test_arm_takeoff_hold_land_disarm() -> None:
@@ -83,12 +34,11 @@ def test_arm_takeoff_hold_land_disarm() -> None:
                      "Landing detected", "Disarmed (landed)"):
         assert expected in texts
     assert f.max_tilt < math.radians(20)
-    # In order of first appearance: the last centimetres of a landing flicker between on the
-    # ground and landing (idling when landed drops the vehicle, which then counts as flying).
-    appeared = list(dict.fromkeys(f.landed_states))
-    assert appeared == [LandedState.ON_GROUND, LandedState.TAKEOFF, LandedState.IN_AIR,
-                        LandedState.LANDING]
-    assert f.landed_states[-1] is LandedState.ON_GROUND
+    # once each, no flicker: the drop of the last centimetres when the rotors idle at
+    # touchdown is not a takeoff
+    assert f.landed_states == [LandedState.ON_GROUND, LandedState.TAKEOFF, LandedState.IN_AIR,
+                               LandedState.LANDING, LandedState.ON_GROUND]
+    assert texts.count("Takeoff detected") == texts.count("Landing detected") == 1
 
 
 def test_mission_file_flies_every_item_and_lands() -> None:
@@ -167,3 +117,40 @@ def test_mission_replaced_in_flight_holds_and_start_picks_the_store_current_item
     assert c.mission.set_current(3)  # MISSION_SET_CURRENT
     assert c.start_mission() is None and c.mode is Mode.MISSION
     assert f.run(30, until=lambda: c.mission.current == 4)  # flew on from item 3
+
+
+def test_return_reports_landing_once_from_its_final_descent() -> None:
+    """Return climbs, flies home, descends to 2 m, stops, descends at the land speed: the
+    landed state is LANDING from over home until touchdown, with no IN_AIR in between."""
+    f = Flight()
+    c = f.commander
+    c.arm()
+    c.takeoff(4.0)
+    assert f.run(15, until=lambda: c.mode is Mode.HOLD)
+    c.reposition((20.0, 10.0, 4.0), None)
+    assert f.run(30, until=lambda: math.dist(f.position, (20.0, 10.0, 4.0)) < 0.02)
+    f.landed_states.clear()
+    assert c.return_to_launch() is None
+    assert f.run(90, until=lambda: not c.armed)
+    assert f.landed_states == [LandedState.IN_AIR, LandedState.LANDING, LandedState.ON_GROUND]
+    assert [t for _, t in c.events].count("Landing detected") == 1
+
+
+def test_pushed_to_the_ground_it_stops_the_plan_reports_nothing_more_and_disarms() -> None:
+    """A downward push that grows past what the rotors can lift (6 x the weight) puts the
+    vehicle on the ground while its mission setpoint is 10 m up: the commander says it landed
+    off the plan, reports no further item reached, idles and disarms."""
+    push = {"model": "sinusoid", "frequency_hz": 0.01, "force_amplitude": [0.0, 0.0, -120.0]}
+    f = Flight(disturbance=push)  # -120 sin(0.02 pi t) N: past the 39 N of spare lift at 6 s
+    c = f.commander
+    c.mission.replace([takeoff(0, 10.0), waypoint(1, (10.0, 0.0, 10.0)),
+                       waypoint(2, (10.0, 10.0, 10.0)), waypoint(3, (0.0, 10.0, 10.0))])
+    c.arm()
+    c.set_mode(Mode.MISSION)
+    assert f.run(60, until=lambda: not c.armed)
+    texts = [t for _, t in c.events]
+    off_plan = next(i for i, t in enumerate(texts) if t.startswith("Landed off the plan"))
+    assert not any(t.startswith("Mission item") for t in texts[off_plan:])
+    assert texts[-1] == "Disarmed (landed)" and f.position[2] < 0.01
+    f.run(10)
+    assert [t for _, t in c.events] == texts  # lying there, it says nothing more

@@ -39,12 +39,11 @@ def test_a_file_without_a_family_is_hsmo_and_the_pid_file_is_its_defaults() -> N
 
 def test_pid_file_values_are_in_px4_units(tmp_path: Path) -> None:
     text = PID_GAINS.read_text()
-    for key, value in (("MPC_TILTMAX_AIR", 30), ("MC_YAWRATE_MAX", 90), ("MPC_XY_P", 1.5)):
+    for key, value in (("MC_YAWRATE_MAX", 90), ("MPC_XY_P", 1.5)):
         text = re.sub(rf"^{key} = [^#\n]*", f"{key} = {value} ", text, flags=re.MULTILINE)
     path = write(tmp_path, "pid.toml", text.replace('name = "px4_pid"', 'name = "pid"'))
     g = load_gains(path)
     assert isinstance(g, PidGains) and g.name == "pid"
-    assert g.tilt_max == pytest.approx(math.radians(30.0))
     assert g.yaw_rate_max == pytest.approx(math.radians(90.0))
     assert g.xy_p == 1.5 and g.z_p == PidGains().z_p
 
@@ -52,7 +51,8 @@ def test_pid_file_values_are_in_px4_units(tmp_path: Path) -> None:
 @pytest.mark.parametrize("text, expected", [
     ('family = "lqr"\n', "unknown gain family 'lqr'"),
     ('family = "pid"\nMPC_XY_Q = 1.0\n', "unknown PidGains parameter 'MPC_XY_Q'"),
-    ('family = "pid"\nMPC_TILTMAX_AIR = 95.0\n', "MPC_TILTMAX_AIR"),
+    ('family = "pid"\nMC_ROLLRATE_MAX = 2000.0\n', "MC_ROLLRATE_MAX"),
+    ('family = "pid"\nMPC_TILTMAX_AIR = 45.0\n', "MPC_TILTMAX_AIR is a flight setting now"),
     ('family = "pid"\nMC_ROLL_P = "fast"\n', "MC_ROLL_P must be a number"),
     ('family = "pid"\nMPC_XY_P = 1.0\n', "missing MPC_Z_P"),
 ])

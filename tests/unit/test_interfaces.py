@@ -22,9 +22,10 @@ from autopilot.estimation.truth import TruthEstimator
 from autopilot.mission.files import load_mission
 from autopilot.mission.targets import nav_targets
 from autopilot.navigation.planner import plan_trajectory
-from autopilot.navigation.reference import ReferenceFilter
+from autopilot.navigation.reference import TargetFollower
 from autopilot.navigation.setpoint import Setpoint, Trajectory, hold
 from autopilot.navigation.trajectory import SampledTrajectory
+from autopilot.settings import FlightSettings
 from mavlink_link.udp import UdpEndpoint
 from plant.build import build_plant
 from plant.model import PLANT_COLUMNS
@@ -86,6 +87,24 @@ def test_controller_rotor_speeds_stay_within_limits(kind: ControllerKind) -> Non
         assert all(0.0 <= w <= w_max for w in out.rotor_speeds)
         clipped += any(w in (0.0, w_max) for w in out.rotor_speeds)
     assert clipped, "the wild state should drive at least one rotor into a limit"
+
+
+@pytest.mark.parametrize("kind", KINDS, ids=lambda k: k.value)
+def test_controller_attitude_reference_keeps_the_tilt_limit(kind: ControllerKind) -> None:
+    """Whatever the setpoint asks, the attitude reference (phid, thetad) tilts the thrust axis
+    at most ``tilt_max`` (MPC_TILTMAX_AIR), and the limit is the one set on the controller."""
+    names = controller(kind).signal_names
+    roll, pitch = names.index("phid"), names.index("thetad")
+    far = hold((50.0, -30.0, 2.0), 0.0)  # 58 m away sideways: Eq. 7 alone would lie flat
+    for limit_deg in (20.0, 45.0):
+        c = controller(kind)
+        c.tilt_max = math.radians(limit_deg)
+        worst = 0.0
+        for k in range(50):
+            out = c.update(k * 1e-3, HOVER, far)
+            phi, theta = out.signals[roll], out.signals[pitch]
+            worst = max(worst, math.degrees(math.acos(math.cos(phi) * math.cos(theta))))
+        assert limit_deg - 0.5 < worst <= limit_deg + 1e-6  # the wild setpoint hits the limit
 
 
 @pytest.mark.parametrize("kind", KINDS, ids=lambda k: k.value)
@@ -201,14 +220,15 @@ def test_sampled_trajectory_is_continuous_at_its_rows() -> None:
 def test_waypoint_trajectory_is_continuous_between_segments() -> None:
     mission = load_mission(PLANS / "takeoff_square_land.waypoints")
     home = Home()
-    traj = plan_trajectory(nav_targets(mission.items, home), (0.0, 0.0, 0.0), 0.0)
+    traj = plan_trajectory(nav_targets(mission.items, home), hold((0.0, 0.0, 0.0), 0.0))
     assert traj.duration == pytest.approx(traj.segments[-1].end) and traj.duration > 10.0
     assert_continuous_at(traj, [s.end for s in traj.segments])
     assert traj.sample(traj.duration).velocity == (0.0, 0.0, 0.0)
 
 
-def test_reference_filter_is_a_smooth_setpoint_source_that_settles() -> None:
-    f = ReferenceFilter((0.0, 0.0, 2.0), (1.0, 0.0, 0.0), 0.0)
+def test_offboard_follower_is_a_smooth_setpoint_source_that_settles() -> None:
+    f = TargetFollower(Setpoint((0.0, 0.0, 2.0), (1.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0),
+                       FlightSettings().limits)
     f.set_target((3.0, -2.0, 4.0), math.radians(90.0))
     assert f.duration == math.inf
     samples = [f.sample(0.001 * k) for k in range(20_000)]

@@ -181,7 +181,16 @@ SIMPLE = {"type": "SimpleItem", "command": 16, "frame": 3, "autoContinue": True}
         ('{"fileType": "Mission", "version": 1}', "fileType is not 'Plan'"),
         (
             plan_text([{"type": "ComplexItem", "complexItemType": "survey"}]),
-            "mission item 0: complex item 'survey' is not supported; only simple items",
+            "mission item 0: survey has no TransectStyleComplexItem 'Items'",
+        ),
+        (
+            plan_text([{"type": "ComplexItem", "complexItemType": "StructureScan"}]),
+            "mission item 0: complex item 'StructureScan' is not supported",
+        ),
+        (
+            plan_text([{**SIMPLE, "command": 177, "frame": 2,
+                        "params": [9, 1, 0, 0, 0, 0, 0]}]),
+            "mission item 0: DO_JUMP to doJumpId 9, which no item has",
         ),
         (
             plan_text([{**SIMPLE, "params": [0, 0, 0]}]),
@@ -213,7 +222,7 @@ def item(command: int = MAV_CMD_NAV_WAYPOINT, frame: int = REL, **fields: float)
 @pytest.mark.parametrize(
     ("bad", "result"),
     [
-        (item(command=mavlink.MAV_CMD_DO_JUMP), mavlink.MAV_MISSION_UNSUPPORTED),
+        (item(command=mavlink.MAV_CMD_NAV_LOITER_UNLIM), mavlink.MAV_MISSION_UNSUPPORTED),
         (item(mission_type=mavlink.MAV_MISSION_TYPE_FENCE), mavlink.MAV_MISSION_UNSUPPORTED),
         (item(frame=mavlink.MAV_FRAME_LOCAL_NED), mavlink.MAV_MISSION_UNSUPPORTED_FRAME),
         (item(frame=mavlink.MAV_FRAME_MISSION), mavlink.MAV_MISSION_UNSUPPORTED_FRAME),

@@ -95,40 +95,52 @@ def test_allocate_inverts_eq1_for_feasible_wrenches(vehicle):
                                    rtol=1e-9, atol=1e-12 * np.abs(wrench).max())
 
 
-def test_negative_squared_speed_is_clipped_to_zero(vehicle):
+def _saturated(vehicle, omega) -> int:
+    """How many rotors sit at a limit (0 or omega_max)."""
+    return sum(w in (0.0, vehicle.max_rotor_speed) for w in omega)
+
+
+def test_yaw_gives_way_first(vehicle):
+    """A yaw torque the rotors cannot add to the tilt torques is cut to what fits; lift, roll
+    and pitch torques stay exact."""
+    weight = vehicle.mass * vehicle.gravity
+    tx, ty = 0.05 * weight * vehicle.arm_length, -0.03 * weight * vehicle.arm_length
+    tz = 2.0 * weight * vehicle.yaw_coefficient / vehicle.lift_coefficient  # far too much
+    assert min(rotor_speeds_squared(vehicle, weight, tx, ty, tz)) < 0
+    omega = allocate(vehicle, weight, tx, ty, tz)
+    lift, *torque = rotor_wrench(vehicle, omega)
+    assert lift == pytest.approx(weight, rel=1e-9)
+    assert torque[:2] == pytest.approx([tx, ty], rel=1e-9)
+    assert 0.0 < torque[2] < tz and _saturated(vehicle, omega) >= 1  # as much yaw as fits
+
+
+def test_then_the_lift_moves_so_roll_and_pitch_fit(vehicle):
+    """A roll torque that needs a negative squared speed at this lift is still produced in
+    full: the lift rises as little as it must (the attitude before the height)."""
     hover_lift = vehicle.mass * vehicle.gravity
-    k_l, arm = vehicle.lift_coefficient, vehicle.arm_length
-    # tau_x so large that rotor 4 would need omega^2 < 0: w4^2 = U/(4 k_L) - tau_x/(2 l k_L)
-    tx = 0.8 * hover_lift * arm  # w4^2 = U/k_L (0.25 - 0.4) < 0
-    sq = rotor_speeds_squared(vehicle, hover_lift, tx, 0.0, 0.0)
-    assert sq[3] == pytest.approx(hover_lift / k_l * (0.25 - 0.4), rel=1e-12)
-    assert sq[3] < 0
-    omega = allocate(vehicle, hover_lift, tx, 0.0, 0.0)
-    assert omega[3] == 0.0
-    expected_w2 = math.sqrt(hover_lift / (4 * k_l) + tx / (2 * arm * k_l))
-    assert omega[1] == pytest.approx(expected_w2, rel=1e-12)
-    assert omega[0] == pytest.approx(math.sqrt(hover_lift / (4 * k_l)), rel=1e-12)
-    assert omega[2] == pytest.approx(math.sqrt(hover_lift / (4 * k_l)), rel=1e-12)
+    tx = 0.8 * hover_lift * vehicle.arm_length  # rotor 4 would need U/k_L (0.25 - 0.4) < 0
+    assert rotor_speeds_squared(vehicle, hover_lift, tx, 0.0, 0.0)[3] < 0
+    omega = allocate(vehicle, hover_lift, tx, 0.0, 0.3)
+    lift, *torque = rotor_wrench(vehicle, omega)
+    assert torque[0] == pytest.approx(tx, rel=1e-9) and torque[1] == pytest.approx(0.0, abs=1e-9)
+    assert torque[2] == pytest.approx(0.0, abs=1e-12)  # yaw went first
+    assert omega[3] == 0.0 and lift > hover_lift  # raised just enough
     assert all(0.0 <= w <= vehicle.max_rotor_speed for w in omega)
 
 
-def test_squared_speed_above_limit_is_clipped_to_max(vehicle):
+def test_last_roll_and_pitch_shrink_together_and_lift_is_centred(vehicle):
     w_max = vehicle.max_rotor_speed
-    k_l = vehicle.lift_coefficient
-    lift = 4 * k_l * (1.5 * w_max) ** 2  # every rotor would need 1.5 omega_max
-    omega = allocate(vehicle, lift, 0.0, 0.0, 0.0)
-    assert omega == (w_max, w_max, w_max, w_max)
-    # mixed: one rotor above the limit, one below zero, two in range
+    k_l, arm = vehicle.lift_coefficient, vehicle.arm_length
     lift = 4 * k_l * (0.9 * w_max) ** 2
-    arm = vehicle.arm_length
-    # 0.5 tau_y / (l k_L) = 1.8 omega_max^2: w1^2 = (0.81 - 1.8) omega_max^2 < 0 and
-    # w3^2 = (0.81 + 1.8) omega_max^2 > omega_max^2
-    ty = 3.6 * arm * k_l * w_max**2
-    omega = allocate(vehicle, lift, 0.0, ty, 0.0)
-    assert omega[0] == 0.0
-    assert omega[2] == w_max
-    assert omega[1] == pytest.approx(0.9 * w_max, rel=1e-12)
-    assert omega[3] == pytest.approx(0.9 * w_max, rel=1e-12)
+    # 0.5 tau / (l k_L) = 1.8 omega_max^2 on both axes: a spread the rotors cannot span
+    tx = ty = 3.6 * arm * k_l * w_max**2
+    omega = allocate(vehicle, lift, tx, ty, 0.0)
+    _, *torque = rotor_wrench(vehicle, omega)
+    assert torque[0] == pytest.approx(torque[1], rel=1e-9) and torque[0] > 0  # direction kept
+    assert max(omega) == pytest.approx(w_max) and min(omega) == pytest.approx(0.0, abs=1e-4)
+    # every rotor above the limit: all at the limit
+    omega = allocate(vehicle, 4 * k_l * (1.5 * w_max) ** 2, 0.0, 0.0, 0.0)
+    assert omega == (w_max, w_max, w_max, w_max)
 
 
 def test_hover_gives_equal_speeds_at_hover_rotor_speed(vehicle):

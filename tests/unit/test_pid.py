@@ -10,6 +10,7 @@ import pytest
 
 from autopilot.control.gains import PidGains
 from autopilot.control.pid import attitude_error, attitude_setpoint, limit_tilt, thrust_direction
+from autopilot.settings import FlightSettings
 from sitl.common.frames import quaternion_from_euler, rotate
 
 
@@ -51,7 +52,7 @@ def test_attitude_error_puts_tilt_first_and_weights_the_heading() -> None:
 
 
 def test_pid_gains_are_checked_against_their_declarations() -> None:
-    with pytest.raises(ValueError, match="MPC_TILTMAX_AIR"):
-        PidGains(tilt_max=math.radians(95.0))
+    with pytest.raises(ValueError, match="MPC_TILTMAX_AIR"):  # the envelope's, not a gain
+        FlightSettings(tilt_max=math.radians(95.0))
     with pytest.raises(ValueError, match="MPC_THR_MIN"):
         PidGains(thrust_min=0.5, thrust_max=0.5)

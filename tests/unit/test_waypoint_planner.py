@@ -22,7 +22,9 @@ from autopilot.mission.items import (
 )
 from autopilot.mission.targets import nav_targets
 from autopilot.navigation.planner import WaypointTrajectory, plan_trajectory
+from autopilot.navigation.setpoint import hold
 from autopilot.navigation.targets import Land
+from autopilot.settings import FlightSettings
 from sitl.common.frames import Home
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions" / "plans"
@@ -56,9 +58,11 @@ def square() -> list[MissionItem]:
     ]
 
 
-def plan(items: list[MissionItem], start_yaw: float = 0.0, **kwargs: float) -> WaypointTrajectory:
-    """Plan ``items`` from rest at home, converted to targets as the commander does."""
-    return plan_trajectory(nav_targets(items, Home(*HOME)), (0.0, 0.0, 0.0), start_yaw, **kwargs)
+def plan(items: list[MissionItem], start_yaw: float = 0.0, **settings: float) -> WaypointTrajectory:
+    """Plan ``items`` from rest at home, converted to targets as the commander does, with
+    these FlightSettings fields changed."""
+    return plan_trajectory(nav_targets(items, Home(*HOME)), hold((0.0, 0.0, 0.0), start_yaw),
+                           FlightSettings(**settings))
 
 
 def samples(trajectory: WaypointTrajectory) -> tuple[np.ndarray, ...]:
@@ -89,7 +93,8 @@ def test_position_velocity_acceleration_continuous_and_consistent() -> None:
     np.testing.assert_allclose(
         np.diff(np.unwrap(yaw)) / DT, (yaw_rate[1:] + yaw_rate[:-1]) / 2, atol=1e-4
     )
-    assert np.linalg.norm(acc, axis=1).max() <= 2.0 + 1e-9
+    assert np.hypot(acc[:, 0], acc[:, 1]).max() <= 2.0 + 1e-9  # MPC_ACC_HOR
+    assert np.abs(acc[:, 2]).max() <= 3.0 + 1e-9  # MPC_ACC_DOWN_MAX (below MPC_ACC_UP_MAX)
 
 
 def test_continuous_exactly_at_segment_boundaries() -> None:
@@ -188,14 +193,14 @@ def test_example_missions_plan() -> None:
         mission = load_mission(MISSIONS / name)
         assert mission.home is not None
         targets = nav_targets(mission.items, Home(*mission.home))
-        trajectory = plan_trajectory(targets, (0.0, 0.0, 0.0), 0.0)
+        trajectory = plan_trajectory(targets, hold((0.0, 0.0, 0.0), 0.0))
         assert trajectory.sample(trajectory.duration).position[2] == pytest.approx(0.0)
         assert len(trajectory.item_reached_times()) == len(mission.items)
 
 
 def test_rejects_unsupported_items() -> None:
-    bad = MissionItem(0, REL, mavlink.MAV_CMD_DO_JUMP)
-    with pytest.raises(ValueError, match="MAV_CMD_DO_JUMP is not supported"):
+    bad = MissionItem(0, REL, mavlink.MAV_CMD_NAV_LOITER_TURNS)
+    with pytest.raises(ValueError, match="MAV_CMD_NAV_LOITER_TURNS is not supported"):
         plan([bad])
 
 
@@ -211,7 +216,7 @@ def test_big_turn_on_a_short_leg_slows_the_leg_down() -> None:
 
 def test_land_here_descends_vertically_from_the_start() -> None:
     start = (12.3456789, -9.87654321, 4.0)  # any position, not one on the 1e-7 deg grid
-    trajectory = plan_trajectory([Land()], start, 0.3)
+    trajectory = plan_trajectory([Land()], hold(start, 0.3))
     _, pos, *_ = samples(trajectory)
     assert (pos[:, :2] == start[:2]).all()  # exactly: no horizontal leg at all
     assert pos[-1, 2] == 0.0
