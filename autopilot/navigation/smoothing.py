@@ -29,6 +29,7 @@ from autopilot.navigation.setpoint import Setpoint
 from sitl.common.frames import Vector3, wrap_pi
 
 _EPS = 1e-9
+_END_TOLERANCE = 1e-9  # m: how close to its target an AxisMove must end
 MIN_SHARE = 0.1  # of a horizontal limit an axis keeps when the motion is across it
 
 
@@ -178,13 +179,14 @@ class AxisMove:
             if short(end) or abs(end) < _EPS:
                 cruise = -end / w if abs(w) > _EPS else 0.0
                 return cls(first, cruise, _shifted(stop, -end), target, vt)
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            if phases(mid)[2] > 0.0:
-                hi = mid
+        for _ in range(60):  # the end is within a nanometre long before 60 halvings
+            first, stop, end = phases(0.5 * (lo + hi))
+            if abs(end) < _END_TOLERANCE:
+                break
+            if end > 0.0:
+                hi = 0.5 * (lo + hi)
             else:
-                lo = mid
-        first, stop, end = phases(0.5 * (lo + hi))
+                lo = 0.5 * (lo + hi)
         return cls(first, 0.0, stop, target, vt)
 
     @property
