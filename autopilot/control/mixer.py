@@ -6,8 +6,9 @@ demand is desaturated in a fixed order, as PX4's control allocation does (yaw ha
 priority there too):
 
 1. the yaw torque is reduced (to zero if need be): a heading error is harmless;
-2. the collective lift is shifted, as little as possible, so the roll and pitch torques fit
-   (PX4's "airmode" for roll and pitch): the attitude is held before the height;
+2. the collective lift is shifted, as little as possible, up or down, so the roll and pitch
+   torques fit (PX4's MC_AIRMODE 1, "roll/pitch"; its default 0 only lowers the thrust): the
+   attitude is held before the height;
 3. if the roll and pitch torques alone span more than the rotors' range, they are scaled down
    together (the direction of the tilt correction is kept) and the lift centred in the range.
 
