@@ -72,7 +72,8 @@ class AxisProfile:
         """The fastest change from velocity ``v0`` and acceleration ``a0`` to ``v_end`` at zero
         acceleration, with |jerk| <= ``jerk`` and the acceleration within [-acc_neg, acc_pos]
         (an ``a0`` outside is first brought back inside)."""
-        # The velocity reached if the acceleration were brought to zero at once:
+        # The velocity reached if the acceleration were brought to zero as fast as the jerk
+        # allows, starting now:
         v_settle = v0 + a0 * abs(a0) / (2.0 * jerk)
         if abs(v_end - v_settle) < _EPS:
             return cls(p0, v0, a0, (0.0, 0.0, -math.copysign(jerk, a0)),
