@@ -25,6 +25,7 @@ from autopilot.gcs.server import GcsServer
 from autopilot.gcs.signing import Signing, SigningKeyError
 from autopilot.gcs.telemetry import VehicleView
 from autopilot.mission.files import MissionFileError, load_mission
+from autopilot.mission.store import FENCE, RALLY
 from autopilot.runner import Autopilot, AutopilotConfig
 from autopilot.settings import FlightSettings
 from sitl.common.config import ConfigError
@@ -147,6 +148,9 @@ def main(argv: list[str] | None = None) -> int:
         gcs = GcsServer(link, commander, view, param_server, missions, CAPABILITIES,
                         _storage(table, param_server, args.params))
         _say_link(link)
+    if mission is not None:  # a .plan's geofence and rally points, as if uploaded
+        commander.mission.replace(mission.fence, FENCE)
+        commander.mission.replace(mission.rally, RALLY)
     autopilot = Autopilot(stack, config, view, gcs)
     signal.signal(signal.SIGTERM, lambda *_: autopilot.stop())
     signal.signal(signal.SIGINT, lambda *_: autopilot.stop())

@@ -191,6 +191,11 @@ class CommandHandler:
             if reason is not None:
                 return M.MAV_RESULT_DENIED, f"Reposition denied: {reason}"
         yaw = None if math.isnan(msg.param4) else yaw_from_ned(msg.param4)
+        if yaw is None and target.lat is None and target.lon is None and target.altitude is None:
+            # QGroundControl's pause (every coordinate and the yaw NaN): nothing changes but the
+            # motion, so stop where the brake ends (PX4 holds at its current position) instead
+            # of flying back to where the pause came
+            return self._result(c.reposition(None, None))
         return self._result(c.reposition(position, yaw))
 
     def _local(self, target: GlobalTarget, here: Vector3) -> Vector3:

@@ -20,7 +20,7 @@ from autopilot.gcs.commands import CommandHandler
 from autopilot.gcs.link import Channel, GcsLink, Peer
 from autopilot.gcs.telemetry import Telemetry, VehicleView
 from sitl.common.frames import euler_from_quaternion, wrap_pi
-from tests.unit.test_commander import SCENARIO, Flight
+from tests.unit.inprocess import SCENARIO, Flight
 
 HOME = SCENARIO.home
 INT32_MAX = 2**31 - 1
@@ -138,6 +138,23 @@ def test_reposition_yaw_is_in_radians(station: Station, flying: Flight) -> None:
     flying.run(6)
     assert wrap_pi(yaw_of(flying) - (-math.pi / 2)) == pytest.approx(0.0, abs=0.02)  # NWU
     assert flying.position == pytest.approx((0.0, 0.0, 10.0), abs=0.1)  # NaN: unchanged
+
+
+def test_qgc_pause_stops_ahead_instead_of_flying_back(station: Station, flying: Flight) -> None:
+    """QGroundControl's pause is DO_REPOSITION with every coordinate NaN: the vehicle brakes
+    and holds where it comes to rest, within the tilt limit, not back where it was paused."""
+    north = round((HOME.lat_deg + math.degrees(60.0 / 6_378_137.0)) * 1e7)
+    result, _ = station.command(reposition_int(M.MAV_FRAME_GLOBAL_INT, north,
+                                               round(HOME.lon_deg * 1e7), HOME.alt_m + 10.0))
+    assert result == M.MAV_RESULT_ACCEPTED
+    assert flying.run(30, until=lambda: flying.speed() > 4.0)
+    paused_at = flying.position[0]
+    result, texts_ = station.command(long(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, NAN, NAN, NAN, NAN))
+    assert result == M.MAV_RESULT_ACCEPTED
+    flying.run(8)
+    assert flying.speed() < 0.05
+    assert flying.position[0] > paused_at + 1.0  # braked forward, did not fly back
+    assert math.degrees(flying.max_tilt) < math.degrees(flying.commander.settings.tilt_max)
 
 
 def test_command_int_relative_altitude_and_int32_max_unchanged(station: Station,
