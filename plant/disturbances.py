@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from sitl.common.airframe import VehicleParams
-from sitl.common.config import ConfigError, read_vector3
+from sitl.common.config import ConfigError, check_keys, read_number, read_vector3
 from sitl.common.frames import Vector3
 
 ZERO: Vector3 = (0.0, 0.0, 0.0)
@@ -91,35 +91,53 @@ class SumDisturbance:
         return (fx, fy, fz), (mx, my, mz)
 
 
-def _vector(cfg: Mapping[str, Any], key: str) -> Vector3:
-    return read_vector3(cfg, key, "disturbance")
+MAX_FORCE_N = 10_000.0
+MAX_TORQUE_N_M = 1_000.0
+MAX_FREQUENCY_HZ = 10_000.0
+_KEYS = {
+    "none": set(), "zhao2020_sec41": set(), "constant": {"force", "torque"},
+    "sinusoid": {"frequency_hz", "phase_rad", "force_offset", "force_amplitude",
+                 "torque_offset", "torque_amplitude"},
+    "sum": {"terms"},
+}
 
 
-def disturbance_from_config(cfg: Mapping[str, Any], vehicle: VehicleParams) -> Disturbance:
-    """Build a disturbance model from a scenario's ``[plant.disturbance]`` table."""
+def _force(cfg: Mapping[str, Any], key: str, where: str) -> Vector3:
+    return read_vector3(cfg, key, where, low=-MAX_FORCE_N, high=MAX_FORCE_N)
+
+
+def _torque(cfg: Mapping[str, Any], key: str, where: str) -> Vector3:
+    return read_vector3(cfg, key, where, low=-MAX_TORQUE_N_M, high=MAX_TORQUE_N_M)
+
+
+def disturbance_from_config(cfg: Mapping[str, Any], vehicle: VehicleParams,
+                            where: str = "[plant.disturbance]") -> Disturbance:
+    """Build a disturbance model from a scenario's ``[plant.disturbance]`` table; every value
+    finite and within its bound, errors naming ``where``."""
     model = cfg.get("model", "none")
+    if not isinstance(model, str) or model not in _KEYS:
+        raise ConfigError(f"{where}: unknown disturbance model {model!r} "
+                          "(expected none, zhao2020_sec41, constant, sinusoid or sum)")
+    check_keys(cfg, {"model", *_KEYS[model]}, where)
     if model == "none":
         return NoDisturbance()
     if model == "zhao2020_sec41":
         return Zhao2020Disturbance(vehicle.jx, vehicle.jy, vehicle.jz)
     if model == "constant":
-        return ConstantDisturbance(_vector(cfg, "force"), _vector(cfg, "torque"))
+        return ConstantDisturbance(_force(cfg, "force", where), _torque(cfg, "torque", where))
     if model == "sinusoid":
-        try:
-            frequency = float(cfg["frequency_hz"])
-            phase = float(cfg.get("phase_rad", 0.0))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ConfigError(f"sinusoid disturbance needs a numeric frequency_hz: {exc}") from exc
         return SinusoidalDisturbance(
-            frequency, _vector(cfg, "force_offset"), _vector(cfg, "force_amplitude"),
-            _vector(cfg, "torque_offset"), _vector(cfg, "torque_amplitude"), phase,
+            read_number(cfg, "frequency_hz", where, low=0.0, high=MAX_FREQUENCY_HZ),
+            _force(cfg, "force_offset", where), _force(cfg, "force_amplitude", where),
+            _torque(cfg, "torque_offset", where), _torque(cfg, "torque_amplitude", where),
+            read_number(cfg, "phase_rad", where, default=0.0, low=-1e3, high=1e3),
         )
-    if model == "sum":
-        terms = cfg.get("terms", [])
-        if not isinstance(terms, list) or not terms:
-            raise ConfigError("a 'sum' disturbance needs a non-empty list of [[terms]]")
-        return SumDisturbance(tuple(disturbance_from_config(t, vehicle) for t in terms))
-    raise ConfigError(
-        f"unknown disturbance model {model!r} "
-        "(expected none, zhao2020_sec41, constant, sinusoid or sum)"
-    )
+    terms = cfg.get("terms")
+    if not isinstance(terms, list) or not terms or len(terms) > 100:
+        raise ConfigError(f"{where}: a 'sum' needs a list of 1 to 100 [[terms]] tables")
+    out = []
+    for i, term in enumerate(terms):
+        if not isinstance(term, Mapping):
+            raise ConfigError(f"{where}.terms[{i}] must be a table, got {term!r}")
+        out.append(disturbance_from_config(term, vehicle, f"{where}.terms[{i}]"))
+    return SumDisturbance(tuple(out))

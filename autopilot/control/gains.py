@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from autopilot.parameters import ParamSpec, check_declared, declared, param
-from sitl.common.config import ConfigError, read_toml
+from sitl.common.config import ConfigError, check_keys, read_string, read_toml
 
 Triple = tuple[float, float, float]
 
@@ -105,10 +105,9 @@ _SECTIONS = {
 def _load_hsmo(path: Path, data: dict[str, Any]) -> Gains:
     """An HSMO gain file; every gain must be in it (a truncated file is not a gain set). The
     ranges are the fields' declarations."""
-    if "observer_input" not in data:
-        raise ConfigError(f"{path}: missing key 'observer_input'")
-    values: dict[str, Any] = {"name": str(data.get("name", path.stem)),
-                              "observer_input": str(data["observer_input"])}
+    check_keys(data, {"family", "name", "observer_input", *_SECTIONS}, f"{path}")
+    values: dict[str, Any] = {"name": read_string(data, "name", f"{path}", default=path.stem),
+                              "observer_input": read_string(data, "observer_input", f"{path}")}
     specs = {f.name: spec for f, spec in declared(Gains)}
     for section, keys in _SECTIONS.items():
         table = data.get(section)
@@ -259,7 +258,7 @@ def _load_declared(cls: type[PidGains], path: Path, data: dict[str, Any]) -> Pid
     """A dataclass declared with ``param()`` from a flat table of its parameter names, the
     values in wire units (as PX4 and the parameter table show them)."""
     by_name = {spec.names[0]: (f.name, spec) for f, spec in declared(cls)}
-    values: dict[str, object] = {"name": str(data.get("name", path.stem))}
+    values: dict[str, object] = {"name": read_string(data, "name", f"{path}", default=path.stem)}
     for key, value in data.items():
         if key in ("family", "name"):
             continue
@@ -292,7 +291,7 @@ def _read(path: Path) -> dict[str, Any]:
 
 def _family(path: Path, data: dict[str, Any]) -> str:
     family = data.get("family", "hsmo")
-    if family not in FAMILIES:
+    if not isinstance(family, str) or family not in FAMILIES:
         names = ", ".join(FAMILIES)
         raise ConfigError(f"{path}: unknown gain family {family!r} (expected one of: {names})")
     return family

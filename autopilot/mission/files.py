@@ -29,7 +29,10 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.gcs.missions import MAX_ITEMS
 from autopilot.mission.items import MAV_CMD_NAV_WAYPOINT, MissionItem, validate_item
+from sitl.common.config import ConfigError, read_text
+from sitl.common.scenario import load_home
 
 _WPL_HEADER = "QGC WPL 110"
 _WPL_COLUMNS = (
@@ -59,8 +62,23 @@ class Mission:
     hover_speed: float | None = None  # .plan only, m/s (multicopter mission speed)
 
 
-class MissionFileError(ValueError):
+class MissionFileError(ConfigError):
     """A mission file cannot be used; the message names the file, the place and the problem."""
+
+
+def _read_text(path: Path, what: str) -> str:
+    """The file as UTF-8 text; a missing, unreadable or non-UTF-8 file is a MissionFileError."""
+    try:
+        return read_text(path, what)
+    except ConfigError as exc:
+        raise MissionFileError(str(exc)) from exc
+
+
+def _check_count(path: Path, count: int) -> None:
+    """A file holds at most as many items as an upload may (``MAX_ITEMS``)."""
+    if count > MAX_ITEMS:
+        raise MissionFileError(f"{path}: {count} mission items, more than the {MAX_ITEMS} the "
+                               "vehicle stores")
 
 
 def load_mission(path: str | Path) -> Mission:
@@ -78,9 +96,17 @@ def save_mission(mission: Mission, path: str | Path) -> None:
         save_waypoints(mission, path)
 
 
-def _home_or_none(lat: float, lon: float, alt: float) -> tuple[float, float, float] | None:
-    """Ground stations write 0, 0 when no home is known; treat that as no home."""
-    return None if lat == 0.0 and lon == 0.0 else (lat, lon, alt)
+def _home_or_none(path: Path, lat: float, lon: float,
+                  alt: float) -> tuple[float, float, float] | None:
+    """The planned home, checked; ground stations write 0, 0 when no home is known, which is
+    no home."""
+    if lat == 0.0 and lon == 0.0:
+        return None
+    try:
+        load_home({"lat_deg": lat, "lon_deg": lon, "alt_m": alt}, f"{path}: planned home")
+    except ConfigError as exc:
+        raise MissionFileError(str(exc)) from exc
+    return (lat, lon, alt)
 
 
 def _checked(path: Path, where: str, item: MissionItem) -> MissionItem:
@@ -103,10 +129,15 @@ def _is_number(value: Any) -> bool:
 def load_plan(path: str | Path) -> Mission:
     """Load the mission section of a QGroundControl ``.plan`` file (fence/rally are ignored)."""
     path = Path(path)
+    text = _read_text(path, "mission plan")
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(text, parse_constant=_no_constant)
     except json.JSONDecodeError as exc:
         raise MissionFileError(f"{path}: line {exc.lineno}: invalid JSON: {exc.msg}") from exc
+    except RecursionError as exc:
+        raise MissionFileError(f"{path}: JSON nested too deeply") from exc
+    except ValueError as exc:
+        raise MissionFileError(f"{path}: {exc}") from exc
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         raise MissionFileError(f"{path}: not a QGroundControl plan (fileType is not 'Plan')")
     if doc.get("version") != 1:
@@ -122,6 +153,7 @@ def load_plan(path: str | Path) -> Mission:
     if not isinstance(entries, list):
         raise MissionFileError(f"{path}: mission 'items' must be a list")
 
+    _check_count(path, len(entries))
     items = [_plan_item(path, seq, entry) for seq, entry in enumerate(entries)]
     speeds = {}
     for key in ("cruiseSpeed", "hoverSpeed"):
@@ -130,6 +162,11 @@ def load_plan(path: str | Path) -> Mission:
             raise MissionFileError(f"{path}: mission '{key}' must be a number, got {value!r}")
         speeds[key] = None if value is None else float(value)
     return Mission(items, _plan_home(path, mission), speeds["cruiseSpeed"], speeds["hoverSpeed"])
+
+
+def _no_constant(name: str) -> float:
+    """JSON has no NaN or Infinity (Python's reader would take them): refuse them."""
+    raise ValueError(f"{name} is not a JSON number")
 
 
 def _plan_home(path: Path, mission: dict[str, Any]) -> tuple[float, float, float] | None:
@@ -141,7 +178,7 @@ def _plan_home(path: Path, mission: dict[str, Any]) -> tuple[float, float, float
         raise MissionFileError(
             f"{path}: plannedHomePosition must be [lat, lon, alt] numbers, got {home!r}"
         )
-    return _home_or_none(float(home[0]), float(home[1]), float(home[2]))
+    return _home_or_none(path, float(home[0]), float(home[1]), float(home[2]))
 
 
 def _plan_item(path: Path, seq: int, entry: Any) -> MissionItem:
@@ -224,7 +261,7 @@ def _plan_entry(seq: int, item: MissionItem) -> dict[str, Any]:
 def load_waypoints(path: str | Path) -> Mission:
     """Load a ``QGC WPL 110`` file; row 0 is the home position, the rest are items 0..n-1."""
     path = Path(path)
-    lines = path.read_text(encoding="utf-8").splitlines()
+    lines = _read_text(path, "WPL mission").splitlines()
     header = lines[0].split() if lines else []
     if header not in (["QGC", "WPL", "110"], ["QGC", "WPL", "120"]):
         first = lines[0] if lines else ""
@@ -238,9 +275,10 @@ def load_waypoints(path: str | Path) -> Mission:
         row = _wpl_row(path, number, line)
         if home_row_pending:
             home_row_pending = False
-            mission.home = _home_or_none(row[8], row[9], row[10])
+            mission.home = _home_or_none(path, row[8], row[9], row[10])
             continue
         seq = len(mission.items)
+        _check_count(path, seq + 1)
         where = f"line {number} (item {seq})"
         try:
             item = MissionItem.from_params(

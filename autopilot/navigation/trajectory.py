@@ -10,13 +10,38 @@ holds that row's position and yaw at rest.
 from __future__ import annotations
 
 import bisect
+import math
 from pathlib import Path
 
 import numpy as np
 from scipy.interpolate import PPoly, make_interp_spline
 
 from autopilot.navigation.setpoint import Setpoint, hold
-from sitl.common.config import ConfigError
+from sitl.common.config import ConfigError, read_text
+
+MAX_ROWS = 1_000_000
+# Bound of each column's magnitude: t [s] (a week), x, y, z [m] from home, yaw [rad] unwrapped.
+BOUNDS = (7 * 24 * 3600.0, 10_000.0, 10_000.0, 10_000.0, 1_000.0)
+
+
+def _row(path: Path, number: int, line: str) -> list[float]:
+    """One data row: five finite numbers within :data:`BOUNDS`, t not negative."""
+    fields = line.split(",")
+    if len(fields) != 5:
+        raise ConfigError(f"{path}: line {number}: expected 5 values, got {len(fields)}")
+    row = []
+    for name, text, bound in zip(SampledTrajectory.COLUMNS, fields, BOUNDS, strict=True):
+        try:
+            value = float(text)
+        except ValueError:
+            raise ConfigError(f"{path}: line {number}: {name} is not a number: "
+                              f"{text.strip()!r}") from None
+        low = 0.0 if name == "t" else -bound
+        if not (math.isfinite(value) and low <= value <= bound):
+            raise ConfigError(f"{path}: line {number}: {name} = {text.strip()} is outside "
+                              f"[{low:g}, {bound:g}]")
+        row.append(value)
+    return row
 
 
 class SampledTrajectory:
@@ -47,22 +72,17 @@ class SampledTrajectory:
 
     @staticmethod
     def from_csv(path: str | Path) -> SampledTrajectory:
-        """Load a trajectory file; comment lines start with '#'. Raises ConfigError."""
+        """Load a trajectory file; comment lines start with '#'. Every value must be a finite
+        number within :data:`BOUNDS`. Raises ConfigError naming the file and line."""
         path = Path(path)
-        try:
-            with open(path) as f:
-                lines = [ln for ln in f if ln.strip() and not ln.lstrip().startswith("#")]
-        except OSError as exc:
-            raise ConfigError(f"{path}: cannot read trajectory: {exc}") from exc
-        header = [h.strip() for h in lines[0].split(",")] if lines else []
+        lines = [(n, ln) for n, ln in enumerate(read_text(path, "trajectory").splitlines(), 1)
+                 if ln.strip() and not ln.lstrip().startswith("#")]
+        header = [h.strip() for h in lines[0][1].split(",")] if lines else []
         if tuple(header) != SampledTrajectory.COLUMNS:
             raise ConfigError(f"{path}: header must be 't,x,y,z,yaw', got {','.join(header)!r}")
-        try:
-            data = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
-        except ValueError as exc:
-            raise ConfigError(f"{path}: non-numeric value: {exc}") from exc
-        if data.ndim != 2 or data.shape[1] != 5:
-            raise ConfigError(f"{path}: every row needs 5 values")
+        if len(lines) - 1 > MAX_ROWS:
+            raise ConfigError(f"{path}: more than {MAX_ROWS} rows")
+        data = np.array([_row(path, n, ln) for n, ln in lines[1:]]).reshape(-1, 5)
         try:
             return SampledTrajectory(data[:, 0], data[:, 1:])
         except ConfigError as exc:

@@ -10,10 +10,18 @@ seen from above, 2 and 4 clockwise.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
-from sitl.common.config import ConfigError, read_toml
+from sitl.common.config import (
+    REQUIRED,
+    ConfigError,
+    check_keys,
+    read_number,
+    read_string,
+    read_table,
+    read_toml,
+)
 from sitl.common.frames import RAD_S_TO_RPM
 
 
@@ -43,27 +51,43 @@ class VehicleParams:
         return math.sqrt(self.mass * self.gravity / (4 * self.lift_coefficient))
 
 
+# Physical range of each vehicle value (every one must also be positive): wide enough for any
+# multicopter from a 20 g toy to a 1 t cargo drone, narrow enough to refuse a typo like 1e308.
+VEHICLE_RANGES: dict[str, float] = {
+    "mass": 1000.0, "jx": 1000.0, "jy": 1000.0, "jz": 1000.0, "arm_length": 10.0,
+    "lift_coefficient": 1.0, "yaw_coefficient": 1.0, "drag_coefficient": 100.0,
+    "max_rotor_speed": 20_000.0, "gravity": 100.0,
+}
+
+
 def load_vehicle(path: str | Path) -> VehicleParams:
-    """Read a vehicle TOML file; every number must be positive. Raises :class:`ConfigError`."""
+    """Read a vehicle TOML file; every number must be positive and within its physical range
+    (:data:`VEHICLE_RANGES`), and the rotors must be able to lift the weight. Raises
+    :class:`ConfigError` naming the file and the key."""
     path = Path(path)
     data = read_toml(path, "vehicle file")
-    body = data.get("vehicle", data)
-    values: dict[str, object] = {"name": str(body.get("name", path.stem))}
+    body = read_table(data, "vehicle", f"{path}") if "vehicle" in data else data
+    where = f"{path}:" + (" [vehicle]" if "vehicle" in data else "")
+    check_keys(body, {"name", "max_rotor_speed_rpm", *VEHICLE_RANGES}, where)
+    values: dict[str, object] = {"name": read_string(body, "name", where, default=path.stem)}
     if "max_rotor_speed_rpm" in body:
-        body = dict(body)
-        body["max_rotor_speed"] = float(body.pop("max_rotor_speed_rpm")) / RAD_S_TO_RPM
-    for field in fields(VehicleParams):
-        if field.name == "name":
+        if "max_rotor_speed" in body:
+            raise ConfigError(f"{where} give max_rotor_speed or max_rotor_speed_rpm, not both")
+        rpm = read_number(body, "max_rotor_speed_rpm", where, low=0.0,
+                          high=VEHICLE_RANGES["max_rotor_speed"] * RAD_S_TO_RPM, low_open=True)
+        values["max_rotor_speed"] = rpm / RAD_S_TO_RPM
+    for name, high in VEHICLE_RANGES.items():
+        if name in values:
             continue
-        if field.name not in body:
-            if field.name == "gravity":
-                continue
-            raise ConfigError(f"{path}: missing '{field.name}'")
-        value = body[field.name]
-        if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
-            raise ConfigError(f"{path}: '{field.name}' must be a positive number, got {value!r}")
-        values[field.name] = float(value)
-    return VehicleParams(**values)  # type: ignore[arg-type]
+        default: object = 9.81 if name == "gravity" else REQUIRED
+        values[name] = read_number(body, name, where, default=default, low=0.0, high=high,
+                                   low_open=True)
+    vehicle = VehicleParams(**values)  # type: ignore[arg-type]
+    max_lift = 4 * vehicle.lift_coefficient * vehicle.max_rotor_speed ** 2
+    if max_lift <= vehicle.mass * vehicle.gravity:
+        raise ConfigError(f"{where} the rotors cannot lift the vehicle: 4 k_L omega_max^2 = "
+                          f"{max_lift:.4g} N, weight {vehicle.mass * vehicle.gravity:.4g} N")
+    return vehicle
 
 
 def rotor_wrench(

@@ -3,18 +3,32 @@
 ``[scenario]`` holds what both sides need (name, duration, physics rate, vehicle, home);
 ``[plant]`` (initial state, disturbances, sensors) belongs to the plant and ``[autopilot]``
 (trajectory, gains, controller, model) to the autopilot; each side reads only its own table.
-Relative paths are resolved against the scenario file's folder.
+Relative paths are resolved against the scenario file's folder. The ranges below are also the
+ranges of the matching command-line options (``--duration``, ``--rate``).
 """
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sitl.common.config import ConfigError
+from sitl.common.config import (
+    ConfigError,
+    check_keys,
+    read_number,
+    read_string,
+    read_table,
+    read_toml,
+)
 from sitl.common.frames import Home
+
+MAX_DURATION_S = 7 * 24 * 3600.0  # a week of simulated time
+PHYSICS_RATE_HZ = (10.0, 100_000.0)  # 100 ms to 10 us steps
+LATITUDE_DEG = (-90.0, 90.0)
+LONGITUDE_DEG = (-180.0, 180.0)
+ALTITUDE_M = (-500.0, 10_000.0)  # AMSL: the Dead Sea shore to above any airfield
+_SCENARIO_KEYS = {"name", "duration_s", "physics_rate_hz", "vehicle", "home"}
 
 
 @dataclass(frozen=True)
@@ -34,35 +48,49 @@ class Scenario:
         return p if p.is_absolute() else (self.path.parent / p).resolve()
 
 
+def check_physics_rate(rate: float, where: str) -> float:
+    """A physics rate [Hz] in range whose step is a whole number of microseconds (the
+    simulator link's clock)."""
+    low, high = PHYSICS_RATE_HZ
+    if not low <= rate <= high:
+        raise ConfigError(f"{where} must be in [{low:g}, {high:g}] Hz, got {rate!r}")
+    if (1e6 / rate) != int(1e6 / rate):
+        raise ConfigError(f"{where}={rate:g} must give a whole number of microseconds per step")
+    return rate
+
+
+def load_home(table: dict[str, Any], where: str) -> Home:
+    """``home = { lat_deg, lon_deg, alt_m }`` (each defaults to the Zurich airfield's)."""
+    check_keys(table, {"lat_deg", "lon_deg", "alt_m"}, where)
+    default = Home()
+    return Home(
+        read_number(table, "lat_deg", where, default=default.lat_deg, low=LATITUDE_DEG[0],
+                    high=LATITUDE_DEG[1]),
+        read_number(table, "lon_deg", where, default=default.lon_deg, low=LONGITUDE_DEG[0],
+                    high=LONGITUDE_DEG[1]),
+        read_number(table, "alt_m", where, default=default.alt_m, low=ALTITUDE_M[0],
+                    high=ALTITUDE_M[1]),
+    )
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and check a scenario file. Raises :class:`ConfigError` naming the file and key."""
     path = Path(path).resolve()
-    try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read scenario: {exc}") from exc
-    common = data.get("scenario")
-    if not isinstance(common, dict):
-        raise ConfigError(f"{path}: missing [scenario] table")
-    try:
-        duration = float(common["duration_s"])
-        rate = float(common.get("physics_rate_hz", 1000.0))
-        vehicle = str(common["vehicle"])
-    except KeyError as exc:
-        raise ConfigError(f"{path}: [scenario] needs {exc}") from exc
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{path}: [scenario]: {exc}") from exc
-    if not duration > 0 or not rate > 0:
-        raise ConfigError(f"{path}: duration_s and physics_rate_hz must be positive")
-    if (1e6 / rate) != int(1e6 / rate):
-        raise ConfigError(
-            f"{path}: physics_rate_hz={rate} must give a whole number of microseconds"
-        )
-    home_cfg = common.get("home", {})
-    home = Home(**{k: float(v) for k, v in home_cfg.items()}) if home_cfg else Home()
+    data = read_toml(path, "scenario")
+    check_keys(data, {"scenario", "plant", "autopilot"}, f"{path}")
+    common = read_table(data, "scenario", f"{path}", required=True)
+    where = f"{path}: [scenario]"
+    check_keys(common, _SCENARIO_KEYS, where)
+    duration = read_number(common, "duration_s", where, low=0.0, high=MAX_DURATION_S,
+                           low_open=True)
+    rate = check_physics_rate(read_number(common, "physics_rate_hz", where, default=1000.0),
+                              f"{where} physics_rate_hz")
+    vehicle = read_string(common, "vehicle", where)
+    home = load_home(dict(read_table(common, "home", where)), f"{where} home")
     scenario = Scenario(
-        path=path, name=str(common.get("name", path.stem)), duration=duration,
-        physics_rate_hz=rate, vehicle_path=Path(), home=home,
-        plant=dict(data.get("plant", {})), autopilot=dict(data.get("autopilot", {})),
+        path=path, name=read_string(common, "name", where, default=path.stem),
+        duration=duration, physics_rate_hz=rate, vehicle_path=Path(), home=home,
+        plant=dict(read_table(data, "plant", f"{path}")),
+        autopilot=dict(read_table(data, "autopilot", f"{path}")),
     )
     return Scenario(**{**scenario.__dict__, "vehicle_path": scenario.resolve(vehicle)})

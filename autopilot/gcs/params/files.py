@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Literal
 
@@ -30,7 +31,18 @@ def save_params(table: ParameterTable, path: str | Path,
         lines += [f"{d.name:<16} {_file_value(values[d.name])}" for d in table.definitions]
     else:
         raise ValueError(f"unknown parameter file format {fmt!r}")
-    Path(path).write_text("\n".join(lines) + "\n")
+    _replace(Path(path), "\n".join(lines) + "\n")
+
+
+def _replace(path: Path, text: str) -> None:
+    """Write ``text`` to a temporary file beside ``path`` and rename it over ``path``: a crash
+    or a full disk mid-write leaves the old file whole."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _parse_line(table: ParameterTable, body: str) -> tuple[str, str] | str:
