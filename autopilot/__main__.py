@@ -4,8 +4,9 @@ controller of Zhao et al. 2020 by default) over MAVLink."""
 from __future__ import annotations
 
 import argparse
-import signal
+import socket
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -21,11 +22,13 @@ from autopilot.gcs.params.protocol import ParameterServer
 from autopilot.gcs.params.table import ParameterTable
 from autopilot.gcs.server import GcsServer
 from autopilot.gcs.telemetry import VehicleView
-from autopilot.mission.files import MissionFileError, load_mission
+from autopilot.mission.files import Mission, load_mission
 from autopilot.runner import Autopilot, AutopilotConfig
 from autopilot.settings import FlightSettings
-from sitl.common.config import ConfigError
-from sitl.common.scenario import load_scenario
+from sitl.common.config import ConfigError, check_port, cli_number
+from sitl.common.logs import CsvLog
+from sitl.common.scenario import Scenario, load_scenario
+from sitl.common.stopping import StopRequest
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -59,17 +62,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", type=Path,
                    help="vehicle file the controller assumes (default: the scenario's vehicle)")
     p.add_argument("--log-dir", type=Path, help="write autopilot.csv here")
-    p.add_argument("--idle-exit", type=float, default=0.0,
-                   help="exit after this many seconds without HIL_SENSOR once flying (0: never)")
+    p.add_argument("--log-rate", type=cli_number(0.0, 1e5),
+                   help="steps per simulated second kept in autopilot.csv (default 0: every "
+                   "answered step; `sitl fly` passes the plant's free-run rate)")
+    p.add_argument("--idle-exit", type=cli_number(0.0, 3600.0), default=5.0,
+                   help="once flying, exit with code 1 after this many seconds without sensor "
+                   "data from the plant (0: never; default 5)")
+    p.add_argument("--debug-step-delay", type=cli_number(0.0, 1.0), default=0.0,
+                   help=argparse.SUPPRESS)  # tests: a slow autopilot (extra seconds per step)
     return p
 
 
-def _address(text: str) -> tuple[str, int]:
+def _address(text: str, option: str, allow_zero: bool = False) -> tuple[str, int]:
+    """``host:port`` with the host resolved to an IPv4 address (replies are matched on it)."""
     host, _, port = text.rpartition(":")
     try:
-        return host or "127.0.0.1", int(port)
+        number = check_port(float(port), f"{option} port", allow_zero)
     except ValueError as exc:
-        raise ConfigError(f"bad address {text!r}, expected host:port") from exc
+        raise ConfigError(f"{option}: bad address {text!r}, expected host:port") from exc
+    try:
+        return socket.gethostbyname(host or "127.0.0.1"), number
+    except (OSError, UnicodeError) as exc:
+        raise ConfigError(f"{option}: unknown host {host!r}") from exc
 
 
 CAPABILITIES = (
@@ -81,31 +95,69 @@ CAPABILITIES = (
 )
 
 
+@dataclass
+class AutopilotInputs:
+    """Everything the autopilot process flies, read and checked before it opens anything."""
+
+    scenario: Scenario
+    setup: AutopilotSetup
+    config: AutopilotConfig
+    mission: Mission | None
+    gcs: tuple[str, int]
+    api: tuple[str, int]
+
+
+def check_inputs(args: argparse.Namespace) -> AutopilotInputs:
+    """Load and check the files and options. Raises ConfigError naming the file or option."""
+    scenario = load_scenario(args.scenario)
+    setup = load_setup(scenario, controller=args.controller, gains=args.gains,
+                       trajectory=args.trajectory, model=args.model)
+    bind_host, bind_port = _address(args.bind, "--bind", allow_zero=True)
+    config = AutopilotConfig(
+        plant=_address(args.plant, "--plant"), bind_host=bind_host, bind_port=bind_port,
+        log_dir=args.log_dir, idle_exit=args.idle_exit, step_delay=args.debug_step_delay,
+    )
+    mission = load_mission(args.mission) if args.mission else None
+    return AutopilotInputs(scenario, setup, config, mission, _address(args.gcs, "--gcs"),
+                           _address(args.api, "--api"))
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    stop = StopRequest()
     try:
-        scenario = load_scenario(args.scenario)
-        setup = load_setup(scenario, controller=args.controller, gains=args.gains,
-                           trajectory=args.trajectory, model=args.model)
-        bind_host, bind_port = _address(args.bind)
-        config = AutopilotConfig(
-            plant=_address(args.plant), bind_host=bind_host, bind_port=bind_port,
-            log_dir=args.log_dir, idle_exit=args.idle_exit,
-        )
-        mission = load_mission(args.mission) if args.mission else None
-        gcs_address, api_address = _address(args.gcs), _address(args.api)
-    except (ConfigError, MissionFileError) as exc:
+        autopilot = _autopilot(args, check_inputs(args), stop)
+    except ConfigError as exc:
         print(f"autopilot: error: {exc}", file=sys.stderr)
         return 2
+    code = autopilot.run()
+    if stop.signum is not None:
+        code = 128 + stop.signum
+    backlog = autopilot.backlog
+    print(f"autopilot: stopped after {autopilot.steps} steps "
+          f"({autopilot.cache.repeats} repeated steps answered from cache, {backlog.dropped} "
+          f"older steps dropped unanswered, largest backlog {backlog.largest_usec / 1000:.0f} "
+          f"ms, {autopilot.foreign} foreign messages ignored)", file=sys.stderr)
+    return code
+
+
+def _autopilot(args: argparse.Namespace, inputs: AutopilotInputs,
+               stop: StopRequest) -> Autopilot:
+    """The process's autopilot: flight stack, log (locked), ground-station face and socket."""
+    setup = inputs.setup
     stack = build_stack(setup)
+    log = None
+    if args.log_dir:
+        period = 1.0 / args.log_rate if args.log_rate else 0.0
+        log = CsvLog(args.log_dir / "autopilot.csv", stack.log_columns, keep_period_s=period)
     commander = stack.commander
-    if mission is not None:
-        commander.mission.replace(mission.items)  # as if uploaded (the loader validated it)
-    view = VehicleView(scenario.home, stack)
+    if inputs.mission is not None:
+        commander.mission.replace(inputs.mission.items)  # as if uploaded (the loader checked it)
+    view = VehicleView(inputs.scenario.home, stack)
     gcs = None
     if not args.no_gcs:
-        link = GcsLink([Channel("gcs", ("0.0.0.0", 0), gcs_address),
-                        Channel("api", ("0.0.0.0", 0), api_address)])
+        link = GcsLink([Channel("gcs", ("0.0.0.0", 0), inputs.gcs),
+                        Channel("api", ("0.0.0.0", 0), inputs.api)])
         table = _parameter_table(setup, stack)
         if args.params and args.params.exists():
             for problem in load_params(table, args.params):
@@ -114,15 +166,15 @@ def main(argv: list[str] | None = None) -> int:
         param_server = ParameterServer(table, link)
         gcs = GcsServer(link, commander, view, param_server, missions, CAPABILITIES,
                         _storage(table, param_server, args.params))
-    autopilot = Autopilot(stack, config, view, gcs)
-    signal.signal(signal.SIGTERM, lambda *_: autopilot.stop())
-    signal.signal(signal.SIGINT, lambda *_: autopilot.stop())
+    try:
+        autopilot = Autopilot(stack, inputs.config, view, gcs, log, stop)
+    except ConfigError:
+        if log:
+            log.close()
+        raise
     print(f"autopilot: {setup.kind.value} controller, gains '{setup.gains.name}', model "
           f"'{setup.model.name}'", file=sys.stderr, flush=True)
-    autopilot.run()
-    print(f"autopilot: stopped after {autopilot.steps} steps "
-          f"({autopilot.cache.repeats} repeated steps answered from cache)", file=sys.stderr)
-    return 0
+    return autopilot
 
 
 def _parameter_table(setup: AutopilotSetup, stack: FlightStack) -> ParameterTable:

@@ -24,7 +24,7 @@ from autopilot.flight_stack import FlightStack
 from autopilot.navigation.trajectory import SampledTrajectory
 from autopilot.settings import FlightSettings
 from sitl.common.airframe import VehicleParams, load_vehicle
-from sitl.common.config import ConfigError
+from sitl.common.config import ConfigError, check_keys
 from sitl.common.frames import Home
 from sitl.common.scenario import Scenario
 
@@ -43,19 +43,28 @@ class AutopilotSetup:
     gains_file: Path | None = None  # where the gains came from; None: the dataclass defaults
 
 
+# Keys of a scenario's [autopilot] table; a misspelt one is an error, not a default flown.
+AUTOPILOT_KEYS = {"trajectory", "gains", "controller", "compare", "autostart", "model"}
+
+
 def load_setup(scenario: Scenario, *, controller: str | None = None, gains: Path | None = None,
-               trajectory: Path | None = None, model: Path | None = None) -> AutopilotSetup:
+               trajectory: Path | None = None, model: Path | None = None,
+               quiet: bool = False) -> AutopilotSetup:
     """The scenario's ``[autopilot]`` table with the given overrides. Raises ConfigError.
 
     The controller takes the gain file of its family (:func:`select_gains`); without one it
-    flies its gain dataclass's defaults, and says so on stderr.
+    flies its gain dataclass's defaults, and says so on stderr (unless ``quiet``: the launcher
+    checks a setup before it starts the autopilot, which says it again).
     """
     cfg = scenario.autopilot
     where = f"{scenario.path}: [autopilot]"
-    model_path = model or scenario.resolve(cfg.get("model", scenario.vehicle_path))
+    check_keys(cfg, AUTOPILOT_KEYS, where)
+    if model is None and "model" in cfg:
+        model = scenario.resolve(_path_value(cfg["model"], f"{where} model"))
+    model_path = model or scenario.vehicle_path
     kind = ControllerKind.parse(controller or cfg.get("controller", DEFAULT_KIND.value), where)
     gains_file, gain_set = select_gains(kind, scenario_gain_files(scenario), gains)
-    if gains_file is None:
+    if gains_file is None and not quiet:
         print(f"autopilot: no '{kind.family}' gain file for the {kind.value} controller; "
               f"flying the {type(gain_set).__name__} defaults", file=sys.stderr, flush=True)
     if trajectory is None and "trajectory" in cfg:

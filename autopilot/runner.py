@@ -1,11 +1,15 @@
 """The autopilot process: MAVLink transport around the flight stack (DESIGN.md, "Lockstep").
 
-It sends HEARTBEAT at 1 Hz (wall clock) until the plant starts, then answers every HIL_SENSOR
-with exactly one HIL_ACTUATOR_CONTROLS echoing its ``time_usec``. Its clock is the plant's
-``time_usec``; a repeated step is answered from the reply cache without stepping the flight
-stack again; an older step is ignored. Later heartbeats go out once per simulated second inside
-the reply datagram, so a lockstep run's traffic depends on simulated time only. Between
-datagrams it serves the ground-station link (telemetry, commands, parameters, missions).
+It sends HEARTBEAT at 1 Hz (wall clock) until the plant starts, then answers HIL_SENSOR with
+HIL_ACTUATOR_CONTROLS echoing its ``time_usec``. Its clock is the plant's ``time_usec``; a
+repeated step is answered from the reply cache without stepping the flight stack again; an older
+step is ignored. Of the new steps waiting in one read only the newest is flown: in lockstep
+there is never more than one (every step is answered), in free-run a slow autopilot answers the
+present instead of working through a backlog (the dropped steps are counted, and a large
+backlog is reported once). Later heartbeats go out once per simulated second inside the reply
+datagram, so a lockstep run's traffic depends on simulated time only. Only the plant's address
+is listened to on the simulator link. Between datagrams it serves the ground-station link
+(telemetry, commands, parameters, missions).
 """
 
 from __future__ import annotations
@@ -16,17 +20,22 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from pymavlink.dialects.v20 import common as mavlink
+
 from autopilot.flight_stack import FlightStack
 from autopilot.gcs.server import GcsServer
 from autopilot.gcs.telemetry import VehicleView
 from mavlink_link.codec import FrameAssembler, encode_actuators, heartbeat
-from mavlink_link.lockstep import ReplyCache
+from mavlink_link.lockstep import FINISHED, REFUSED, ReplyCache
 from mavlink_link.udp import Address, UdpEndpoint
+from sitl.common.config import ConfigError
 from sitl.common.logs import CsvLog
-from sitl.common.samples import ImuSample
+from sitl.common.samples import ImuSample, SensorFrame
+from sitl.common.stopping import StopRequest
 
 HEARTBEAT_PERIOD_USEC = 1_000_000
 GCS_TICK = 0.01  # s of wall time between telemetry/protocol ticks
+BEHIND_WARNING_USEC = 50_000  # say so once when this much simulated time was waiting
 
 
 @dataclass
@@ -35,93 +44,184 @@ class AutopilotConfig:
     bind_host: str = "127.0.0.1"
     bind_port: int = 0  # 0: any free port (the plant answers whoever sent the first HEARTBEAT)
     log_dir: Path | None = None
-    idle_exit: float = 0.0  # exit after this many wall seconds without HIL_SENSOR (0: never)
+    idle_exit: float = 5.0  # exit 1 after this many wall seconds without HIL_SENSOR (0: never)
+    step_delay: float = 0.0  # debugging: wall seconds of extra work per answered step
+
+
+@dataclass
+class Backlog:
+    """Free-run: sensor steps that were still waiting when a newer one arrived, dropped
+    unanswered (the newest is answered). Lockstep never has any."""
+
+    dropped: int = 0
+    largest_usec: int = 0  # simulated time between the oldest waiting step and the newest
+    warned: bool = False
 
 
 class Autopilot:
-    """Serves one :class:`FlightStack` to one plant over UDP, and to ground stations."""
+    """Serves one :class:`FlightStack` to one plant over UDP, and to ground stations.
+
+    :meth:`run` returns the process's exit code: 0 when the plant says the flight is over or a
+    stop signal arrives, 1 when the plant refuses this autopilot, is already mid-flight (it
+    flies with another autopilot, or this one was restarted) or falls silent."""
 
     def __init__(self, stack: FlightStack, config: AutopilotConfig,
-                 view: VehicleView | None = None, gcs: GcsServer | None = None) -> None:
+                 view: VehicleView | None = None, gcs: GcsServer | None = None,
+                 log: CsvLog | None = None, stop: StopRequest | None = None) -> None:
         self.stack = stack
         self.config = config
         self.view = view
         self.gcs = gcs
         self.cache = ReplyCache()
         self.ignored_old = 0
-        self.log: CsvLog | None = None
+        self.foreign = 0  # simulator-link messages from anyone but the plant, ignored
+        self.backlog = Backlog()
+        self.log = log
+        self.stop_request = stop
         self.frames = FrameAssembler()
         self._pending: ImuSample | None = None  # a step whose state has not arrived yet
         self._next_heartbeat_usec = 0
         self._last_answered: int = -1
+        self._first_step_usec: int | None = None
         self._running = True
+        self.exit_code = 0
+        try:
+            self.endpoint = UdpEndpoint(config.bind_host, config.bind_port, system_id=1,
+                                        component_id=1)
+        except (OSError, OverflowError) as exc:
+            raise ConfigError(f"--bind: cannot bind udp {config.bind_host}:{config.bind_port}: "
+                              f"{exc}") from exc
 
     @property
     def steps(self) -> int:
         return self.stack.steps
 
-    def run(self) -> None:
+    def run(self) -> int:
+        """Serve until the flight ends; the exit code (see the class docstring)."""
         cfg = self.config
-        endpoint = UdpEndpoint(cfg.bind_host, cfg.bind_port, system_id=1, component_id=1)
-        self.endpoint = endpoint
-        if cfg.log_dir:
-            self.log = CsvLog(cfg.log_dir / "autopilot.csv", self.stack.log_columns)
+        endpoint = self.endpoint
         print(f"autopilot: udp {endpoint.address[0]}:{endpoint.address[1]} -> plant "
               f"{cfg.plant[0]}:{cfg.plant[1]}", file=sys.stderr, flush=True)
         last_wall_heartbeat = 0.0
-        last_sensor_wall = last_tick = time.monotonic()
+        self.last_sensor_wall = last_tick = time.monotonic()
         sockets = [endpoint.sock] + (self.gcs.link.sockets if self.gcs else [])
         try:
-            while self._running:
+            while self._running and not (self.stop_request and self.stop_request.requested):
                 now = time.monotonic()
                 if self.steps == 0 and now - last_wall_heartbeat >= 1.0:
                     endpoint.send_message(heartbeat(), cfg.plant)
                     last_wall_heartbeat = now
                 if self.gcs and now - last_tick >= GCS_TICK:
                     if self.view:
-                        self.view.sensors_ok = now - last_sensor_wall < 1.0
+                        self.view.sensors_ok = now - self.last_sensor_wall < 1.0
                     self.gcs.tick()
                     last_tick = now
                 readable, _, _ = select.select(sockets, [], [], GCS_TICK if self.gcs else 0.2)
                 if not readable:
-                    if cfg.idle_exit and self.steps and now - last_sensor_wall > cfg.idle_exit:
-                        break
+                    self._check_idle(now)
                     continue
                 if self.gcs and len(readable) > (endpoint.sock in readable):
                     self.gcs.poll()
-                if endpoint.sock not in readable:
-                    continue
-                for msg, address in endpoint.receive():
-                    imu = self.frames.add(msg)
-                    if imu is not None:
-                        last_sensor_wall = time.monotonic()
-                        self._on_step(imu, address)
-                if self._pending is not None:
-                    self._on_step(self._pending, cfg.plant)
+                if endpoint.sock in readable:
+                    self._serve(endpoint.receive())
         finally:
             endpoint.close()
             if self.gcs:
                 self.gcs.link.close()
             if self.log:
                 self.log.close()
+        return self.exit_code
 
-    def stop(self) -> None:
+    def stop(self, exit_code: int = 0, why: str | None = None) -> None:
+        """End :meth:`run` after the datagram in hand, with ``exit_code`` (and say why)."""
+        if why:
+            print(f"autopilot: {why}", file=sys.stderr, flush=True)
+        self.exit_code = exit_code
         self._running = False
 
-    def _on_step(self, imu: ImuSample, address: Address) -> None:
-        time_usec = imu.time_usec
-        cached = self.cache.lookup(time_usec)
-        if cached is not None:
-            self.endpoint.send(cached, address)
-            return
-        if time_usec <= self._last_answered:
-            self.ignored_old += 1
-            return
-        result = self.stack.step(self.frames.frame(imu))
+    def _check_idle(self, now: float) -> None:
+        idle = self.config.idle_exit
+        if idle and self.steps and now - self.last_sensor_wall > idle:
+            self.stop(1, f"error: no sensor data from the plant for {idle:g} s (t = "
+                         f"{self.stack.time:.3f} s): the plant stopped or died")
+
+    def _serve(self, received: list[tuple[mavlink.MAVLink_message, Address]]) -> None:
+        """One read of the simulator link: repeats answered from the cache, the plant's
+        notices obeyed, and only the newest new step flown (older ones are dropped)."""
+        plant = self.config.plant
+        newest: SensorFrame | None = None
+        oldest_new_usec: int | None = None
+        for msg, address in received:
+            if address != plant:
+                self.foreign += 1
+                continue
+            if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_STATUSTEXT:
+                self._plant_notice(msg)
+                continue
+            imu = self.frames.add(msg)
+            if imu is None:
+                continue
+            self.last_sensor_wall = time.monotonic()
+            t = imu.time_usec
+            if not self._joins(t):
+                return
+            cached = self.cache.lookup(t)
+            if cached is not None:
+                self.endpoint.send(cached, address)
+            elif t <= self._last_answered:
+                self.ignored_old += 1
+            elif newest is None or t > newest.time_usec:
+                if newest is not None:
+                    self.backlog.dropped += 1
+                if oldest_new_usec is None:
+                    oldest_new_usec = t
+                newest = self.frames.frame(imu)
+        if newest is not None:
+            self._note_backlog(newest.time_usec - (oldest_new_usec or newest.time_usec))
+            self._on_step(newest)
+        elif self._pending is not None:
+            self._on_step(self.frames.frame(self._pending))
+
+    def _joins(self, time_usec: int) -> bool:
+        """A flight is joined at its first step: a plant already further along flies with
+        another autopilot (or this one restarted), and is refused."""
+        if self._first_step_usec is None:
+            self._first_step_usec = time_usec
+            if time_usec > 0:
+                self.stop(1, f"error: the plant is already at t = {time_usec * 1e-6:.3f} s: it "
+                             "is flying with another autopilot, or this one was restarted "
+                             "mid-flight; restart the plant to fly again")
+        return self._running
+
+    def _plant_notice(self, msg: mavlink.MAVLink_message) -> None:
+        """The plant's STATUSTEXT: the flight is over (exit 0) or we are refused (exit 1)."""
+        text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+        if text.startswith(FINISHED):
+            self.stop(0, f"the plant says: {text}")
+        elif text.startswith(REFUSED):
+            self.stop(1, f"error: the plant refused this autopilot: {text}")
+
+    def _note_backlog(self, waiting_usec: int) -> None:
+        """Keep the largest backlog; warn once (stderr and STATUSTEXT) when it is large."""
+        backlog = self.backlog
+        backlog.largest_usec = max(backlog.largest_usec, waiting_usec)
+        if waiting_usec >= BEHIND_WARNING_USEC and not backlog.warned:
+            backlog.warned = True
+            lag_ms = waiting_usec / 1000
+            print(f"autopilot: warning: falling behind the plant: {lag_ms:.0f} ms of sensor "
+                  "steps were waiting; answering the newest and dropping the older ones",
+                  file=sys.stderr, flush=True)
+            self.stack.commander.events.warning(f"Falling behind simulator by {lag_ms:.0f} ms")
+
+    def _on_step(self, frame: SensorFrame) -> None:
+        time_usec = frame.time_usec
+        result = self.stack.step(frame)
         if result is None:  # this step's state has not arrived (yet): wait, the plant re-sends
-            self._pending = imu
+            self._pending = frame.imu
             return
         self._pending = None
+        if self.config.step_delay:
+            time.sleep(self.config.step_delay)
         if self.log and result.signals is not None:
             self.log.append((time_usec * 1e-6, *result.signals))
         link = self.endpoint.link
@@ -131,5 +231,5 @@ class Autopilot:
         if time_usec >= self._next_heartbeat_usec:
             datagram = reply + heartbeat().pack(link)
             self._next_heartbeat_usec = time_usec + HEARTBEAT_PERIOD_USEC
-        self.endpoint.send(datagram, address)
+        self.endpoint.send(datagram, self.config.plant)
         self._last_answered = time_usec

@@ -8,6 +8,7 @@ answers a repeated step from its cached reply without running its controllers ag
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -26,31 +27,52 @@ class LinkTimeout(RuntimeError):
     """The peer did not answer within the give-up time."""
 
 
+# The plant speaks to autopilots in STATUSTEXT on the simulator link (DESIGN.md, "The simulator
+# link"): a text starting with one of these words, the rest for people.
+REFUSED = "REFUSED"  # to a second autopilot: the plant flies with another one
+FINISHED = "FINISHED"  # to its autopilot: the flight is over
+REFUSAL_PERIOD_S = 1.0  # at most one refusal a second to each refused address
+
+StopCheck = Callable[[], None]  # raises to end the flight (a signal arrived)
+
+
 @dataclass
 class LockstepStats:
     steps: int = 0
     resends: int = 0
     stale_replies: int = 0  # answers for another step, ignored
-    late_replies: int = 0  # free-run: no answer before the next step was due
+    late_replies: int = 0  # free-run: no answer to this step before the next was due
+    foreign_messages: int = 0  # from an address other than the autopilot's, ignored
+    refused_autopilots: int = 0  # HEARTBEATs of another autopilot, answered with REFUSED
+    max_lag_usec: int = 0  # free-run: the largest age of the newest answer [us, simulated]
+    failsafe_steps: int = 0  # free-run: steps flown on the failsafe command
 
 
 MessageHandler = Callable[[mavlink.MAVLink_message, Address], None]
 
 
+def _no_stop() -> None:
+    return None
+
+
 class PlantLockstep:
-    """Plant side: send a step, wait for its answer, re-send on timeout."""
+    """Plant side: send a step, wait for its answer, re-send on timeout.
+
+    Only ``peer``'s messages count; anything else goes to ``on_foreign`` (counted there)."""
 
     def __init__(
         self,
         endpoint: UdpEndpoint,
         resend_timeout: float = 0.05,
         give_up_after: float = 10.0,
-        on_other_message: MessageHandler | None = None,
+        on_foreign: MessageHandler | None = None,
+        check_stop: StopCheck = _no_stop,
     ) -> None:
         self.endpoint = endpoint
         self.resend_timeout = resend_timeout
         self.give_up_after = give_up_after
-        self.on_other_message = on_other_message or (lambda msg, addr: None)
+        self.on_foreign = on_foreign or (lambda msg, addr: None)
+        self.check_stop = check_stop
         self.stats = LockstepStats()
 
     def exchange(self, datagram: bytes, time_usec: int, peer: Address) -> ActuatorCommand:
@@ -61,6 +83,7 @@ class PlantLockstep:
         while True:
             now = time.monotonic()
             if now - last_sent >= self.resend_timeout:
+                self.check_stop()
                 if now - started > self.give_up_after:
                     raise LinkTimeout(
                         f"no HIL_ACTUATOR_CONTROLS for t={time_usec} us within "
@@ -72,15 +95,15 @@ class PlantLockstep:
             if not endpoint.wait(self.resend_timeout - (now - last_sent)):
                 continue
             for msg, address in endpoint.receive():
-                if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
+                if address != peer:
+                    self.on_foreign(msg, address)
+                elif msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
                     if msg.time_usec == time_usec:
                         self.stats.steps += 1
                         command = decode_actuators(msg)
                         self.last_reply = msg
                         return command
                     self.stats.stale_replies += 1
-                else:
-                    self.on_other_message(msg, address)
 
 
 class ReplyCache:
@@ -102,13 +125,14 @@ class ReplyCache:
         self.datagram = datagram
 
 
-def wait_for_heartbeat(endpoint: UdpEndpoint,
-                       timeout: float) -> tuple[Address, mavlink.MAVLink_message]:
+def wait_for_heartbeat(endpoint: UdpEndpoint, timeout: float,
+                       check_stop: StopCheck = _no_stop) -> tuple[Address, mavlink.MAVLink_message]:
     """Plant side: the address of the first peer that sends HEARTBEAT, and that message."""
     print(f"plant: listening on udp {endpoint.address[0]}:{endpoint.address[1]}, "
           "waiting for the autopilot's HEARTBEAT", file=sys.stderr, flush=True)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
+        check_stop()
         endpoint.wait(0.2)
         for msg, address in endpoint.receive():
             if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
@@ -118,15 +142,29 @@ def wait_for_heartbeat(endpoint: UdpEndpoint,
     raise TimeoutError(f"no HEARTBEAT within {timeout:.0f} s")
 
 
+def statustext(text: str, severity: int) -> mavlink.MAVLink_message:
+    """A STATUSTEXT of at most 50 characters (the message's field)."""
+    return mavlink.MAVLink_statustext_message(severity, text[:50].encode("ascii", "replace"))
+
+
 class RemoteAutopilot:
     """The autopilot process as the plant's loop sees it: each step goes out as one datagram
     (:func:`mavlink_link.codec.encode_frame`) and the answer comes back as
     HIL_ACTUATOR_CONTROLS. Lockstep waits for the answer to this step (re-sending); free-run
-    paces the loop to the wall clock times ``speed`` and holds the last answer when late."""
+    paces the loop to the wall clock times ``speed``, flies the newest answer when this step's
+    is late, and flies ``failsafe`` (rotor fractions; None: motors cut) once the autopilot has
+    been silent ``failsafe_after`` wall seconds, giving up after ``give_up_after``.
+
+    Only the autopilot's address is listened to; another autopilot's HEARTBEAT is answered
+    with a REFUSED STATUSTEXT, and every foreign message is counted and ignored."""
+
+    LAG_WARNING_USEC = 50_000  # free-run: say so once when the answers lag this much
 
     def __init__(self, endpoint: UdpEndpoint, peer: Address, home: Home, dt_usec: int, *,
                  lockstep: bool = True, speed: float = 1.0, resend_timeout: float = 0.05,
-                 give_up_after: float = 10.0, tlog: TlogWriter | None = None) -> None:
+                 give_up_after: float = 10.0, tlog: TlogWriter | None = None,
+                 failsafe: tuple[float, float, float, float] | None = None,
+                 failsafe_after: float = 0.5, check_stop: StopCheck = _no_stop) -> None:
         self.endpoint = endpoint
         self.peer = peer
         self.home = home
@@ -134,10 +172,19 @@ class RemoteAutopilot:
         self.lockstep = lockstep
         self.speed = speed
         self.tlog = tlog
-        self.protocol = PlantLockstep(endpoint, resend_timeout, give_up_after)
+        self.give_up_after = give_up_after
+        self.failsafe = failsafe
+        self.failsafe_after = failsafe_after
+        self.check_stop = check_stop
+        self.protocol = PlantLockstep(endpoint, resend_timeout, give_up_after, self._foreign,
+                                      check_stop)
         self.stats = self.protocol.stats
         self._last = ActuatorCommand(0, (0.0, 0.0, 0.0, 0.0), armed=False, lockstep=lockstep)
         self._started: float | None = None
+        self._last_answer_wall = 0.0
+        self._in_failsafe = False
+        self._warned_lag = False
+        self._refused: dict[Address, float] = {}
 
     def exchange(self, frame: SensorFrame) -> ActuatorCommand:
         t_usec = frame.time_usec
@@ -157,18 +204,48 @@ class RemoteAutopilot:
         self._last = command
         return command
 
+    def finish(self, t_usec: int) -> None:
+        """Tell the autopilot the flight is over (it exits at once instead of waiting)."""
+        message = statustext(f"{FINISHED}: flight over at t={t_usec * 1e-6:.3f} s",
+                             mavlink.MAV_SEVERITY_INFO)
+        self.endpoint.send_message(message, self.peer)
+        if self.tlog:
+            self.tlog.write(t_usec, message)
+
+    def _foreign(self, msg: mavlink.MAVLink_message, address: Address) -> None:
+        """A message from anyone but our autopilot: ignored; a HEARTBEAT is refused."""
+        self.stats.foreign_messages += 1
+        if msg.get_msgId() != mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            return
+        now = time.monotonic()
+        if now - self._refused.get(address, -math.inf) < REFUSAL_PERIOD_S:
+            return
+        if address not in self._refused:
+            print(f"plant: refused a second autopilot at {address[0]}:{address[1]} (flying "
+                  f"with {self.peer[0]}:{self.peer[1]})", file=sys.stderr, flush=True)
+        self._refused[address] = now
+        self.stats.refused_autopilots += 1
+        text = f"{REFUSED}: busy with autopilot {self.peer[0]}:{self.peer[1]}"
+        self.endpoint.send_message(statustext(text, mavlink.MAV_SEVERITY_CRITICAL), address)
+
     def _free_run_wait(self, t_usec: int) -> ActuatorCommand:
-        """Take answers until this step's wall deadline; hold the last one if none is on time."""
+        """Take answers until this step's wall deadline; fly the newest one if this step's is
+        late, or the failsafe if the autopilot has gone silent."""
         if self._started is None:
-            self._started = time.monotonic()
+            self._started = self._last_answer_wall = time.monotonic()
         deadline = self._started + (t_usec + self.dt_usec) * 1e-6 / self.speed
-        endpoint, newest, on_time = self.endpoint, self._last, False
+        endpoint, peer, newest, on_time = self.endpoint, self.peer, self._last, False
+        answered = False
         while True:
-            for msg, _ in endpoint.receive():
+            for msg, address in endpoint.receive():
+                if address != peer:
+                    self._foreign(msg, address)
+                    continue
                 if msg.get_msgId() != mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
                     continue
                 if newest.time_usec <= msg.time_usec <= t_usec:
                     newest = decode_actuators(msg)
+                    answered = True
                     on_time = on_time or msg.time_usec == t_usec
                     if self.tlog:
                         self.tlog.write(t_usec, msg)
@@ -180,7 +257,42 @@ class RemoteAutopilot:
             endpoint.wait(remaining)
         if not on_time:
             self.stats.late_replies += 1
+        if answered:
+            self._last_answer_wall = time.monotonic()
+            self._lag(t_usec, t_usec - newest.time_usec)
+        command = self._failsafe_if_silent(t_usec, newest)
         remaining = deadline - time.monotonic()
         if remaining > 0:
             time.sleep(remaining)
-        return newest
+        self.check_stop()
+        return command
+
+    def _lag(self, t_usec: int, lag_usec: int) -> None:
+        """Keep the largest lag of the answers; say once when it passes the warning level."""
+        self.stats.max_lag_usec = max(self.stats.max_lag_usec, lag_usec)
+        if lag_usec >= self.LAG_WARNING_USEC and not self._warned_lag:
+            self._warned_lag = True
+            print(f"plant: warning: the autopilot is falling behind: at t = {t_usec * 1e-6:.3f}"
+                  f" s its newest answer is {lag_usec / 1000:.0f} ms old (simulated); the "
+                  "newest answer is flown until it catches up", file=sys.stderr, flush=True)
+
+    def _failsafe_if_silent(self, t_usec: int, newest: ActuatorCommand) -> ActuatorCommand:
+        """``newest``, or the failsafe command once the autopilot is silent too long."""
+        silent = time.monotonic() - self._last_answer_wall
+        if silent < self.failsafe_after:
+            if self._in_failsafe:
+                self._in_failsafe = False
+                print(f"plant: the autopilot answers again at t = {t_usec * 1e-6:.3f} s",
+                      file=sys.stderr, flush=True)
+            return newest
+        if silent > self.give_up_after:
+            raise LinkTimeout(f"no answer from the autopilot for {self.give_up_after:.1f} s")
+        if not self._in_failsafe:
+            self._in_failsafe = True
+            what = "motors cut" if self.failsafe is None else "descending"
+            print(f"plant: no answer from the autopilot for {silent:.1f} s at t = "
+                  f"{t_usec * 1e-6:.3f} s: failsafe, {what}", file=sys.stderr, flush=True)
+        self.stats.failsafe_steps += 1
+        if self.failsafe is None:
+            return ActuatorCommand(t_usec, (0.0, 0.0, 0.0, 0.0), armed=False, lockstep=False)
+        return ActuatorCommand(t_usec, self.failsafe, armed=True, lockstep=False)

@@ -5,18 +5,22 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from mavlink_link.lockstep import LinkTimeout, RemoteAutopilot, wait_for_heartbeat
 from mavlink_link.tlog import TlogWriter
 from mavlink_link.udp import UdpEndpoint
 from plant.build import build_plant
-from plant.loop import simulate
-from sitl.common.config import ConfigError
-from sitl.common.logs import CsvLog
-from sitl.common.scenario import load_scenario
+from plant.loop import SimulationStats, simulate
+from plant.model import QuadrotorPlant
+from sitl.common.config import ConfigError, cli_number, cli_port
+from sitl.common.logs import LIVE_LOG_RATE_HZ, CsvLog
+from sitl.common.scenario import MAX_DURATION_S, PHYSICS_RATE_HZ, Scenario, load_scenario
+from sitl.common.stopping import Stopped, StopRequest
 
 WAIT_FOR_AUTOPILOT_S = 60.0
+DESCENT_LIFT = 0.8  # failsafe "descend": the rotors carry this share of the weight
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -28,70 +32,140 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("scenario", type=Path, help="scenario TOML file (see missions/scenarios/)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=4560, help="UDP port to bind (default 4560)")
+    p.add_argument("--port", type=cli_port, default=4560, help="UDP port to bind (default 4560)")
     p.add_argument("--free-run", action="store_true",
                    help="pace to the wall clock instead of lockstep (for watching live)")
-    p.add_argument("--speed", type=float, default=1.0,
+    p.add_argument("--speed", type=cli_number(0.0, 1000.0, low_open=True), default=1.0,
                    help="free-run: simulated seconds per wall-clock second (default 1)")
-    p.add_argument("--rate", type=float, help="physics rate [Hz] (default: the scenario's)")
-    p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    p.add_argument("--rate", type=cli_number(*PHYSICS_RATE_HZ),
+                   help="physics rate [Hz] (default: the scenario's)")
+    p.add_argument("--duration", type=cli_number(0.0, MAX_DURATION_S, low_open=True),
+                   help="simulated seconds (default: the scenario's)")
     p.add_argument("--vehicle", type=Path, help="vehicle file (default: the scenario's)")
     p.add_argument("--log-dir", type=Path, help="write plant.csv and simlink.tlog here")
-    p.add_argument("--resend-timeout", type=float, default=0.05,
+    p.add_argument("--log-rate", type=cli_number(0.0, PHYSICS_RATE_HZ[1]),
+                   help="steps per simulated second kept in the logs (0: every step; default: "
+                   f"every step in lockstep, {LIVE_LOG_RATE_HZ:g} in free-run)")
+    p.add_argument("--resend-timeout", type=cli_number(0.0, 10.0, low_open=True), default=0.05,
                    help="lockstep: re-send a step after this many seconds without answer")
-    p.add_argument("--give-up-after", type=float, default=10.0,
-                   help="lockstep: stop if a step is unanswered this long [s]")
+    p.add_argument("--give-up-after", type=cli_number(0.0, 3600.0, low_open=True),
+                   default=10.0, help="stop if the autopilot is silent this long [s]")
+    p.add_argument("--failsafe", choices=("cut", "descend"), default="cut",
+                   help="free-run: what the rotors do while the autopilot is silent: cut (stop, "
+                   f"as an ESC without signal) or descend (level, {DESCENT_LIFT:g} of the "
+                   "weight) (default cut)")
+    p.add_argument("--failsafe-after", type=cli_number(0.0, 60.0, low_open=True), default=0.5,
+                   help="free-run: seconds of silence before the failsafe (default 0.5)")
     return p
 
 
-def _positive(value: float | None, name: str) -> None:
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise ConfigError(f"{name} must be a positive number, got {value}")
+@dataclass
+class PlantRun:
+    """What the plant process flies, checked before any socket or log is opened."""
+
+    scenario: Scenario
+    plant: QuadrotorPlant
+    duration: float
+    log_period_s: float  # 0: every step
+
+
+def check_inputs(args: argparse.Namespace) -> PlantRun:
+    """Load and check the scenario, the vehicle and the options. Raises ConfigError."""
+    scenario = load_scenario(args.scenario)
+    plant = build_plant(scenario, vehicle=args.vehicle, rate_hz=args.rate)
+    rate = args.log_rate if args.log_rate is not None else (
+        LIVE_LOG_RATE_HZ if args.free_run else 0.0)
+    return PlantRun(scenario, plant, args.duration or scenario.duration,
+                    1.0 / rate if rate else 0.0)
+
+
+def _bind(host: str, port: int) -> UdpEndpoint:
+    """The simulator-link socket; a taken port or a bad host is a ConfigError."""
+    try:
+        return UdpEndpoint(host, port, system_id=1, component_id=1)
+    except (OSError, OverflowError) as exc:
+        raise ConfigError(f"cannot bind udp {host}:{port}: {exc}") from exc
+
+
+def _descent(plant: QuadrotorPlant) -> tuple[float, float, float, float]:
+    """Equal rotor fractions that carry DESCENT_LIFT of the weight."""
+    v = plant.vehicle
+    fraction = v.hover_rotor_speed * math.sqrt(DESCENT_LIFT) / v.max_rotor_speed
+    return (fraction,) * 4
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    stop = StopRequest()
+    tlog = log = None
+    endpoint: UdpEndpoint | None = None
     try:
-        for value, name in ((args.speed, "--speed"), (args.rate, "--rate"),
-                            (args.duration, "--duration")):
-            _positive(value, name)
-        scenario = load_scenario(args.scenario)
-        plant = build_plant(scenario, vehicle=args.vehicle, rate_hz=args.rate)
+        run = check_inputs(args)
+        plant = run.plant
+        endpoint = _bind(args.host, args.port)
+        if args.log_dir:
+            tlog = TlogWriter(args.log_dir / "simlink.tlog", keep_period_s=run.log_period_s)
+            log = CsvLog(args.log_dir / "plant.csv", plant.log_columns,
+                         keep_period_s=run.log_period_s)
     except ConfigError as exc:
         print(f"plant: error: {exc}", file=sys.stderr)
+        for opened in (tlog, log):
+            if opened:
+                opened.close()
+        if endpoint:
+            endpoint.close()
         return 2
-    duration = args.duration or scenario.duration
-    endpoint = UdpEndpoint(args.host, args.port, system_id=1, component_id=1)
-    tlog = TlogWriter(args.log_dir / "simlink.tlog") if args.log_dir else None
-    log = CsvLog(args.log_dir / "plant.csv", plant.log_columns) if args.log_dir else None
+    if log and run.log_period_s:
+        print(f"plant: logs keep one step per {run.log_period_s * 1000:g} ms of simulated time "
+              "(--log-rate 0 keeps every step)", file=sys.stderr, flush=True)
+    assert endpoint is not None
     try:
-        peer, first_heartbeat = wait_for_heartbeat(endpoint, WAIT_FOR_AUTOPILOT_S)
+        peer, first_heartbeat = wait_for_heartbeat(endpoint, WAIT_FOR_AUTOPILOT_S, stop.check)
         if tlog:
             tlog.write(0, first_heartbeat)
         autopilot = RemoteAutopilot(
-            endpoint, peer, scenario.home, plant.dt_usec, lockstep=not args.free_run,
+            endpoint, peer, run.scenario.home, plant.dt_usec, lockstep=not args.free_run,
             speed=args.speed, resend_timeout=args.resend_timeout,
-            give_up_after=args.give_up_after, tlog=tlog)
-        stats = simulate(plant, autopilot, duration, log=log, progress="plant")
-    except KeyboardInterrupt:
-        print("plant: interrupted", file=sys.stderr)
-        return 130
+            give_up_after=args.give_up_after, tlog=tlog,
+            failsafe=_descent(plant) if args.failsafe == "descend" else None,
+            failsafe_after=args.failsafe_after, check_stop=stop.check)
+        stats = simulate(plant, autopilot, run.duration, log=log, progress="plant", stop=stop)
+        if stats.stopped_by is None:
+            autopilot.finish(plant.time_usec)
+    except Stopped as exc:
+        print(f"plant: {exc} before the flight started", file=sys.stderr)
+        return exc.exit_code
     except (TimeoutError, LinkTimeout) as exc:
-        print(f"plant: error: {exc}", file=sys.stderr)
+        print(f"plant: error: {exc} (t = {plant.time_usec * 1e-6:.3f} s)", file=sys.stderr)
         return 1
     finally:
         endpoint.close()
-        if tlog:
-            tlog.close()
-        if log:
-            log.close()
-    link = autopilot.stats
-    print(f"plant: done, {stats.steps} steps in {stats.wall_time:.2f} s wall "
-          f"({stats.real_time_factor(plant.dt_usec):.1f}x real time), "
-          f"{link.resends} re-sends, {link.stale_replies} stale, {link.late_replies} late, "
-          f"{endpoint.stats.bad_datagrams} bad datagrams, "
-          f"{plant.rejected_commands} rejected commands", file=sys.stderr)
+        for opened in (tlog, log):
+            if opened:
+                opened.close()
+    _summary(plant, autopilot, stats, endpoint)
+    if stats.stopped_by is not None:
+        return 128 + stats.stopped_by
     return 0
+
+
+def _summary(plant: QuadrotorPlant, autopilot: RemoteAutopilot, stats: SimulationStats,
+             endpoint: UdpEndpoint) -> None:
+    """One line on stderr: how the flight ended, its speed, and everything the link counted."""
+    link = autopilot.stats
+    how = "done" if stats.stopped_by is None else (
+        f"stopped by signal {stats.stopped_by} at t = {plant.time_usec * 1e-6:.3f} s")
+    line = (f"plant: {how}, {stats.steps} steps in {stats.wall_time:.2f} s wall "
+            f"({stats.real_time_factor(plant.dt_usec):.1f}x real time), "
+            f"{link.resends} re-sends, {link.stale_replies} stale, "
+            f"{endpoint.stats.bad_datagrams} bad datagrams, "
+            f"{link.foreign_messages} foreign messages ignored, "
+            f"{plant.rejected_commands} rejected commands")
+    if not autopilot.lockstep:
+        line += (f"; free-run: {link.late_replies} of {stats.steps} steps flew an older answer "
+                 f"(largest lag {link.max_lag_usec / 1000:.0f} ms), {link.failsafe_steps} "
+                 "steps on the failsafe")
+    print(line, file=sys.stderr)
 
 
 if __name__ == "__main__":

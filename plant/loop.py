@@ -25,6 +25,7 @@ from typing import Protocol
 from plant.model import PlantModel
 from sitl.common.logs import CsvLog
 from sitl.common.samples import ActuatorCommand, SensorFrame
+from sitl.common.stopping import Stopped, StopRequest
 
 
 class AutopilotPort(Protocol):
@@ -37,6 +38,7 @@ class AutopilotPort(Protocol):
 class SimulationStats:
     steps: int = 0
     wall_time: float = 0.0  # s spent in the loop
+    stopped_by: int | None = None  # the signal that ended the flight early, if one did
 
     def real_time_factor(self, dt_usec: int) -> float:
         return self.steps * dt_usec * 1e-6 / max(self.wall_time, 1e-9)
@@ -84,19 +86,28 @@ class Simulation:
 
 def simulate(plant: PlantModel, autopilot: AutopilotPort, duration: float, *,
              log: CsvLog | None = None, progress: str | None = None,
-             progress_every: float = 5.0) -> SimulationStats:
+             progress_every: float = 5.0, stop: StopRequest | None = None) -> SimulationStats:
     """Fly ``duration`` simulated seconds: steps 0..n with n = duration / dt, each answered by
     ``autopilot``. ``progress`` is a prefix for a progress line on stderr every
-    ``progress_every`` simulated seconds (None: quiet)."""
+    ``progress_every`` simulated seconds (None: quiet). A signal recorded by ``stop`` ends the
+    flight after the step in hand (``stopped_by`` in the result; a port's waits may also raise
+    :class:`Stopped`)."""
     n_steps = int(round(duration * 1e6 / plant.dt_usec))
     every = max(1, int(round(progress_every * 1e6 / plant.dt_usec)))
     sim = Simulation(plant, autopilot, log)
     started = time.monotonic()
-    for k in range(n_steps + 1):
-        sim.step(advance=k < n_steps)
-        if progress is not None and k and k % every == 0:
-            t = k * plant.dt_usec * 1e-6
-            wall = time.monotonic() - started
-            print(f"{progress}: t = {t:6.1f} / {duration:.1f} s  ({t / wall:5.1f}x real time)",
-                  file=sys.stderr, flush=True)
-    return SimulationStats(n_steps + 1, time.monotonic() - started)
+    stopped_by = None
+    try:
+        for k in range(n_steps + 1):
+            sim.step(advance=k < n_steps)
+            if stop is not None and stop.signum is not None:
+                stopped_by = stop.signum
+                break
+            if progress is not None and k and k % every == 0:
+                t = k * plant.dt_usec * 1e-6
+                wall = time.monotonic() - started
+                print(f"{progress}: t = {t:6.1f} / {duration:.1f} s  ({t / wall:5.1f}x real "
+                      "time)", file=sys.stderr, flush=True)
+    except Stopped as exc:
+        stopped_by = exc.signum
+    return SimulationStats(sim.k, time.monotonic() - started, stopped_by)

@@ -11,21 +11,25 @@ both cleanly (also on Ctrl-C, leaving no process behind) and writes a run folder
 from __future__ import annotations
 
 import argparse
+import ctypes
 import os
 import signal
 import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
 
-from autopilot.build import scenario_gain_files, select_gains
+from autopilot.build import load_setup, scenario_gain_files, select_gains
 from autopilot.control.gains import gain_file_family
 from autopilot.control.registry import DEFAULT_COMPARISON, DEFAULT_KIND, ControllerKind
-from sitl import report
-from sitl.common.config import ConfigError
-from sitl.common.scenario import Scenario, load_scenario
+from autopilot.mission.files import load_mission
+from plant.build import build_plant
+from sitl.common.config import ConfigError, cli_number
+from sitl.common.logs import LIVE_LOG_RATE_HZ
+from sitl.common.scenario import MAX_DURATION_S, Scenario, load_scenario
 from sitl.simulate import fly_in_process
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
@@ -39,16 +43,82 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
-def _stop(process: subprocess.Popen, timeout: float = 5.0) -> None:
-    """SIGINT, then SIGTERM, then SIGKILL: a child never outlives the launcher."""
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-        if process.poll() is not None:
-            return
-        process.send_signal(sig)
+STOP_WAIT_S = 1.5  # after SIGTERM, before SIGKILL: the children close their logs well within
+AUTOPILOT_GRACE_S = 2.0  # the autopilot ends first when the plant says "finished"
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _die_with(parent: int) -> Callable[[], None]:
+    """A ``preexec_fn``: the child gets SIGTERM when the launcher dies, even by SIGKILL
+    (Linux's PR_SET_PDEATHSIG), so it closes its logs and never outlives the launcher."""
+
+    def preexec() -> None:
+        if sys.platform.startswith("linux"):
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+        if os.getppid() != parent:  # the launcher died before prctl took effect
+            os._exit(1)
+
+    return preexec
+
+
+def _start(cmd: list[str], stderr: int | None) -> subprocess.Popen:
+    """A child in its own session (Ctrl-C reaches only the launcher, which stops the children
+    in order) that dies with the launcher."""
+    return subprocess.Popen(cmd, stderr=stderr, start_new_session=True,
+                            preexec_fn=_die_with(os.getpid()))
+
+
+def _stop(*processes: subprocess.Popen | None, timeout: float = STOP_WAIT_S) -> None:
+    """SIGTERM to every child still running (each closes its logs and exits), SIGKILL to any
+    still there after ``timeout``: a child never outlives the launcher."""
+    running = [p for p in processes if p is not None and p.poll() is None]
+    for p in running:
+        p.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + timeout
+    for p in running:
         try:
-            process.wait(timeout)
+            p.wait(max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            continue
+            print(f"sitl: pid {p.pid} did not stop within {timeout:g} s; killed",
+                  file=sys.stderr)
+            p.kill()
+            p.wait()
+
+
+def _supervise(plant: subprocess.Popen, autopilot: subprocess.Popen) -> int:
+    """Wait until either child ends; 0 if the flight finished, else non-zero, saying why. The
+    caller stops whichever is left."""
+    while True:
+        code = plant.poll()
+        if code is not None:
+            if code != 0:
+                print(f"sitl: the plant exited with code {code}; stopping the autopilot",
+                      file=sys.stderr)
+            return code
+        code = autopilot.poll()
+        if code is not None:
+            if code == 0:  # the plant said the flight is over: it is closing its logs
+                try:
+                    if plant.wait(AUTOPILOT_GRACE_S) == 0:
+                        return 0
+                except subprocess.TimeoutExpired:
+                    pass
+            print(f"sitl: the autopilot exited with code {code} before the plant finished; "
+                  "stopping the plant", file=sys.stderr)
+            return code or 1
+        time.sleep(0.05)
+
+
+def check_flight(scenario: Path, controller: str, gains: Path | None = None,
+                 mission: Path | None = None) -> Scenario:
+    """Read every file a flight will use, as both processes will, before either starts: a
+    bad one is a ConfigError naming it (exit code 2), not a child's traceback."""
+    sc = load_scenario(scenario)
+    build_plant(sc)
+    load_setup(sc, controller=controller, gains=gains, quiet=True)
+    if mission is not None:
+        load_mission(mission)
+    return sc
 
 
 def fly(
@@ -56,20 +126,28 @@ def fly(
     free_run: bool = False, speed: float = 1.0, duration: float | None = None,
     extra_plant: list[str] | None = None, quiet: bool = False, port: int | None = None,
     autopilot_target: int | None = None, extra_autopilot: list[str] | None = None,
-    gcs: tuple[str, str] | None = None,
+    gcs: tuple[str, str] | None = None, mission: Path | None = None,
+    log_rate: float | None = None,
 ) -> int:
-    """One flight through both processes. Returns the plant's exit code (0 on success).
+    """One flight through both processes: 0 when it finished, else the failing process's
+    exit code (1 if it exited with 0 too early). Whichever child ends first, the other is
+    stopped within :data:`STOP_WAIT_S`; the files are checked first (ConfigError).
 
     ``port`` is the plant's UDP port (default: a free one); ``autopilot_target`` the port the
     autopilot sends to (default: the plant's; tests put a lossy relay in between). ``gcs`` is
     (ground-station address, API address) for telemetry; None (the default) opens no
-    ground-station link at all, so nothing outside can see or steer the flight.
+    ground-station link at all, so nothing outside can see or steer the flight. ``log_rate``
+    is the steps per simulated second the logs keep (default: every step in lockstep,
+    :data:`LIVE_LOG_RATE_HZ` in free-run).
     """
+    check_flight(scenario, controller, gains, mission)
     out_dir.mkdir(parents=True, exist_ok=True)
     port = port or free_udp_port()
+    if log_rate is None:
+        log_rate = LIVE_LOG_RATE_HZ if free_run else 0.0
     python = sys.executable
     plant_cmd = [python, "-m", "plant", str(scenario), "--port", str(port),
-                 "--log-dir", str(out_dir)]
+                 "--log-dir", str(out_dir), "--log-rate", str(log_rate)]
     if free_run:
         plant_cmd += ["--free-run", "--speed", str(speed)]
     if duration:
@@ -77,30 +155,23 @@ def fly(
     plant_cmd += extra_plant or []
     target = autopilot_target or port
     autopilot_cmd = [python, "-m", "autopilot", str(scenario), "--plant", f"127.0.0.1:{target}",
-                     "--controller", controller, "--log-dir", str(out_dir)]
+                     "--controller", controller, "--log-dir", str(out_dir),
+                     "--log-rate", str(log_rate)]
     if gains:
         autopilot_cmd += ["--gains", str(gains)]
+    if mission:
+        autopilot_cmd += ["--mission", str(mission)]
     autopilot_cmd += ["--no-gcs"] if gcs is None else ["--gcs", gcs[0], "--api", gcs[1]]
     autopilot_cmd += extra_autopilot or []
     stderr = subprocess.DEVNULL if quiet else None
-    # Children get their own process group, so the launcher alone handles Ctrl-C and stops them
-    # in order (the autopilot must still write its log after the plant is gone).
-    plant = subprocess.Popen(plant_cmd, stderr=stderr, start_new_session=True)
+    plant = _start(plant_cmd, stderr)
     autopilot = None
     try:
         time.sleep(0.2)  # let the plant bind before the first HEARTBEAT (re-sent at 1 Hz anyway)
-        autopilot = subprocess.Popen(autopilot_cmd, stderr=stderr, start_new_session=True)
-        while plant.poll() is None:
-            if autopilot.poll() is not None:
-                print(f"sitl: the autopilot exited early (code {autopilot.returncode})",
-                      file=sys.stderr)
-                break
-            time.sleep(0.05)
-        return plant.wait() if plant.poll() is None else plant.returncode
+        autopilot = _start(autopilot_cmd, stderr)
+        return _supervise(plant, autopilot)
     finally:
-        _stop(plant)
-        if autopilot is not None:
-            _stop(autopilot)
+        _stop(plant, autopilot)
 
 
 def _controllers(scenario: Scenario, names: str | None) -> list[ControllerKind]:
@@ -127,18 +198,22 @@ def _gains_for(scenario: Scenario, kind: ControllerKind,
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from sitl import report  # matplotlib: only the commands that report load it
+
     scenario = load_scenario(args.scenario)
     controllers = _controllers(scenario, args.controllers)
     if args.gains and all(gain_file_family(args.gains) != k.family for k in controllers):
         raise ConfigError(f"{args.gains}: '{gain_file_family(args.gains)}' gains, used by none "
                           f"of the controllers {', '.join(k.value for k in controllers)}")
+    chosen = {kind: _gains_for(scenario, kind, args.gains) for kind in controllers}
+    for kind, (gains, _) in chosen.items():  # every flight's files, before the first flies
+        check_flight(args.scenario, kind.value, gains)
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = args.out or Path("runs") / f"{scenario.name}-{stamp}"
     runs, metrics = {}, {}
     gcs = None if args.gcs is None else (args.gcs, args.api)
-    for kind in controllers:
+    for kind, (gains, gains_name) in chosen.items():
         c = kind.value
-        gains, gains_name = _gains_for(scenario, kind, args.gains)
         flight_dir = run_dir / c
         how = "in one process" if args.in_process else "through both processes"
         print(f"sitl: flying {scenario.name} with the {c} controller (gains {gains_name}) "
@@ -152,7 +227,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             code = fly(args.scenario, flight_dir, c, gains, args.free_run, args.speed,
                        args.duration, gcs=gcs)
         if code != 0:
-            print(f"sitl: the {c} flight failed (plant exit code {code})", file=sys.stderr)
+            print(f"sitl: the {c} flight failed (exit code {code})", file=sys.stderr)
             return code
         ts = report.merge_logs(flight_dir / "plant.csv", flight_dir / "autopilot.csv",
                                flight_dir / "timeseries.csv")
@@ -170,19 +245,25 @@ def cmd_fly(args: argparse.Namespace) -> int:
     """One live flight for ground stations: free-run at 1x by default, until Ctrl-C."""
     scenario = load_scenario(args.scenario)
     out = args.out or Path("runs") / f"{scenario.name}-{datetime.now():%Y%m%d-%H%M%S}"
-    extra: list[str] = []
-    if args.mission:
-        extra += ["--mission", str(args.mission)]
-    controller = args.controller or scenario.autopilot.get("controller", DEFAULT_KIND.value)
+    where = f"{scenario.path}: [autopilot] controller"
+    controller = args.controller or ControllerKind.parse(
+        scenario.autopilot.get("controller", DEFAULT_KIND.value), where).value
+    check_flight(args.scenario, controller, args.gains, args.mission)
+    free_run = not args.lockstep
+    rate = args.log_rate if args.log_rate is not None else (LIVE_LOG_RATE_HZ if free_run else 0)
+    kept = f"{rate:g} steps per simulated second" if rate else "every step"
     print(f"sitl: vehicle up; ground stations: udp {args.gcs} (QGroundControl, MAVProxy), "
-          f"{args.api} (MAVSDK); logs in {out}. Ctrl-C stops.", file=sys.stderr, flush=True)
-    return fly(args.scenario, out, controller, args.gains, free_run=not args.lockstep,
-               speed=args.speed, duration=args.duration, extra_autopilot=extra,
-               gcs=(args.gcs, args.api))
+          f"{args.api} (MAVSDK); logs in {out} keep {kept} (--log-rate). Ctrl-C stops.",
+          file=sys.stderr, flush=True)
+    return fly(args.scenario, out, controller, args.gains, free_run=free_run,
+               speed=args.speed, duration=args.duration, gcs=(args.gcs, args.api),
+               mission=args.mission, log_rate=rate)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Rebuild metrics and plots from an existing run folder."""
+    from sitl import report  # matplotlib: only the commands that report load it
+
     runs, metrics = {}, {}
     for flight in sorted(p for p in args.run_dir.iterdir() if (p / "plant.csv").exists()):
         ts = report.merge_logs(flight / "plant.csv", flight / "autopilot.csv",
@@ -209,6 +290,10 @@ def cmd_paper_table(args: argparse.Namespace) -> int:
     return 0
 
 
+DURATION = cli_number(0.0, MAX_DURATION_S, low_open=True)
+SPEED = cli_number(0.0, 1000.0, low_open=True)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sitl", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -222,9 +307,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--gains", type=Path, help="gain file for the flights of its family "
                      "(default: the scenario's file of each controller's family)")
     run.add_argument("--out", type=Path, help="run folder (default: runs/<scenario>-<time>)")
-    run.add_argument("--duration", type=float, help="simulated seconds (default: scenario's)")
+    run.add_argument("--duration", type=DURATION, help="simulated seconds (default: scenario's)")
     run.add_argument("--free-run", action="store_true", help="wall-clock paced, not lockstep")
-    run.add_argument("--speed", type=float, default=1.0, help="free-run speed factor")
+    run.add_argument("--speed", type=SPEED, default=1.0, help="free-run speed factor")
     run.add_argument("--no-plots", action="store_true", help="metrics only, no PNG figures")
     run.add_argument("--in-process", action="store_true",
                      help="plant and flight stack in this process (same logs as the pair)")
@@ -243,9 +328,12 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--gcs", default="127.0.0.1:14550", help="ground-station address")
     live.add_argument("--api", default="127.0.0.1:14540", help="API-client address")
     live.add_argument("--lockstep", action="store_true", help="lockstep instead of free-run")
-    live.add_argument("--speed", type=float, default=1.0, help="free-run speed factor")
-    live.add_argument("--duration", type=float, help="simulated seconds (default: scenario's)")
+    live.add_argument("--speed", type=SPEED, default=1.0, help="free-run speed factor")
+    live.add_argument("--duration", type=DURATION, help="simulated seconds (default: scenario's)")
     live.add_argument("--out", type=Path, help="log folder")
+    live.add_argument("--log-rate", type=cli_number(0.0, 1e5),
+                      help="steps per simulated second kept in the logs (0: every step; "
+                      f"default {LIVE_LOG_RATE_HZ:g} in free-run, every step in lockstep)")
     live.set_defaults(func=cmd_fly)
     table = sub.add_parser("paper-table", help="fly the paper's experiment for each README "
                            "column (in one process) and print the claims table")
@@ -258,18 +346,35 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class Interrupted(KeyboardInterrupt):
+    """A stop signal to the launcher (SIGINT, SIGTERM, SIGHUP): the flight in hand is stopped,
+    its children close their logs."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # the first one decides
+        signal.signal(sig, signal.SIG_IGN)
+    raise Interrupted(signum)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    # A SIGTERM to the launcher stops the flight like Ctrl-C does (children are stopped in fly).
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
     try:
         return args.func(args)
     except ConfigError as exc:
         print(f"sitl: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("sitl: interrupted, both processes stopped", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+        print(f"sitl: interrupted by {signal.Signals(signum).name}; both processes stopped",
+              file=sys.stderr)
+        return 128 + signum
 
 
 if __name__ == "__main__":

@@ -171,3 +171,11 @@ def cli_number(low: float = -math.inf, high: float = math.inf, *, low_open: bool
 def check_port(value: float, where: str, allow_zero: bool = True) -> int:
     """A UDP port number (0: any free one, where ``allow_zero``)."""
     return int(check_number(value, where, low=0 if allow_zero else 1, high=65535, integer=True))
+
+
+def cli_port(text: str) -> int:
+    """An argparse ``type`` for a UDP port, 0 to 65535 (0: any free port)."""
+    try:
+        return check_port(float(text), "the port")
+    except (ValueError, ConfigError) as exc:
+        raise argparse.ArgumentTypeError(f"not a port (0-65535): {text!r}") from exc

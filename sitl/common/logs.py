@@ -1,41 +1,111 @@
-"""Per-step CSV logs with bounded memory: rows are collected in chunks and appended to the file
-as each chunk fills, so an hour-long live flight costs the same memory as a 30 s experiment."""
+"""Per-step logs that survive the process and are never shared (DESIGN.md, "Logs").
+
+* **Flushed every simulated second** (on the log's own time column) and on close, so a
+  ``kill -9`` loses at most the last second of rows, and a caught signal none (the processes
+  close their logs on SIGINT, SIGTERM and SIGHUP). A flush is one write of at most a second of
+  rows, not a stall: the rows are formatted as they come.
+* **One writer**: a log file is locked (``fcntl.flock``) when the process starts, so a second
+  process given the same folder is refused with :class:`LogInUse` and the first one's log is
+  untouched. The file is emptied only when its first row comes: a process that never flies
+  (an autopilot refused by the plant, a restarted one) leaves an earlier log as it was.
+* **Decimated on request**: ``keep_period_s`` keeps the first row of each period of simulated
+  time (live flights; experiments keep every step).
+"""
 
 from __future__ import annotations
 
+import fcntl
 from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
+from typing import BinaryIO
 
-import numpy as np
+from sitl.common.config import ConfigError
 
-CHUNK_ROWS = 10_000
+FLUSH_PERIOD_S = 1.0  # of simulated time
+LIVE_LOG_RATE_HZ = 50.0  # live (free-run) flights keep one step per 20 ms of simulated time
+
+
+class LogInUse(ConfigError):
+    """Another process is writing this log file."""
+
+
+def open_exclusive(path: Path) -> BinaryIO:
+    """``path`` opened for appending and locked against every other writer (the caller empties
+    it when it starts writing); a file another process holds is left alone (:class:`LogInUse`)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    f = open(path, "ab", buffering=0)  # noqa: SIM115 - the caller closes it
+    try:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.close()
+        raise LogInUse(f"{path}: another process is writing this log; give each process its "
+                       "own log folder") from None
+    return f  # type: ignore[return-value]
+
+
+def write_all(f: BinaryIO, data: bytes) -> None:
+    """Write every byte (a raw file may take a write in parts)."""
+    view = memoryview(data)
+    while view:
+        view = view[f.write(view) or 0:]
+
+
+class PeriodFilter:
+    """Keeps the first time stamp of each ``period_usec`` (0: keeps everything), and every
+    record that shares a kept time stamp."""
+
+    def __init__(self, period_usec: int) -> None:
+        self.period_usec = period_usec
+        self._bin = -1
+        self._kept = -1
+
+    def keep(self, t_usec: int) -> bool:
+        if self.period_usec <= 0 or t_usec == self._kept:
+            return True
+        b = t_usec // self.period_usec
+        if b == self._bin:
+            return False
+        self._bin, self._kept = b, t_usec
+        return True
 
 
 class CsvLog:
-    """Header line, then one row of floats per call to :meth:`append` ("%.10g", comma-separated)."""
+    """Header line, then one row of floats per call to :meth:`append` ("%.10g",
+    comma-separated). The first column is time in seconds (it paces flushing and decimation).
+    """
 
-    def __init__(self, path: str | Path, columns: Sequence[str]) -> None:
+    def __init__(self, path: str | Path, columns: Sequence[str], *,
+                 keep_period_s: float = 0.0) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self.columns = tuple(columns)
-        self._file = open(self.path, "w")  # noqa: SIM115 - closed in close()
-        self._file.write(",".join(self.columns) + "\n")
-        self._rows: list[Sequence[float]] = []
+        self._file = open_exclusive(self.path)
+        self._row_format = ",".join(["%.10g"] * len(self.columns)) + "\n"
+        self._pending: list[str] = []
+        self._started = False
+        self._next_flush_usec = 0
+        self._filter = PeriodFilter(int(round(keep_period_s * 1e6)))
         self.rows_written = 0
 
     def append(self, row: Sequence[float]) -> None:
-        self._rows.append(row)
-        if len(self._rows) >= CHUNK_ROWS:
+        t_usec = int(round(row[0] * 1e6))
+        if not self._filter.keep(t_usec):
+            return
+        self._pending.append(self._row_format % tuple(row))
+        if t_usec >= self._next_flush_usec:
             self.flush()
+            self._next_flush_usec = t_usec + int(FLUSH_PERIOD_S * 1e6)
 
     def flush(self) -> None:
-        if self._rows:
-            data = np.asarray(self._rows, dtype=float).reshape(-1, len(self.columns))
-            np.savetxt(self._file, data, fmt="%.10g", delimiter=",")
-            self.rows_written += len(self._rows)
-            self._rows.clear()
-        self._file.flush()
+        """Hand the rows so far to the operating system (they survive a kill of the process)."""
+        if self._pending and not self._file.closed:
+            if not self._started:  # the first rows: this run's log replaces any earlier one
+                self._file.truncate(0)
+                write_all(self._file, (",".join(self.columns) + "\n").encode())
+                self._started = True
+            write_all(self._file, "".join(self._pending).encode())
+            self.rows_written += len(self._pending)
+            self._pending.clear()
 
     def close(self) -> None:
         if not self._file.closed:
@@ -48,3 +118,4 @@ class CsvLog:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
+

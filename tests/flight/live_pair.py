@@ -3,7 +3,6 @@ free ports, for tests that drive the vehicle with real ground-station tools."""
 
 from __future__ import annotations
 
-import subprocess
 import sys
 import time
 from collections.abc import Iterator
@@ -11,7 +10,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from sitl.cli import _stop, free_udp_port
+from sitl.cli import _start, _stop, free_udp_port
 
 ROOT = Path(__file__).resolve().parents[2]
 GROUND_STATION = ROOT / "missions" / "scenarios" / "ground_station.toml"
@@ -42,13 +41,12 @@ def live_pair(log_dir: Path, scenario: Path = GROUND_STATION, free_run: bool = F
     log_dir.mkdir(parents=True, exist_ok=True)
     plant_err = open(log_dir / "plant.stderr", "w")  # noqa: SIM115 - closed below
     autopilot_err = open(log_dir / "autopilot.stderr", "w")  # noqa: SIM115
-    plant = subprocess.Popen(plant_cmd, stderr=plant_err, start_new_session=True)
+    plant = _start(plant_cmd, plant_err.fileno())
     time.sleep(0.3)
-    autopilot = subprocess.Popen(autopilot_cmd, stderr=autopilot_err, start_new_session=True)
+    autopilot = _start(autopilot_cmd, autopilot_err.fileno())
     try:
         yield pair
     finally:
-        _stop(plant)
-        _stop(autopilot)
+        _stop(plant, autopilot)
         plant_err.close()
         autopilot_err.close()

@@ -1,0 +1,49 @@
+"""Ending a process cleanly on the signals it can catch (DESIGN.md, "Processes").
+
+SIGINT, SIGTERM and SIGHUP only set a flag here; the process checks it at points where nothing
+is half done (between steps, in its waits) and then closes its logs. A handler never raises
+into the middle of a log write, so a signal loses no row. The exit code is 128 + the signal's
+number, as a shell reports a process killed by it.
+"""
+
+from __future__ import annotations
+
+import signal
+from types import FrameType
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+class Stopped(Exception):
+    """A stop signal arrived; raised by :meth:`StopRequest.check`."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"stopped by {signal.Signals(signum).name}")
+        self.signum = signum
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+
+class StopRequest:
+    """Installs handlers for :data:`STOP_SIGNALS` (even where the parent ignored SIGINT, as a
+    shell does for ``cmd &``) that record the first signal."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, self._handle)
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.signum is None:
+            self.signum = signum
+
+    @property
+    def requested(self) -> bool:
+        return self.signum is not None
+
+    def check(self) -> None:
+        """Raise :class:`Stopped` if a stop signal has arrived."""
+        if self.signum is not None:
+            raise Stopped(self.signum)
