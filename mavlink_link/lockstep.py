@@ -179,7 +179,8 @@ class RemoteAutopilot:
         self.protocol = PlantLockstep(endpoint, resend_timeout, give_up_after, self._foreign,
                                       check_stop)
         self.stats = self.protocol.stats
-        self._last = ActuatorCommand(0, (0.0, 0.0, 0.0, 0.0), armed=False, lockstep=lockstep)
+        # free-run: the newest answer so far (the rotors idle until the first one)
+        self._answer = ActuatorCommand(0, (0.0, 0.0, 0.0, 0.0), armed=False, lockstep=lockstep)
         self._started: float | None = None
         self._last_answer_wall = 0.0
         self._in_failsafe = False
@@ -201,7 +202,6 @@ class RemoteAutopilot:
         else:
             self.endpoint.send(datagram, self.peer)
             command = self._free_run_wait(t_usec)
-        self._last = command
         return command
 
     def finish(self, t_usec: int) -> None:
@@ -234,8 +234,7 @@ class RemoteAutopilot:
         if self._started is None:
             self._started = self._last_answer_wall = time.monotonic()
         deadline = self._started + (t_usec + self.dt_usec) * 1e-6 / self.speed
-        endpoint, peer, newest, on_time = self.endpoint, self.peer, self._last, False
-        answered = False
+        endpoint, peer, newest, on_time = self.endpoint, self.peer, self._answer, False
         while True:
             for msg, address in endpoint.receive():
                 if address != peer:
@@ -245,7 +244,7 @@ class RemoteAutopilot:
                     continue
                 if newest.time_usec <= msg.time_usec <= t_usec:
                     newest = decode_actuators(msg)
-                    answered = True
+                    self._last_answer_wall = time.monotonic()
                     on_time = on_time or msg.time_usec == t_usec
                     if self.tlog:
                         self.tlog.write(t_usec, msg)
@@ -257,9 +256,8 @@ class RemoteAutopilot:
             endpoint.wait(remaining)
         if not on_time:
             self.stats.late_replies += 1
-        if answered:
-            self._last_answer_wall = time.monotonic()
-            self._lag(t_usec, t_usec - newest.time_usec)
+        self._answer = newest
+        self._lag(t_usec, t_usec - newest.time_usec)
         command = self._failsafe_if_silent(t_usec, newest)
         remaining = deadline - time.monotonic()
         if remaining > 0:
@@ -268,13 +266,14 @@ class RemoteAutopilot:
         return command
 
     def _lag(self, t_usec: int, lag_usec: int) -> None:
-        """Keep the largest lag of the answers; say once when it passes the warning level."""
+        """Keep the largest age of the answer flown; say once when it passes the warning
+        level."""
         self.stats.max_lag_usec = max(self.stats.max_lag_usec, lag_usec)
         if lag_usec >= self.LAG_WARNING_USEC and not self._warned_lag:
             self._warned_lag = True
             print(f"plant: warning: the autopilot is falling behind: at t = {t_usec * 1e-6:.3f}"
-                  f" s its newest answer is {lag_usec / 1000:.0f} ms old (simulated); the "
-                  "newest answer is flown until it catches up", file=sys.stderr, flush=True)
+                  f" s its newest answer is {lag_usec / 1000:.0f} ms old (simulated); that "
+                  "answer is flown until a newer one comes", file=sys.stderr, flush=True)
 
     def _failsafe_if_silent(self, t_usec: int, newest: ActuatorCommand) -> ActuatorCommand:
         """``newest``, or the failsafe command once the autopilot is silent too long."""
