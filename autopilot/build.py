@@ -24,7 +24,7 @@ from autopilot.flight_stack import FlightStack
 from autopilot.navigation.trajectory import SampledTrajectory
 from autopilot.settings import FlightSettings
 from sitl.common.airframe import VehicleParams, load_vehicle
-from sitl.common.config import ConfigError, check_keys
+from sitl.common.config import ConfigError, check_keys, referred_by
 from sitl.common.frames import Home
 from sitl.common.scenario import Scenario
 
@@ -59,25 +59,35 @@ def load_setup(scenario: Scenario, *, controller: str | None = None, gains: Path
     cfg = scenario.autopilot
     where = f"{scenario.path}: [autopilot]"
     check_keys(cfg, AUTOPILOT_KEYS, where)
+    model_from = "--model" if model else f"{where} model"
     if model is None and "model" in cfg:
         model = scenario.resolve(_path_value(cfg["model"], f"{where} model"))
+    elif model is None:
+        model_from = f"{scenario.path}: [scenario] vehicle"
     model_path = model or scenario.vehicle_path
     kind = ControllerKind.parse(controller or cfg.get("controller", DEFAULT_KIND.value), where)
-    gains_file, gain_set = select_gains(kind, scenario_gain_files(scenario), gains)
+    with referred_by("--gains" if gains else f"{where} gains"):
+        gains_file, gain_set = select_gains(kind, scenario_gain_files(scenario), gains)
     if gains_file is None and not quiet:
         print(f"autopilot: no '{kind.family}' gain file for the {kind.value} controller; "
               f"flying the {type(gain_set).__name__} defaults", file=sys.stderr, flush=True)
+    trajectory_from = "--trajectory"
     if trajectory is None and "trajectory" in cfg:
         trajectory = scenario.resolve(_path_value(cfg["trajectory"], f"{where} trajectory"))
+        trajectory_from = f"{where} trajectory"
     autostart = cfg.get("autostart", True)
     if not isinstance(autostart, bool):
         raise ConfigError(f"{where} autostart must be true or false, got {autostart!r}")
+    with referred_by(model_from):
+        vehicle = load_vehicle(model_path)
+    with referred_by(trajectory_from):
+        flown = SampledTrajectory.from_csv(trajectory) if trajectory else None
     return AutopilotSetup(
         home=scenario.home,
-        model=load_vehicle(model_path),
+        model=vehicle,
         kind=kind,
         gains=gain_set,
-        trajectory=SampledTrajectory.from_csv(trajectory) if trajectory else None,
+        trajectory=flown,
         autostart=autostart,
         gains_file=gains_file,
     )

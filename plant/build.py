@@ -12,7 +12,7 @@ from plant.disturbances import disturbance_from_config
 from plant.model import QuadrotorPlant
 from plant.rigid_body import RigidBodyState
 from sitl.common.airframe import load_vehicle
-from sitl.common.config import check_keys, read_number, read_table, read_vector3
+from sitl.common.config import check_keys, read_number, read_table, read_vector3, referred_by
 from sitl.common.scenario import Scenario, check_physics_rate
 
 # Keys of a scenario's [plant] table; a loader that adds one (a sensor profile, a wind file)
@@ -46,7 +46,8 @@ def build_plant(scenario: Scenario, *, vehicle: Path | None = None,
     cfg = scenario.plant
     where = f"{scenario.path}: [plant]"
     check_keys(cfg, PLANT_KEYS, where)
-    model = load_vehicle(vehicle or scenario.vehicle_path)
+    with referred_by("--vehicle" if vehicle else f"{scenario.path}: [scenario] vehicle"):
+        model = load_vehicle(vehicle or scenario.vehicle_path)
     rate = scenario.physics_rate_hz
     if rate_hz is not None:
         rate = check_physics_rate(rate_hz, "--rate")

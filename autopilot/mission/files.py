@@ -211,7 +211,7 @@ def _plan_item(path: Path, seq: int, entry: Any) -> MissionItem:
         item = MissionItem.from_params(
             seq, int(entry["frame"]), int(entry["command"]), values, 0, int(auto_continue)
         )
-    except ValueError as exc:
+    except (ValueError, OverflowError) as exc:  # OverflowError: a coordinate beyond any globe
         raise MissionFileError(f"{path}: {where}: {exc}") from exc
     return _checked(path, where, item)
 
@@ -284,7 +284,7 @@ def load_waypoints(path: str | Path) -> Mission:
             item = MissionItem.from_params(
                 seq, int(row[2]), int(row[3]), row[4:11], int(row[1]), int(row[11])
             )
-        except ValueError as exc:
+        except (ValueError, OverflowError) as exc:  # OverflowError: beyond any globe
             raise MissionFileError(f"{path}: {where}: {exc}") from exc
         mission.items.append(_checked(path, where, item))
     return mission

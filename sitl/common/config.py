@@ -19,7 +19,8 @@ from __future__ import annotations
 import argparse
 import math
 import tomllib
-from collections.abc import Callable, Collection, Mapping
+from collections.abc import Callable, Collection, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -179,3 +180,13 @@ def cli_port(text: str) -> int:
         return check_port(float(text), "the port")
     except (ValueError, ConfigError) as exc:
         raise argparse.ArgumentTypeError(f"not a port (0-65535): {text!r}") from exc
+
+
+@contextmanager
+def referred_by(where: str) -> Iterator[None]:
+    """Put ``where`` (the file and key, or option, that names another file) in front of a
+    ConfigError raised while that file is read: ``scenario.toml: [scenario] vehicle: ...``."""
+    try:
+        yield
+    except ConfigError as exc:
+        raise type(exc)(f"{where}: {exc}") from exc

@@ -1,0 +1,472 @@
+"""Every file loader and command-line entry point under property-based fuzzing (hypothesis).
+
+Each case mutates one of the project's real files (a value replaced by a nasty one, a key
+dropped or added, a table made a scalar, bytes cut or garbled, lines repeated) or draws
+command-line values, and loads it the way the processes do. The properties:
+
+* nothing but a :class:`ConfigError` (MissionFileError is one) comes out, and its message
+  names the file (or the option);
+* whatever is accepted is valid: finite, within its physical range, flyable.
+
+CI runs 40 derandomized cases per test; ``HSMO_FUZZ_EXAMPLES=5000 pytest
+tests/unit/test_fuzz_inputs.py`` runs that many random ones per test (hypothesis keeps the
+failures it finds in ``.hypothesis/``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import copy
+import io
+import json
+import math
+import os
+import tomllib
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from autopilot import __main__ as autopilot_main
+from autopilot.control.gains import load_gains
+from autopilot.gcs.missions import MAX_ITEMS
+from autopilot.gcs.params.files import load_params
+from autopilot.gcs.params.table import ParameterTable
+from autopilot.mission.files import load_mission
+from autopilot.mission.items import validate_item
+from autopilot.navigation.trajectory import SampledTrajectory
+from plant import __main__ as plant_main
+from plant.build import build_plant
+from sitl import cli
+from sitl.common.airframe import VEHICLE_RANGES, load_vehicle
+from sitl.common.config import ConfigError
+from sitl.common.scenario import MAX_DURATION_S, PHYSICS_RATE_HZ, load_scenario
+from tests.paths import GROUND_STATION, MISSIONS, PAPER_GAINS, PID_GAINS, PLANS, SCENARIO, VEHICLE
+
+EXAMPLES = int(os.environ.get("HSMO_FUZZ_EXAMPLES", "40"))
+FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize="HSMO_FUZZ_EXAMPLES" not in
+                os.environ, suppress_health_check=[HealthCheck.too_slow,
+                                                   HealthCheck.function_scoped_fixture])
+TRAJECTORY = MISSIONS / "trajectories" / "zhao2020_spiral.csv"
+
+
+# ------------------------------------------------------------------------------ mutations
+
+NASTY_NUMBERS = st.sampled_from([
+    math.nan, math.inf, -math.inf, 1e308, -1e308, 1e-308, 0, 0.0, -0.0, -1, 1e9, -1e9,
+    2**63 - 1, -(2**63), 1000, 91.0, -181.0, 1e6, 0.5, 3, 7.0, 1e-3, 1e4 + 1,
+])
+NASTY = st.one_of(
+    NASTY_NUMBERS,
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(min_value=-(2**63), max_value=2**63 - 1),
+    st.text(max_size=8),
+    st.booleans(),
+    st.lists(NASTY_NUMBERS | st.text(max_size=3), max_size=5),
+    st.dictionaries(st.text(max_size=4), NASTY_NUMBERS, max_size=3),
+)
+
+
+def _paths(tree: Any, prefix: tuple = ()) -> list[tuple]:
+    """Every position in a parsed document (dict keys and list indices)."""
+    out = []
+    items = tree.items() if isinstance(tree, dict) else enumerate(tree) \
+        if isinstance(tree, list) else []
+    for key, value in items:
+        out.append((*prefix, key))
+        out.extend(_paths(value, (*prefix, key)))
+    return out
+
+
+def _parent(tree: Any, path: tuple) -> Any:
+    for key in path[:-1]:
+        tree = tree[key]
+    return tree
+
+
+@st.composite
+def mutated_tree(draw: st.DrawFn, original: Any) -> Any:
+    """``original`` with one to three edits: a value replaced, a key deleted or added."""
+    tree = copy.deepcopy(original)
+    for _ in range(draw(st.integers(1, 3))):
+        paths = _paths(tree)
+        if not paths:
+            break
+        path = draw(st.sampled_from(paths))
+        parent, key = _parent(tree, path), path[-1]
+        edit = draw(st.sampled_from(["replace", "replace", "scale", "delete", "add"]))
+        if edit == "replace":
+            parent[key] = draw(NASTY)
+        elif edit == "scale" and isinstance(parent[key], int | float):
+            parent[key] = parent[key] * draw(st.sampled_from([1e300, -1, 1e6, 0, 1.5, -1e-9]))
+        elif edit == "delete":
+            del parent[key]
+        elif isinstance(parent, dict):
+            parent[draw(st.text(min_size=1, max_size=6))] = draw(NASTY)
+    return tree
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf") \
+            if math.isinf(value) else repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{json.dumps(k)} = {_toml_value(v)}"
+                               for k, v in value.items()) + "}"
+    raise TypeError(value)
+
+
+def to_toml(tree: dict) -> str:
+    """A document as TOML, every top-level value on one line (inline tables)."""
+    return "".join(f"{json.dumps(k)} = {_toml_value(v)}\n" for k, v in tree.items())
+
+
+@st.composite
+def garbled(draw: st.DrawFn, data: bytes) -> bytes:
+    """``data`` cut short, with bytes overwritten or inserted (often not UTF-8)."""
+    edit = draw(st.sampled_from(["cut", "overwrite", "insert"]))
+    at = draw(st.integers(0, max(0, len(data) - 1)))
+    if edit == "cut":
+        return data[:at]
+    junk = draw(st.binary(min_size=1, max_size=8))
+    return data[:at] + junk + data[at + (len(junk) if edit == "overwrite" else 0):]
+
+
+@st.composite
+def mutated_lines(draw: st.DrawFn, text: str, separator: str) -> str:
+    """A line file with fields replaced, dropped or added, and lines repeated."""
+    lines = text.splitlines()
+    for _ in range(draw(st.integers(1, 3))):
+        n = draw(st.integers(0, len(lines) - 1))
+        fields = lines[n].split(separator)
+        edit = draw(st.sampled_from(["field", "field", "drop", "add", "repeat"]))
+        i = draw(st.integers(0, len(fields) - 1))
+        if edit == "field":
+            fields[i] = draw(st.sampled_from(["nan", "inf", "-inf", "1e308", "-1e308", "", "x",
+                                              "1.5", "-1", "0", "99999999999999999999",
+                                              "1e-320", " ", "NaN", "+inf"]))
+        elif edit == "drop":
+            del fields[i]
+        elif edit == "add":
+            fields.insert(i, "0")
+        else:
+            lines[n + 1:n + 1] = [lines[n]] * draw(st.sampled_from([1, 10, MAX_ITEMS + 1]))
+        if edit != "repeat":
+            lines[n] = separator.join(fields)
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------------------ properties
+
+
+def _load(path: Path, loader: Callable[[Path], Any]) -> Any:
+    """``loader(path)``; None if it refused, with a message naming the file."""
+    try:
+        return loader(path)
+    except ConfigError as exc:
+        assert path.name in str(exc), f"the error does not name the file: {exc}"
+        assert "\n" not in str(exc).strip(), f"not one line: {exc}"
+        return None
+
+
+def _finite(*values: float) -> bool:
+    return all(isinstance(v, float | int) and math.isfinite(v) for v in values)
+
+
+def _check_scenario(path: Path) -> None:
+    scenario = _load(path, load_scenario)
+    if scenario is None:
+        return
+    assert 0 < scenario.duration <= MAX_DURATION_S
+    low, high = PHYSICS_RATE_HZ
+    assert low <= scenario.physics_rate_hz <= high
+    assert (1e6 / scenario.physics_rate_hz).is_integer()
+    home = scenario.home
+    assert _finite(home.lat_deg, home.lon_deg, home.alt_m)
+    assert abs(home.lat_deg) <= 90 and abs(home.lon_deg) <= 180
+    plant = _load(path, lambda p: build_plant(load_scenario(p)))
+    if plant is None:
+        return
+    state = plant.body.state
+    assert _finite(*state.position, *state.velocity, *state.attitude, *state.angular_rate)
+    for t in (0.0, 0.37, 1e3):
+        force, torque = plant.disturbance.evaluate(t)
+        assert _finite(*force, *torque)
+    frame = plant.sense(0)
+    assert _finite(*frame.imu.specific_force, frame.imu.pressure_hpa)
+
+
+def _check_vehicle(path: Path) -> None:
+    vehicle = _load(path, load_vehicle)
+    if vehicle is None:
+        return
+    for name, high in VEHICLE_RANGES.items():
+        value = getattr(vehicle, name)
+        assert _finite(value) and 0 < value <= high, (name, value)
+    assert 4 * vehicle.lift_coefficient * vehicle.max_rotor_speed ** 2 > \
+        vehicle.mass * vehicle.gravity
+
+
+def _check_gains(path: Path) -> None:
+    gains = _load(path, load_gains)
+    if gains is None:
+        return
+    values = [v for v in vars(gains).values() if not isinstance(v, str)]
+    flat = [x for v in values for x in (v if isinstance(v, tuple) else (v,))]
+    assert _finite(*flat)
+
+
+def _check_trajectory(path: Path) -> None:
+    trajectory = _load(path, SampledTrajectory.from_csv)
+    if trajectory is None:
+        return
+    for t in (0.0, trajectory.duration / 3, trajectory.duration, trajectory.duration + 1):
+        sp = trajectory.sample(t)
+        assert _finite(*sp.position, *sp.velocity, *sp.acceleration, sp.yaw)
+
+
+def _check_mission(path: Path) -> None:
+    mission = _load(path, load_mission)
+    if mission is None:
+        return
+    assert len(mission.items) <= MAX_ITEMS
+    for item in mission.items:
+        assert validate_item(item) is None
+    if mission.home is not None:
+        lat, lon, alt = mission.home
+        assert _finite(lat, lon, alt) and abs(lat) <= 90 and abs(lon) <= 180
+
+
+def _write(tmp: Path, name: str, data: bytes | str) -> Path:
+    path = tmp / name
+    path.write_bytes(data if isinstance(data, bytes) else data.encode("utf-8", "surrogatepass"))
+    return path
+
+
+def _toml(path: Path) -> dict:
+    return tomllib.loads(path.read_text())
+
+
+# ------------------------------------------------------------------------------ file loaders
+
+
+def _absolute_scenario(path: Path) -> dict:
+    """A scenario with its file names made absolute, so a copy elsewhere loads the same."""
+    data = _toml(path)
+    data["scenario"]["vehicle"] = str((path.parent / data["scenario"]["vehicle"]).resolve())
+    for key in ("trajectory", "gains"):
+        value = data.get("autopilot", {}).get(key)
+        if isinstance(value, str):
+            data["autopilot"][key] = str((path.parent / value).resolve())
+        elif isinstance(value, list):
+            data["autopilot"][key] = [str((path.parent / v).resolve()) for v in value]
+    return data
+
+
+SCENARIOS = [_absolute_scenario(SCENARIO), _absolute_scenario(GROUND_STATION)]
+
+
+@FUZZ
+@given(st.sampled_from(SCENARIOS).flatmap(mutated_tree))
+def test_scenario_files(tmp_path: Path, tree: dict) -> None:
+    _check_scenario(_write(tmp_path, "scenario.toml", to_toml(tree)))
+
+
+@FUZZ
+@given(st.sampled_from([SCENARIO, GROUND_STATION]).map(Path.read_bytes).flatmap(garbled))
+def test_scenario_files_as_bytes(tmp_path: Path, data: bytes) -> None:
+    path = _write(tmp_path, "scenario.toml", data)
+    _load(path, load_scenario)
+
+
+@FUZZ
+@given(mutated_tree(_toml(VEHICLE)))
+def test_vehicle_files(tmp_path: Path, tree: dict) -> None:
+    _check_vehicle(_write(tmp_path, "vehicle.toml", to_toml(tree)))
+
+
+@FUZZ
+@given(garbled(VEHICLE.read_bytes()))
+def test_vehicle_files_as_bytes(tmp_path: Path, data: bytes) -> None:
+    _check_vehicle(_write(tmp_path, "vehicle.toml", data))
+
+
+@FUZZ
+@given(st.sampled_from([_toml(PAPER_GAINS), _toml(PID_GAINS)]).flatmap(mutated_tree))
+def test_gain_files(tmp_path: Path, tree: dict) -> None:
+    _check_gains(_write(tmp_path, "gains.toml", to_toml(tree)))
+
+
+@FUZZ
+@given(st.sampled_from([PAPER_GAINS, PID_GAINS]).map(Path.read_bytes).flatmap(garbled))
+def test_gain_files_as_bytes(tmp_path: Path, data: bytes) -> None:
+    _check_gains(_write(tmp_path, "gains.toml", data))
+
+
+@FUZZ
+@given(mutated_lines(TRAJECTORY.read_text(), ","))
+def test_trajectory_files(tmp_path: Path, text: str) -> None:
+    _check_trajectory(_write(tmp_path, "trajectory.csv", text))
+
+
+@FUZZ
+@given(garbled(TRAJECTORY.read_bytes()))
+def test_trajectory_files_as_bytes(tmp_path: Path, data: bytes) -> None:
+    _check_trajectory(_write(tmp_path, "trajectory.csv", data))
+
+
+PLAN = json.loads((PLANS / "survey.plan").read_text())
+WPL = (PLANS / "takeoff_square_land.waypoints").read_text()
+
+
+@FUZZ
+@given(mutated_tree(PLAN))
+def test_plan_files(tmp_path: Path, tree: dict) -> None:
+    _check_mission(_write(tmp_path, "mission.plan", json.dumps(tree)))
+
+
+@FUZZ
+@given(st.one_of(garbled((PLANS / "survey.plan").read_bytes()),
+                 st.integers(1, 200_000).map(lambda n: b"[" * n + b"]" * n)))
+def test_plan_files_as_bytes(tmp_path: Path, data: bytes) -> None:
+    _check_mission(_write(tmp_path, "mission.plan", data))
+
+
+@FUZZ
+@given(mutated_lines(WPL, "\t"))
+def test_wpl_files(tmp_path: Path, text: str) -> None:
+    _check_mission(_write(tmp_path, "mission.waypoints", text))
+
+
+@FUZZ
+@given(garbled(WPL.encode()))
+def test_wpl_files_as_bytes(tmp_path: Path, data: bytes) -> None:
+    _check_mission(_write(tmp_path, "mission.waypoints", data))
+
+
+def _saved_params(tmp: Path) -> str:
+    from autopilot.gcs.params.files import save_params
+
+    path = tmp / "saved.params"
+    save_params(ParameterTable(), path)
+    return path.read_text()
+
+
+@FUZZ
+@given(st.data())
+def test_parameter_files(tmp_path: Path, data: st.DataObject) -> None:
+    """A parameter file is applied line by line (bad lines reported, never raised); whatever
+    it sets stays within each parameter's declared range."""
+    text = data.draw(st.one_of(mutated_lines(_saved_params(tmp_path), "\t"),
+                               garbled(_saved_params(tmp_path).encode()).map(
+                                   lambda b: b.decode("utf-8", "replace"))))
+    path = _write(tmp_path, "vehicle.params", text)
+    table = ParameterTable()
+    problems = load_params(table, path)
+    assert isinstance(problems, list)
+    for name, value in table.values().items():
+        assert table.check(name, value) is None, (name, value)
+
+
+# ------------------------------------------------------------------------------ command lines
+
+OPTION_VALUES = st.sampled_from(["nan", "inf", "-inf", "1e9", "1e308", "0", "-1", "1e-9",
+                                 "0.5", "x", "", "3", "70000", "1e-320", "1000", "30"])
+
+
+def _parse(parser: argparse.ArgumentParser, argv: list[str]) -> argparse.Namespace | None:
+    """argparse's answer: the options, or None after its usage error (exit code 2)."""
+    with contextlib.redirect_stderr(io.StringIO()) as err:
+        try:
+            return parser.parse_args(argv)
+        except SystemExit as exc:
+            assert exc.code == 2 and "error:" in err.getvalue()
+            return None
+
+
+def _checked(check: Callable[[], Any]) -> Any:
+    try:
+        return check()
+    except ConfigError as exc:
+        assert "\n" not in str(exc).strip()
+        return None
+
+
+@FUZZ
+@given(st.lists(st.tuples(st.sampled_from(["--speed", "--rate", "--duration", "--port",
+                                           "--log-rate", "--resend-timeout", "--give-up-after",
+                                           "--failsafe-after"]), OPTION_VALUES), max_size=4))
+def test_plant_command_line(options: list[tuple[str, str]]) -> None:
+    args = _parse(plant_main.build_parser(), [str(SCENARIO), *[x for o in options for x in o]])
+    if args is None:
+        return
+    run = _checked(lambda: plant_main.check_inputs(args))
+    if run is None:
+        return
+    assert 0 < run.duration <= MAX_DURATION_S and math.isfinite(run.duration)
+    assert run.plant.dt_usec >= 1
+    assert 0 < args.speed <= 1000 and 0 <= args.port <= 65535
+    assert math.isfinite(args.give_up_after) and args.give_up_after > 0
+
+
+@FUZZ
+@given(st.lists(st.tuples(st.sampled_from(["--plant", "--bind", "--gcs", "--api"]),
+                          st.builds(lambda h, p: f"{h}:{p}",
+                                    st.sampled_from(["127.0.0.1", "", "localhost", "no such",
+                                                     "999.1.1.1", "::1"]), OPTION_VALUES)),
+                max_size=3),
+       st.lists(st.tuples(st.sampled_from(["--idle-exit", "--log-rate"]), OPTION_VALUES),
+                max_size=2),
+       st.sampled_from([None, str(PLANS / "survey.plan"), "/nonexistent.plan",
+                        str(MISSIONS / "nothing.waypoints")]))
+def test_autopilot_command_line(addresses: list, numbers: list, mission: str | None) -> None:
+    argv = [str(SCENARIO), *[x for o in addresses + numbers for x in o]]
+    argv += ["--mission", mission] if mission else []
+    args = _parse(autopilot_main.build_parser(), argv)
+    if args is None:
+        return
+    inputs = _checked(lambda: autopilot_main.check_inputs(args))
+    if inputs is None:
+        return
+    for _, port in (inputs.config.plant, inputs.gcs, inputs.api):
+        assert 1 <= port <= 65535
+    assert 0 <= inputs.config.idle_exit <= 3600
+
+
+@FUZZ
+@given(st.sampled_from(["run", "fly"]),
+       st.lists(st.tuples(st.sampled_from(["--duration", "--speed"]), OPTION_VALUES),
+                max_size=2),
+       st.sampled_from([None, str(PAPER_GAINS), str(PID_GAINS), "/nonexistent.toml",
+                        str(VEHICLE)]))
+def test_sitl_command_line(command: str, options: list, gains: str | None) -> None:
+    argv = [command, str(SCENARIO), *[x for o in options for x in o]]
+    argv += ["--gains", gains] if gains else []
+    args = _parse(cli.build_parser(), argv)
+    if args is None:
+        return
+    if args.duration is not None:
+        assert 0 < args.duration <= MAX_DURATION_S
+    assert 0 < args.speed <= 1000
+    _checked(lambda: cli.check_flight(args.scenario, "composite", args.gains))
+
+
+@pytest.mark.parametrize("argv", [["--mission", "/nonexistent.plan"], ["--gains", "/x.toml"]])
+def test_sitl_fly_checks_files_before_any_process(argv: list[str], tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    assert cli.main(["fly", *argv, "--out", str(out)]) == 2
+    assert not out.exists()
+    assert capsys.readouterr().err.count("\n") == 1
