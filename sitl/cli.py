@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import json
 import os
 import signal
 import socket
@@ -22,7 +23,7 @@ from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
 
-from autopilot.build import load_setup, scenario_gain_files, select_gains
+from autopilot.build import AutopilotSetup, load_setup, scenario_gain_files, select_gains
 from autopilot.control.gains import gain_file_family
 from autopilot.control.registry import DEFAULT_COMPARISON, DEFAULT_KIND, ControllerKind
 from autopilot.mission.files import load_mission
@@ -110,15 +111,15 @@ def _supervise(plant: subprocess.Popen, autopilot: subprocess.Popen) -> int:
 
 
 def check_flight(scenario: Path, controller: str, gains: Path | None = None,
-                 mission: Path | None = None) -> Scenario:
+                 mission: Path | None = None) -> AutopilotSetup:
     """Read every file a flight will use, as both processes will, before either starts: a
     bad one is a ConfigError naming it (exit code 2), not a child's traceback."""
     sc = load_scenario(scenario)
     build_plant(sc)
-    load_setup(sc, controller=controller, gains=gains, quiet=True)
+    setup = load_setup(sc, controller=controller, gains=gains, quiet=True)
     if mission is not None:
         load_mission(mission)
-    return sc
+    return setup
 
 
 def fly(
@@ -206,8 +207,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError(f"{args.gains}: '{gain_file_family(args.gains)}' gains, used by none "
                           f"of the controllers {', '.join(k.value for k in controllers)}")
     chosen = {kind: _gains_for(scenario, kind, args.gains) for kind in controllers}
-    for kind, (gains, _) in chosen.items():  # every flight's files, before the first flies
-        check_flight(args.scenario, kind.value, gains)
+    setups = {kind: check_flight(args.scenario, kind.value, gains)  # before the first flies
+              for kind, (gains, _) in chosen.items()}
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = args.out or Path("runs") / f"{scenario.name}-{stamp}"
     runs, metrics = {}, {}
@@ -229,16 +230,51 @@ def cmd_run(args: argparse.Namespace) -> int:
         if code != 0:
             print(f"sitl: the {c} flight failed (exit code {code})", file=sys.stderr)
             return code
+        trajectory = setups[kind].trajectory
+        t_end = _metrics_window(flight_dir, trajectory.duration if trajectory else None,
+                                args.duration or scenario.duration)
         ts = report.merge_logs(flight_dir / "plant.csv", flight_dir / "autopilot.csv",
-                               flight_dir / "timeseries.csv")
+                               flight_dir / "timeseries.csv", t_end)
         runs[c] = ts
-        metrics[c] = report.compute_metrics(ts) | {"controller": c, "gains": gains_name}
+        metrics[c] = report.compute_metrics(ts) | {"controller": c, "gains": gains_name,
+                                                   "t_end_s": t_end}
     if not args.no_plots:
         print("sitl: writing plots", file=sys.stderr, flush=True)
     report.write_report(run_dir, runs if not args.no_plots else {}, metrics)
     print(report.format_metrics_table(metrics))
     print(f"\nrun folder: {run_dir}")
     return 0
+
+
+WINDOW_FILE = "flight.json"  # in a flight folder: the span its metrics cover
+
+
+def _metrics_window(flight_dir: Path, trajectory_end: float | None,
+                    flown: float) -> float | None:
+    """The end of the metrics' window: the trajectory's end if the flight outlasts it (said on
+    stderr: past it the vehicle only holds the last point), else None (the whole log). Kept in
+    the flight folder for ``sitl report``."""
+    t_end = trajectory_end if trajectory_end is not None and trajectory_end < flown else None
+    if t_end is not None:
+        print(f"sitl: warning: the flight lasts {flown:g} s but its trajectory ends at "
+              f"{t_end:g} s: the metrics cover t <= {t_end:g} s", file=sys.stderr)
+    (flight_dir / WINDOW_FILE).write_text(json.dumps({"metrics_t_end_s": t_end}) + "\n")
+    return t_end
+
+
+def _recorded_window(flight_dir: Path) -> float | None:
+    """The window :func:`_metrics_window` kept for a flight (None: the whole log, or unknown,
+    which is said on stderr)."""
+    path = flight_dir / WINDOW_FILE
+    try:
+        t_end = json.loads(path.read_text())["metrics_t_end_s"]
+    except (OSError, ValueError, KeyError, TypeError):
+        print(f"sitl: warning: {flight_dir.name}: no {WINDOW_FILE}, so the trajectory's span "
+              "is unknown: the metrics cover the whole log", file=sys.stderr)
+        return None
+    if t_end is not None and not (isinstance(t_end, int | float) and t_end > 0):
+        raise ConfigError(f"{path}: metrics_t_end_s must be a positive number or null")
+    return t_end
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
@@ -266,10 +302,11 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     runs, metrics = {}, {}
     for flight in sorted(p for p in args.run_dir.iterdir() if (p / "plant.csv").exists()):
+        t_end = _recorded_window(flight)
         ts = report.merge_logs(flight / "plant.csv", flight / "autopilot.csv",
-                               flight / "timeseries.csv")
+                               flight / "timeseries.csv", t_end)
         runs[flight.name] = ts
-        metrics[flight.name] = report.compute_metrics(ts)
+        metrics[flight.name] = report.compute_metrics(ts) | {"t_end_s": t_end}
     if not runs:
         raise ConfigError(f"{args.run_dir}: no flight folders with plant.csv")
     report.write_report(args.run_dir, runs, metrics)

@@ -11,6 +11,7 @@ Frame and units follow the logs: SI, radians, x north / y west / z up.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections.abc import Callable, Sequence
@@ -43,19 +44,28 @@ DPI = 110
 # --------------------------------------------------------------------------- CSV input/output
 
 
-def _read_csv(path: Path) -> Timeseries:
-    """Read a header-named, comma-separated numeric CSV into columns (order-independent)."""
+READ_CHUNK_ROWS = 100_000  # rows parsed at a time: reading costs the kept data, not the file
+PLOT_MAX_POINTS = 60_000  # per curve; a longer run is drawn with every k-th sample
+
+
+def _read_csv(path: Path, t_end: float | None = None) -> Timeseries:
+    """Read a header-named, comma-separated numeric CSV into columns (order-independent),
+    ``READ_CHUNK_ROWS`` at a time, keeping the rows with t <= ``t_end`` (all if None)."""
     path = Path(path)
     with path.open() as fh:
         header = fh.readline()
-    names = [n.strip() for n in header.strip().split(",")]
-    if not header.strip() or any(not n for n in names):
-        raise ValueError(f"{path}: missing or malformed header row")
-    try:
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float)
-    except ValueError:  # blank fields or odd tokens: fall back to the tolerant parser
-        data = np.genfromtxt(path, delimiter=",", skip_header=1, dtype=float)
-        data = np.atleast_2d(data) if data.size else np.empty((0, len(names)))
+        names = [n.strip() for n in header.strip().split(",")]
+        if not header.strip() or any(not n for n in names):
+            raise ValueError(f"{path}: missing or malformed header row")
+        if "t" not in names:
+            raise ValueError(f"{path}: no 't' column")
+        try:
+            data = _read_rows(fh, len(names), names.index("t"), t_end)
+        except ValueError:  # blank fields or odd tokens: fall back to the tolerant parser
+            data = np.genfromtxt(path, delimiter=",", skip_header=1, dtype=float)
+            data = np.atleast_2d(data) if data.size else np.empty((0, len(names)))
+            if t_end is not None and data.shape[1] == len(names):
+                data = data[data[:, names.index("t")] <= t_end + 1e-9]
     if data.size == 0:
         data = np.empty((0, len(names)))
     if data.shape[1] != len(names):
@@ -63,16 +73,37 @@ def _read_csv(path: Path) -> Timeseries:
     cols: Timeseries = {}
     for i, name in enumerate(names):
         cols.setdefault(name, data[:, i].copy())  # first occurrence wins on duplicate names
-    if "t" not in cols:
-        raise ValueError(f"{path}: no 't' column")
     return cols
 
 
+def _read_rows(fh: Any, width: int, t_col: int, t_end: float | None) -> np.ndarray:
+    """The remaining rows of an open CSV, parsed in chunks, up to t <= t_end (time-ordered)."""
+    chunks = []
+    while True:
+        lines = list(itertools.islice(fh, READ_CHUNK_ROWS))
+        if not lines:
+            break
+        chunk = np.loadtxt(lines, delimiter=",", ndmin=2, dtype=float)
+        if t_end is not None:
+            kept = chunk[chunk[:, t_col] <= t_end + 1e-9]
+            chunks.append(kept)
+            if len(kept) < len(chunk):
+                break
+        else:
+            chunks.append(chunk)
+    return np.concatenate(chunks) if chunks else np.empty((0, width))
+
+
 def _write_csv(path: Path, cols: Timeseries) -> None:
-    """Write columns as a header-named CSV with enough digits for microsecond time stamps."""
+    """Write columns as a header-named CSV with enough digits for microsecond time stamps,
+    a chunk of rows at a time (no second copy of the whole table)."""
     names = list(cols)
-    data = np.column_stack([cols[n] for n in names]) if names else np.empty((0, 0))
-    np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.12g")
+    n = len(cols[names[0]]) if names else 0
+    with Path(path).open("w") as fh:
+        fh.write(",".join(names) + "\n")
+        for start in range(0, n, READ_CHUNK_ROWS):
+            block = np.column_stack([cols[k][start:start + READ_CHUNK_ROWS] for k in names])
+            np.savetxt(fh, block, delimiter=",", fmt="%.12g")
 
 
 def load_timeseries(path: Path) -> Timeseries:
@@ -80,15 +111,17 @@ def load_timeseries(path: Path) -> Timeseries:
     return _read_csv(Path(path))
 
 
-def merge_logs(plant_csv: Path, autopilot_csv: Path, out_csv: Path) -> Timeseries:
+def merge_logs(plant_csv: Path, autopilot_csv: Path, out_csv: Path,
+               t_end: float | None = None) -> Timeseries:
     """Inner-join plant and autopilot logs on t (rounded to 1 us) and add tracking errors.
 
     Columns are plant columns, then autopilot columns not already present (t included), then
     the derived ``ex, ey, ez`` (position minus reference) and ``epsi`` (psi - psid wrapped to
-    (-pi, pi]). Rows are sorted by time; the result is written to ``out_csv`` and returned.
+    (-pi, pi]). Rows are sorted by time; with ``t_end`` (the end of the trajectory flown) only
+    rows with t <= t_end are read and kept. The result is written to ``out_csv`` and returned.
     """
-    plant = _read_csv(Path(plant_csv))
-    auto = _read_csv(Path(autopilot_csv))
+    plant = _read_csv(Path(plant_csv), t_end)
+    auto = _read_csv(Path(autopilot_csv), t_end)
     kp = np.round(plant["t"] * TIME_KEY_SCALE).astype(np.int64)
     ka = np.round(auto["t"] * TIME_KEY_SCALE).astype(np.int64)
     _, ip, ia = np.intersect1d(kp, ka, assume_unique=False, return_indices=True)
@@ -417,6 +450,16 @@ def _finish(fig: Figure, axes: Sequence[Axes], title: str, path: Path) -> Path:
     return path
 
 
+def _thinned(ts: Timeseries) -> Timeseries:
+    """Every k-th sample, at most PLOT_MAX_POINTS per curve: a figure has a few thousand pixels
+    across, and a long run drawn whole costs gigabytes. Metrics use every sample."""
+    n = len(ts.get("t", ()))
+    if n <= PLOT_MAX_POINTS:
+        return ts
+    k = -(-n // PLOT_MAX_POINTS)
+    return {name: col[::k] for name, col in ts.items()}
+
+
 def _first_with(runs: dict[str, Timeseries], *names: str) -> Timeseries | None:
     """First run that logs all the given columns (used to draw the shared reference)."""
     for ts in runs.values():
@@ -436,6 +479,7 @@ def plot_runs(
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    runs = {label: _thinned(ts) for label, ts in runs.items()}
     labels = list(runs)
     cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     color = {lb: cycle[i % len(cycle)] for i, lb in enumerate(labels)}

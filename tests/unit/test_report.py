@@ -280,3 +280,47 @@ def test_write_report(monkeypatch: pytest.MonkeyPatch, metrics: dict, tmp_path: 
     assert loaded["composite"]["max_abs_error_m"]["z"] == pytest.approx(1.0)
     assert "composite" in (tmp_path / "summary.txt").read_text()
     assert called == [tmp_path]
+
+
+def test_a_window_reads_only_the_trajectory_span(logs: tuple[Path, Path],
+                                                 tmp_path: Path) -> None:
+    """Metrics past the trajectory's end are not reported: with t_end the join keeps t <= t_end
+    only, in small chunks, and gives the metrics of a log that ended there."""
+    report_chunk = report.READ_CHUNK_ROWS
+    report.READ_CHUNK_ROWS = 7  # many chunks, a cut inside one
+    try:
+        ts = report.merge_logs(logs[0], logs[1], tmp_path / "ts.csv", t_end=12.005)
+    finally:
+        report.READ_CHUNK_ROWS = report_chunk
+    assert ts["t"][-1] == pytest.approx(12.0)
+    whole = report.merge_logs(logs[0], logs[1], tmp_path / "whole.csv")
+    keep = whole["t"] <= 12.005
+    for name, column in ts.items():
+        np.testing.assert_array_equal(column, whole[name][keep], err_msg=name)
+    m = report.compute_metrics(ts)
+    assert m["max_abs_error_m"]["z"] == pytest.approx(1.0)  # the excursion at 10-12 s
+    assert m["steady_state_abs_error_m"]["x"] is None  # t >= 20 s is past the window
+
+
+def test_the_window_is_kept_for_sitl_report(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    from sitl import cli
+
+    assert cli._metrics_window(tmp_path, 30.0, 600.0) == 30.0
+    assert "its trajectory ends at 30 s: the metrics cover t <= 30 s" in capsys.readouterr().err
+    assert cli._recorded_window(tmp_path) == 30.0
+    assert cli._metrics_window(tmp_path, 30.0, 30.0) is None  # nothing flown past the end
+    assert capsys.readouterr().err == ""
+    (tmp_path / cli.WINDOW_FILE).unlink()
+    assert cli._recorded_window(tmp_path) is None
+    assert "the trajectory's span is unknown" in capsys.readouterr().err
+
+
+def test_long_runs_are_drawn_thinned_and_measured_whole() -> None:
+    n = 3 * report.PLOT_MAX_POINTS + 5
+    ts = {"t": np.arange(n) * 1e-3, "x": np.arange(n, dtype=float)}
+    thin = report._thinned(ts)
+    assert len(thin["t"]) <= report.PLOT_MAX_POINTS
+    assert thin["x"][1] - thin["x"][0] == 4  # every 4th sample
+    short = {"t": np.arange(100) * 1e-3}
+    assert report._thinned(short) is short
