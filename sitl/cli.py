@@ -86,16 +86,21 @@ def _stop(*processes: subprocess.Popen | None, timeout: float = STOP_WAIT_S) -> 
             p.wait()
 
 
+def _shell_code(code: int) -> int:
+    """A child's exit code as a shell reports it: killed by signal N is 128 + N."""
+    return 128 - code if code < 0 else code
+
+
 def _supervise(plant: subprocess.Popen, autopilot: subprocess.Popen) -> int:
-    """Wait until either child ends; 0 if the flight finished, else non-zero, saying why. The
-    caller stops whichever is left."""
+    """Wait until either child ends; 0 if the flight finished, else non-zero (a child killed by
+    a signal: 128 + its number), saying why. The caller stops whichever is left."""
     while True:
         code = plant.poll()
         if code is not None:
             if code != 0:
                 print(f"sitl: the plant exited with code {code}; stopping the autopilot",
                       file=sys.stderr)
-            return code
+            return _shell_code(code)
         code = autopilot.poll()
         if code is not None:
             if code == 0:  # the plant said the flight is over: it is closing its logs
@@ -106,7 +111,7 @@ def _supervise(plant: subprocess.Popen, autopilot: subprocess.Popen) -> int:
                     pass
             print(f"sitl: the autopilot exited with code {code} before the plant finished; "
                   "stopping the plant", file=sys.stderr)
-            return code or 1
+            return _shell_code(code) or 1
         time.sleep(0.05)
 
 

@@ -310,22 +310,53 @@ def test_free_run_with_a_slow_autopilot_holds_position(tmp_path: Path) -> None:
     assert "free-run:" in p.err and "largest lag" in p.err
 
 
+def _statustexts(sock: socket.socket) -> list[str]:
+    """The STATUSTEXT texts waiting on a ground-station socket."""
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    texts = []
+    sock.setblocking(False)
+    while True:
+        try:
+            data = sock.recv(65535)
+        except BlockingIOError:
+            return texts
+        for msg in parser.parse_buffer(data) or []:
+            if msg.get_type() == "STATUSTEXT":
+                texts.append(msg.text)
+
+
 def test_free_run_warns_once_when_the_autopilot_falls_behind(tmp_path: Path) -> None:
     scenario = hover_scenario(tmp_path)
     port = free_udp_port()
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+    api = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # MAVSDK's side, not read
+    api.bind(("127.0.0.1", 0))
     p = plant(scenario, port, tmp_path, "--free-run", "--duration", "6", "--failsafe-after",
               "2")
     time.sleep(0.2)
-    a = autopilot(scenario, port, tmp_path)
-    wait_until(lambda: logged_seconds(tmp_path / "plant.csv") >= 3.0, 30, "3 s of flight")
-    for _ in range(2):  # two stalls of 0.3 s: one warning
-        a.signal(signal.SIGSTOP)
-        time.sleep(0.3)
-        a.signal(signal.SIGCONT)
-        time.sleep(0.5)
-    assert p.wait(30) == 0 and a.wait(10) == 0
+    a = Proc([PY, "-m", "autopilot", str(scenario), "--plant", f"127.0.0.1:{port}",
+              "--gcs", f"127.0.0.1:{gcs.getsockname()[1]}",
+              "--api", f"127.0.0.1:{api.getsockname()[1]}"], tmp_path / "autopilot.stderr")
+    texts: list[str] = []
+    try:
+        wait_until(lambda: logged_seconds(tmp_path / "plant.csv") >= 3.0, 30, "3 s of flight")
+        for _ in range(2):  # two stalls of 0.3 s: one warning
+            a.signal(signal.SIGSTOP)
+            time.sleep(0.3)
+            a.signal(signal.SIGCONT)
+            time.sleep(0.5)
+            texts += _statustexts(gcs)
+        assert p.wait(30) == 0 and a.wait(10) == 0
+        texts += _statustexts(gcs)
+    finally:
+        gcs.close()
+        api.close()
     assert a.err.count("warning: falling behind the plant") == 1
     assert p.err.count("warning: the autopilot is falling behind") == 1
+    assert len([t for t in texts if t.startswith("Falling behind simulator by")]) == 1, texts
 
 
 def test_free_run_cuts_the_motors_when_the_autopilot_dies(tmp_path: Path) -> None:
@@ -369,6 +400,7 @@ def test_a_missing_mission_file_ends_sitl_fly_in_2_s_with_code_2(tmp_path: Path)
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0, r.stderr  # one line
     assert "none.plan: cannot read mission plan" in r.stderr
+    print(f"sitl fly --mission <missing>: exit {r.returncode} after {elapsed:.2f} s")
     assert elapsed < 2.0
     assert not (tmp_path / "out").exists()  # nothing was started
 
@@ -387,7 +419,8 @@ def test_killing_either_child_ends_the_launcher_nonzero_within_2_s(tmp_path: Pat
     subprocess.run(["kill", "-9", str(pid)], check=True)
     code = launcher.wait(10)
     elapsed = time.monotonic() - killed
-    assert code != 0
+    print(f"kill -9 of the {victim}: the launcher exited {code} after {elapsed:.2f} s")
+    assert code == 128 + signal.SIGKILL  # the code of the child that died, as a shell shows it
     assert elapsed < 2.0, f"the launcher took {elapsed:.2f} s"
     assert f"sitl: the {victim} exited with code -9" in launcher.err
     assert _children(str(out)) == []
