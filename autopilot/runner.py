@@ -123,7 +123,7 @@ class Autopilot:
                 if self.gcs and len(readable) > (endpoint.sock in readable):
                     self.gcs.poll()
                 if endpoint.sock in readable:
-                    self._serve(endpoint.receive())
+                    self._serve(endpoint.receive_from(cfg.plant, self._foreign))
         finally:
             endpoint.close()
             if self.gcs:
@@ -145,16 +145,16 @@ class Autopilot:
             self.stop(1, f"error: no sensor data from the plant for {idle:g} s (t = "
                          f"{self.stack.time:.3f} s): the plant stopped or died")
 
-    def _serve(self, received: list[tuple[mavlink.MAVLink_message, Address]]) -> None:
-        """One read of the simulator link: repeats answered from the cache, the plant's
+    def _foreign(self, data: bytes, address: Address) -> None:
+        self.foreign += 1  # not the plant: ignored unparsed
+
+    def _serve(self, received: list[mavlink.MAVLink_message]) -> None:
+        """One read of the plant's datagrams: repeats answered from the cache, the plant's
         notices obeyed, and only the newest new step flown (older ones are dropped)."""
         plant = self.config.plant
         newest: SensorFrame | None = None
         oldest_new_usec: int | None = None
-        for msg, address in received:
-            if address != plant:
-                self.foreign += 1
-                continue
+        for msg in received:
             if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_STATUSTEXT:
                 self._plant_notice(msg)
                 continue
@@ -167,7 +167,7 @@ class Autopilot:
                 return
             cached = self.cache.lookup(t)
             if cached is not None:
-                self.endpoint.send(cached, address)
+                self.endpoint.send(cached, plant)
             elif t <= self._last_answered:
                 self.ignored_old += 1
             elif newest is None or t > newest.time_usec:

@@ -42,13 +42,20 @@ class LockstepStats:
     resends: int = 0
     stale_replies: int = 0  # answers for another step, ignored
     late_replies: int = 0  # free-run: no answer to this step before the next was due
-    foreign_messages: int = 0  # from an address other than the autopilot's, ignored
+    foreign_datagrams: int = 0  # from an address other than the autopilot's, ignored
     refused_autopilots: int = 0  # HEARTBEATs of another autopilot, answered with REFUSED
     max_lag_usec: int = 0  # free-run: the largest age of the newest answer [us, simulated]
     failsafe_steps: int = 0  # free-run: steps flown on the failsafe command
 
 
-MessageHandler = Callable[[mavlink.MAVLink_message, Address], None]
+DatagramHandler = Callable[[bytes, Address], None]
+
+
+def may_be_heartbeat(data: bytes) -> bool:
+    """Whether a datagram starts with a HEARTBEAT (MAVLink 2 or 1), without parsing it."""
+    if data[:1] == b"\xfd":
+        return data[7:10] == b"\x00\x00\x00"
+    return data[:1] == b"\xfe" and data[5:6] == b"\x00"
 
 
 def _no_stop() -> None:
@@ -58,14 +65,14 @@ def _no_stop() -> None:
 class PlantLockstep:
     """Plant side: send a step, wait for its answer, re-send on timeout.
 
-    Only ``peer``'s messages count; anything else goes to ``on_foreign`` (counted there)."""
+    Only ``peer``'s datagrams count; any other goes to ``on_foreign`` unparsed."""
 
     def __init__(
         self,
         endpoint: UdpEndpoint,
         resend_timeout: float = 0.05,
         give_up_after: float = 10.0,
-        on_foreign: MessageHandler | None = None,
+        on_foreign: DatagramHandler | None = None,
         check_stop: StopCheck = _no_stop,
     ) -> None:
         self.endpoint = endpoint
@@ -94,10 +101,8 @@ class PlantLockstep:
                 last_sent = now
             if not endpoint.wait(self.resend_timeout - (now - last_sent)):
                 continue
-            for msg, address in endpoint.receive():
-                if address != peer:
-                    self.on_foreign(msg, address)
-                elif msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
+            for msg in endpoint.receive_from(peer, self.on_foreign):
+                if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
                     if msg.time_usec == time_usec:
                         self.stats.steps += 1
                         command = decode_actuators(msg)
@@ -212,13 +217,16 @@ class RemoteAutopilot:
         if self.tlog:
             self.tlog.write(t_usec, message)
 
-    def _foreign(self, msg: mavlink.MAVLink_message, address: Address) -> None:
-        """A message from anyone but our autopilot: ignored; a HEARTBEAT is refused."""
-        self.stats.foreign_messages += 1
-        if msg.get_msgId() != mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+    def _foreign(self, data: bytes, address: Address) -> None:
+        """A datagram from anyone but our autopilot: ignored; a HEARTBEAT is refused."""
+        self.stats.foreign_datagrams += 1
+        if not may_be_heartbeat(data):
             return
         now = time.monotonic()
         if now - self._refused.get(address, -math.inf) < REFUSAL_PERIOD_S:
+            return
+        messages = self.endpoint.decode(data, address)
+        if not any(m.get_msgId() == mavlink.MAVLINK_MSG_ID_HEARTBEAT for m in messages):
             return
         if address not in self._refused:
             print(f"plant: refused a second autopilot at {address[0]}:{address[1]} (flying "
@@ -236,10 +244,7 @@ class RemoteAutopilot:
         deadline = self._started + (t_usec + self.dt_usec) * 1e-6 / self.speed
         endpoint, peer, newest, on_time = self.endpoint, self.peer, self._answer, False
         while True:
-            for msg, address in endpoint.receive():
-                if address != peer:
-                    self._foreign(msg, address)
-                    continue
+            for msg in endpoint.receive_from(peer, self._foreign):
                 if msg.get_msgId() != mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
                     continue
                 if newest.time_usec <= msg.time_usec <= t_usec:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import select
 import socket
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -55,6 +56,34 @@ class UdpEndpoint:
         """Block until a datagram is readable or ``timeout`` seconds pass."""
         readable, _, _ = select.select([self.sock], [], [], max(0.0, timeout))
         return bool(readable)
+
+    def receive_from(self, peer: Address, on_foreign: Callable[[bytes, Address], None],
+                     limit: int = 1000) -> list[mavlink.MAVLink_message]:
+        """The messages of ``peer``'s waiting datagrams; any other sender's datagram goes to
+        ``on_foreign`` unparsed (a flood costs a read, not a parse). At most ``limit``
+        datagrams per call, so a flood cannot hold the caller here."""
+        out: list[mavlink.MAVLink_message] = []
+        for _ in range(limit):
+            try:
+                data, address = self.sock.recvfrom(65535)
+            except (BlockingIOError, ConnectionRefusedError):
+                break
+            self.stats.datagrams_in += 1
+            if address != peer:
+                on_foreign(data, address)
+                continue
+            messages, malformed = self._decode(data, address)
+            if malformed:
+                self.stats.bad_datagrams += 1
+            out.extend(messages)
+        return out
+
+    def decode(self, data: bytes, address: Address) -> list[mavlink.MAVLink_message]:
+        """The valid messages of one datagram (as :meth:`receive` would give them)."""
+        messages, malformed = self._decode(data, address)
+        if malformed:
+            self.stats.bad_datagrams += 1
+        return messages
 
     def receive(self) -> list[tuple[mavlink.MAVLink_message, Address]]:
         """Decode every datagram waiting on the socket (never blocks)."""

@@ -159,7 +159,7 @@ def _summary(plant: QuadrotorPlant, autopilot: RemoteAutopilot, stats: Simulatio
             f"({stats.real_time_factor(plant.dt_usec):.1f}x real time), "
             f"{link.resends} re-sends, {link.stale_replies} stale, "
             f"{endpoint.stats.bad_datagrams} bad datagrams, "
-            f"{link.foreign_messages} foreign messages ignored, "
+            f"{link.foreign_datagrams} foreign datagrams ignored, "
             f"{plant.rejected_commands} rejected commands")
     if not autopilot.lockstep:
         line += (f"; free-run: {link.late_replies} of {stats.steps} steps flew an older answer "

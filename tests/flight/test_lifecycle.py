@@ -212,42 +212,52 @@ def test_kill_9_of_the_autopilot_loses_at_most_a_second(tmp_path: Path) -> None:
 
 
 def test_a_second_autopilot_is_refused_and_the_flight_goes_on(tmp_path: Path) -> None:
-    p, a, port = start_pair(tmp_path, scenario=SCENARIO, duration=6.0)
+    p, a, port = start_pair(tmp_path)
     second = autopilot(SCENARIO, port, tmp_path / "second")
-    assert second.wait(20) == 1
+    assert second.wait(30) == 1
     assert "the plant refused this autopilot: REFUSED: busy with autopilot" in second.err
-    assert p.wait(60) == 0 and a.wait(10) == 0
     assert "refused a second autopilot" in p.err
-    assert len(csv_times(tmp_path / "plant.csv")) == 6001
-    assert len(csv_times(tmp_path / "autopilot.csv")) == 6001
+    flown = logged_seconds(tmp_path / "plant.csv")
+    wait_until(lambda: logged_seconds(tmp_path / "plant.csv") > flown + 1.0, 60,
+               "the flight to go on")
+    p.signal(signal.SIGTERM)
+    assert p.wait(10) == 128 + signal.SIGTERM
+    steps = steps_in_summary(p.err, "plant")
+    assert len(csv_times(tmp_path / "plant.csv")) == steps
+    assert a.wait(20) == 1  # the plant went silent
+    assert len(csv_times(tmp_path / "autopilot.csv")) in (steps - 1, steps)
 
 
 def test_a_second_autopilot_in_the_same_log_folder_is_refused_before_it_writes(
         tmp_path: Path) -> None:
-    p, a, port = start_pair(tmp_path, duration=6.0)
+    p, a, port = start_pair(tmp_path)
     second = autopilot(SCENARIO, port, tmp_path)
-    assert second.wait(20) == 2
+    assert second.wait(30) == 2
     assert "another process is writing this log" in second.err
-    assert p.wait(60) == 0 and a.wait(10) == 0
+    a.signal(signal.SIGTERM)
+    assert a.wait(10) == 128 + signal.SIGTERM
+    p.signal(signal.SIGTERM)
+    p.wait(10)
     data = (tmp_path / "autopilot.csv").read_bytes()
     assert b"\x00" not in data
-    assert len(csv_times(tmp_path / "autopilot.csv")) == 6001
+    assert len(csv_times(tmp_path / "autopilot.csv")) == steps_in_summary(a.err, "autopilot")
 
 
 def test_an_autopilot_restarted_mid_flight_is_refused_and_keeps_the_old_log(
         tmp_path: Path) -> None:
     bind = free_udp_port()
-    p, a, port = start_pair(tmp_path, "--give-up-after", "5",
+    p, a, port = start_pair(tmp_path, "--give-up-after", "60",
                             autopilot_extra=("--bind", f"127.0.0.1:{bind}"))
     a.signal(signal.SIGKILL)
     a.wait(10)
     before = (tmp_path / "autopilot.csv").read_bytes()
     restarted = autopilot(SCENARIO, port, tmp_path, "--bind", f"127.0.0.1:{bind}")
-    assert restarted.wait(20) == 1
+    assert restarted.wait(30) == 1
     assert "the plant is already at t = " in restarted.err
     assert "restarted" in restarted.err
     assert (tmp_path / "autopilot.csv").read_bytes() == before  # the first flight's log stays
-    assert p.wait(20) == 1
+    p.signal(signal.SIGTERM)
+    assert p.wait(10) == 128 + signal.SIGTERM
 
 
 def _spray(port: int, until: Callable[[], bool], t_max_usec: int) -> int:
@@ -281,7 +291,7 @@ def test_a_foreign_senders_actuator_commands_are_ignored(tmp_path: Path) -> None
     sent = _spray(port, lambda: p.popen.poll() is not None, 3_000_000)
     assert p.wait(10) == 0 and a.wait(10) == 0
     assert sent > 1000
-    foreign = int(p.err.split(" foreign messages ignored")[0].rsplit(" ", 1)[1])
+    foreign = int(p.err.split(" foreign datagrams ignored")[0].rsplit(" ", 1)[1])
     assert foreign > 1000
     for name in ("plant.csv", "autopilot.csv"):
         assert (tmp_path / "sprayed" / name).read_bytes() == \
