@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import fcntl
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
@@ -108,8 +109,12 @@ class CsvLog:
             self._pending.clear()
 
     def close(self) -> None:
+        """Flush and close; a log that got no row keeps what the file held before, or just
+        its header if it was empty."""
         if not self._file.closed:
             self.flush()
+            if not self._started and os.fstat(self._file.fileno()).st_size == 0:
+                write_all(self._file, (",".join(self.columns) + "\n").encode())
             self._file.close()
 
     def __enter__(self) -> CsvLog:
