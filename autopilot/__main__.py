@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import argparse
 import ipaddress
-import signal
+import socket
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -24,12 +25,14 @@ from autopilot.gcs.params.table import ParameterTable
 from autopilot.gcs.server import GcsServer
 from autopilot.gcs.signing import Signing, SigningKeyError
 from autopilot.gcs.telemetry import VehicleView
-from autopilot.mission.files import MissionFileError, load_mission
+from autopilot.mission.files import Mission, load_mission
 from autopilot.mission.store import FENCE, RALLY
 from autopilot.runner import Autopilot, AutopilotConfig
 from autopilot.settings import FlightSettings
-from sitl.common.config import ConfigError
-from sitl.common.scenario import load_scenario
+from sitl.common.config import ConfigError, check_port, cli_number
+from sitl.common.logs import CsvLog
+from sitl.common.scenario import Scenario, load_scenario
+from sitl.common.stopping import StopRequest
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -77,17 +80,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", type=Path,
                    help="vehicle file the controller assumes (default: the scenario's vehicle)")
     p.add_argument("--log-dir", type=Path, help="write autopilot.csv here")
-    p.add_argument("--idle-exit", type=float, default=0.0,
-                   help="exit after this many seconds without HIL_SENSOR once flying (0: never)")
+    p.add_argument("--log-rate", type=cli_number(0.0, 1e5),
+                   help="steps per simulated second kept in autopilot.csv (default 0: every "
+                   "answered step; `sitl fly` passes the plant's free-run rate)")
+    p.add_argument("--idle-exit", type=cli_number(0.0, 3600.0), default=5.0,
+                   help="once flying, exit with code 1 after this many seconds without sensor "
+                   "data from the plant (0: never; default 5)")
+    p.add_argument("--debug-step-delay", type=cli_number(0.0, 1.0), default=0.0,
+                   help=argparse.SUPPRESS)  # tests: a slow autopilot (extra seconds per step)
     return p
 
 
-def _address(text: str) -> tuple[str, int]:
+def _address(text: str, option: str, allow_zero: bool = False) -> tuple[str, int]:
+    """``host:port`` with the host resolved to an IPv4 address (replies are matched on it)."""
     host, _, port = text.rpartition(":")
     try:
-        return host or "127.0.0.1", int(port)
+        number = check_port(float(port), f"{option} port", allow_zero)
     except ValueError as exc:
-        raise ConfigError(f"bad address {text!r}, expected host:port") from exc
+        raise ConfigError(f"{option}: bad address {text!r}, expected host:port") from exc
+    try:
+        return socket.gethostbyname(host or "127.0.0.1"), number
+    except (OSError, UnicodeError) as exc:
+        raise ConfigError(f"{option}: unknown host {host!r}") from exc
 
 
 CAPABILITIES = (
@@ -99,51 +113,96 @@ CAPABILITIES = (
 )
 
 
+@dataclass
+class AutopilotInputs:
+    """Everything the autopilot process flies, read and checked before it opens anything."""
+
+    scenario: Scenario
+    setup: AutopilotSetup
+    config: AutopilotConfig
+    mission: Mission | None
+    gcs: tuple[str, int]
+    api: tuple[str, int]
+    link_settings: LinkSettings
+    signing: Signing | None
+
+
+def check_inputs(args: argparse.Namespace) -> AutopilotInputs:
+    """Load and check the files and options. Raises ConfigError naming the file or option."""
+    scenario = load_scenario(args.scenario)
+    setup = load_setup(scenario, controller=args.controller, gains=args.gains,
+                       trajectory=args.trajectory, model=args.model)
+    bind_host, bind_port = _address(args.bind, "--bind", allow_zero=True)
+    config = AutopilotConfig(
+        plant=_address(args.plant, "--plant"), bind_host=bind_host, bind_port=bind_port,
+        log_dir=args.log_dir, idle_exit=args.idle_exit, step_delay=args.debug_step_delay,
+    )
+    mission = load_mission(args.mission) if args.mission else None
+    gcs, api = _address(args.gcs, "--gcs"), _address(args.api, "--api")
+    try:
+        signing = Signing(args.signing_key) if args.signing_key and not args.no_gcs else None
+    except SigningKeyError as exc:
+        raise ConfigError(str(exc)) from exc
+    return AutopilotInputs(scenario, setup, config, mission, gcs, api,
+                           _link_settings(args, (gcs, api)), signing)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    stop = StopRequest()
     try:
-        scenario = load_scenario(args.scenario)
-        setup = load_setup(scenario, controller=args.controller, gains=args.gains,
-                           trajectory=args.trajectory, model=args.model)
-        bind_host, bind_port = _address(args.bind)
-        config = AutopilotConfig(
-            plant=_address(args.plant), bind_host=bind_host, bind_port=bind_port,
-            log_dir=args.log_dir, idle_exit=args.idle_exit,
-        )
-        mission = load_mission(args.mission) if args.mission else None
-        gcs_address, api_address = _address(args.gcs), _address(args.api)
-        link_settings = _link_settings(args, (gcs_address, api_address))
-        signing = Signing(args.signing_key) if args.signing_key and not args.no_gcs else None
-    except (ConfigError, MissionFileError, SigningKeyError) as exc:
+        autopilot = _autopilot(args, check_inputs(args), stop)
+    except ConfigError as exc:
         print(f"autopilot: error: {exc}", file=sys.stderr)
         return 2
+    code = autopilot.run()
+    if stop.signum is not None:
+        code = 128 + stop.signum
+    backlog = autopilot.backlog
+    print(f"autopilot: stopped after {autopilot.steps} steps "
+          f"({autopilot.cache.repeats} repeated steps answered from cache, {backlog.dropped} "
+          f"older steps dropped unanswered, largest backlog {backlog.largest_usec / 1000:.0f} "
+          f"ms, {autopilot.foreign} foreign datagrams ignored)", file=sys.stderr)
+    if autopilot.gcs is not None:
+        _say_stats(autopilot.gcs)
+    return code
+
+
+def _autopilot(args: argparse.Namespace, inputs: AutopilotInputs,
+               stop: StopRequest) -> Autopilot:
+    """The process's autopilot: flight stack, log (locked), ground-station face and socket."""
+    setup = inputs.setup
     stack = build_stack(setup)
+    log = None
+    if args.log_dir:
+        period = 1.0 / args.log_rate if args.log_rate else 0.0
+        log = CsvLog(args.log_dir / "autopilot.csv", stack.log_columns, keep_period_s=period)
     commander = stack.commander
-    view = VehicleView(scenario.home, stack)
+    view = VehicleView(inputs.scenario.home, stack)
+    mission = inputs.mission
     gcs = None
     if args.no_gcs:
         if mission is not None:
-            commander.mission.replace(mission.items)  # as if uploaded (the loader validated it)
+            commander.mission.replace(mission.items)  # as if uploaded (the loader checked it)
     else:
         try:
-            link = GcsLink([Channel("gcs", gcs_address), Channel("api", api_address)],
-                           link_settings, signing)
+            link = GcsLink([Channel("gcs", inputs.gcs), Channel("api", inputs.api)],
+                           inputs.link_settings, inputs.signing)
         except OSError as exc:
-            print(f"autopilot: error: --gcs-bind {args.gcs_bind}: {exc.strerror}",
-                  file=sys.stderr)
-            return 2
+            raise ConfigError(f"--gcs-bind {args.gcs_bind}: {exc.strerror}") from exc
         table = _parameter_table(setup, stack)
         if args.params and args.params.exists():
             for problem in load_params(table, args.params):
                 print(f"autopilot: {args.params}: {problem}", file=sys.stderr)
+        home = inputs.scenario.home
         missions = MissionServer(commander.mission, link, limits=lambda item: item_limits(
-            item, scenario.home, commander.settings))
+            item, home, commander.settings))
         if mission is not None:
             try:
                 missions.set_items(mission.items)  # as if uploaded: the same checks
             except ValueError as exc:
-                print(f"autopilot: error: {args.mission}: {exc}", file=sys.stderr)
-                return 2
+                link.close()
+                raise ConfigError(f"{args.mission}: {exc}") from exc
         param_server = ParameterServer(table, link, batch=10, interval=0.02)
         gcs = GcsServer(link, commander, view, param_server, missions, CAPABILITIES,
                         _storage(table, param_server, args.params))
@@ -151,17 +210,15 @@ def main(argv: list[str] | None = None) -> int:
     if mission is not None:  # a .plan's geofence and rally points, as if uploaded
         commander.mission.replace(mission.fence, FENCE)
         commander.mission.replace(mission.rally, RALLY)
-    autopilot = Autopilot(stack, config, view, gcs)
-    signal.signal(signal.SIGTERM, lambda *_: autopilot.stop())
-    signal.signal(signal.SIGINT, lambda *_: autopilot.stop())
+    try:
+        autopilot = Autopilot(stack, inputs.config, view, gcs, log, stop)
+    except ConfigError:
+        if log:
+            log.close()
+        raise
     print(f"autopilot: {setup.kind.value} controller, gains '{setup.gains.name}', model "
           f"'{setup.model.name}'", file=sys.stderr, flush=True)
-    autopilot.run()
-    print(f"autopilot: stopped after {autopilot.steps} steps "
-          f"({autopilot.cache.repeats} repeated steps answered from cache)", file=sys.stderr)
-    if gcs is not None:
-        _say_stats(gcs)
-    return 0
+    return autopilot
 
 
 def _link_settings(args: argparse.Namespace,

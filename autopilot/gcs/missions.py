@@ -46,9 +46,14 @@ from autopilot.mission.items import (
     validate_coordinates,
     validate_item,
 )
-from autopilot.mission.store import FENCE, MISSION, MISSION_TYPES, RALLY, MissionStore
-
-MAX_ITEMS = 1000  # per mission type; a larger MISSION_COUNT gets MAV_MISSION_NO_SPACE
+from autopilot.mission.store import (
+    FENCE,
+    MAX_ITEMS,
+    MISSION,
+    MISSION_TYPES,
+    RALLY,
+    MissionStore,
+)  # MAX_ITEMS: a larger MISSION_COUNT gets MAV_MISSION_NO_SPACE
 
 # MISSION_CURRENT.mission_mode values (common.xml has no enum for them)
 MISSION_MODE_UNKNOWN = 0

@@ -44,7 +44,9 @@ from autopilot.mission.items import (
     validate_item,
     validate_mission,
 )
-from autopilot.mission.store import FENCE, RALLY
+from autopilot.mission.store import FENCE, MAX_ITEMS, RALLY
+from sitl.common.config import ConfigError, read_text
+from sitl.common.scenario import load_home
 
 _WPL_HEADER = "QGC WPL 110"
 _WPL_COLUMNS = (
@@ -76,8 +78,23 @@ class Mission:
     hover_speed: float | None = None  # .plan only, m/s (multicopter mission speed)
 
 
-class MissionFileError(ValueError):
+class MissionFileError(ConfigError):
     """A mission file cannot be used; the message names the file, the place and the problem."""
+
+
+def _read_text(path: Path, what: str) -> str:
+    """The file as UTF-8 text; a missing, unreadable or non-UTF-8 file is a MissionFileError."""
+    try:
+        return read_text(path, what)
+    except ConfigError as exc:
+        raise MissionFileError(str(exc)) from exc
+
+
+def _check_count(path: Path, count: int) -> None:
+    """A file holds at most as many items as an upload may (``MAX_ITEMS``)."""
+    if count > MAX_ITEMS:
+        raise MissionFileError(f"{path}: {count} mission items, more than the {MAX_ITEMS} the "
+                               "vehicle stores")
 
 
 def load_mission(path: str | Path) -> Mission:
@@ -95,9 +112,17 @@ def save_mission(mission: Mission, path: str | Path) -> None:
         save_waypoints(mission, path)
 
 
-def _home_or_none(lat: float, lon: float, alt: float) -> tuple[float, float, float] | None:
-    """Ground stations write 0, 0 when no home is known; treat that as no home."""
-    return None if lat == 0.0 and lon == 0.0 else (lat, lon, alt)
+def _home_or_none(path: Path, lat: float, lon: float,
+                  alt: float) -> tuple[float, float, float] | None:
+    """The planned home, checked; ground stations write 0, 0 when no home is known, which is
+    no home."""
+    if lat == 0.0 and lon == 0.0:
+        return None
+    try:
+        load_home({"lat_deg": lat, "lon_deg": lon, "alt_m": alt}, f"{path}: planned home")
+    except ConfigError as exc:
+        raise MissionFileError(str(exc)) from exc
+    return (lat, lon, alt)
 
 
 def _checked(path: Path, where: str, item: MissionItem) -> MissionItem:
@@ -120,10 +145,15 @@ def _is_number(value: Any) -> bool:
 def load_plan(path: str | Path) -> Mission:
     """Load a QGroundControl ``.plan`` file: its mission, fence and rally points."""
     path = Path(path)
+    text = _read_text(path, "mission plan")
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(text, parse_constant=_no_constant)
     except json.JSONDecodeError as exc:
         raise MissionFileError(f"{path}: line {exc.lineno}: invalid JSON: {exc.msg}") from exc
+    except RecursionError as exc:
+        raise MissionFileError(f"{path}: JSON nested too deeply") from exc
+    except ValueError as exc:
+        raise MissionFileError(f"{path}: {exc}") from exc
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         raise MissionFileError(f"{path}: not a QGroundControl plan (fileType is not 'Plan')")
     if doc.get("version") != 1:
@@ -139,6 +169,7 @@ def load_plan(path: str | Path) -> Mission:
     if not isinstance(entries, list):
         raise MissionFileError(f"{path}: mission 'items' must be a list")
 
+    _check_count(path, len(entries))
     items = _resolve_jumps(path, _plan_items(path, entries))
     speeds = {}
     for key in ("cruiseSpeed", "hoverSpeed"):
@@ -204,6 +235,11 @@ def _resolve_jumps(path: Path, numbered: list[tuple[MissionItem, int | None]]
     return items
 
 
+def _no_constant(name: str) -> float:
+    """JSON has no NaN or Infinity (Python's reader would take them): refuse them."""
+    raise ValueError(f"{name} is not a JSON number")
+
+
 def _plan_home(path: Path, mission: dict[str, Any]) -> tuple[float, float, float] | None:
     """Read ``plannedHomePosition`` [lat, lon, alt]; absent or 0, 0 means unknown."""
     home = mission.get("plannedHomePosition")
@@ -213,7 +249,7 @@ def _plan_home(path: Path, mission: dict[str, Any]) -> tuple[float, float, float
         raise MissionFileError(
             f"{path}: plannedHomePosition must be [lat, lon, alt] numbers, got {home!r}"
         )
-    return _home_or_none(float(home[0]), float(home[1]), float(home[2]))
+    return _home_or_none(path, float(home[0]), float(home[1]), float(home[2]))
 
 
 def _plan_item(path: Path, seq: int, entry: Any,
@@ -250,7 +286,7 @@ def _plan_item(path: Path, seq: int, entry: Any,
         item = MissionItem.from_params(
             seq, int(entry["frame"]), int(entry["command"]), values, 0, int(auto_continue)
         )
-    except ValueError as exc:
+    except (ValueError, OverflowError) as exc:  # OverflowError: a coordinate beyond any globe
         raise MissionFileError(f"{path}: {where}: {exc}") from exc
     return _checked(path, where, item), None if jump_id is None else int(jump_id)
 
@@ -418,7 +454,7 @@ def _fence_section(fence: Sequence[MissionItem]) -> dict[str, Any]:
 def load_waypoints(path: str | Path) -> Mission:
     """Load a ``QGC WPL 110`` file; row 0 is the home position, the rest are items 0..n-1."""
     path = Path(path)
-    lines = path.read_text(encoding="utf-8").splitlines()
+    lines = _read_text(path, "WPL mission").splitlines()
     header = lines[0].split() if lines else []
     if header not in (["QGC", "WPL", "110"], ["QGC", "WPL", "120"]):
         first = lines[0] if lines else ""
@@ -432,15 +468,16 @@ def load_waypoints(path: str | Path) -> Mission:
         row = _wpl_row(path, number, line)
         if home_row_pending:
             home_row_pending = False
-            mission.home = _home_or_none(row[8], row[9], row[10])
+            mission.home = _home_or_none(path, row[8], row[9], row[10])
             continue
         seq = len(mission.items)
+        _check_count(path, seq + 1)
         where = f"line {number} (item {seq})"
         try:
             item = MissionItem.from_params(
                 seq, int(row[2]), int(row[3]), row[4:11], int(row[1]), int(row[11])
             )
-        except ValueError as exc:
+        except (ValueError, OverflowError) as exc:  # OverflowError: beyond any globe
             raise MissionFileError(f"{path}: {where}: {exc}") from exc
         mission.items.append(_checked(path, where, item))
     problem = validate_mission(mission.items)

@@ -20,6 +20,7 @@ from autopilot.mission.items import MissionItem
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 FENCE = mavlink.MAV_MISSION_TYPE_FENCE
 RALLY = mavlink.MAV_MISSION_TYPE_RALLY
+MAX_ITEMS = 1000  # per list, as many as an upload may bring (PX4 stores more)
 MISSION_TYPES = (MISSION, FENCE, RALLY)
 
 ListReplaced = Callable[[int, tuple[MissionItem, ...]], None]  # (mission_type, items)

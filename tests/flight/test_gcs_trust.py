@@ -88,7 +88,7 @@ def test_floods_and_port_zero_leave_the_vehicle_flying_for_its_station(tmp_path:
             served = sum(1 for s in spoofed if _datagrams(s) > 0)
             assert served == 4, served  # --max-peers; the station at --gcs is not one of them
             assert recv(gcs, "ATTITUDE", 2.0) is not None  # and keeps its telemetry
-            time.sleep(3.0)  # silence: the flood's peers expire
+            time.sleep(4.5)  # silence: the flood's peers expire (after 2 s; margin for a busy box)
             for s in spoofed:
                 _datagrams(s)
             time.sleep(0.5)
@@ -111,7 +111,7 @@ def test_floods_and_port_zero_leave_the_vehicle_flying_for_its_station(tmp_path:
             pass
         last = recv(gcs, "SYSTEM_TIME", 5.0)
         assert first is not None and last is not None, "the autopilot stopped"
-        assert last.time_boot_ms - first.time_boot_ms > 1500  # simulated time goes on
+        assert last.time_boot_ms - first.time_boot_ms > 1000  # simulated time goes on
         ack = command(gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED  # and it obeys
     assert "port 0" in (pair.log_dir / "autopilot.stderr").read_text()

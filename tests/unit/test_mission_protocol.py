@@ -15,9 +15,9 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.gcs.link import Peer
-from autopilot.gcs.missions import MAX_ITEMS, MissionServer
+from autopilot.gcs.missions import MissionServer
 from autopilot.mission.items import MissionItem
-from autopilot.mission.store import FENCE, MISSION, RALLY, MissionStore
+from autopilot.mission.store import FENCE, MAX_ITEMS, MISSION, RALLY, MissionStore
 
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 LAT, LON = 473977419, 85455938  # degE7, PX4's SITL home near Zurich
