@@ -5,10 +5,12 @@ and attitude flips go through :mod:`sitl.common.frames`; nothing else in the pro
 frames for this link.
 
 Per physics step the plant sends one datagram: ODOMETRY and HIL_STATE_QUATERNION (ground
-truth), HIL_GPS when a fix is due, and HIL_SENSOR last (it marks the step). ODOMETRY is there
-because HIL_STATE_QUATERNION carries position as integer 1e-7 degrees (about 1.1 cm) and
-velocity as integer cm/s: too coarse for the millimetre steady-state errors the paper reports,
-so the truth estimator reads the float32 ODOMETRY (local NED, as PX4's external-vision input).
+truth, unless the plant is told not to send it), HIL_GPS when a fix arrives, ATT_POS_MOCAP when
+a motion-capture pose arrives (PX4's mocap input), and HIL_SENSOR last (it marks the step).
+ODOMETRY is there because HIL_STATE_QUATERNION carries position as integer 1e-7 degrees
+(about 1.1 cm) and velocity as integer cm/s: too coarse for the millimetre steady-state errors
+the paper reports, so the truth estimator reads the float32 ODOMETRY (local NED, as PX4's
+external-vision input).
 
 :func:`as_received` gives a frame exactly as the far side decodes it (float32 and integer
 rounding included), so the in-process loop can fly the same numbers as the pair without
@@ -28,6 +30,7 @@ from sitl.common.samples import (
     ActuatorCommand,
     GpsSample,
     ImuSample,
+    PoseSample,
     SensorFrame,
     TruthSample,
 )
@@ -90,13 +93,22 @@ def encode_state_quaternion(s: TruthSample, home: Home) -> mavlink.MAVLink_messa
     )
 
 
+def _dop_cm(metres: float) -> int:
+    """eph/epv in cm as HIL_GPS carries them (uint16; 65535 means unknown, so never sent)."""
+    return max(0, min(65534, int(round(metres * 100)))) if math.isfinite(metres) else 65535
+
+
+def _dop_m(cm: int) -> float:
+    return math.nan if cm == 65535 else cm * 0.01
+
+
 def encode_gps(s: GpsSample) -> mavlink.MAVLink_message:
     vn, ve, vd = flip(s.velocity)
     speed = math.hypot(vn, ve)
     cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100)) if speed > 0.05 else 65535
     return mavlink.MAVLink_hil_gps_message(
         s.time_usec, s.fix_type, int(round(s.lat_deg * 1e7)), int(round(s.lon_deg * 1e7)),
-        int(round(s.alt_m * 1000)), 30, 40, int(round(speed * 100)),
+        int(round(s.alt_m * 1000)), _dop_cm(s.eph_m), _dop_cm(s.epv_m), int(round(speed * 100)),
         _clamp_int16(vn * 100), _clamp_int16(ve * 100), _clamp_int16(vd * 100), cog,
         s.satellites, 0, 0,
     )
@@ -106,8 +118,19 @@ def decode_gps(msg: mavlink.MAVLink_hil_gps_message) -> GpsSample:
     return GpsSample(
         msg.time_usec, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3,
         flip((msg.vn * 0.01, msg.ve * 0.01, msg.vd * 0.01)), msg.satellites_visible,
-        msg.fix_type,
+        msg.fix_type, _dop_m(msg.eph), _dop_m(msg.epv),
     )
+
+
+def encode_mocap(s: PoseSample) -> mavlink.MAVLink_message:
+    """ATT_POS_MOCAP: the pose a motion-capture system gives PX4 (local NED, FRD->NED)."""
+    x, y, z = flip(s.position)
+    return mavlink.MAVLink_att_pos_mocap_message(s.time_usec, flip_quaternion(s.attitude),
+                                                 x, y, z, _NAN_COVARIANCE)
+
+
+def decode_mocap(msg: mavlink.MAVLink_att_pos_mocap_message) -> PoseSample:
+    return PoseSample(msg.time_usec, flip((msg.x, msg.y, msg.z)), flip_quaternion(msg.q))
 
 
 def encode_actuators(c: ActuatorCommand) -> mavlink.MAVLink_message:
@@ -128,12 +151,14 @@ def decode_actuators(msg: mavlink.MAVLink_hil_actuator_controls_message) -> Actu
 
 def encode_frame(frame: SensorFrame, home: Home) -> list[mavlink.MAVLink_message]:
     """One physics step's messages in wire order: ODOMETRY, HIL_STATE_QUATERNION (if truth is
-    sent), HIL_GPS (if a fix is due), HIL_SENSOR last."""
+    sent), HIL_GPS (if a fix arrives), ATT_POS_MOCAP (if a pose arrives), HIL_SENSOR last."""
     messages = []
     if frame.truth is not None:
         messages += [encode_odometry(frame.truth), encode_state_quaternion(frame.truth, home)]
     if frame.gps is not None:
         messages.append(encode_gps(frame.gps))
+    if frame.mocap is not None:
+        messages.append(encode_mocap(frame.mocap))
     messages.append(encode_imu(frame.imu))
     return messages
 
@@ -141,12 +166,13 @@ def encode_frame(frame: SensorFrame, home: Home) -> list[mavlink.MAVLink_message
 class FrameAssembler:
     """Autopilot side: collects a step's messages and hands out the frame HIL_SENSOR completes.
 
-    Truth and GPS are attached only to the step they belong to (same ``time_usec``).
+    Truth, GPS and mocap are attached only to the step they belong to (same ``time_usec``).
     """
 
     def __init__(self) -> None:
         self.truth: TruthSample | None = None
         self.gps: GpsSample | None = None
+        self.mocap: PoseSample | None = None
 
     def add(self, msg: mavlink.MAVLink_message) -> ImuSample | None:
         """Take one message; returns the IMU sample when it is HIL_SENSOR (the step is whole)."""
@@ -157,6 +183,8 @@ class FrameAssembler:
             self.truth = decode_odometry(msg)
         elif msg_id == mavlink.MAVLINK_MSG_ID_HIL_GPS:
             self.gps = decode_gps(msg)
+        elif msg_id == mavlink.MAVLINK_MSG_ID_ATT_POS_MOCAP:
+            self.mocap = decode_mocap(msg)
         return None
 
     def frame(self, imu: ImuSample) -> SensorFrame:
@@ -164,7 +192,8 @@ class FrameAssembler:
         t = imu.time_usec
         truth = self.truth if self.truth is not None and self.truth.time_usec == t else None
         gps = self.gps if self.gps is not None and self.gps.time_usec == t else None
-        return SensorFrame(imu, gps, truth)
+        mocap = self.mocap if self.mocap is not None and self.mocap.time_usec == t else None
+        return SensorFrame(imu, gps, truth, mocap)
 
 
 def heartbeat(system_status: int = mavlink.MAV_STATE_ACTIVE) -> mavlink.MAVLink_message:
@@ -211,7 +240,13 @@ def _received_gps(s: GpsSample) -> GpsSample:
         int(round(s.alt_m * 1000)) * 1e-3,
         flip((_clamp_int16(vn * 100) * 0.01, _clamp_int16(ve * 100) * 0.01,
               _clamp_int16(vd * 100) * 0.01)), s.satellites, s.fix_type,
+        _dop_m(_dop_cm(s.eph_m)), _dop_m(_dop_cm(s.epv_m)),
     )
+
+
+def _received_mocap(s: PoseSample) -> PoseSample:
+    # ATT_POS_MOCAP: float32 quaternion and position
+    return PoseSample(s.time_usec, _f32v(s.position), _f32v(s.attitude))  # type: ignore
 
 
 def as_received(frame: SensorFrame) -> SensorFrame:
@@ -220,6 +255,7 @@ def as_received(frame: SensorFrame) -> SensorFrame:
         _received_imu(frame.imu),
         None if frame.gps is None else _received_gps(frame.gps),
         None if frame.truth is None else _received_truth(frame.truth),
+        None if frame.mocap is None else _received_mocap(frame.mocap),
     )
 
 

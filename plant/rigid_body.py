@@ -42,16 +42,21 @@ class RigidBodyState:
 
 @dataclass(frozen=True)
 class Wrench:
-    """Rotor lift along body z and body torques (Eq. 1), plus external disturbances."""
+    """Rotor lift along body z and body torques (Eq. 1), plus external disturbances and the wind
+    the drag term of Eq. 2 acts against."""
 
     lift: float  # U_L [N]
     torque: Vector3  # tau [N m], body
     disturbance_force: Vector3  # F_d [N], world
     disturbance_torque: Vector3  # tau_d [N m], body
+    wind: Vector3 = (0.0, 0.0, 0.0)  # air-mass velocity [m/s], world
 
 
 def derivative(s: list[float], v: VehicleParams, w: Wrench) -> list[float]:
-    """d/dt of the 13-element state list [p, v, q, omega] (Eq. 2, Eq. 4, quaternion kinematics)."""
+    """d/dt of the 13-element state list [p, v, q, omega] (Eq. 2, Eq. 4, quaternion kinematics).
+
+    Eq. 2's drag acts on the velocity relative to the air, -k_t (v - v_wind); without wind
+    that is -k_t v, bit for bit."""
     vx, vy, vz = s[3], s[4], s[5]
     qw, qx, qy, qz = s[6], s[7], s[8], s[9]
     p, q, r = s[10], s[11], s[12]
@@ -61,9 +66,10 @@ def derivative(s: list[float], v: VehicleParams, w: Wrench) -> list[float]:
     ty = 2 * (qy * qz - qw * qx)
     tz = 1 - 2 * (qx * qx + qy * qy)
     fdx, fdy, fdz = w.disturbance_force
-    ax = (w.lift * tx - kt * vx + fdx) / m
-    ay = (w.lift * ty - kt * vy + fdy) / m
-    az = (w.lift * tz - kt * vz + fdz) / m - v.gravity
+    wx, wy, wz = w.wind
+    ax = (w.lift * tx - kt * (vx - wx) + fdx) / m
+    ay = (w.lift * ty - kt * (vy - wy) + fdy) / m
+    az = (w.lift * tz - kt * (vz - wz) + fdz) / m - v.gravity
     # q_dot = 0.5 q (x) (0, omega)
     dqw = 0.5 * (-qx * p - qy * q - qz * r)
     dqx = 0.5 * (qw * p + qy * r - qz * q)

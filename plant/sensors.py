@@ -1,19 +1,53 @@
-"""Sensor models. Ideal for now: exact specific force and body rates, a fixed magnetic field,
-barometric pressure from altitude (ISA), and an exact GPS fix at its own rate.
+"""Sensor models: accelerometer, gyroscope, magnetometer, barometer, GPS and motion capture,
+each at its own rate with its own seeded random generator (DESIGN.md, "The plant").
 
-A noisy model replaces one of these by offering the same ``measure`` method.
+What each one measures, before its errors:
+
+* accelerometer: specific force R^T (a + g e_z) in body FLU; gyroscope: body rates;
+* magnetometer: the home field (:mod:`sitl.common.earth`) in the body frame;
+* barometer: International Standard Atmosphere pressure and temperature at the altitude;
+* GPS: the geodetic fix and NWU velocity, delivered ``latency_s`` after it was measured
+  (``time_usec`` of a HIL_GPS is when it is sent, as PX4's Gazebo GPS plugin does; the autopilot
+  knows the latency as a parameter, like PX4's EKF2_GPS_DELAY);
+* motion capture: position and attitude, delivered after its own latency.
+
+Errors follow PX4's Gazebo plugins (rotors_simulator / PX4-SITL_gazebo): three-axis sensors add
+white noise of a noise density (sigma = density * sqrt(rate), the Kalibr IMU noise model of
+Nikolic et al. that the plugins cite), a constant bias (given, or drawn once per flight with a
+turn-on sigma) and a bias random walk; the barometer adds white noise in pascal and a linear
+drift (gazebo_barometer_plugin); the GPS adds white noise and a first-order Gauss-Markov error
+that starts at zero (gazebo_gps_plugin: 60 s correlation time). A sensor whose errors are all
+zero is exact: the ``ideal`` profile sends the very values the project always sent.
+
+Profiles are TOML files (``missions/sensors/``: ``ideal``, ``typical``, ``mocap``), read by
+:func:`load_profile`; every key is checked and an unknown one is an error.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+import random
+from collections import deque
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
 
 from plant.rigid_body import RigidBodyState
-from sitl.common.frames import Home, Vector3, flip, rotate_inverse
-from sitl.common.samples import GpsSample, ImuSample
+from sitl.common.config import ConfigError, read_toml
+from sitl.common.earth import EARTH_FIELD_NWU
+from sitl.common.frames import Home, Quaternion, Vector3, rotate_inverse
+from sitl.common.samples import (
+    SENSOR_ACCEL,
+    SENSOR_BARO,
+    SENSOR_GYRO,
+    SENSOR_MAG,
+    GpsSample,
+    ImuSample,
+    PoseSample,
+)
 
-# Earth field at PX4's default SITL home (Zurich), NED [gauss], flipped once to NWU.
-EARTH_FIELD_NWU: Vector3 = flip((0.2145, 0.0064, 0.4301))
+PROFILES = Path(__file__).resolve().parents[1] / "missions" / "sensors"
+ZERO: Vector3 = (0.0, 0.0, 0.0)
 
 
 def isa_pressure_hpa(altitude_amsl: float) -> float:
@@ -21,39 +55,360 @@ def isa_pressure_hpa(altitude_amsl: float) -> float:
     return 1013.25 * (1.0 - 2.25577e-5 * altitude_amsl) ** 5.25588
 
 
+def isa_altitude(pressure_hpa: float) -> float:
+    """The ISA altitude [m AMSL] of a pressure [hPa] (the inverse of :func:`isa_pressure_hpa`)."""
+    return (1.0 - (pressure_hpa / 1013.25) ** (1.0 / 5.25588)) / 2.25577e-5
+
+
 def isa_temperature_c(altitude_amsl: float) -> float:
     return 15.0 - 0.0065 * altitude_amsl
 
 
-@dataclass(frozen=True)
-class IdealImu:
-    """Accelerometer, gyroscope, magnetometer and barometer without noise or bias."""
-
-    home: Home
-    gravity: float
-
-    def measure(self, time_usec: int, s: RigidBodyState, acceleration: Vector3) -> ImuSample:
-        ax, ay, az = acceleration
-        specific_force = rotate_inverse(s.attitude, (ax, ay, az + self.gravity))
-        altitude = self.home.alt_m + s.position[2]
-        return ImuSample(
-            time_usec,
-            specific_force,
-            s.angular_rate,
-            rotate_inverse(s.attitude, EARTH_FIELD_NWU),
-            isa_pressure_hpa(altitude),
-            altitude,
-            isa_temperature_c(altitude),
-        )
+# --------------------------------------------------------------------------- profiles
 
 
 @dataclass(frozen=True)
-class IdealGps:
-    """An exact 3-D fix at ``rate_hz``."""
+class TriadSpec:
+    """A three-axis sensor's errors (units of the measurement: m/s^2, rad/s or gauss)."""
 
-    home: Home
+    rate_hz: float = 0.0  # 0: every physics step
+    noise_density: float = 0.0  # per sqrt(Hz)
+    bias: Vector3 = ZERO  # constant
+    turn_on_bias_sigma: float = 0.0  # a constant bias drawn once per flight
+    bias_random_walk: float = 0.0  # per s per sqrt(Hz)
+
+    @property
+    def exact(self) -> bool:
+        return (self.noise_density == 0.0 and self.bias == ZERO
+                and self.turn_on_bias_sigma == 0.0 and self.bias_random_walk == 0.0)
+
+
+@dataclass(frozen=True)
+class BaroSpec:
+    rate_hz: float = 0.0  # 0: every physics step
+    noise_pa: float = 0.0  # white noise, 1 sigma [Pa]
+    drift_pa_per_s: float = 0.0  # linear drift [Pa/s]
+
+    @property
+    def exact(self) -> bool:
+        return self.noise_pa == 0.0 and self.drift_pa_per_s == 0.0
+
+
+@dataclass(frozen=True)
+class GpsSpec:
+    enabled: bool = True
     rate_hz: float = 10.0
+    latency_s: float = 0.0
+    position_noise_m: tuple[float, float] = (0.0, 0.0)  # white, horizontal / vertical, 1 sigma
+    error_sigma_m: tuple[float, float] = (0.0, 0.0)  # Gauss-Markov error, stationary 1 sigma
+    error_correlation_s: float = 60.0
+    velocity_noise_m_s: tuple[float, float] = (0.0, 0.0)
+    eph_m: float = 0.3
+    epv_m: float = 0.4
+    fix_type: int = 3
+    satellites: int = 12
+    outages: tuple[tuple[float, float], ...] = ()  # (start, duration) [s]: no fix at all
 
-    def measure(self, time_usec: int, s: RigidBodyState) -> GpsSample:
-        lat, lon, alt = self.home.to_geodetic(s.position)
-        return GpsSample(time_usec, float(lat), float(lon), float(alt), s.velocity)
+    @property
+    def exact(self) -> bool:
+        return (self.position_noise_m == (0.0, 0.0) and self.error_sigma_m == (0.0, 0.0)
+                and self.velocity_noise_m_s == (0.0, 0.0))
+
+
+@dataclass(frozen=True)
+class MocapSpec:
+    enabled: bool = False
+    rate_hz: float = 100.0
+    latency_s: float = 0.0
+    position_noise_m: float = 0.0  # 1 sigma per axis
+    attitude_noise_rad: float = 0.0  # 1 sigma per axis
+
+
+@dataclass(frozen=True)
+class SensorProfile:
+    name: str = "ideal"
+    accelerometer: TriadSpec = field(default_factory=TriadSpec)
+    gyroscope: TriadSpec = field(default_factory=TriadSpec)
+    magnetometer: TriadSpec = field(default_factory=TriadSpec)
+    barometer: BaroSpec = field(default_factory=BaroSpec)
+    gps: GpsSpec = field(default_factory=GpsSpec)
+    mocap: MocapSpec = field(default_factory=MocapSpec)
+
+
+def profile_path(name_or_path: str, relative_to: Path | None = None) -> Path:
+    """A profile's file: a bare name (``typical``) is ``missions/sensors/<name>.toml``; anything
+    else is a path (relative to ``relative_to`` if given)."""
+    if "/" not in name_or_path and not name_or_path.endswith(".toml"):
+        return PROFILES / f"{name_or_path}.toml"
+    path = Path(name_or_path)
+    return path if path.is_absolute() or relative_to is None else relative_to / path
+
+
+def load_profile(path: Path) -> SensorProfile:
+    """Read and check a sensor profile. Raises ConfigError naming the file and key."""
+    data = dict(read_toml(path, "sensor profile"))
+    name = data.pop("name", path.stem)
+    if not isinstance(name, str):
+        raise ConfigError(f"{path}: 'name' must be a string")
+    tables = {"accelerometer": TriadSpec, "gyroscope": TriadSpec, "magnetometer": TriadSpec,
+              "barometer": BaroSpec, "gps": GpsSpec, "mocap": MocapSpec}
+    unknown = set(data) - set(tables)
+    if unknown:
+        raise ConfigError(f"{path}: unknown table(s) {sorted(unknown)} "
+                          f"(expected {', '.join(tables)})")
+    specs: dict[str, Any] = {}
+    for key, cls in tables.items():
+        table = data.get(key, {})
+        if not isinstance(table, dict):
+            raise ConfigError(f"{path}: [{key}] must be a table")
+        specs[key] = _spec(cls, table, f"{path}: [{key}]")
+    return SensorProfile(name, **specs)
+
+
+def _spec(cls: type, table: dict[str, Any], where: str) -> Any:
+    """A spec dataclass from a TOML table: every key known, every value of its field's kind,
+    numbers finite and not negative."""
+    known = {f.name: f for f in fields(cls)}
+    unknown = set(table) - set(known)
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)} "
+                          f"(expected {', '.join(known)})")
+    values = {key: _value(known[key].default, value, f"{where} {key}")
+              for key, value in table.items()}
+    spec = cls(**values)
+    rate = getattr(spec, "rate_hz", 1.0)
+    if cls in (GpsSpec, MocapSpec) and not rate > 0:
+        raise ConfigError(f"{where} rate_hz must be positive, got {rate}")
+    if getattr(spec, "latency_s", 0.0) > 10.0:
+        raise ConfigError(f"{where} latency_s must be at most 10 s")
+    if isinstance(spec, GpsSpec) and not (0 <= spec.fix_type <= 8 and 0 <= spec.satellites <= 255):
+        raise ConfigError(f"{where}: fix_type must be in 0..8 and satellites in 0..255")
+    return spec
+
+
+def _value(default: Any, value: Any, where: str) -> Any:
+    """``value`` checked against the kind of ``default`` (bool, int, float, tuple of floats,
+    tuple of (start, duration) pairs)."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false, got {value!r}")
+        return value
+    if isinstance(default, int) and not isinstance(default, bool) and not isinstance(
+            default, float):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ConfigError(f"{where} must be a whole number >= 0, got {value!r}")
+        return value
+    if isinstance(default, float):
+        return _number(value, where)
+    if default == () or (isinstance(default, tuple) and default and isinstance(default[0], tuple)):
+        if not isinstance(value, list):
+            raise ConfigError(f"{where} must be a list of [start_s, duration_s] pairs")
+        return tuple(_numbers(v, 2, where) for v in value)
+    return _numbers(value, len(default), where)
+
+
+def _number(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{where} must be a number, got {value!r}")
+    if not math.isfinite(value) or value < 0:
+        raise ConfigError(f"{where} must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+def _numbers(value: Any, n: int, where: str) -> tuple[float, ...]:
+    if not isinstance(value, list) or len(value) != n:
+        raise ConfigError(f"{where} must be a list of {n} numbers, got {value!r}")
+    if n == 3:  # a bias may be negative
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                   for v in value):
+            raise ConfigError(f"{where} must be a list of {n} finite numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+    return tuple(_number(v, where) for v in value)
+
+
+# --------------------------------------------------------------------------- models
+
+
+def _every(rate_hz: float, physics_rate_hz: float, where: str) -> int:
+    """Physics steps between two samples of a sensor at ``rate_hz`` (0: every step)."""
+    if rate_hz == 0.0:
+        return 1
+    if rate_hz > physics_rate_hz:
+        raise ConfigError(f"{where}: rate {rate_hz:g} Hz is above the physics rate "
+                          f"{physics_rate_hz:g} Hz")
+    return max(1, int(round(physics_rate_hz / rate_hz)))
+
+
+class Triad:
+    """A three-axis sensor: truth + bias (constant, turn-on, random walk) + white noise."""
+
+    def __init__(self, spec: TriadSpec, rate_hz: float, rng: random.Random) -> None:
+        self.exact = spec.exact
+        self.rng = rng
+        self.sigma = spec.noise_density * math.sqrt(rate_hz)
+        self.walk = spec.bias_random_walk / math.sqrt(rate_hz)
+        on = spec.turn_on_bias_sigma
+        self.bias = [b + (rng.gauss(0.0, on) if on else 0.0) for b in spec.bias]
+
+    def measure(self, v: Vector3) -> Vector3:
+        if self.exact:
+            return v
+        g, b, sigma = self.rng.gauss, self.bias, self.sigma
+        if self.walk:
+            for i in range(3):
+                b[i] += self.walk * g(0.0, 1.0)
+        return (v[0] + b[0] + sigma * g(0.0, 1.0), v[1] + b[1] + sigma * g(0.0, 1.0),
+                v[2] + b[2] + sigma * g(0.0, 1.0))
+
+
+def _rng(seed: int, name: str) -> random.Random:
+    """One generator per sensor, so adding draws to one never shifts another's sequence."""
+    return random.Random(f"{seed}/{name}")
+
+
+class Imu:
+    """What HIL_SENSOR carries: accelerometer, gyroscope, magnetometer and barometer, each
+    sampled at its own rate; a sensor with nothing new at a step keeps its last value and its
+    ``fields_updated`` bits are cleared (as PX4's simulators send it)."""
+
+    def __init__(self, profile: SensorProfile, home: Home, gravity: float,
+                 physics_rate_hz: float, seed: int) -> None:
+        self.home, self.gravity = home, gravity
+        rate = physics_rate_hz
+        p = profile
+        self.every = (
+            _every(p.accelerometer.rate_hz, rate, "[accelerometer]"),
+            _every(p.gyroscope.rate_hz, rate, "[gyroscope]"),
+            _every(p.magnetometer.rate_hz, rate, "[magnetometer]"),
+            _every(p.barometer.rate_hz, rate, "[barometer]"),
+        )
+        self.accel, self.gyro, self.mag = (
+            Triad(spec, rate / every, _rng(seed, name)) for spec, every, name in
+            zip((p.accelerometer, p.gyroscope, p.magnetometer), self.every,
+                ("accelerometer", "gyroscope", "magnetometer"), strict=False))
+        self.baro = p.barometer
+        self.baro_sigma = p.barometer.noise_pa
+        self.baro_rng = _rng(seed, "barometer")
+        self._last = (ZERO, ZERO, ZERO, (0.0, 0.0, 0.0))
+
+    def measure(self, k: int, time_usec: int, s: RigidBodyState,
+                acceleration: Vector3) -> ImuSample:
+        f, w, m, b = self._last
+        ea, eg, em, eb = self.every
+        bits = 0
+        if k % ea == 0:
+            ax, ay, az = acceleration
+            f = self.accel.measure(rotate_inverse(s.attitude, (ax, ay, az + self.gravity)))
+            bits |= SENSOR_ACCEL
+        if k % eg == 0:
+            w = self.gyro.measure(s.angular_rate)
+            bits |= SENSOR_GYRO
+        if k % em == 0:
+            m = self.mag.measure(rotate_inverse(s.attitude, EARTH_FIELD_NWU))
+            bits |= SENSOR_MAG
+        if k % eb == 0:
+            b = self._barometer(time_usec * 1e-6, self.home.alt_m + s.position[2])
+            bits |= SENSOR_BARO
+        self._last = (f, w, m, b)
+        return ImuSample(time_usec, f, w, m, b[0], b[1], b[2], bits)
+
+    def _barometer(self, t: float, altitude: float) -> Vector3:
+        """(pressure hPa, pressure altitude m, temperature deg C) at the true altitude."""
+        if self.baro.exact:
+            return (isa_pressure_hpa(altitude), altitude, isa_temperature_c(altitude))
+        error_pa = self.baro_sigma * self.baro_rng.gauss(0.0, 1.0) + self.baro.drift_pa_per_s * t
+        pressure = isa_pressure_hpa(altitude) + error_pa * 0.01
+        return (pressure, isa_altitude(pressure), isa_temperature_c(altitude))
+
+
+class Gps:
+    """A GPS receiver: a fix every ``rate_hz`` (none during an outage), errors added in the local
+    frame, delivered ``latency_s`` later with the time it is sent."""
+
+    def __init__(self, spec: GpsSpec, home: Home, physics_rate_hz: float, dt_usec: int,
+                 seed: int) -> None:
+        self.spec, self.home = spec, home
+        self.every = _every(spec.rate_hz, physics_rate_hz, "[gps]")
+        self.latency_usec = int(round(spec.latency_s * 1e6))
+        self.rng = _rng(seed, "gps")
+        period = self.every * dt_usec * 1e-6
+        self.decay = math.exp(-period / spec.error_correlation_s) if spec.error_correlation_s \
+            else 0.0
+        self.error = [0.0, 0.0, 0.0]  # Gauss-Markov error, starts at zero (gazebo_gps_plugin)
+        self.queue: deque[tuple[int, GpsSample]] = deque()
+
+    def step(self, k: int, time_usec: int, s: RigidBodyState) -> GpsSample | None:
+        """The fix that arrives at step k, if any (measured now if one is due)."""
+        spec = self.spec
+        if spec.enabled and k % self.every == 0 and not self._in_outage(time_usec * 1e-6):
+            self.queue.append((time_usec + self.latency_usec, self._measure(time_usec, s)))
+        if self.queue and self.queue[0][0] <= time_usec:
+            fix = self.queue.popleft()[1]
+            return fix if fix.time_usec == time_usec else _sent_at(fix, time_usec)
+        return None
+
+    def _in_outage(self, t: float) -> bool:
+        return any(start <= t < start + duration for start, duration in self.spec.outages)
+
+    def _measure(self, time_usec: int, s: RigidBodyState) -> GpsSample:
+        spec = self.spec
+        position, velocity = s.position, s.velocity
+        if not spec.exact:
+            position, velocity = self._noisy(position), self._noisy_velocity(velocity)
+        lat, lon, alt = self.home.to_geodetic(position)
+        return GpsSample(time_usec, float(lat), float(lon), float(alt), velocity,
+                         spec.satellites, spec.fix_type, spec.eph_m, spec.epv_m)
+
+    def _noisy(self, p: Vector3) -> Vector3:
+        g, e, a = self.rng.gauss, self.error, self.decay
+        (white_h, white_v), (gm_h, gm_v) = self.spec.position_noise_m, self.spec.error_sigma_m
+        scale = math.sqrt(1.0 - a * a)
+        for i, sigma in enumerate((gm_h, gm_h, gm_v)):
+            e[i] = a * e[i] + sigma * scale * g(0.0, 1.0)
+        return (p[0] + e[0] + white_h * g(0.0, 1.0), p[1] + e[1] + white_h * g(0.0, 1.0),
+                p[2] + e[2] + white_v * g(0.0, 1.0))
+
+    def _noisy_velocity(self, v: Vector3) -> Vector3:
+        g = self.rng.gauss
+        h, z = self.spec.velocity_noise_m_s
+        return (v[0] + h * g(0.0, 1.0), v[1] + h * g(0.0, 1.0), v[2] + z * g(0.0, 1.0))
+
+
+def _sent_at(fix: GpsSample, time_usec: int) -> GpsSample:
+    return GpsSample(time_usec, fix.lat_deg, fix.lon_deg, fix.alt_m, fix.velocity,
+                     fix.satellites, fix.fix_type, fix.eph_m, fix.epv_m)
+
+
+class Mocap:
+    """A motion-capture system: the pose with white noise, delivered ``latency_s`` later."""
+
+    def __init__(self, spec: MocapSpec, physics_rate_hz: float, seed: int) -> None:
+        self.spec = spec
+        self.every = _every(spec.rate_hz, physics_rate_hz, "[mocap]")
+        self.latency_usec = int(round(spec.latency_s * 1e6))
+        self.rng = _rng(seed, "mocap")
+        self.queue: deque[tuple[int, Vector3, Quaternion]] = deque()
+
+    def step(self, k: int, time_usec: int, s: RigidBodyState) -> PoseSample | None:
+        if k % self.every == 0:
+            self.queue.append((time_usec + self.latency_usec, *self._measure(s)))
+        if self.queue and self.queue[0][0] <= time_usec:
+            _, position, attitude = self.queue.popleft()
+            return PoseSample(time_usec, position, attitude)
+        return None
+
+    def _measure(self, s: RigidBodyState) -> tuple[Vector3, Quaternion]:
+        g, sp, sa = self.rng.gauss, self.spec.position_noise_m, self.spec.attitude_noise_rad
+        p = s.position
+        position = (p[0] + sp * g(0.0, 1.0), p[1] + sp * g(0.0, 1.0), p[2] + sp * g(0.0, 1.0))
+        return position, _rotated(s.attitude, (sa * g(0.0, 1.0), sa * g(0.0, 1.0),
+                                               sa * g(0.0, 1.0)))
+
+
+def _rotated(q: Quaternion, angle: Vector3) -> Quaternion:
+    """``q`` followed by a small body rotation by the rotation vector ``angle`` [rad]."""
+    ex, ey, ez = (a / 2 for a in angle)
+    ew = math.sqrt(max(0.0, 1.0 - ex * ex - ey * ey - ez * ez))
+    w, x, y, z = q
+    return (w * ew - x * ex - y * ey - z * ez, w * ex + x * ew + y * ez - z * ey,
+            w * ey - x * ez + y * ew + z * ex, w * ez + x * ey - y * ex + z * ew)

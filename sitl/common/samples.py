@@ -58,16 +58,29 @@ class GpsSample:
     velocity: Vector3
     satellites: int = 12
     fix_type: int = 3  # 3D fix
+    eph_m: float = 0.3  # horizontal dilution of precision, as HIL_GPS eph (cm on the wire)
+    epv_m: float = 0.4  # vertical, as HIL_GPS epv
+
+
+@dataclass(frozen=True)
+class PoseSample:
+    """A motion-capture pose (ATT_POS_MOCAP on the wire): position (NWU), attitude (FLU->NWU)."""
+
+    time_usec: int
+    position: Vector3
+    attitude: Quaternion
 
 
 @dataclass(frozen=True)
 class SensorFrame:
     """One physics step as the autopilot receives it: the IMU sample that marks the step, the GPS
-    fix if one is due at this step, and the ground truth if the plant sends it."""
+    fix if one arrives at this step, the ground truth if the plant sends it, and a
+    motion-capture pose if one arrives at this step."""
 
     imu: ImuSample
     gps: GpsSample | None = None
     truth: TruthSample | None = None
+    mocap: PoseSample | None = None
 
     @property
     def time_usec(self) -> int:

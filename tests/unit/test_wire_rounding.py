@@ -10,7 +10,14 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from mavlink_link import codec
 from sitl.common.frames import Home, quaternion_from_euler
-from sitl.common.samples import ActuatorCommand, GpsSample, ImuSample, SensorFrame, TruthSample
+from sitl.common.samples import (
+    ActuatorCommand,
+    GpsSample,
+    ImuSample,
+    PoseSample,
+    SensorFrame,
+    TruthSample,
+)
 
 HOME = Home()
 
@@ -25,8 +32,12 @@ def _frame(rng: random.Random, t: int) -> SensorFrame:
                     rng.uniform(-100, 3000), rng.uniform(-30, 40))
     truth = TruthSample(t, _vec(rng, 500), _vec(rng, 20), q, _vec(rng, 10), _vec(rng, 20))
     gps = GpsSample(t, rng.uniform(-89, 89), rng.uniform(-179, 179), rng.uniform(-100, 3000),
-                    _vec(rng, 20)) if rng.random() < 0.5 else None
-    return SensorFrame(imu, gps, truth)
+                    _vec(rng, 20), rng.randrange(30), rng.randrange(7), rng.uniform(0, 700),
+                    rng.uniform(0, 700)) if rng.random() < 0.5 else None
+    mocap = PoseSample(t, _vec(rng, 50), quaternion_from_euler(*_vec(rng, math.pi))) \
+        if rng.random() < 0.5 else None
+    truth = truth if rng.random() < 0.8 else None
+    return SensorFrame(imu, gps, truth, mocap)
 
 
 def _through_pymavlink(frame: SensorFrame) -> SensorFrame:
