@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from autopilot.commander.commander import Commander
@@ -19,7 +19,8 @@ from autopilot.control.registry import (
     default_gains,
     make_controller,
 )
-from autopilot.estimation.truth import TruthEstimator
+from autopilot.estimation.ekf import EkfParams
+from autopilot.estimation.registry import DEFAULT_ESTIMATOR, check_estimator, make_estimator
 from autopilot.flight_stack import FlightStack
 from autopilot.navigation.trajectory import SampledTrajectory
 from autopilot.settings import FlightSettings
@@ -27,6 +28,7 @@ from sitl.common.airframe import VehicleParams, load_vehicle
 from sitl.common.config import ConfigError
 from sitl.common.frames import Home
 from sitl.common.scenario import Scenario
+from sitl.common.sensor_profile import SensorProfile, scenario_profile
 
 
 @dataclass(frozen=True)
@@ -41,14 +43,27 @@ class AutopilotSetup:
     trajectory: SampledTrajectory | None = None
     autostart: bool = True  # armed and flying the trajectory from t = 0
     gains_file: Path | None = None  # where the gains came from; None: the dataclass defaults
+    estimator: str = DEFAULT_ESTIMATOR
+    ekf: EkfParams = field(default_factory=EkfParams)
+
+
+def ekf_params_for(profile: SensorProfile) -> EkfParams:
+    """The estimator's parameters for a sensor profile: its GPS and mocap latencies as
+    EKF2_GPS_DELAY and EKF2_EV_DELAY (a PX4 airframe is set up for the receiver it carries);
+    everything else PX4's defaults."""
+    gps_delay = profile.gps.latency_s if profile.gps.enabled else EkfParams().gps_delay
+    return EkfParams(gps_delay=gps_delay, ev_delay=profile.mocap.latency_s)
 
 
 def load_setup(scenario: Scenario, *, controller: str | None = None, gains: Path | None = None,
-               trajectory: Path | None = None, model: Path | None = None) -> AutopilotSetup:
+               trajectory: Path | None = None, model: Path | None = None,
+               estimator: str | None = None, sensors: str | None = None) -> AutopilotSetup:
     """The scenario's ``[autopilot]`` table with the given overrides. Raises ConfigError.
 
     The controller takes the gain file of its family (:func:`select_gains`); without one it
-    flies its gain dataclass's defaults, and says so on stderr.
+    flies its gain dataclass's defaults, and says so on stderr. The estimator is ``estimator``,
+    else the scenario's ``[autopilot] estimator``, else the Kalman filter; the filter's sensor
+    latencies come from the sensor profile (``sensors``, else the scenario's).
     """
     cfg = scenario.autopilot
     where = f"{scenario.path}: [autopilot]"
@@ -63,6 +78,10 @@ def load_setup(scenario: Scenario, *, controller: str | None = None, gains: Path
     autostart = cfg.get("autostart", True)
     if not isinstance(autostart, bool):
         raise ConfigError(f"{where} autostart must be true or false, got {autostart!r}")
+    if estimator is None:
+        name = check_estimator(cfg.get("estimator", DEFAULT_ESTIMATOR), f"{where} estimator")
+    else:
+        name = check_estimator(estimator, "--estimator")
     return AutopilotSetup(
         home=scenario.home,
         model=load_vehicle(model_path),
@@ -71,6 +90,8 @@ def load_setup(scenario: Scenario, *, controller: str | None = None, gains: Path
         trajectory=SampledTrajectory.from_csv(trajectory) if trajectory else None,
         autostart=autostart,
         gains_file=gains_file,
+        estimator=name,
+        ekf=ekf_params_for(scenario_profile(scenario, sensors)),
     )
 
 
@@ -114,8 +135,9 @@ def _path_value(value: object, where: str) -> str:
 def build_stack(setup: AutopilotSetup, settings: FlightSettings | None = None) -> FlightStack:
     """A flight stack ready for its first step (flying the trajectory if ``autostart``)."""
     commander = Commander(settings or FlightSettings(), setup.home)
+    estimator = make_estimator(setup.estimator, setup.home, setup.model.gravity, setup.ekf)
     stack = FlightStack(setup.model, make_controller(setup.kind, setup.model, setup.gains),
-                        TruthEstimator(), commander)
+                        estimator, commander)
     if setup.trajectory is not None and setup.autostart:
         commander.armed = True
         commander.fly_trajectory(setup.trajectory)

@@ -1,19 +1,27 @@
 """The flight stack: one autopilot step with no sockets (DESIGN.md, "The flight stack").
 
 ``FlightStack.step(frame)`` takes one physics step's typed sensor samples and returns the
-actuator command and the controller's named signals. Inside: the estimator turns the samples
-into a state, the commander advances modes and picks the setpoint, the controller computes rotor
-speeds (or the stack idles the rotors on the ground), and the battery is drained. The autopilot
+actuator command and the controller's and estimator's named signals. Inside: the estimator turns
+the samples into a state, the commander advances modes and picks the setpoint, the controller
+computes rotor speeds (or the stack idles the rotors on the ground), and the battery is drained.
+
+Every step is answered. Without an estimate (the filter not aligned yet, or no ground truth for
+the truth estimator) the rotors are stopped and the reason is said once, on stderr and as an
+event. The estimator's health gates arming (a pre-arm check with its reason), and an unhealthy
+estimate in the air is a failsafe: the vehicle lands, as PX4's commander does when its
+position estimate fails (COM_POS_FS_EPH). The autopilot
 process (:mod:`autopilot.runner`) is MAVLink transport around this object; the in-process loop
 (:func:`sitl.simulate.simulate`) calls it directly. Both fly the same code.
 """
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 from autopilot.battery import Battery, rotor_power
 from autopilot.commander.commander import Commander
+from autopilot.commander.events import Severity
 from autopilot.control.interface import Controller
 from autopilot.control.registry import ControllerKind, retarget
 from autopilot.estimation.interface import Estimator, VehicleEstimate
@@ -27,7 +35,7 @@ IDLE_FRACTION = 0.1  # armed on the ground: rotors spin slowly (lift far below w
 @dataclass(frozen=True)
 class StepResult:
     command: ActuatorCommand
-    signals: tuple[float, ...] | None  # the controller's signals; None while idling (not logged)
+    signals: tuple[float, ...] | None  # controller's + estimator's; None while idling (not logged)
 
 
 class FlightStack:
@@ -45,24 +53,28 @@ class FlightStack:
         self.time = 0.0  # s of simulated time at the last step
         self.rotor_fraction = 0.0  # mean rotor command / omega_max (throttle)
         self.steps = 0
+        self.failsafe: str | None = None  # why the estimator failsafe fired (None: it did not)
         self._last_step_usec = -1
+        self._said: str | None = None  # the last "no estimate" reason told
+        commander.preflight_checks.append(self._estimator_check)
 
     @property
     def log_columns(self) -> tuple[str, ...]:
-        """Columns of the per-step log: time, then the controller's signals."""
-        return ("t", *self.controller.signal_names)
+        """Columns of the per-step log: time, the controller's signals, the estimator's."""
+        return ("t", *self.controller.signal_names, *self.estimator.signal_names)
 
-    def step(self, frame: SensorFrame) -> StepResult | None:
-        """One control tick at the frame's time; None if the estimator has no state for it."""
+    def step(self, frame: SensorFrame) -> StepResult:
+        """One control tick at the frame's time (rotors stopped while there is no estimate)."""
         if frame.gps is not None:
             self.gps = frame.gps
         state = self.estimator.update(frame)
-        if state is None:
-            return None
         time_usec = frame.time_usec
+        if state is None:
+            return self._no_estimate(time_usec)
         t = time_usec * 1e-6
         commander = self.commander
         commander.update(t, state)
+        self._check_failsafe()
         signals = None
         if commander.idle:  # disarmed, or armed on the ground with nowhere to go
             self.controller.reset()
@@ -71,7 +83,7 @@ class FlightStack:
             out = self.controller.update(t, state, commander.setpoint())
             w_max = self.model.max_rotor_speed
             fractions = tuple(w / w_max for w in out.rotor_speeds)  # type: ignore[assignment]
-            signals = out.signals
+            signals = out.signals + self.estimator.signals()
         self.state, self.time = state, t
         self.rotor_fraction = sum(fractions) / 4
         if self._last_step_usec >= 0:
@@ -81,6 +93,37 @@ class FlightStack:
         self.steps += 1
         command = ActuatorCommand(time_usec, fractions, armed=commander.armed)  # type: ignore
         return StepResult(command, signals)
+
+    def _no_estimate(self, time_usec: int) -> StepResult:
+        """No state to fly on: answer with the rotors stopped, and say why (once per reason)."""
+        reason = self.estimator.status.reason or "no estimate"
+        if reason != self._said:
+            self._said = reason
+            message = f"{self.estimator.name} estimator: {reason}: rotors stopped"
+            print(f"autopilot: {message}", file=sys.stderr, flush=True)
+            self.commander.events.warning(message)
+        self.rotor_fraction = 0.0
+        command = ActuatorCommand(time_usec, (0.0, 0.0, 0.0, 0.0), armed=self.commander.armed)
+        return StepResult(command, None)
+
+    def _estimator_check(self) -> str | None:
+        """Pre-arm: the estimate must be healthy."""
+        status = self.estimator.status
+        return None if status.healthy else f"estimator not healthy: {status.reason}"
+
+    def _check_failsafe(self) -> None:
+        """An unhealthy estimate in the air: land (once per flight), as PX4 does when its
+        position estimate is lost."""
+        commander, status = self.commander, self.estimator.status
+        if not commander.armed:
+            self.failsafe = None
+            return
+        if status.healthy or commander.landed or self.failsafe is not None:
+            return
+        self.failsafe = status.reason or "estimator not healthy"
+        commander.events.report(Severity.CRITICAL,
+                                f"Estimator failsafe ({self.failsafe}): landing")
+        commander.land()
 
     def configure(self, gains: object, settings: FlightSettings, kind: ControllerKind) -> None:
         """New gains, flight settings or controller kind (a parameter change): they take

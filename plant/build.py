@@ -11,13 +11,12 @@ from typing import Any
 from plant.disturbances import disturbance_from_config
 from plant.model import QuadrotorPlant
 from plant.rigid_body import RigidBodyState
-from plant.sensors import SensorProfile, load_profile, profile_path
 from plant.wind import Wind, load_wind, wind_from_config
 from sitl.common.airframe import load_vehicle
 from sitl.common.config import ConfigError, read_vector3
 from sitl.common.scenario import Scenario
+from sitl.common.sensor_profile import scenario_profile
 
-DEFAULT_PROFILE = "ideal"
 MAX_SEED = 2**63 - 1
 
 
@@ -56,7 +55,7 @@ def build_plant(scenario: Scenario, *, vehicle: Path | None = None,
     truth = cfg.get("send_truth", True) if send_truth is None else send_truth
     if not isinstance(truth, bool):
         raise ConfigError(f"{where} send_truth must be true or false, got {truth!r}")
-    profile = sensor_profile(scenario, sensors)
+    profile = scenario_profile(scenario, sensors)
     try:
         initial = initial_state_from_config(_table(cfg, "initial_state", where))
         disturbance = disturbance_from_config(_table(cfg, "disturbance", where), model)
@@ -76,22 +75,6 @@ def check_seed(value: object, where: str) -> int:
 def plant_seed(scenario: Scenario) -> int:
     """The scenario's ``[plant] seed`` (default 0): every random draw of a flight follows it."""
     return check_seed(scenario.plant.get("seed", 0), f"{scenario.path}: [plant] seed")
-
-
-def sensor_profile(scenario: Scenario, override: str | None = None) -> SensorProfile:
-    """The sensor profile: ``override`` (a name or a file, relative to the working folder),
-    else the scenario's ``[plant] sensors`` (relative to the scenario), else ``ideal``."""
-    if override is not None:
-        return load_profile(profile_path(override))
-    value = scenario.plant.get("sensors", DEFAULT_PROFILE)
-    if not isinstance(value, str):
-        raise ConfigError(f"{scenario.path}: [plant] sensors must be a profile name or file, "
-                          f"got {value!r}")
-    return load_profile(profile_path(value, scenario.path.parent))
-
-
-def sensor_profile_name(scenario: Scenario, override: str | None = None) -> str:
-    return sensor_profile(scenario, override).name
 
 
 def _wind(scenario: Scenario, override: Path | None, dt: float, seed: int) -> Wind | None:

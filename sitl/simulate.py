@@ -41,10 +41,6 @@ class InProcessAutopilot:
         if self.wire_rounding:
             frame = as_received(frame)
         result = self.stack.step(frame)
-        if result is None:
-            raise RuntimeError(
-                f"the estimator has no state at t = {frame.time_usec} us (does the plant send "
-                "what it needs, e.g. truth for the truth estimator?)")
         if self.log is not None and result.signals is not None:
             self.log.append((frame.time_usec * 1e-6, *result.signals))
         command = result.command
@@ -53,12 +49,19 @@ class InProcessAutopilot:
 
 def fly_in_process(scenario: Path, out_dir: Path | None, controller: str | None = None,
                    gains: Path | None = None, duration: float | None = None,
-                   progress: str | None = None) -> SimulationStats:
+                   progress: str | None = None, *, estimator: str | None = None,
+                   sensors: str | None = None, wind: Path | None = None,
+                   seed: int | None = None, vehicle: Path | None = None,
+                   send_truth: bool | None = None) -> SimulationStats:
     """One flight of a scenario in this process, writing the same ``plant.csv`` and
-    ``autopilot.csv`` as the pair does (``out_dir`` None: no logs)."""
+    ``autopilot.csv`` as the pair does (``out_dir`` None: no logs). The keyword options are
+    the command line's (``sitl run --estimator --sensors --wind --seed``, the plant's
+    ``--vehicle`` and ``--no-truth``)."""
     sc = load_scenario(scenario)
-    plant = build_plant(sc)
-    stack = build_stack(load_setup(sc, controller=controller, gains=gains))
+    plant = build_plant(sc, vehicle=vehicle, sensors=sensors, seed=seed, wind=wind,
+                        send_truth=send_truth)
+    stack = build_stack(load_setup(sc, controller=controller, gains=gains, estimator=estimator,
+                                   sensors=sensors))
     if out_dir is None:
         return simulate(plant, InProcessAutopilot(stack), duration or sc.duration,
                         progress=progress)

@@ -21,6 +21,7 @@ shares with the MAVLink mission protocol.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from enum import Enum
 
@@ -99,6 +100,9 @@ class Commander:
         self._flown_since_arming = False
         self._last_offboard = -math.inf
         self._offboard_filter: ReferenceFilter | None = None
+        # More pre-arm checks (the flight stack adds the estimator's health): each returns
+        # None or why arming is refused.
+        self.preflight_checks: list[Callable[[], str | None]] = []
 
     # --- queries -------------------------------------------------------------------------
 
@@ -196,6 +200,10 @@ class Commander:
         """Pre-arm checks: None if arming would be accepted, else why not."""
         if self.state is None:
             return "no vehicle state yet (is the plant running?)"
+        for check in self.preflight_checks:
+            reason = check()
+            if reason is not None:
+                return reason
         if not self.landed:
             return "not landed"
         if abs(self.state.euler[0]) > 0.35 or abs(self.state.euler[1]) > 0.35:

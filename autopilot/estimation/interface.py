@@ -1,14 +1,23 @@
 """The estimator interface: typed sensor frames in, the vehicle state the controller uses out.
 
 Any estimator (ground truth, a Kalman filter, motion capture) plugs into the flight stack by
-offering ``update``; the controller never sees where the state came from. Example, an estimator
-that flies on the plant's truth but with a constant 1 cm position offset::
+offering ``update``, a health ``status`` and the names of the signals it logs; the controller
+never sees where the state came from. Example, an estimator that flies on the plant's truth but
+with a constant 1 cm position offset::
 
     class OffsetTruth:
         name = "offset_truth"
+        signal_names = ()
 
         def __init__(self) -> None:
             self.truth = TruthEstimator()
+
+        @property
+        def status(self) -> EstimatorStatus:
+            return self.truth.status
+
+        def signals(self) -> tuple[float, ...]:
+            return ()
 
         def update(self, frame: SensorFrame) -> VehicleEstimate | None:
             s = self.truth.update(frame)
@@ -20,8 +29,11 @@ that flies on the plant's truth but with a constant 1 cm position offset::
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
+
+from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.common.frames import Quaternion, Vector3
 from sitl.common.samples import SensorFrame
@@ -39,10 +51,49 @@ class VehicleEstimate:
     angular_rate: Vector3  # body FLU [rad/s]
 
 
+# ESTIMATOR_STATUS flags (MAVLink ESTIMATOR_STATUS_FLAGS, as PX4 fills them)
+ATTITUDE = mavlink.ESTIMATOR_ATTITUDE
+VELOCITY = mavlink.ESTIMATOR_VELOCITY_HORIZ | mavlink.ESTIMATOR_VELOCITY_VERT
+POSITION = (mavlink.ESTIMATOR_POS_HORIZ_REL | mavlink.ESTIMATOR_POS_HORIZ_ABS
+            | mavlink.ESTIMATOR_POS_VERT_ABS)
+GPS_GLITCH = mavlink.ESTIMATOR_GPS_GLITCH
+ACCEL_ERROR = mavlink.ESTIMATOR_ACCEL_ERROR
+ALL_GOOD = ATTITUDE | VELOCITY | POSITION
+
+
+@dataclass(frozen=True)
+class EstimatorStatus:
+    """How far the estimate can be trusted: PX4's estimator_status, ESTIMATOR_STATUS on
+    MAVLink. ``reason`` says why it is not ``healthy`` (None when it is). Test ratios are
+    innovation^2 / (gate^2 * innovation variance) of the last fusion: above 1 is rejected."""
+
+    healthy: bool
+    flags: int = 0
+    reason: str | None = None
+    vel_ratio: float = 0.0
+    pos_horiz_ratio: float = 0.0
+    pos_vert_ratio: float = 0.0
+    mag_ratio: float = 0.0
+    pos_horiz_accuracy: float = 0.0  # m, 1 sigma
+    pos_vert_accuracy: float = 0.0  # m, 1 sigma
+
+
+NOT_STARTED = EstimatorStatus(False, 0, "no estimate yet", math.nan, math.nan, math.nan,
+                              math.nan, math.nan, math.nan)
+
+
 class Estimator(Protocol):
     """Fed every step's :class:`SensorFrame`; returns the state at that step, or None while it
-    cannot give one (the step is then not answered: in lockstep the plant sends it again)."""
+    has none yet (the flight stack then answers the step with the rotors stopped). ``status``
+    is the health after the last update; ``signals()`` are logged under ``signal_names`` next to
+    the controller's (empty for an estimator with nothing to log)."""
 
     name: str
+    signal_names: tuple[str, ...]
+
+    @property
+    def status(self) -> EstimatorStatus: ...
+
+    def signals(self) -> tuple[float, ...]: ...
 
     def update(self, frame: SensorFrame) -> VehicleEstimate | None: ...
