@@ -12,6 +12,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.build import AutopilotSetup, build_stack, load_setup
 from autopilot.control.registry import HSMO_KINDS, ControllerKind
+from autopilot.estimation.registry import DESCRIPTIONS, ESTIMATORS
 from autopilot.flight_stack import FlightStack
 from autopilot.gcs.link import Channel, GcsLink
 from autopilot.gcs.missions import MissionServer
@@ -42,6 +43,12 @@ def build_parser() -> argparse.ArgumentParser:
     kinds = "; ".join(f"{k.value}: {k.description}" for k in ControllerKind)
     p.add_argument("--controller", choices=ControllerKind.names(),
                    help=f"{kinds} (default: the scenario's)")
+    p.add_argument("--estimator", choices=ESTIMATORS,
+                   help="; ".join(f"{k}: {v}" for k, v in DESCRIPTIONS.items())
+                   + " (default: the scenario's [autopilot] estimator, else ekf)")
+    p.add_argument("--sensors", metavar="PROFILE",
+                   help="the sensor profile the estimator is set up for (its GPS and mocap "
+                   "delays; default: the scenario's)")
     p.add_argument("--gains", type=Path, help="gain file, of the controller's family "
                    "(default: the scenario's file of that family, else the family's defaults)")
     p.add_argument("--trajectory", type=Path,
@@ -86,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scenario = load_scenario(args.scenario)
         setup = load_setup(scenario, controller=args.controller, gains=args.gains,
-                           trajectory=args.trajectory, model=args.model)
+                           trajectory=args.trajectory, model=args.model,
+                           estimator=args.estimator, sensors=args.sensors)
         bind_host, bind_port = _address(args.bind)
         config = AutopilotConfig(
             plant=_address(args.plant), bind_host=bind_host, bind_port=bind_port,
@@ -118,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: autopilot.stop())
     signal.signal(signal.SIGINT, lambda *_: autopilot.stop())
     print(f"autopilot: {setup.kind.value} controller, gains '{setup.gains.name}', model "
-          f"'{setup.model.name}'", file=sys.stderr, flush=True)
+          f"'{setup.model.name}', {setup.estimator} estimator", file=sys.stderr, flush=True)
     autopilot.run()
     print(f"autopilot: stopped after {autopilot.steps} steps "
           f"({autopilot.cache.repeats} repeated steps answered from cache)", file=sys.stderr)

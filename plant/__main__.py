@@ -36,6 +36,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, help="physics rate [Hz] (default: the scenario's)")
     p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     p.add_argument("--vehicle", type=Path, help="vehicle file (default: the scenario's)")
+    p.add_argument("--sensors", metavar="PROFILE",
+                   help="sensor profile: a name in missions/sensors/ (ideal, typical, mocap) or "
+                   "a file (default: the scenario's [plant] sensors, else ideal)")
+    p.add_argument("--seed", type=int, help="seed of every random draw (sensor noise, "
+                   "turbulence; default: the scenario's [plant] seed, else 0)")
+    p.add_argument("--wind", type=Path, help="wind file, e.g. missions/wind/dryden_light.toml "
+                   "(default: the scenario's [plant] wind, else none)")
+    p.add_argument("--no-truth", action="store_true",
+                   help="send no ground truth (ODOMETRY, HIL_STATE_QUATERNION): sensors only")
     p.add_argument("--log-dir", type=Path, help="write plant.csv and simlink.tlog here")
     p.add_argument("--resend-timeout", type=float, default=0.05,
                    help="lockstep: re-send a step after this many seconds without answer")
@@ -56,7 +65,9 @@ def main(argv: list[str] | None = None) -> int:
                             (args.duration, "--duration")):
             _positive(value, name)
         scenario = load_scenario(args.scenario)
-        plant = build_plant(scenario, vehicle=args.vehicle, rate_hz=args.rate)
+        plant = build_plant(scenario, vehicle=args.vehicle, rate_hz=args.rate,
+                            sensors=args.sensors, seed=args.seed, wind=args.wind,
+                            send_truth=False if args.no_truth else None)
     except ConfigError as exc:
         print(f"plant: error: {exc}", file=sys.stderr)
         return 2

@@ -17,19 +17,67 @@ import socket
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
 from autopilot.build import scenario_gain_files, select_gains
 from autopilot.control.gains import gain_file_family
 from autopilot.control.registry import DEFAULT_COMPARISON, DEFAULT_KIND, ControllerKind
+from autopilot.estimation.registry import DEFAULT_ESTIMATOR, ESTIMATORS, check_estimator
+from plant.build import check_seed, plant_seed
 from sitl import report
 from sitl.common.config import ConfigError
 from sitl.common.scenario import Scenario, load_scenario
+from sitl.common.sensor_profile import scenario_profile
 from sitl.simulate import fly_in_process
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 GROUND_STATION = MISSIONS / "scenarios" / "ground_station.toml"
+
+
+@dataclass(frozen=True)
+class FlightOptions:
+    """What `sitl run` can change about a flight besides the controller and gains (None: the
+    scenario's)."""
+
+    estimator: str | None = None
+    sensors: str | None = None
+    wind: Path | None = None
+    seed: int | None = None
+    vehicle: Path | None = None
+    no_truth: bool = False
+
+    def plant_args(self) -> list[str]:
+        args: list[str] = []
+        for flag, value in (("--sensors", self.sensors), ("--wind", self.wind),
+                            ("--seed", self.seed), ("--vehicle", self.vehicle)):
+            if value is not None:
+                args += [flag, str(value)]
+        return args + (["--no-truth"] if self.no_truth else [])
+
+    def autopilot_args(self) -> list[str]:
+        args: list[str] = []
+        for flag, value in (("--estimator", self.estimator), ("--sensors", self.sensors)):
+            if value is not None:
+                args += [flag, str(value)]
+        return args
+
+    def describe(self, scenario: Scenario) -> dict[str, object]:
+        """The run's estimator, sensor profile, wind and seed, for metrics and the summary
+        (each as the flight uses it: the option, else the scenario's)."""
+        plant = scenario.plant
+        wind = self.wind or plant.get("wind")
+        estimator = self.estimator or scenario.autopilot.get("estimator", DEFAULT_ESTIMATOR)
+        return {
+            "estimator": estimator,
+            "sensors": scenario_profile(scenario, self.sensors).name,
+            "wind": "none" if wind is None else (str(wind) if not isinstance(wind, dict)
+                                                 else "[plant.wind] table"),
+            "seed": plant_seed(scenario) if self.seed is None else self.seed,
+            "vehicle": str(self.vehicle or scenario.vehicle_path),
+            "truth_sent": not self.no_truth and plant.get("send_truth", True) is not False,
+        }
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -56,9 +104,13 @@ def fly(
     free_run: bool = False, speed: float = 1.0, duration: float | None = None,
     extra_plant: list[str] | None = None, quiet: bool = False, port: int | None = None,
     autopilot_target: int | None = None, extra_autopilot: list[str] | None = None,
-    gcs: tuple[str, str] | None = None,
+    gcs: tuple[str, str] | None = None, flight: FlightOptions | None = None,
 ) -> int:
     """One flight through both processes. Returns the plant's exit code (0 on success).
+
+    ``flight`` carries the estimator, sensor profile, wind, seed and vehicle options to the
+    process they belong to (the profile to both: the plant measures with it, the autopilot's
+    estimator is set up for it).
 
     ``port`` is the plant's UDP port (default: a free one); ``autopilot_target`` the port the
     autopilot sends to (default: the plant's; tests put a lossy relay in between). ``gcs`` is
@@ -74,14 +126,15 @@ def fly(
         plant_cmd += ["--free-run", "--speed", str(speed)]
     if duration:
         plant_cmd += ["--duration", str(duration)]
-    plant_cmd += extra_plant or []
+    options = flight or FlightOptions()
+    plant_cmd += options.plant_args() + (extra_plant or [])
     target = autopilot_target or port
     autopilot_cmd = [python, "-m", "autopilot", str(scenario), "--plant", f"127.0.0.1:{target}",
                      "--controller", controller, "--log-dir", str(out_dir)]
     if gains:
         autopilot_cmd += ["--gains", str(gains)]
     autopilot_cmd += ["--no-gcs"] if gcs is None else ["--gcs", gcs[0], "--api", gcs[1]]
-    autopilot_cmd += extra_autopilot or []
+    autopilot_cmd += options.autopilot_args() + (extra_autopilot or [])
     stderr = subprocess.DEVNULL if quiet else None
     # Children get their own process group, so the launcher alone handles Ctrl-C and stops them
     # in order (the autopilot must still write its log after the plant is gone).
@@ -132,6 +185,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.gains and all(gain_file_family(args.gains) != k.family for k in controllers):
         raise ConfigError(f"{args.gains}: '{gain_file_family(args.gains)}' gains, used by none "
                           f"of the controllers {', '.join(k.value for k in controllers)}")
+    options = _flight_options(args)
+    described = options.describe(scenario)  # checks the profile, estimator and seed up front
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = args.out or Path("runs") / f"{scenario.name}-{stamp}"
     runs, metrics = {}, {}
@@ -141,29 +196,48 @@ def cmd_run(args: argparse.Namespace) -> int:
         gains, gains_name = _gains_for(scenario, kind, args.gains)
         flight_dir = run_dir / c
         how = "in one process" if args.in_process else "through both processes"
-        print(f"sitl: flying {scenario.name} with the {c} controller (gains {gains_name}) "
-              f"{how} -> {flight_dir}", file=sys.stderr, flush=True)
+        print(f"sitl: flying {scenario.name} with the {c} controller (gains {gains_name}, "
+              f"{described['estimator']} estimator, {described['sensors']} sensors, wind "
+              f"{described['wind']}, seed {described['seed']}) {how} -> {flight_dir}",
+              file=sys.stderr, flush=True)
         if args.in_process:
             flight_dir.mkdir(parents=True, exist_ok=True)
             fly_in_process(args.scenario, flight_dir, c, gains, args.duration,
-                           progress="sitl")
+                           progress="sitl", estimator=options.estimator,
+                           sensors=options.sensors, wind=options.wind, seed=options.seed,
+                           vehicle=options.vehicle,
+                           send_truth=False if options.no_truth else None)
             code = 0
         else:
             code = fly(args.scenario, flight_dir, c, gains, args.free_run, args.speed,
-                       args.duration, gcs=gcs)
+                       args.duration, gcs=gcs, flight=options)
         if code != 0:
             print(f"sitl: the {c} flight failed (plant exit code {code})", file=sys.stderr)
             return code
         ts = report.merge_logs(flight_dir / "plant.csv", flight_dir / "autopilot.csv",
                                flight_dir / "timeseries.csv")
         runs[c] = ts
-        metrics[c] = report.compute_metrics(ts) | {"controller": c, "gains": gains_name}
+        metrics[c] = report.compute_metrics(ts) | {"controller": c, "gains": gains_name,
+                                                    **described}
     if not args.no_plots:
         print("sitl: writing plots", file=sys.stderr, flush=True)
     report.write_report(run_dir, runs if not args.no_plots else {}, metrics)
     print(report.format_metrics_table(metrics))
     print(f"\nrun folder: {run_dir}")
     return 0
+
+
+def _flight_options(args: argparse.Namespace) -> FlightOptions:
+    """The estimator, sensor, wind, seed and vehicle options of `sitl run`, checked."""
+    if args.estimator is not None:
+        check_estimator(args.estimator, "--estimator")
+    if args.seed is not None:
+        check_seed(args.seed, "--seed")
+    for path, flag in ((args.wind, "--wind"), (args.vehicle, "--vehicle")):
+        if path is not None and not path.is_file():
+            raise ConfigError(f"{flag} {path}: no such file")
+    return FlightOptions(args.estimator, args.sensors, args.wind, args.seed, args.vehicle,
+                         args.no_truth)
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
@@ -221,6 +295,18 @@ def build_parser() -> argparse.ArgumentParser:
                      f"{','.join(k.value for k in DEFAULT_COMPARISON)})")
     run.add_argument("--gains", type=Path, help="gain file for the flights of its family "
                      "(default: the scenario's file of each controller's family)")
+    run.add_argument("--estimator", choices=ESTIMATORS,
+                     help=f"state estimator (default: the scenario's, else {DEFAULT_ESTIMATOR}; "
+                     "'truth' is the paper's idealised loop)")
+    run.add_argument("--sensors", metavar="PROFILE", help="sensor profile: ideal, typical, "
+                     "mocap (missions/sensors/) or a file (default: the scenario's, else ideal)")
+    run.add_argument("--wind", type=Path, help="wind file, e.g. missions/wind/dryden_light.toml")
+    run.add_argument("--seed", type=int, help="seed of sensor noise and turbulence (default: "
+                     "the scenario's [plant] seed, else 0)")
+    run.add_argument("--vehicle", type=Path, help="the plant's vehicle file, e.g. one with motor "
+                     "lag (the controller keeps the scenario's model)")
+    run.add_argument("--no-truth", action="store_true",
+                     help="the plant sends no ground truth: the autopilot flies on its sensors")
     run.add_argument("--out", type=Path, help="run folder (default: runs/<scenario>-<time>)")
     run.add_argument("--duration", type=float, help="simulated seconds (default: scenario's)")
     run.add_argument("--free-run", action="store_true", help="wall-clock paced, not lockstep")

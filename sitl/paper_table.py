@@ -2,8 +2,10 @@
 
 Each column is one flight of the Section 4 experiment (``missions/scenarios/zhao2020_sec4.toml``)
 in the in-process loop, which flies the two-process pair's numbers bit for bit
-(``tests/flight/test_in_process.py``). ``tests/flight/test_readme_table.py`` checks that the
-README shows exactly what this prints, so the README cannot go stale.
+(``tests/flight/test_in_process.py``). The table is the paper's idealised loop: every column
+flies on the plant's ground truth (``estimator="truth"``) with ideal sensors, whatever the
+defaults. ``tests/flight/test_readme_table.py`` checks that the README shows exactly what this
+prints, so the README cannot go stale.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "missions" / "scenarios" / "zhao2020_sec4.toml"
 GAINS = ROOT / "missions" / "gains"
 BEGIN, END = "<!-- paper-table: begin -->", "<!-- paper-table: end -->"
+PAPER_ESTIMATOR, PAPER_SENSORS = "truth", "ideal"  # the paper's idealised loop, said explicitly
 
 
 @dataclass(frozen=True)
@@ -85,7 +88,8 @@ def fly_columns(columns: tuple[Column, ...] = COLUMNS) -> list[dict[str, Any]]:
         for i, col in enumerate(columns):
             folder = Path(tmp) / str(i)
             folder.mkdir()
-            fly_in_process(SCENARIO, folder, col.controller, col.gains)
+            fly_in_process(SCENARIO, folder, col.controller, col.gains,
+                           estimator=PAPER_ESTIMATOR, sensors=PAPER_SENSORS)
             ts = report.merge_logs(folder / "plant.csv", folder / "autopilot.csv",
                                    folder / "timeseries.csv")
             out.append(report.compute_metrics(ts))

@@ -85,8 +85,12 @@ def heartbeat(v: VehicleView) -> M.MAVLink_message:
 
 
 def sys_status(v: VehicleView) -> M.MAVLink_message:
-    present = SENSORS | CONTROL | M.MAV_SYS_STATUS_PREARM_CHECK
+    """SYS_STATUS: the simulated sensors, the control loops, the estimator (AHRS, healthy while
+    the estimate may be flown on) and the pre-arm check."""
+    present = SENSORS | CONTROL | M.MAV_SYS_STATUS_PREARM_CHECK | M.MAV_SYS_STATUS_AHRS
     healthy = (SENSORS if v.sensors_ok else 0) | CONTROL
+    if v.stack.estimator.status.healthy:
+        healthy |= M.MAV_SYS_STATUS_AHRS
     if v.commander.arm_check() is None:
         healthy |= M.MAV_SYS_STATUS_PREARM_CHECK
     if v.gps is None:
@@ -96,6 +100,19 @@ def sys_status(v: VehicleView) -> M.MAVLink_message:
         present, present, healthy, 200, int(b.voltage * 1000),
         int(b.current(_rotor_power(v)) * 100), int(b.remaining * 100), 0, 0, 0, 0, 0, 0,
     )
+
+
+def estimator_status(v: VehicleView) -> M.MAVLink_message:
+    """ESTIMATOR_STATUS: PX4's estimator flags, innovation test ratios and accuracies."""
+    s = v.stack.estimator.status
+
+    def finite(x: float) -> float:
+        return x if math.isfinite(x) else 0.0
+
+    return M.MAVLink_estimator_status_message(
+        int(v.sim_time * 1e6), s.flags, finite(s.vel_ratio), finite(s.pos_horiz_ratio),
+        finite(s.pos_vert_ratio), finite(s.mag_ratio), 0.0, 0.0, finite(s.pos_horiz_accuracy),
+        finite(s.pos_vert_accuracy))
 
 
 def _rotor_power(v: VehicleView) -> float:
@@ -214,6 +231,7 @@ STREAMS: dict[int, tuple[Builder, float]] = {
     M.MAVLINK_MSG_ID_VFR_HUD: (vfr_hud, 0.25),
     M.MAVLINK_MSG_ID_BATTERY_STATUS: (battery_status, 1.0),
     M.MAVLINK_MSG_ID_SYSTEM_TIME: (system_time, 1.0),
+    M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: (estimator_status, 1.0),
 }
 
 

@@ -1,5 +1,8 @@
 """Shared fixtures: flights through both processes (plant and autopilot as OS processes on free
-UDP ports, lockstep), each flown once per test session and reused by the tests that read it."""
+UDP ports, lockstep), each flown once per test session and reused by the tests that read it.
+
+The paper's flights are its idealised loop, said explicitly: the truth estimator and ideal sensors
+(PAPER_LOOP), whatever the defaults."""
 
 from __future__ import annotations
 
@@ -8,14 +11,16 @@ from pathlib import Path
 import pytest
 
 from sitl import report
-from sitl.cli import fly
+from sitl.cli import FlightOptions, fly
 from tests.paths import PAPER_GAINS, PID_GAINS, SCENARIO, TUNED_GAINS
+
+PAPER_LOOP = FlightOptions(estimator="truth", sensors="ideal")
 
 
 def _flight(tmp_path_factory: pytest.TempPathFactory, name: str, controller: str,
-            gains: Path | None) -> dict:
+            gains: Path | None, options: FlightOptions = PAPER_LOOP) -> dict:
     out = tmp_path_factory.mktemp(name)
-    code = fly(SCENARIO, out, controller, gains, quiet=True)
+    code = fly(SCENARIO, out, controller, gains, quiet=True, flight=options)
     assert code == 0, f"{name}: plant exited with {code}"
     ts = report.merge_logs(out / "plant.csv", out / "autopilot.csv", out / "timeseries.csv")
     return {"dir": out, "ts": ts, "metrics": report.compute_metrics(ts)}

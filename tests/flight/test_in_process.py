@@ -18,7 +18,8 @@ from tests.paths import PAPER_GAINS, SCENARIO
 def test_in_process_logs_equal_the_pairs_bit_for_bit(flight, request, tmp_path) -> None:
     pair = request.getfixturevalue(flight)
     controller = flight.split("_")[0]
-    fly_in_process(SCENARIO, tmp_path, controller, PAPER_GAINS)
+    fly_in_process(SCENARIO, tmp_path, controller, PAPER_GAINS, estimator="truth",
+                   sensors="ideal")
     for name in ("plant.csv", "autopilot.csv"):
         in_process = (tmp_path / name).read_bytes()
         assert in_process == (pair["dir"] / name).read_bytes(), name

@@ -120,10 +120,11 @@ def test_controller_holds_a_hover(kind: ControllerKind, hover_scenario: Path) ->
     """3 s from a hover start, in the in-process loop. With an exact model and no disturbance
     the only excitation is the link's float32 rounding: the worst measured drift is 11 um
     (composite; traditional 0.06 um, pid 0.01 um). The 1 mm bound is 100 times that, and below
-    what a 1 % error in the hover thrust would cause, so any bias in a loop fails it."""
+    what a 1 % error in the hover thrust would cause, so any bias in a loop fails it. The
+    controllers are on the truth estimator here: this is about them, not the estimate."""
     scenario = load_scenario(hover_scenario)
     plant = build_plant(scenario)
-    stack = build_stack(load_setup(scenario, controller=kind.value))
+    stack = build_stack(load_setup(scenario, controller=kind.value, estimator="truth"))
     assert stack.controller.name == kind.value
     sim = Simulation(plant, InProcessAutopilot(stack))
     worst = 0.0
