@@ -190,6 +190,46 @@ def attitude_error_rates(ts: Timeseries) -> dict[str, np.ndarray]:
     return out
 
 
+ESTIMATE_GROUPS = (  # (metrics key, estimated columns, unit scale)
+    ("position_m", ("x", "y", "z"), 1.0),
+    ("velocity_m_s", ("vx", "vy", "vz"), 1.0),
+    ("attitude_deg", ANGLES, math.degrees(1.0)),
+)
+
+
+def estimate_errors(ts: Timeseries) -> dict[str, np.ndarray]:
+    """Estimate minus truth for every estimated column (``x_hat`` - ``x``, ...; angles wrapped
+    to (-pi, pi]); empty when the run logs no estimate (the truth estimator)."""
+    out: dict[str, np.ndarray] = {}
+    for _, names, _ in ESTIMATE_GROUPS:
+        for name in names:
+            if f"{name}_hat" in ts and name in ts:
+                e = ts[f"{name}_hat"] - ts[name]
+                out[name] = wrap_pi_array(e) if name in ANGLES else e
+    return out
+
+
+def estimation_errors(ts: Timeseries) -> dict[str, Any] | None:
+    """Max and RMS of estimate minus truth for position [m], velocity [m/s] and attitude
+    [deg] per axis, and the fraction of logged steps the estimator called healthy; None
+    without a logged estimate."""
+    errors = estimate_errors(ts)
+    if not errors:
+        return None
+    out: dict[str, Any] = {}
+    for key, names, scale in ESTIMATE_GROUPS:
+        group = {n: np.abs(errors[n]) * scale for n in names if n in errors}
+        out[key] = {
+            "max": {n: _max_abs(e) for n, e in group.items()},
+            "rms": {n: float(np.sqrt(np.nanmean(e * e))) if e.size else None
+                    for n, e in group.items()},
+        }
+    healthy = ts.get("ekf_healthy")
+    out["healthy_fraction"] = float(np.mean(healthy > 0.5)) if healthy is not None and \
+        healthy.size else None
+    return out
+
+
 def compute_metrics(
     ts: Timeseries,
     t_steady: float = 20.0,
@@ -255,6 +295,7 @@ def compute_metrics(
         hat, true = ts.get(f"Fd{a}_hat"), ts.get(f"Fd{a}")
         dist_err[a] = None if hat is None or true is None else _max_abs(hat - true, est)
 
+    estimation = estimation_errors(ts)
     rates = attitude_error_rates(ts)
     rate_err: dict[str, float | None] = {}
     for ang in ANGLES:
@@ -270,6 +311,7 @@ def compute_metrics(
         "max_rotor_speed_rpm_per_rotor": per_rotor_rpm,
         "disturbance_estimate_max_error_N": dist_err,
         "attitude_rate_estimate_max_error_rad_s": rate_err,
+        "estimation_error": estimation,
         "duration_s": float(t[-1] - t[0]) if t.size else None,
         "samples": int(t.size),
         "t_steady_s": float(t_steady),
@@ -327,6 +369,16 @@ _TABLE_ROWS: list[tuple[str, Callable[[dict[str, Any]], Any]]] = [
         )
         for ang in ANGLES
     ],
+    *[(f"estimate max err {a} [m]", _get(("estimation_error", "position_m", "max", a)))
+      for a in AXES_XYZ],
+    *[(f"estimate rms err {a} [m]", _get(("estimation_error", "position_m", "rms", a)))
+      for a in AXES_XYZ],
+    *[(f"estimate max err v{a} [m/s]", _get(("estimation_error", "velocity_m_s", "max", f"v{a}")))
+      for a in AXES_XYZ],
+    *[(f"estimate max err {ang} [deg]", _get(("estimation_error", "attitude_deg", "max", ang)))
+      for ang in ANGLES],
+    *[(f"estimate rms err {ang} [deg]", _get(("estimation_error", "attitude_deg", "rms", ang)))
+      for ang in ANGLES],
 ]
 
 
@@ -354,6 +406,12 @@ def format_metrics_table(metrics_by_label: dict[str, dict]) -> str:
             f"t >= {m.get('t_estimate_s')} s, duration {_fmt(m.get('duration_s'))} s, "
             f"{m.get('samples', 'n/a')} samples"
         )
+        if "estimator" in m:
+            notes.append(
+                f"{lb}: estimator {m['estimator']}, sensors {m.get('sensors')}, wind "
+                f"{m.get('wind')}, seed {m.get('seed')}, vehicle {m.get('vehicle')}, ground "
+                f"truth {'sent' if m.get('truth_sent', True) else 'not sent'}"
+            )
     return "\n".join([*out, "", *notes]) + "\n"
 
 
@@ -613,7 +671,28 @@ def plot_runs(
             out_dir / "fig9_attitude_rate_estimates.png",
         )
     )
+    estimated = {lb: estimate_errors(ts) for lb, ts in runs.items()}
+    if any(estimated.values()):
+        paths.append(_plot_estimation(runs, estimated, color, names, out_dir))
     return paths
+
+
+def _plot_estimation(runs: dict[str, Timeseries], errors: dict[str, dict[str, np.ndarray]],
+                     color: dict[str, str], names: str, out_dir: Path) -> Path:
+    """Estimate minus truth: position, velocity and attitude (rows) per axis (columns)."""
+    fig, axs = plt.subplots(3, 3, figsize=(14, 9), sharex=True)
+    for row, (key, columns, scale) in zip(axs, ESTIMATE_GROUPS, strict=True):
+        unit = key.split("_", 1)[1].replace("_", "/")
+        for ax, name in zip(row, columns, strict=True):
+            for lb, ts in runs.items():
+                e = errors[lb].get(name)
+                if e is not None:
+                    ax.plot(ts["t"], e * scale, color=color[lb], lw=0.8, label=lb)
+            ax.set_ylabel(f"{name} estimate - truth [{unit}]")
+    for ax in axs[-1]:
+        ax.set_xlabel("time [s]")
+    return _finish(fig, list(axs.flat), f"Estimation error: {names}",
+                   out_dir / "estimation_error.png")
 
 
 # --------------------------------------------------------------------------- report

@@ -316,12 +316,14 @@ class Ekf:
         f[V:V + 3, TH:TH + 3] = -_skew(r @ np.array(self._pending_dv))
         f[V:V + 3, BA:BA + 3] = -r * dt
         f[P:P + 3, V:V + 3] = np.eye(3) * dt
+        # EKF2's convention: each noise parameter is a standard deviation per prediction, times
+        # the prediction period (ekf2 covariance.cpp: sq(accel_noise * dt), ...)
         q = np.zeros(N)
-        q[TH:TH + 3] = prm.gyro_noise ** 2 * dt
-        q[V:V + 3] = prm.accel_noise ** 2 * dt
-        q[BG:BG + 3] = prm.gyro_bias_noise ** 2 * dt
-        q[BA:BA + 3] = prm.accel_bias_noise ** 2 * dt
-        q[BB] = prm.baro_bias_noise ** 2 * dt if self.baro_offset else 0.0
+        q[TH:TH + 3] = (prm.gyro_noise * dt) ** 2
+        q[V:V + 3] = (prm.accel_noise * dt) ** 2
+        q[BG:BG + 3] = (prm.gyro_bias_noise * dt) ** 2
+        q[BA:BA + 3] = (prm.accel_bias_noise * dt) ** 2
+        q[BB] = (prm.baro_bias_noise * dt) ** 2 if self.baro_offset else 0.0
         cov = f @ self.cov @ f.T + np.diag(q)
         self.cov = 0.5 * (cov + cov.T)
         self._pending_dt = 0.0
