@@ -78,6 +78,7 @@ TH, V, P, BG, BA, BB = 0, 3, 6, 9, 12, 15  # offsets of d_theta, dv, dp, db_g, d
 HISTORY = 2000  # IMU samples of nominal state kept for delayed measurements
 MAX_IMU_GAP = 0.1  # s: a longer gap between IMU samples is not integrated across
 INITIAL_ATTITUDE_SIGMA = math.radians(35.0)
+TILT_KNOWN = math.radians(5.0)  # tilt 1-sigma below which the magnetometer heading is fused
 
 SIGNAL_NAMES = tuple(
     "x_hat y_hat z_hat vx_hat vy_hat vz_hat phi_hat theta_hat psi_hat ekf_healthy ekf_flags "
@@ -481,6 +482,8 @@ class Ekf:
         if self._mag is None or not self._mag_new:
             return
         self._mag_new = False
+        if max(self.cov[TH, TH], self.cov[TH + 1, TH + 1]) > TILT_KNOWN ** 2:
+            return  # a heading from a field rotated by an unknown tilt would be wrong
         prm = self.params
         yaw = self._mag_yaw(self.q)
         innovation = wrap_pi(yaw - euler_from_quaternion(self.q)[2])
