@@ -18,12 +18,12 @@ state (the reset of Section 6.3, its Jacobian taken as the identity). It is what
   standard deviations): GPS horizontal position and velocity, baro height (the ISA altitude of
   the pressure above home), magnetometer heading (the field rotated by the estimated tilt,
   against the declination EKF2_MAG_DECL), motion-capture position and heading;
-* height: the barometer is the height reference, as PX4's default EKF2_HGT_REF: the filter
-  starts at the baro height and GPS altitude is not fused (a GPS's altitude wanders by metres
-  over a minute; EKF2 uses it only to learn the baro offset slowly, which is not modelled, so
-  baro drift goes into the height as it would for minutes on PX4). Without a barometer, GPS
-  altitude is fused instead. With motion capture, its height is fused too and the baro offset
-  state learns the baro's drift against it;
+* height: the barometer is the height reference, as PX4's default EKF2_HGT_REF: the offset
+  between baro height and GPS height is taken once, at alignment, and GPS altitude is not
+  fused afterwards (a GPS's altitude wanders by metres over a minute; EKF2 uses it only to learn
+  the baro offset slowly, which is not modelled, so baro drift goes into the height as it would
+  for minutes on PX4). Without a barometer, GPS altitude is fused instead. With motion capture,
+  its height is fused too and the baro offset is a state that learns the baro's drift;
 * latency: a GPS fix (EKF2_GPS_DELAY) or mocap pose (EKF2_EV_DELAY) describes the vehicle some
   time before it arrives. Its innovation is formed against the nominal state buffered at its time
   of validity and the correction applied now (the error state changes slowly over the delay).
@@ -372,9 +372,8 @@ class Ekf:
             self.baro_offset = True
             self.b_baro = self._baro - self.p[2]
             cov[BB] = cov[P + 2] + prm.baro_noise ** 2
-        elif self._baro is not None:  # the baro is the height reference
-            self.p[2] = self._baro
-            cov[P + 2] = prm.baro_noise ** 2
+        elif self._baro is not None:  # the baro is the height reference from here on
+            self.b_baro = self._baro - self.p[2]
         else:
             self.gps_height = frame.mocap is None
         self.cov = np.diag(cov)
