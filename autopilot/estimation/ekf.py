@@ -36,7 +36,8 @@ state (the reset of Section 6.3, its Jacobian taken as the identity). It is what
   EKF2_FAULT_HOLD seconds.
 
 It starts aligned from the first aiding measurement: roll and pitch from the accelerometer
-averaged since start (the vehicle at rest), yaw from the magnetometer, position and velocity
+averaged since start (the vehicle at rest), the baro offset from the baro heights averaged
+likewise, yaw from the magnetometer, position and velocity
 from the fix; before that it has no estimate. An ``initial_attitude`` replaces the alignment (to
 study convergence from a wrong attitude) with an attitude uncertainty of 35 deg.
 """
@@ -216,7 +217,8 @@ class Ekf:
         self._fault = ""
         self._glitch = False
         self._mag_new = False  # a magnetometer sample not fused yet
-        self._baro: float | None = None  # the last baro height read before alignment
+        self._baro: float | None = None  # the mean baro height read before alignment
+        self._baro_sum, self._baro_count = 0.0, 0
         self.gps_height = False  # GPS altitude fused (no barometer to be the height reference)
         self.baro_offset = False  # the baro offset state is observable (mocap height fused)
         self._t = 0.0
@@ -276,7 +278,9 @@ class Ekf:
         last, self._imu_time = self._imu_time, imu.time_usec
         if not self.aligned:
             if bits & SENSOR_BARO and math.isfinite(imu.pressure_hpa) and imu.pressure_hpa > 0:
-                self._baro = baro_height(imu.pressure_hpa, self.home.alt_m)
+                self._baro_sum += baro_height(imu.pressure_hpa, self.home.alt_m)
+                self._baro_count += 1
+                self._baro = self._baro_sum / self._baro_count  # averaged, at rest
             for i in range(3):
                 self._accel_sum[i] += imu.specific_force[i]
             self._accel_count += 1

@@ -7,8 +7,10 @@ Bounds, from the ``typical`` profile (missions/sensors/typical.toml):
 * horizontal position estimate: the GPS error is a Gauss-Markov walk (1.1 m stationary sigma,
   60 s correlation, starting at zero), which the filter cannot tell from motion; after 30 s its
   sigma is 1.1 m * sqrt(1 - exp(-1)) = 0.87 m, so 3 sigma = 2.6 m per axis;
-* height estimate: the baro is the height reference: 1 Pa of noise (8.5 cm) and 0.05 Pa/s of
-  drift (13 cm over 30 s): 0.3 m;
+* height estimate: the baro is the height reference, its offset to GPS height taken at
+  alignment from one fix, whose vertical error is already 2.2 m * sqrt(1 - exp(-0.2 s / 60 s))
+  = 13 cm at 1 sigma (3 sigma: 0.38 m); then 0.05 Pa/s of baro drift (13 cm over 30 s) and
+  1 Pa of noise (8.5 cm, averaged): 0.55 m;
 * velocity estimate: GPS velocity noise of 6.3 cm/s (12.6 vertical) at 10 Hz with the IMU in
   between: 0.3 m/s after the first second;
 * attitude estimate: the accelerometer's turn-on bias (0.2 m/s^2 per axis at 1 sigma, 1.1 deg
@@ -57,7 +59,7 @@ def _estimation_within_the_sensor_bounds(flight: dict) -> None:
     est = flight["metrics"]["estimation_error"]
     assert est is not None and est["healthy_fraction"] == 1.0
     pos = est["position_m"]["max"]
-    assert pos["x"] < 2.6 and pos["y"] < 2.6 and pos["z"] < 0.3
+    assert pos["x"] < 2.6 and pos["y"] < 2.6 and pos["z"] < 0.55
     ts = flight["ts"]
     settled = ts["t"] >= 2.0
     for axis in ("vx", "vy", "vz"):
@@ -74,7 +76,7 @@ def _tracking_within_the_bounds(flight: dict) -> None:
         against_estimate = np.abs(ts[f"{axis}_hat"] - ts[f"{axis}d"])[late].max()
         assert against_estimate < 0.3, axis
     ss = m["steady_state_abs_error_m"]
-    assert ss["x"] < 2.9 and ss["y"] < 2.9 and ss["z"] < 0.6
+    assert ss["x"] < 2.9 and ss["y"] < 2.9 and ss["z"] < 0.85
     assert m["max_rotor_speed_rpm"] < 6000.0
 
 
@@ -236,3 +238,25 @@ def test_a_simulator_of_another_make_sending_only_sensors_is_answered_and_flown(
     assert all(a.controls[:4] == [0.0] * 4 for a in answers[:25])  # no fix yet: stopped
     assert max(a.controls[0] for a in answers[-100:]) > 0.3  # aligned: climbing out
     assert "ekf estimator" in err
+
+
+def test_wind_blows_through_the_drag_term_and_the_composite_holds_on(tmp_path: Path) -> None:
+    """missions/wind/gusty.toml: a 5 m/s mean wind from the north-west and a 4 m/s 1-cosine
+    gust towards the north from 8 s (1 s rise, 2 s hold). The plant logs the wind it applies;
+    the composite controller keeps tracking its estimate within the same 0.3 m (the wind's
+    drag, k_t * 9 m/s = 0.8 N at the gust's peak, is a fifth of Section 4.1's disturbance,
+    which the observers already estimate)."""
+    wind = MISSIONS / "wind" / "gusty.toml"
+    out = tmp_path / "windy"
+    assert fly(SCENARIO, out, "composite", PAPER_GAINS, duration=12.0, quiet=True,
+               flight=FlightOptions(sensors="typical", wind=wind)) == 0
+    ts = report.merge_logs(out / "plant.csv", out / "autopilot.csv", out / "timeseries.csv")
+    t = ts["t"]
+    calm, gust = (t > 1.0) & (t < 8.0), (t >= 9.0) & (t <= 11.0)
+    mean = 5.0 * math.cos(math.radians(315.0 + 180.0)), -5.0 * math.sin(math.radians(135.0))
+    assert ts["wind_x"][calm] == pytest.approx(mean[0]) and ts["wind_y"][calm] == pytest.approx(
+        mean[1])
+    assert ts["wind_x"][gust] == pytest.approx(mean[0] + 4.0)
+    late = t >= 3.0
+    for axis in "xyz":
+        assert np.abs(ts[f"{axis}_hat"] - ts[f"{axis}d"])[late].max() < 0.3, axis

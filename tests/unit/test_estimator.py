@@ -103,12 +103,13 @@ def test_its_errors_on_typical_sensors_are_within_the_sensors_bounds(aligned) ->
     bound 0.3 m/s after the first second. Attitude: within 6 deg after 2 s (accelerometer
     turn-on biases of 0.2 m/s^2 look like 1.1 deg of tilt until the filter separates them).
     Position: the GPS walk (sigma(t) = 1.1 m sqrt(1 - exp(-2t / 60 s)) = 0.7 m at 20 s) plus
-    the latency; bound 4 sigma = 3 m horizontally, and 0.3 m vertically (barometer: 1 Pa = 8 cm
-    of noise, 0.05 Pa/s of drift)."""
+    the latency; bound 4 sigma = 3 m horizontally. Height: the baro's offset to GPS height is
+    taken from the first fix (its vertical error 13 cm at 1 sigma), then 0.05 Pa/s of baro
+    drift and 1 Pa of noise: 0.55 m (as tests/flight/test_sensor_flights.py)."""
     assert _worst(aligned, 1.0, 20.0, 2) < 0.3
     assert _worst(aligned, 2.0, 20.0, 3) < 6.0
     assert max(max(abs(r[1][0]), abs(r[1][1])) for r in aligned) < 3.0
-    assert max(abs(r[1][2]) for r in aligned) < 0.3
+    assert max(abs(r[1][2]) for r in aligned) < 0.55
 
 
 def test_it_converges_from_a_30_degree_attitude_error() -> None:

@@ -18,6 +18,7 @@ from autopilot.build import build_stack, load_setup
 from autopilot.control.interface import Controller
 from autopilot.control.registry import ControllerKind, make_controller
 from autopilot.estimation.interface import VehicleEstimate
+from autopilot.estimation.registry import ESTIMATORS, make_estimator
 from autopilot.estimation.truth import TruthEstimator
 from autopilot.mission.files import load_mission
 from autopilot.mission.targets import nav_targets
@@ -25,6 +26,7 @@ from autopilot.navigation.planner import plan_trajectory
 from autopilot.navigation.reference import ReferenceFilter
 from autopilot.navigation.setpoint import Setpoint, Trajectory, hold
 from autopilot.navigation.trajectory import SampledTrajectory
+from mavlink_link.codec import as_received
 from mavlink_link.udp import UdpEndpoint
 from plant.build import build_plant
 from plant.model import PLANT_COLUMNS
@@ -153,6 +155,29 @@ def test_truth_estimator_needs_truth_and_passes_it_through() -> None:
     assert (s.time_usec, s.position, s.velocity, s.attitude, s.angular_rate) == (
         2000, truth.position, truth.velocity, q, truth.angular_rate)
     assert s.euler == pytest.approx((0.1, -0.2, 0.3), abs=1e-12)
+
+
+@pytest.mark.parametrize("name", ESTIMATORS)
+def test_every_estimator_keeps_its_interface(name: str) -> None:
+    """Through the interface alone, on the real plant's frames (ideal sensors, truth sent):
+    no estimate makes an unhealthy status with a reason; once estimating, the status is
+    healthy, the logged signals match their names and stay clear of the plant's columns, and
+    the estimate is the vehicle's (within 5 cm, an ideal GPS's quantisation averaged)."""
+    scenario = load_scenario(SCENARIO)
+    plant = build_plant(scenario)
+    est = make_estimator(name, scenario.home, MODEL.gravity)
+    assert est.name == name
+    assert not set(est.signal_names) & set(PLANT_COLUMNS)
+    assert est.update(SensorFrame(imu(0))) is None
+    assert not est.status.healthy and est.status.reason
+    s = None
+    for k in range(200):
+        s = est.update(as_received(plant.sense(k)))
+        plant.apply(ActuatorCommand(k * 1000, (0.0,) * 4, armed=False))  # type: ignore[arg-type]
+        plant.advance()
+    assert s is not None and est.status.healthy and est.status.reason is None
+    assert len(est.signals()) == len(est.signal_names)
+    assert math.dist(s.position, plant.body.state.position) < 0.05
 
 
 # --------------------------------------------------------------------------- plant model
