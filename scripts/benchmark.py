@@ -50,6 +50,7 @@ from sitl.simulate import InProcessAutopilot, simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SCENARIO = ROOT / "missions" / "scenarios" / "zhao2020_sec4.toml"
+ESTIMATOR = "truth"  # the paper's experiment as the README table flies it (the filter: see README)
 DONE_LINE = re.compile(r"plant: done, (\d+) steps in ([0-9.]+) s wall")
 
 
@@ -83,7 +84,8 @@ def run_pair(scenario: Path, duration: float) -> Sample:
                 stdout=subprocess.DEVNULL)
             autopilot = subprocess.Popen(
                 [sys.executable, "-m", "autopilot", str(scenario), "--no-gcs",
-                 "--plant", f"127.0.0.1:{port}", "--idle-exit", "2"], cwd=ROOT,
+                 "--estimator", ESTIMATOR, "--plant", f"127.0.0.1:{port}", "--idle-exit", "2"],
+                cwd=ROOT,
                 stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
             try:
                 plant.wait(timeout=120 + 20 * duration)
@@ -122,7 +124,7 @@ class CodecAutopilot:
 def _in_process(scenario: Scenario, duration: float,
                 port: Callable[[FlightStack], object]) -> Sample:
     plant = build_plant(scenario)
-    stack = build_stack(load_setup(scenario))
+    stack = build_stack(load_setup(scenario, estimator=ESTIMATOR))
     stats = simulate(plant, port(stack), duration)  # type: ignore[arg-type]
     return Sample(stats.steps, stats.wall_time, plant.dt_usec * 1e-6)
 

@@ -18,8 +18,9 @@ state (the reset of Section 6.3, its Jacobian taken as the identity). It is what
   standard deviations): GPS horizontal position and velocity, baro height (the ISA altitude of
   the pressure above home), magnetometer heading (the field rotated by the estimated tilt,
   against the declination EKF2_MAG_DECL), motion-capture position and heading;
-* height: the barometer is the height reference, as PX4's default EKF2_HGT_REF: the offset
-  between baro height and GPS height is taken once, at alignment, and GPS altitude is not
+* height: the barometer is the height reference, as PX4's default EKF2_HGT_REF: its ISA
+  altitude above home (the simulators' atmosphere), or, if the first fix disagrees by more
+  than 3 of its sigmas, offset to the fix's height once at alignment; GPS altitude is not
   fused afterwards (a GPS's altitude wanders by metres over a minute; EKF2 uses it only to learn
   the baro offset slowly, which is not modelled, so baro drift goes into the height as it would
   for minutes on PX4). Without a barometer, GPS altitude is fused instead. With motion capture,
@@ -29,15 +30,19 @@ state (the reset of Section 6.3, its Jacobian taken as the identity). It is what
   of validity and the correction applied now (the error state changes slowly over the delay).
   EKF2 instead runs the whole filter at a delayed horizon and predicts forward; the innovation is
   the same, the difference is second order in the delay;
+* resets: GPS (or the baro) rejected by its gates for EKF2_RST_TOUT (the filter has lost it,
+  e.g. after a crash or a long dropout) resets position and velocity (height) to it, as EKF2
+  does;
 * health (ESTIMATOR_STATUS flags and a reason): attitude once aligned and while the IMU is sane,
   velocity and position while their 1-sigma accuracies are within PX4's failsafe thresholds
-  (COM_VEL_FS_EVH, COM_POS_FS_EPH, COM_POS_FS_EPV). A non-finite IMU sample is not used: the
-  filter coasts over it and reports itself unhealthy (ESTIMATOR_ACCEL_ERROR) for
-  EKF2_FAULT_HOLD seconds.
+  (COM_VEL_FS_EVH, COM_POS_FS_EPH, COM_POS_FS_EPV) and GPS is not being rejected (for more than
+  0.5 s: the filter's own accuracy is no guide when the fixes disagree with it). A non-finite
+  IMU sample is not used: the filter coasts over it and reports itself unhealthy
+  (ESTIMATOR_ACCEL_ERROR) for EKF2_FAULT_HOLD seconds.
 
 It starts aligned from the first aiding measurement: roll and pitch from the accelerometer
-averaged since start (the vehicle at rest), the baro offset from the baro heights averaged
-likewise, yaw from the magnetometer, position and velocity
+averaged since start (the vehicle at rest), the height from the baro heights averaged likewise,
+yaw from the magnetometer, position and velocity
 from the fix; before that it has no estimate. An ``initial_attitude`` replaces the alignment (to
 study convergence from a wrong attitude) with an attitude uncertainty of 35 deg.
 """
@@ -80,6 +85,7 @@ HISTORY = 2000  # IMU samples of nominal state kept for delayed measurements
 MAX_IMU_GAP = 0.1  # s: a longer gap between IMU samples is not integrated across
 INITIAL_ATTITUDE_SIGMA = math.radians(35.0)
 TILT_KNOWN = math.radians(5.0)  # tilt 1-sigma below which the magnetometer heading is fused
+GLITCH_TIMEOUT = 0.5  # s of GPS rejected in a row after which the position is not flown on
 
 SIGNAL_NAMES = tuple(
     "x_hat y_hat z_hat vx_hat vy_hat vz_hat phi_hat theta_hat psi_hat ekf_healthy ekf_flags "
@@ -141,6 +147,9 @@ class EkfParams:
                            doc="Vertical position accuracy for a valid position [m]")
     max_evh: float = param(1.0, "COM_VEL_FS_EVH", min=0.1, max=100.0, unit="m/s",
                            doc="Horizontal velocity accuracy for a valid velocity [m/s]")
+    reset_timeout: float = param(1.0, "EKF2_RST_TOUT", min=0.1, max=60.0, unit="s",
+                                 doc="GPS rejected this long: reset position and velocity to it "
+                                 "[s] (EKF2 resets after 7 s, not a parameter there)")
     fault_hold: float = param(1.0, "EKF2_FAULT_HOLD", min=0.0, max=60.0, unit="s",
                               doc="Time unhealthy after a non-finite sensor sample [s]")
 
@@ -216,6 +225,9 @@ class Ekf:
         self._fault_until = -math.inf
         self._fault = ""
         self._glitch = False
+        self._gps_good = -math.inf  # s: the last time a GPS position was accepted
+        self._baro_good = math.inf  # s: ... a baro height (from alignment on)
+        self.resets = 0
         self._mag_new = False  # a magnetometer sample not fused yet
         self._baro: float | None = None  # the mean baro height read before alignment
         self._baro_sum, self._baro_count = 0.0, 0
@@ -370,6 +382,7 @@ class Ekf:
             for i in range(3):
                 self.p[i] += self.v[i] * prm.gps_delay
             cov[V:V + 3] = prm.gps_vel_noise ** 2
+            self._gps_good = self._t
             h, vert = self._gps_noise(gps.eph_m, gps.epv_m)
             cov[P:P + 3] = (h ** 2, h ** 2, vert ** 2)
         if frame.mocap is not None and self._baro is not None:
@@ -377,11 +390,18 @@ class Ekf:
             self.b_baro = self._baro - self.p[2]
             cov[BB] = cov[P + 2] + prm.baro_noise ** 2
         elif self._baro is not None:  # the baro is the height reference from here on
-            self.b_baro = self._baro - self.p[2]
+            # its ISA height above home, unless the fix says that reference is off by more
+            # than 3 of its sigmas (a simulator or a day whose pressure at home is not ISA's)
+            offset = self._baro - self.p[2]
+            self.b_baro = offset if abs(offset) > 3 * self._gps_noise(
+                frame.gps.eph_m, frame.gps.epv_m)[1] else 0.0  # type: ignore[union-attr]
+            self.p[2] = self._baro - self.b_baro
+            cov[P + 2] = prm.baro_noise ** 2
         else:
             self.gps_height = frame.mocap is None
         self.cov = np.diag(cov)
         self.aligned = True
+        self._baro_good = self._t
         self.rate = tuple(self._gyro)  # type: ignore[assignment]
 
     def _mag_yaw(self, q: Quaternion) -> float:
@@ -450,6 +470,9 @@ class Ekf:
         measured = self.home.to_local(gps.lat_deg, gps.lon_deg, gps.alt_m)
         p_then, v_then = self._delayed(prm.gps_delay)
         h_noise, v_noise = self._gps_noise(gps.eph_m, gps.epv_m)
+        if self._t - self._gps_good > prm.reset_timeout and self._gps_good > -math.inf:
+            self._reset_to_gps(measured, gps.velocity, p_then, v_then, h_noise, v_noise)
+            return
         rejected = False
         vel_ratio = 0.0
         for i in range(3):
@@ -464,6 +487,28 @@ class Ekf:
         self._ratios.update(vel=vel_ratio, pos_h=max(ratios[:2]), pos_v=ratios[2])
         self._glitch = rejected
         self.rejected["gps"] += rejected
+        if max(ratios[:2]) <= 1.0:
+            self._gps_good = self._t
+
+    def _reset_to_gps(self, measured: Vector3, velocity: Vector3, p_then: Vector3,
+                      v_then: Vector3, h_noise: float, v_noise: float) -> None:
+        """Move position and velocity by the fix's innovations (so the buffered history stays
+        consistent) and restart their uncertainty at the GPS's."""
+        prm, cov = self.params, self.cov
+        axes = 3 if self.gps_height else 2
+        for i in range(3):
+            self.v[i] += velocity[i] - v_then[i]
+        for i in range(axes):
+            self.p[i] += measured[i] - p_then[i]
+        for block, variances in ((V, (prm.gps_vel_noise ** 2,) * 3),
+                                 (P, (h_noise ** 2, h_noise ** 2, v_noise ** 2)[:axes])):
+            for i, variance in enumerate(variances):
+                cov[block + i, :] = 0.0
+                cov[:, block + i] = 0.0
+                cov[block + i, block + i] = variance
+        self.resets += 1
+        self._gps_good = self._t
+        self._glitch = False
 
     def _fuse_baro(self, frame: SensorFrame) -> None:
         imu = frame.imu
@@ -474,11 +519,20 @@ class Ekf:
             return
         height = baro_height(imu.pressure_hpa, self.home.alt_m)
         prm = self.params
+        innovation = height - (self.p[2] + self.b_baro)
+        if self._t - self._baro_good > prm.reset_timeout and not self.gps_height:
+            self.p[2] += innovation  # lost the height reference: reset to it
+            self.cov[P + 2, :] = self.cov[:, P + 2] = 0.0
+            self.cov[P + 2, P + 2] = prm.baro_noise ** 2
+            self.resets += 1
+            self._baro_good = self._t
+            return
         jacobian = {P + 2: 1.0, BB: 1.0} if self.baro_offset else {P + 2: 1.0}
-        ratio = self._fuse(jacobian, height - (self.p[2] + self.b_baro), prm.baro_noise ** 2,
-                           prm.baro_gate)
+        ratio = self._fuse(jacobian, innovation, prm.baro_noise ** 2, prm.baro_gate)
         self._ratios["pos_v"] = ratio
         self.rejected["baro"] += ratio > 1.0
+        if ratio <= 1.0:
+            self._baro_good = self._t
 
     def _fuse_mag(self) -> None:
         """Heading from the magnetometer sample read at this step (if any)."""
@@ -554,6 +608,10 @@ class Ekf:
                      f"{prm.max_eph:g})"
         elif epv > prm.max_epv:
             reason = f"vertical position uncertain ({epv:.1f} m > COM_POS_FS_EPV {prm.max_epv:g})"
+        elif self._t - self._gps_good > GLITCH_TIMEOUT and self._glitch:
+            reason = (f"GPS rejected by its innovation gate for {self._t - self._gps_good:.1f} s "
+                      f"(test ratio {self._ratios['pos_h']:.1f}): estimate and GPS disagree")
+            flags &= ~POSITION
         r = self._ratios
         return EstimatorStatus(reason is None, flags, reason, r["vel"], r["pos_h"], r["pos_v"],
                                r["mag"], eph, epv)
