@@ -140,8 +140,15 @@ class QuadrotorPlant:
     def advance(self) -> None:
         """Integrate from the last sensed step to the next one (RK4, rotor commands held)."""
         wrenches = self._wrenches or self._wrenches_from(self._t_usec)
-        self.body.step(self.dt_usec * 1e-6, wrenches)
-        self._acceleration = self.body.acceleration(wrenches[2])
+        body, dt = self.body, self.dt_usec * 1e-6
+        flying, before = not body.on_ground, body.state.velocity
+        body.step(dt, wrenches)
+        if flying and body.on_ground:  # touched down: the step's mean acceleration, so the
+            after = body.state.velocity  # accelerometer sees the impact the ground stopped
+            self._acceleration = tuple((b - a) / dt for a, b in zip(before, after,  # type: ignore
+                                                                     strict=True))
+        else:
+            self._acceleration = body.acceleration(wrenches[2])
         self.omega = self._omega_at[2]
         if self.wind is not None:
             self.wind.advance()

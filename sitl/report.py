@@ -386,8 +386,10 @@ def format_metrics_table(metrics_by_label: dict[str, dict]) -> str:
     """Plain-text, column-aligned table of the key metrics, one column per run label."""
     labels = list(metrics_by_label)
     header = ["metric", *labels]
+    estimated = any(m.get("estimation_error") for m in metrics_by_label.values())
     rows = [
         [name, *(_fmt(get(metrics_by_label[lb])) for lb in labels)] for name, get in _TABLE_ROWS
+        if estimated or not name.startswith("estimate ")
     ]
     widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
 
