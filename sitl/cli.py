@@ -11,6 +11,7 @@ both cleanly (also on Ctrl-C, leaving no process behind) and writes a run folder
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import signal
 import socket
@@ -258,16 +259,34 @@ def cmd_fly(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     """Rebuild metrics and plots from an existing run folder."""
     runs, metrics = {}, {}
+    flown = _flown_as(args.run_dir / "metrics.json")
     for flight in sorted(p for p in args.run_dir.iterdir() if (p / "plant.csv").exists()):
         ts = report.merge_logs(flight / "plant.csv", flight / "autopilot.csv",
                                flight / "timeseries.csv")
         runs[flight.name] = ts
-        metrics[flight.name] = report.compute_metrics(ts)
+        metrics[flight.name] = report.compute_metrics(ts) | flown.get(flight.name, {})
     if not runs:
         raise ConfigError(f"{args.run_dir}: no flight folders with plant.csv")
     report.write_report(args.run_dir, runs, metrics)
     print(report.format_metrics_table(metrics))
     return 0
+
+
+RUN_KEYS = ("controller", "gains", "estimator", "sensors", "wind", "seed", "vehicle",
+            "truth_sent")
+
+
+def _flown_as(metrics_json: Path) -> dict[str, dict[str, object]]:
+    """What each flight of an earlier report flew with (controller, gains, estimator, sensors,
+    wind, seed, ...), so a re-plot keeps saying it; nothing if there is no readable report."""
+    try:
+        old = json.loads(metrics_json.read_text())
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(old, dict):
+        return {}
+    return {label: {k: m[k] for k in RUN_KEYS if k in m}
+            for label, m in old.items() if isinstance(m, dict)}
 
 
 def cmd_paper_table(args: argparse.Namespace) -> int:

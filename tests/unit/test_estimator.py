@@ -220,3 +220,25 @@ def test_on_motion_capture_it_estimates_to_millimetres() -> None:
             worst_p = max(worst_p, math.dist(estimate.position, truth.position))
             worst_a = max(worst_a, _angle_between(estimate.attitude, truth.attitude))
     assert worst_p < 0.01 and worst_a < 5.0
+
+
+def test_estimator_status_and_the_ahrs_health_bit_reach_the_ground_station() -> None:
+    """ESTIMATOR_STATUS carries the filter's flags and accuracies; SYS_STATUS's AHRS bit is
+    healthy while the estimate is and cleared by a NaN accelerometer sample."""
+    from pymavlink.dialects.v20 import common as M
+
+    from autopilot.gcs.telemetry import VehicleView, estimator_status, sys_status
+
+    scenario = load_scenario(GROUND_STATION)
+    plant = build_plant(scenario, sensors="typical")
+    stack = build_stack(load_setup(scenario, sensors="typical"))
+    view = VehicleView(scenario.home, stack, sensors_ok=True)
+    sim = Simulation(plant, Corrupt(stack, 1_000_000))
+    sim.run(1.0)
+    msg = estimator_status(view)
+    assert msg.flags == stack.estimator.status.flags and msg.flags & M.ESTIMATOR_ATTITUDE
+    assert 0.0 < msg.pos_horiz_accuracy < 1.5
+    assert sys_status(view).onboard_control_sensors_health & M.MAV_SYS_STATUS_AHRS
+    sim.step()
+    assert estimator_status(view).flags & M.ESTIMATOR_ACCEL_ERROR
+    assert not sys_status(view).onboard_control_sensors_health & M.MAV_SYS_STATUS_AHRS
