@@ -14,6 +14,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.build import AutopilotSetup, build_stack, load_setup
 from autopilot.control.registry import HSMO_KINDS, ControllerKind
+from autopilot.estimation.registry import DESCRIPTIONS, ESTIMATORS
 from autopilot.flight_stack import FlightStack
 from autopilot.gcs.checks import item_limits
 from autopilot.gcs.link import Channel, GcsLink, LinkSettings
@@ -49,6 +50,12 @@ def build_parser() -> argparse.ArgumentParser:
     kinds = "; ".join(f"{k.value}: {k.description}" for k in ControllerKind)
     p.add_argument("--controller", choices=ControllerKind.names(),
                    help=f"{kinds} (default: the scenario's)")
+    p.add_argument("--estimator", choices=ESTIMATORS,
+                   help="; ".join(f"{k}: {v}" for k, v in DESCRIPTIONS.items())
+                   + " (default: the scenario's [autopilot] estimator, else ekf)")
+    p.add_argument("--sensors", metavar="PROFILE",
+                   help="the sensor profile the estimator is set up for (its GPS and mocap "
+                   "delays; default: the scenario's)")
     p.add_argument("--gains", type=Path, help="gain file, of the controller's family "
                    "(default: the scenario's file of that family, else the family's defaults)")
     p.add_argument("--trajectory", type=Path,
@@ -131,7 +138,8 @@ def check_inputs(args: argparse.Namespace) -> AutopilotInputs:
     """Load and check the files and options. Raises ConfigError naming the file or option."""
     scenario = load_scenario(args.scenario)
     setup = load_setup(scenario, controller=args.controller, gains=args.gains,
-                       trajectory=args.trajectory, model=args.model)
+                       trajectory=args.trajectory, model=args.model,
+                       estimator=args.estimator, sensors=args.sensors)
     bind_host, bind_port = _address(args.bind, "--bind", allow_zero=True)
     config = AutopilotConfig(
         plant=_address(args.plant, "--plant"), bind_host=bind_host, bind_port=bind_port,
@@ -217,7 +225,7 @@ def _autopilot(args: argparse.Namespace, inputs: AutopilotInputs,
             log.close()
         raise
     print(f"autopilot: {setup.kind.value} controller, gains '{setup.gains.name}', model "
-          f"'{setup.model.name}'", file=sys.stderr, flush=True)
+          f"'{setup.model.name}', {setup.estimator} estimator", file=sys.stderr, flush=True)
     return autopilot
 
 

@@ -26,7 +26,7 @@ from autopilot.flight_stack import FlightStack
 from autopilot.gcs.server import GcsServer
 from autopilot.gcs.telemetry import VehicleView
 from mavlink_link.codec import FrameAssembler, encode_actuators, heartbeat
-from mavlink_link.lockstep import FINISHED, REFUSED, ReplyCache
+from mavlink_link.lockstep import ACCEPTED, FINISHED, REFUSED, ReplyCache
 from mavlink_link.udp import Address, UdpEndpoint
 from sitl.common.config import ConfigError
 from sitl.common.logs import CsvLog
@@ -34,6 +34,7 @@ from sitl.common.samples import ImuSample, SensorFrame
 from sitl.common.stopping import StopRequest
 
 HEARTBEAT_PERIOD_USEC = 1_000_000
+JOIN_WAIT_S = 0.3  # before answering a first step past t = 0 without the plant's ACCEPTED
 GCS_TICK = 0.01  # s of wall time between telemetry/protocol ticks
 BEHIND_WARNING_USEC = 50_000  # say so once when this much simulated time was waiting
 
@@ -82,8 +83,10 @@ class Autopilot:
         self._pending: ImuSample | None = None  # a step whose state has not arrived yet
         self._next_heartbeat_usec = 0
         self._last_answered: int = -1
-        self._first_step_usec: int | None = None
         self._running = True
+        self._accepted = False  # our plant said this flight is ours
+        self._join_wait_from: float | None = None
+        self._joining: ImuSample | None = None  # a first step held for JOIN_WAIT_S
         self.exit_code = 0
         try:
             self.endpoint = UdpEndpoint(config.bind_host, config.bind_port, system_id=1,
@@ -109,14 +112,20 @@ class Autopilot:
             while self._running and not (self.stop_request and self.stop_request.requested):
                 now = time.monotonic()
                 if self.steps == 0 and now - last_wall_heartbeat >= 1.0:
-                    endpoint.send_message(heartbeat(), cfg.plant)
+                    # BOOT until the first step: a plant mid-flight knows a restarted process
+                    endpoint.send_message(heartbeat(mavlink.MAV_STATE_BOOT), cfg.plant)
                     last_wall_heartbeat = now
                 if self.gcs and now - last_tick >= GCS_TICK:
                     if self.view:
                         self.view.sensors_ok = now - self.last_sensor_wall < 1.0
                     self.gcs.tick()
                     last_tick = now
-                readable, _, _ = select.select(sockets, [], [], GCS_TICK if self.gcs else 0.2)
+                if self._joining is not None and self._may_join(self._joining.time_usec):
+                    joining, self._joining = self._joining, None
+                    self._on_step(self.frames.frame(joining))
+                    continue
+                wait = GCS_TICK if self.gcs or self._joining is not None else 0.2
+                readable, _, _ = select.select(sockets, [], [], wait)
                 if not readable:
                     self._check_idle(now)
                     continue
@@ -152,7 +161,7 @@ class Autopilot:
         """One read of the plant's datagrams: repeats answered from the cache, the plant's
         notices obeyed, and only the newest new step flown (older ones are dropped)."""
         plant = self.config.plant
-        newest: SensorFrame | None = None
+        newest: ImuSample | None = None
         oldest_new_usec: int | None = None
         for msg in received:
             if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_STATUSTEXT:
@@ -163,8 +172,9 @@ class Autopilot:
                 continue
             self.last_sensor_wall = time.monotonic()
             t = imu.time_usec
-            if not self._joins(t):
-                return
+            if not self._may_join(t):
+                self._joining = imu  # answered once the wait is over (see the run loop)
+                continue
             cached = self.cache.lookup(t)
             if cached is not None:
                 self.endpoint.send(cached, plant)
@@ -175,28 +185,33 @@ class Autopilot:
                     self.backlog.dropped += 1
                 if oldest_new_usec is None:
                     oldest_new_usec = t
-                newest = self.frames.frame(imu)
-        if newest is not None:
+                newest = imu
+        if newest is not None:  # its frame is made now: a fix from a dropped step goes with it
             self._note_backlog(newest.time_usec - (oldest_new_usec or newest.time_usec))
-            self._on_step(newest)
+            self._on_step(self.frames.frame(newest))
         elif self._pending is not None:
             self._on_step(self.frames.frame(self._pending))
 
-    def _joins(self, time_usec: int) -> bool:
-        """A flight is joined at its first step: a plant already further along flies with
-        another autopilot (or this one restarted), and is refused."""
-        if self._first_step_usec is None:
-            self._first_step_usec = time_usec
-            if time_usec > 0:
-                self.stop(1, f"error: the plant is already at t = {time_usec * 1e-6:.3f} s: it "
-                             "is flying with another autopilot, or this one was restarted "
-                             "mid-flight; restart the plant to fly again")
-        return self._running
+    def _may_join(self, time_usec: int) -> bool:
+        """Whether to answer a first step: at once if our plant greeted us (ACCEPTED) or the
+        step is t = 0; a first step later in a flight may be a plant flying with an earlier
+        process of ours, which refuses this one as soon as it hears our BOOT heartbeat, so
+        wait JOIN_WAIT_S for that before joining (a simulator of another make, stamping its own
+        clock, is then flown: it re-sends the step in lockstep)."""
+        if self.steps or self._accepted or time_usec == 0:
+            return True
+        now = time.monotonic()
+        if self._join_wait_from is None:
+            self._join_wait_from = now
+        return now - self._join_wait_from >= JOIN_WAIT_S
 
     def _plant_notice(self, msg: mavlink.MAVLink_message) -> None:
-        """The plant's STATUSTEXT: the flight is over (exit 0) or we are refused (exit 1)."""
+        """The plant's STATUSTEXT: this flight is ours, it is over (exit 0), or we are refused
+        (exit 1)."""
         text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
-        if text.startswith(FINISHED):
+        if text.startswith(ACCEPTED):
+            self._accepted = True
+        elif text.startswith(FINISHED):
             self.stop(0, f"the plant says: {text}")
         elif text.startswith(REFUSED):
             self.stop(1, f"error: the plant refused this autopilot: {text}")

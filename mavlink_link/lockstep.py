@@ -27,10 +27,15 @@ class LinkTimeout(RuntimeError):
     """The peer did not answer within the give-up time."""
 
 
+class AutopilotRestarted(LinkTimeout):
+    """The autopilot process was restarted mid-flight: the flight cannot go on."""
+
+
 # The plant speaks to autopilots in STATUSTEXT on the simulator link (DESIGN.md, "The simulator
 # link"): a text starting with one of these words, the rest for people.
 REFUSED = "REFUSED"  # to a second autopilot: the plant flies with another one
 FINISHED = "FINISHED"  # to its autopilot: the flight is over
+ACCEPTED = "ACCEPTED"  # to its autopilot, with the first step: this flight is yours
 REFUSAL_PERIOD_S = 1.0  # at most one refusal a second to each refused address
 
 StopCheck = Callable[[], None]  # raises to end the flight (a signal arrived)
@@ -74,12 +79,14 @@ class PlantLockstep:
         give_up_after: float = 10.0,
         on_foreign: DatagramHandler | None = None,
         check_stop: StopCheck = _no_stop,
+        on_peer_message: Callable[[mavlink.MAVLink_message], None] | None = None,
     ) -> None:
         self.endpoint = endpoint
         self.resend_timeout = resend_timeout
         self.give_up_after = give_up_after
         self.on_foreign = on_foreign or (lambda msg, addr: None)
         self.check_stop = check_stop
+        self.on_peer_message = on_peer_message or (lambda msg: None)
         self.stats = LockstepStats()
 
     def exchange(self, datagram: bytes, time_usec: int, peer: Address) -> ActuatorCommand:
@@ -109,6 +116,8 @@ class PlantLockstep:
                         self.last_reply = msg
                         return command
                     self.stats.stale_replies += 1
+                else:
+                    self.on_peer_message(msg)
 
 
 class ReplyCache:
@@ -161,7 +170,11 @@ class RemoteAutopilot:
     been silent ``failsafe_after`` wall seconds, giving up after ``give_up_after``.
 
     Only the autopilot's address is listened to; another autopilot's HEARTBEAT is answered
-    with a REFUSED STATUSTEXT, and every foreign message is counted and ignored."""
+    with a REFUSED STATUSTEXT, and every foreign message is counted and ignored. An autopilot
+    process greets with HEARTBEAT ``system_status = MAV_STATE_BOOT`` (as PX4 does while it
+    boots): one from our own autopilot's address once the flight has begun is a restarted
+    process, whose controllers and estimator know nothing of this flight, and it is refused
+    the same way (restart the plant to fly again)."""
 
     LAG_WARNING_USEC = 50_000  # free-run: say so once when the answers lag this much
 
@@ -182,7 +195,7 @@ class RemoteAutopilot:
         self.failsafe_after = failsafe_after
         self.check_stop = check_stop
         self.protocol = PlantLockstep(endpoint, resend_timeout, give_up_after, self._foreign,
-                                      check_stop)
+                                      check_stop, self._from_peer)
         self.stats = self.protocol.stats
         # free-run: the newest answer so far (the rotors idle until the first one)
         self._answer = ActuatorCommand(0, (0.0, 0.0, 0.0, 0.0), armed=False, lockstep=lockstep)
@@ -191,9 +204,17 @@ class RemoteAutopilot:
         self._in_failsafe = False
         self._warned_lag = False
         self._refused: dict[Address, float] = {}
+        self._greeted = False
 
     def exchange(self, frame: SensorFrame) -> ActuatorCommand:
         t_usec = frame.time_usec
+        if not self._greeted:  # before the first step: a restarted process never hears it
+            self._greeted = True
+            greeting = statustext(f"{ACCEPTED}: flight starts at t={t_usec * 1e-6:.3f} s",
+                                  mavlink.MAV_SEVERITY_INFO)
+            self.endpoint.send_message(greeting, self.peer)
+            if self.tlog:
+                self.tlog.write(t_usec, greeting)
         messages = encode_frame(frame, self.home)
         link = self.endpoint.link
         datagram = b"".join(m.pack(link) for m in messages)
@@ -216,6 +237,26 @@ class RemoteAutopilot:
         self.endpoint.send_message(message, self.peer)
         if self.tlog:
             self.tlog.write(t_usec, message)
+
+    def _from_peer(self, msg: mavlink.MAVLink_message) -> None:
+        """Our autopilot's messages besides its answers: a BOOT HEARTBEAT mid-flight is a
+        restarted autopilot process, refused."""
+        if (msg.get_msgId() != mavlink.MAVLINK_MSG_ID_HEARTBEAT
+                or msg.system_status != mavlink.MAV_STATE_BOOT):
+            return
+        now = time.monotonic()
+        if now - self._refused.get(self.peer, -math.inf) < REFUSAL_PERIOD_S:
+            return
+        if self.peer not in self._refused:
+            print(f"plant: refused a restarted autopilot at {self.peer[0]}:{self.peer[1]} "
+                  "(this flight began with an earlier process)", file=sys.stderr, flush=True)
+        self._refused[self.peer] = now
+        self.stats.refused_autopilots += 1
+        text = f"{REFUSED}: restarted mid-flight; restart the plant to fly again"
+        self.endpoint.send_message(statustext(text, mavlink.MAV_SEVERITY_CRITICAL), self.peer)
+        raise AutopilotRestarted(f"the autopilot at {self.peer[0]}:{self.peer[1]} was restarted "
+                                 "mid-flight (its controllers know nothing of this flight): "
+                                 "refused, flight ended")
 
     def _foreign(self, data: bytes, address: Address) -> None:
         """A datagram from anyone but our autopilot: ignored; a HEARTBEAT is refused."""
@@ -246,6 +287,7 @@ class RemoteAutopilot:
         while True:
             for msg in endpoint.receive_from(peer, self._foreign):
                 if msg.get_msgId() != mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
+                    self._from_peer(msg)
                     continue
                 if newest.time_usec <= msg.time_usec <= t_usec:
                     newest = decode_actuators(msg)

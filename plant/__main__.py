@@ -42,6 +42,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=cli_number(0.0, MAX_DURATION_S, low_open=True),
                    help="simulated seconds (default: the scenario's)")
     p.add_argument("--vehicle", type=Path, help="vehicle file (default: the scenario's)")
+    p.add_argument("--sensors", metavar="PROFILE",
+                   help="sensor profile: a name in missions/sensors/ (ideal, typical, mocap) or "
+                   "a file (default: the scenario's [plant] sensors, else ideal)")
+    p.add_argument("--seed", type=int, help="seed of every random draw (sensor noise, "
+                   "turbulence; default: the scenario's [plant] seed, else 0)")
+    p.add_argument("--wind", type=Path, help="wind file, e.g. missions/wind/dryden_light.toml "
+                   "(default: the scenario's [plant] wind, else none)")
+    p.add_argument("--no-truth", action="store_true",
+                   help="send no ground truth (ODOMETRY, HIL_STATE_QUATERNION): sensors only")
     p.add_argument("--log-dir", type=Path, help="write plant.csv and simlink.tlog here")
     p.add_argument("--log-rate", type=cli_number(0.0, PHYSICS_RATE_HZ[1]),
                    help="steps per simulated second kept in the logs (0: every step; default: "
@@ -72,7 +81,9 @@ class PlantRun:
 def check_inputs(args: argparse.Namespace) -> PlantRun:
     """Load and check the scenario, the vehicle and the options. Raises ConfigError."""
     scenario = load_scenario(args.scenario)
-    plant = build_plant(scenario, vehicle=args.vehicle, rate_hz=args.rate)
+    plant = build_plant(scenario, vehicle=args.vehicle, rate_hz=args.rate,
+                        sensors=args.sensors, seed=args.seed, wind=args.wind,
+                        send_truth=False if args.no_truth else None)
     rate = args.log_rate if args.log_rate is not None else (
         LIVE_LOG_RATE_HZ if args.free_run else 0.0)
     return PlantRun(scenario, plant, args.duration or scenario.duration,

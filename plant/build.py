@@ -11,18 +11,21 @@ from typing import Any
 from plant.disturbances import disturbance_from_config
 from plant.model import QuadrotorPlant
 from plant.rigid_body import RigidBodyState
+from plant.wind import Wind, load_wind, wind_from_config
 from sitl.common.airframe import load_vehicle
-from sitl.common.config import check_keys, read_number, read_table, read_vector3, referred_by
+from sitl.common.config import ConfigError, check_keys, read_table, read_vector3, referred_by
 from sitl.common.scenario import Scenario, check_physics_rate
+from sitl.common.sensor_profile import scenario_profile
 
 # Keys of a scenario's [plant] table; a loader that adds one (a sensor profile, a wind file)
 # lists it here, so a misspelt table is an error instead of a silently different flight.
-PLANT_KEYS = {"initial_state", "disturbance", "gps_rate_hz"}
+PLANT_KEYS = {"initial_state", "disturbance", "sensors", "seed", "wind", "send_truth"}
 INITIAL_STATE_KEYS = {"position", "velocity", "euler_deg", "angular_rate"}
 MAX_DISTANCE_M = 10_000.0  # from home, for an initial position
 MAX_SPEED_M_S = 1_000.0
 MAX_ANGLE_DEG = 360.0
 MAX_RATE_RAD_S = 1_000.0
+MAX_SEED = 2**63 - 1
 
 
 def initial_state_from_config(table: Mapping[str, Any],
@@ -41,20 +44,61 @@ def initial_state_from_config(table: Mapping[str, Any],
 
 
 def build_plant(scenario: Scenario, *, vehicle: Path | None = None,
-                rate_hz: float | None = None) -> QuadrotorPlant:
-    """The scenario's plant. Raises ConfigError naming the file and key."""
+                rate_hz: float | None = None, sensors: str | None = None,
+                seed: int | None = None, wind: Path | None = None,
+                send_truth: bool | None = None) -> QuadrotorPlant:
+    """The scenario's plant, with command-line overrides: ``sensors`` (a profile name or file),
+    ``seed``, ``wind`` (a wind file) and ``send_truth``. Raises ConfigError naming the file and
+    key."""
     cfg = scenario.plant
     where = f"{scenario.path}: [plant]"
+    if "gps_rate_hz" in cfg:
+        raise ConfigError(f"{where} gps_rate_hz: the GPS rate is the sensor profile's "
+                          "[gps] rate_hz now")
     check_keys(cfg, PLANT_KEYS, where)
     with referred_by("--vehicle" if vehicle else f"{scenario.path}: [scenario] vehicle"):
         model = load_vehicle(vehicle or scenario.vehicle_path)
     rate = scenario.physics_rate_hz
     if rate_hz is not None:
         rate = check_physics_rate(rate_hz, "--rate")
-    gps_rate = read_number(cfg, "gps_rate_hz", where, default=10.0, low=0.0, high=rate,
-                           low_open=True)
+    seed = plant_seed(scenario) if seed is None else check_seed(seed, "--seed")
+    truth = cfg.get("send_truth", True) if send_truth is None else send_truth
+    if not isinstance(truth, bool):
+        raise ConfigError(f"{where} send_truth must be true or false, got {truth!r}")
+    profile = scenario_profile(scenario, sensors)
     initial = initial_state_from_config(read_table(cfg, "initial_state", where),
                                         f"{where}.initial_state")
     disturbance = disturbance_from_config(read_table(cfg, "disturbance", where), model,
                                           f"{where}.disturbance")
-    return QuadrotorPlant(model, initial, disturbance, scenario.home, rate, gps_rate)
+    try:
+        air = _wind(scenario, wind, 1.0 / rate, seed)
+    except ConfigError as exc:
+        raise ConfigError(f"{scenario.path}: {exc}") from exc
+    return QuadrotorPlant(model, initial, disturbance, scenario.home, rate, profile, seed, air,
+                          truth)
+
+
+def check_seed(value: object, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SEED:
+        raise ConfigError(f"{where} must be a whole number in 0..2^63-1, got {value!r}")
+    return value
+
+
+def plant_seed(scenario: Scenario) -> int:
+    """The scenario's ``[plant] seed`` (default 0): every random draw of a flight follows it."""
+    return check_seed(scenario.plant.get("seed", 0), f"{scenario.path}: [plant] seed")
+
+
+def _wind(scenario: Scenario, override: Path | None, dt: float, seed: int) -> Wind | None:
+    """``override`` (a wind file), else the scenario's ``[plant] wind``: a file name (relative
+    to the scenario) or a ``[plant.wind]`` table; None for no wind at all."""
+    if override is not None:
+        return load_wind(override, dt, seed)
+    value = scenario.plant.get("wind")
+    if value is None:
+        return None
+    if isinstance(value, str):
+        return load_wind(scenario.resolve(value), dt, seed)
+    if isinstance(value, Mapping):
+        return wind_from_config(value, dt, seed)
+    raise ConfigError(f"[plant] wind must be a wind file or a table, got {value!r}")

@@ -20,22 +20,68 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from datetime import datetime
 from pathlib import Path
 
 from autopilot.build import AutopilotSetup, load_setup, scenario_gain_files, select_gains
 from autopilot.control.gains import gain_file_family
 from autopilot.control.registry import DEFAULT_COMPARISON, DEFAULT_KIND, ControllerKind
+from autopilot.estimation.registry import DEFAULT_ESTIMATOR, ESTIMATORS, check_estimator
 from autopilot.mission.files import load_mission
-from plant.build import build_plant
+from plant.build import build_plant, check_seed, plant_seed
 from sitl.common.config import ConfigError, cli_number
 from sitl.common.logs import LIVE_LOG_RATE_HZ
 from sitl.common.scenario import MAX_DURATION_S, Scenario, load_scenario
+from sitl.common.sensor_profile import scenario_profile
 from sitl.simulate import fly_in_process
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 GROUND_STATION = MISSIONS / "scenarios" / "ground_station.toml"
+
+
+@dataclass(frozen=True)
+class FlightOptions:
+    """What `sitl run` can change about a flight besides the controller and gains (None: the
+    scenario's)."""
+
+    estimator: str | None = None
+    sensors: str | None = None
+    wind: Path | None = None
+    seed: int | None = None
+    vehicle: Path | None = None
+    no_truth: bool = False
+
+    def plant_args(self) -> list[str]:
+        args: list[str] = []
+        for flag, value in (("--sensors", self.sensors), ("--wind", self.wind),
+                            ("--seed", self.seed), ("--vehicle", self.vehicle)):
+            if value is not None:
+                args += [flag, str(value)]
+        return args + (["--no-truth"] if self.no_truth else [])
+
+    def autopilot_args(self) -> list[str]:
+        args: list[str] = []
+        for flag, value in (("--estimator", self.estimator), ("--sensors", self.sensors)):
+            if value is not None:
+                args += [flag, str(value)]
+        return args
+
+    def describe(self, scenario: Scenario) -> dict[str, object]:
+        """The run's estimator, sensor profile, wind and seed, for metrics and the summary
+        (each as the flight uses it: the option, else the scenario's)."""
+        plant = scenario.plant
+        wind = self.wind or plant.get("wind")
+        estimator = self.estimator or scenario.autopilot.get("estimator", DEFAULT_ESTIMATOR)
+        return {
+            "estimator": estimator,
+            "sensors": scenario_profile(scenario, self.sensors).name,
+            "wind": "none" if wind is None else (str(wind) if not isinstance(wind, dict)
+                                                 else "[plant.wind] table"),
+            "seed": plant_seed(scenario) if self.seed is None else self.seed,
+            "vehicle": str(self.vehicle or scenario.vehicle_path),
+            "truth_sent": not self.no_truth and plant.get("send_truth", True) is not False,
+        }
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -117,12 +163,16 @@ def _supervise(plant: subprocess.Popen, autopilot: subprocess.Popen) -> int:
 
 
 def check_flight(scenario: Path, controller: str, gains: Path | None = None,
-                 mission: Path | None = None) -> AutopilotSetup:
+                 mission: Path | None = None,
+                 flight: FlightOptions | None = None) -> AutopilotSetup:
     """Read every file a flight will use, as both processes will, before either starts: a
     bad one is a ConfigError naming it (exit code 2), not a child's traceback."""
     sc = load_scenario(scenario)
-    build_plant(sc)
-    setup = load_setup(sc, controller=controller, gains=gains, quiet=True)
+    o = flight or FlightOptions()
+    build_plant(sc, vehicle=o.vehicle, sensors=o.sensors, seed=o.seed, wind=o.wind,
+                send_truth=False if o.no_truth else None)
+    setup = load_setup(sc, controller=controller, gains=gains, quiet=True,
+                       estimator=o.estimator, sensors=o.sensors)
     if mission is not None:
         load_mission(mission)
     return setup
@@ -134,7 +184,7 @@ def fly(
     extra_plant: list[str] | None = None, quiet: bool = False, port: int | None = None,
     autopilot_target: int | None = None, extra_autopilot: list[str] | None = None,
     gcs: tuple[str, str] | None = None, mission: Path | None = None,
-    log_rate: float | None = None,
+    log_rate: float | None = None, flight: FlightOptions | None = None,
 ) -> int:
     """One flight through both processes: 0 when it finished, else the failing process's
     exit code (1 if it exited with 0 too early). Whichever child ends first, the other is
@@ -145,9 +195,12 @@ def fly(
     (ground-station address, API address) for telemetry; None (the default) opens no
     ground-station link at all, so nothing outside can see or steer the flight. ``log_rate``
     is the steps per simulated second the logs keep (default: every step in lockstep,
-    :data:`LIVE_LOG_RATE_HZ` in free-run).
+    :data:`LIVE_LOG_RATE_HZ` in free-run). ``flight`` carries the estimator, sensor profile,
+    wind, seed and vehicle options to the process they belong to (the profile to both: the
+    plant measures with it, the autopilot's estimator is set up for it).
     """
-    check_flight(scenario, controller, gains, mission)
+    options = flight or FlightOptions()
+    check_flight(scenario, controller, gains, mission, options)
     out_dir.mkdir(parents=True, exist_ok=True)
     port = port or free_udp_port()
     if log_rate is None:
@@ -159,7 +212,7 @@ def fly(
         plant_cmd += ["--free-run", "--speed", str(speed)]
     if duration:
         plant_cmd += ["--duration", str(duration)]
-    plant_cmd += extra_plant or []
+    plant_cmd += options.plant_args() + (extra_plant or [])
     target = autopilot_target or port
     autopilot_cmd = [python, "-m", "autopilot", str(scenario), "--plant", f"127.0.0.1:{target}",
                      "--controller", controller, "--log-dir", str(out_dir),
@@ -169,7 +222,7 @@ def fly(
     if mission:
         autopilot_cmd += ["--mission", str(mission)]
     autopilot_cmd += ["--no-gcs"] if gcs is None else ["--gcs", gcs[0], "--api", gcs[1]]
-    autopilot_cmd += extra_autopilot or []
+    autopilot_cmd += options.autopilot_args() + (extra_autopilot or [])
     stderr = subprocess.DEVNULL if quiet else None
     plant = _start(plant_cmd, stderr)
     autopilot = None
@@ -212,9 +265,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.gains and all(gain_file_family(args.gains) != k.family for k in controllers):
         raise ConfigError(f"{args.gains}: '{gain_file_family(args.gains)}' gains, used by none "
                           f"of the controllers {', '.join(k.value for k in controllers)}")
+    options = _flight_options(args)
+    described = options.describe(scenario)  # checks the profile, estimator and seed up front
     chosen = {kind: _gains_for(scenario, kind, args.gains) for kind in controllers}
-    setups = {kind: check_flight(args.scenario, kind.value, gains)  # before the first flies
-              for kind, (gains, _) in chosen.items()}
+    setups = {kind: check_flight(args.scenario, kind.value, gains, flight=options)
+              for kind, (gains, _) in chosen.items()}  # before the first flies
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = args.out or Path("runs") / f"{scenario.name}-{stamp}"
     runs, metrics = {}, {}
@@ -223,16 +278,21 @@ def cmd_run(args: argparse.Namespace) -> int:
         c = kind.value
         flight_dir = run_dir / c
         how = "in one process" if args.in_process else "through both processes"
-        print(f"sitl: flying {scenario.name} with the {c} controller (gains {gains_name}) "
-              f"{how} -> {flight_dir}", file=sys.stderr, flush=True)
+        print(f"sitl: flying {scenario.name} with the {c} controller (gains {gains_name}, "
+              f"{described['estimator']} estimator, {described['sensors']} sensors, wind "
+              f"{described['wind']}, seed {described['seed']}) {how} -> {flight_dir}",
+              file=sys.stderr, flush=True)
         if args.in_process:
             flight_dir.mkdir(parents=True, exist_ok=True)
             fly_in_process(args.scenario, flight_dir, c, gains, args.duration,
-                           progress="sitl")
+                           progress="sitl", estimator=options.estimator,
+                           sensors=options.sensors, wind=options.wind, seed=options.seed,
+                           vehicle=options.vehicle,
+                           send_truth=False if options.no_truth else None)
             code = 0
         else:
             code = fly(args.scenario, flight_dir, c, gains, args.free_run, args.speed,
-                       args.duration, gcs=gcs)
+                       args.duration, gcs=gcs, flight=options)
         if code != 0:
             print(f"sitl: the {c} flight failed (exit code {code})", file=sys.stderr)
             return code
@@ -243,13 +303,26 @@ def cmd_run(args: argparse.Namespace) -> int:
                                flight_dir / "timeseries.csv", t_end)
         runs[c] = ts
         metrics[c] = report.compute_metrics(ts) | {"controller": c, "gains": gains_name,
-                                                   "t_end_s": t_end}
+                                                   "t_end_s": t_end, **described}
     if not args.no_plots:
         print("sitl: writing plots", file=sys.stderr, flush=True)
     report.write_report(run_dir, runs if not args.no_plots else {}, metrics)
     print(report.format_metrics_table(metrics))
     print(f"\nrun folder: {run_dir}")
     return 0
+
+
+def _flight_options(args: argparse.Namespace) -> FlightOptions:
+    """The estimator, sensor, wind, seed and vehicle options of `sitl run`, checked."""
+    if args.estimator is not None:
+        check_estimator(args.estimator, "--estimator")
+    if args.seed is not None:
+        check_seed(args.seed, "--seed")
+    for path, flag in ((args.wind, "--wind"), (args.vehicle, "--vehicle")):
+        if path is not None and not path.is_file():
+            raise ConfigError(f"{flag} {path}: no such file")
+    return FlightOptions(args.estimator, args.sensors, args.wind, args.seed, args.vehicle,
+                         args.no_truth)
 
 
 WINDOW_FILE = "flight.json"  # in a flight folder: the span its metrics cover
@@ -307,17 +380,36 @@ def cmd_report(args: argparse.Namespace) -> int:
     from sitl import report  # matplotlib: only the commands that report load it
 
     runs, metrics = {}, {}
+    flown = _flown_as(args.run_dir / "metrics.json")
     for flight in sorted(p for p in args.run_dir.iterdir() if (p / "plant.csv").exists()):
         t_end = _recorded_window(flight)
         ts = report.merge_logs(flight / "plant.csv", flight / "autopilot.csv",
                                flight / "timeseries.csv", t_end)
         runs[flight.name] = ts
-        metrics[flight.name] = report.compute_metrics(ts) | {"t_end_s": t_end}
+        metrics[flight.name] = (report.compute_metrics(ts) | flown.get(flight.name, {})
+                                | {"t_end_s": t_end})
     if not runs:
         raise ConfigError(f"{args.run_dir}: no flight folders with plant.csv")
     report.write_report(args.run_dir, runs, metrics)
     print(report.format_metrics_table(metrics))
     return 0
+
+
+RUN_KEYS = ("controller", "gains", "estimator", "sensors", "wind", "seed", "vehicle",
+            "truth_sent")
+
+
+def _flown_as(metrics_json: Path) -> dict[str, dict[str, object]]:
+    """What each flight of an earlier report flew with (controller, gains, estimator, sensors,
+    wind, seed, ...), so a re-plot keeps saying it; nothing if there is no readable report."""
+    try:
+        old = json.loads(metrics_json.read_text())
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(old, dict):
+        return {}
+    return {label: {k: m[k] for k in RUN_KEYS if k in m}
+            for label, m in old.items() if isinstance(m, dict)}
 
 
 def cmd_paper_table(args: argparse.Namespace) -> int:
@@ -374,6 +466,18 @@ def build_parser() -> argparse.ArgumentParser:
                      f"{','.join(k.value for k in DEFAULT_COMPARISON)})")
     run.add_argument("--gains", type=Path, help="gain file for the flights of its family "
                      "(default: the scenario's file of each controller's family)")
+    run.add_argument("--estimator", choices=ESTIMATORS,
+                     help=f"state estimator (default: the scenario's, else {DEFAULT_ESTIMATOR}; "
+                     "'truth' is the paper's idealised loop)")
+    run.add_argument("--sensors", metavar="PROFILE", help="sensor profile: ideal, typical, "
+                     "mocap (missions/sensors/) or a file (default: the scenario's, else ideal)")
+    run.add_argument("--wind", type=Path, help="wind file, e.g. missions/wind/dryden_light.toml")
+    run.add_argument("--seed", type=int, help="seed of sensor noise and turbulence (default: "
+                     "the scenario's [plant] seed, else 0)")
+    run.add_argument("--vehicle", type=Path, help="the plant's vehicle file, e.g. one with motor "
+                     "lag (the controller keeps the scenario's model)")
+    run.add_argument("--no-truth", action="store_true",
+                     help="the plant sends no ground truth: the autopilot flies on its sensors")
     run.add_argument("--out", type=Path, help="run folder (default: runs/<scenario>-<time>)")
     run.add_argument("--duration", type=DURATION, help="simulated seconds (default: scenario's)")
     run.add_argument("--free-run", action="store_true", help="wall-clock paced, not lockstep")

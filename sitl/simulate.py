@@ -42,10 +42,6 @@ class InProcessAutopilot:
         if self.wire_rounding:
             frame = as_received(frame)
         result = self.stack.step(frame)
-        if result is None:
-            raise RuntimeError(
-                f"the estimator has no state at t = {frame.time_usec} us (does the plant send "
-                "what it needs, e.g. truth for the truth estimator?)")
         if self.log is not None and result.signals is not None:
             self.log.append((frame.time_usec * 1e-6, *result.signals))
         command = result.command
@@ -54,15 +50,22 @@ class InProcessAutopilot:
 
 def fly_in_process(scenario: Path | Scenario, out_dir: Path | None,
                    controller: str | None = None, gains: Path | None = None,
-                   duration: float | None = None, progress: str | None = None,
+                   duration: float | None = None, progress: str | None = None, *,
+                   estimator: str | None = None, sensors: str | None = None,
+                   wind: Path | None = None, seed: int | None = None,
+                   vehicle: Path | None = None, send_truth: bool | None = None,
                    adjust: Callable[[AutopilotSetup], AutopilotSetup] | None = None,
                    ) -> SimulationStats:
     """One flight of a scenario in this process, writing the same ``plant.csv`` and
-    ``autopilot.csv`` as the pair does (``out_dir`` None: no logs). ``adjust`` may change the
-    autopilot's setup before its stack is built (a sweep's model error or gain overrides)."""
+    ``autopilot.csv`` as the pair does (``out_dir`` None: no logs). The keyword options are
+    the command line's (``sitl run --estimator --sensors --wind --seed``, the plant's
+    ``--vehicle`` and ``--no-truth``); ``adjust`` may change the autopilot's setup before its
+    stack is built (a sweep's model error or gain overrides)."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    plant = build_plant(sc)
-    setup = load_setup(sc, controller=controller, gains=gains)
+    plant = build_plant(sc, vehicle=vehicle, sensors=sensors, seed=seed, wind=wind,
+                        send_truth=send_truth)
+    setup = load_setup(sc, controller=controller, gains=gains, estimator=estimator,
+                       sensors=sensors)
     stack = build_stack(adjust(setup) if adjust else setup)
     if out_dir is None:
         return simulate(plant, InProcessAutopilot(stack), duration or sc.duration,

@@ -32,6 +32,7 @@ protocol.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from enum import Enum
 
@@ -128,6 +129,9 @@ class Commander:
         self._last_offboard = -math.inf
         self._offboard: TargetFollower | None = None
         self._fence_breached = False
+        # More pre-arm checks (the flight stack adds the estimator's health): each returns
+        # None or why arming is refused.
+        self.preflight_checks: list[Callable[[], str | None]] = []
 
     # --- queries -------------------------------------------------------------------------
 
@@ -164,6 +168,8 @@ class Commander:
         """Advance time: reached items, trajectory completion, timeouts, landing detection,
         the geofence and auto-disarm."""
         self.t, self.state = t, state
+        if self._active is not None and math.isnan(self._active.start):
+            self._active.start = t  # a scenario's trajectory starts at the first step
         self._follow_trajectory(t)
         if self.mode is Mode.OFFBOARD and t - self._last_offboard > self.settings.offboard_timeout:
             self.events.warning("Offboard setpoints lost: holding position")
@@ -284,6 +290,10 @@ class Commander:
         """Pre-arm checks: None if arming would be accepted, else why not."""
         if self.state is None:
             return "no vehicle state yet (is the plant running?)"
+        for check in self.preflight_checks:
+            reason = check()
+            if reason is not None:
+                return reason
         if not self.landed:
             return "not landed"
         if abs(self.state.euler[0]) > 0.35 or abs(self.state.euler[1]) > 0.35:
@@ -422,10 +432,12 @@ class Commander:
             self._enter(Mode.MISSION)
 
     def fly_trajectory(self, trajectory: Trajectory) -> None:
-        """Fly an externally supplied trajectory from t = 0 of simulated time (scenarios)."""
+        """Fly an externally supplied trajectory (scenarios) from the first step this
+        commander sees: t = 0 with our plant, or wherever another simulator's clock starts
+        (PX4's simulators stamp their own time, e.g. Unix-epoch microseconds)."""
         self.mode = Mode.OFFBOARD
         self._last_offboard = math.inf
-        self._active = _Active(trajectory, 0.0, None)
+        self._active = _Active(trajectory, math.nan, None)
 
     # --- internals -------------------------------------------------------------------------
 

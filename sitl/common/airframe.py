@@ -21,6 +21,7 @@ from sitl.common.config import (
     read_string,
     read_table,
     read_toml,
+    referred_by,
 )
 from sitl.common.frames import RAD_S_TO_RPM
 
@@ -40,6 +41,11 @@ class VehicleParams:
     drag_coefficient: float  # k_t [N s / m]
     max_rotor_speed: float  # omega_max [rad/s]
     gravity: float = 9.81  # g [m/s^2]
+    # Actuator realism (not in the paper, whose rotors follow their commands at once): the
+    # rotor-speed time constant of a first-order motor [s] and whole physics steps between a
+    # command's arrival and its effect. Both 0 for the paper's vehicle.
+    motor_time_constant: float = 0.0
+    command_delay_steps: int = 0
 
     @property
     def inertia(self) -> tuple[float, float, float]:
@@ -58,17 +64,20 @@ VEHICLE_RANGES: dict[str, float] = {
     "lift_coefficient": 1.0, "yaw_coefficient": 1.0, "drag_coefficient": 100.0,
     "max_rotor_speed": 20_000.0, "gravity": 100.0,
 }
+MAX_MOTOR_TIME_CONSTANT_S = 10.0
+MAX_COMMAND_DELAY_STEPS = 1000
 
 
 def load_vehicle(path: str | Path) -> VehicleParams:
-    """Read a vehicle TOML file; every number must be positive and within its physical range
-    (:data:`VEHICLE_RANGES`), and the rotors must be able to lift the weight. Raises
-    :class:`ConfigError` naming the file and the key."""
+    """Read a vehicle TOML file. Every number must be positive and within its physical range
+    (:data:`VEHICLE_RANGES`; the actuator-realism values may be zero, the delay a whole number
+    of steps), and the rotors must be able to lift the weight. A file may start from another
+    one with ``extends = "other.toml"`` (relative to its folder) and change some values.
+    Raises :class:`ConfigError` naming the file and the key."""
     path = Path(path)
-    data = read_toml(path, "vehicle file")
-    body = read_table(data, "vehicle", f"{path}") if "vehicle" in data else data
-    where = f"{path}:" + (" [vehicle]" if "vehicle" in data else "")
-    check_keys(body, {"name", "max_rotor_speed_rpm", *VEHICLE_RANGES}, where)
+    body, where = _vehicle_table(path, set())
+    check_keys(body, {"name", "max_rotor_speed_rpm", "motor_time_constant",
+                      "command_delay_steps", *VEHICLE_RANGES}, where)
     values: dict[str, object] = {"name": read_string(body, "name", where, default=path.stem)}
     if "max_rotor_speed_rpm" in body:
         if "max_rotor_speed" in body:
@@ -82,12 +91,36 @@ def load_vehicle(path: str | Path) -> VehicleParams:
         default: object = 9.81 if name == "gravity" else REQUIRED
         values[name] = read_number(body, name, where, default=default, low=0.0, high=high,
                                    low_open=True)
+    values["motor_time_constant"] = read_number(body, "motor_time_constant", where,
+                                                default=0.0, low=0.0,
+                                                high=MAX_MOTOR_TIME_CONSTANT_S)
+    values["command_delay_steps"] = int(read_number(
+        body, "command_delay_steps", where, default=0, low=0, high=MAX_COMMAND_DELAY_STEPS,
+        integer=True))
     vehicle = VehicleParams(**values)  # type: ignore[arg-type]
     max_lift = 4 * vehicle.lift_coefficient * vehicle.max_rotor_speed ** 2
     if max_lift <= vehicle.mass * vehicle.gravity:
         raise ConfigError(f"{where} the rotors cannot lift the vehicle: 4 k_L omega_max^2 = "
                           f"{max_lift:.4g} N, weight {vehicle.mass * vehicle.gravity:.4g} N")
     return vehicle
+
+
+def _vehicle_table(path: Path, seen: set[Path]) -> tuple[dict[str, object], str]:
+    """The file's [vehicle] keys over those of the file it ``extends`` (if any), and where to
+    say a problem is."""
+    if path.resolve() in seen:
+        raise ConfigError(f"{path}: 'extends' goes round in a circle")
+    data = read_toml(path, "vehicle file")
+    body = dict(read_table(data, "vehicle", f"{path}") if "vehicle" in data else data)
+    where = f"{path}:" + (" [vehicle]" if "vehicle" in data else "")
+    base = body.pop("extends", None)
+    if base is None:
+        return body, where
+    if not isinstance(base, str):
+        raise ConfigError(f"{where} 'extends' must be a file name, got {base!r}")
+    with referred_by(f"{where} extends"):
+        parent, _ = _vehicle_table(path.parent / base, seen | {path.resolve()})
+    return parent | body, where
 
 
 def rotor_wrench(

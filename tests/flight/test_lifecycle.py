@@ -253,11 +253,10 @@ def test_an_autopilot_restarted_mid_flight_is_refused_and_keeps_the_old_log(
     before = (tmp_path / "autopilot.csv").read_bytes()
     restarted = autopilot(SCENARIO, port, tmp_path, "--bind", f"127.0.0.1:{bind}")
     assert restarted.wait(30) == 1
-    assert "the plant is already at t = " in restarted.err
-    assert "restarted" in restarted.err
+    assert "REFUSED: restarted mid-flight" in restarted.err  # the plant heard its BOOT greeting
+    assert p.wait(10) == 1  # and ended the flight: it cannot go on with a fresh controller
+    assert "restarted mid-flight" in p.err
     assert (tmp_path / "autopilot.csv").read_bytes() == before  # the first flight's log stays
-    p.signal(signal.SIGTERM)
-    assert p.wait(10) == 128 + signal.SIGTERM
 
 
 def _spray(port: int, until: Callable[[], bool], t_max_usec: int) -> int:

@@ -18,6 +18,7 @@ from autopilot.build import build_stack, load_setup
 from autopilot.control.interface import Controller
 from autopilot.control.registry import ControllerKind, make_controller
 from autopilot.estimation.interface import VehicleEstimate
+from autopilot.estimation.registry import ESTIMATORS, make_estimator
 from autopilot.estimation.truth import TruthEstimator
 from autopilot.mission.files import load_mission
 from autopilot.mission.targets import nav_targets
@@ -26,6 +27,7 @@ from autopilot.navigation.reference import TargetFollower
 from autopilot.navigation.setpoint import Setpoint, Trajectory, hold
 from autopilot.navigation.trajectory import SampledTrajectory
 from autopilot.settings import FlightSettings
+from mavlink_link.codec import as_received
 from mavlink_link.udp import UdpEndpoint
 from plant.build import build_plant
 from plant.model import PLANT_COLUMNS
@@ -139,10 +141,11 @@ def test_controller_holds_a_hover(kind: ControllerKind, hover_scenario: Path) ->
     """3 s from a hover start, in the in-process loop. With an exact model and no disturbance
     the only excitation is the link's float32 rounding: the worst measured drift is 11 um
     (composite; traditional 0.06 um, pid 0.01 um). The 1 mm bound is 100 times that, and below
-    what a 1 % error in the hover thrust would cause, so any bias in a loop fails it."""
+    what a 1 % error in the hover thrust would cause, so any bias in a loop fails it. The
+    controllers are on the truth estimator here: this is about them, not the estimate."""
     scenario = load_scenario(hover_scenario)
     plant = build_plant(scenario)
-    stack = build_stack(load_setup(scenario, controller=kind.value))
+    stack = build_stack(load_setup(scenario, controller=kind.value, estimator="truth"))
     assert stack.controller.name == kind.value
     sim = Simulation(plant, InProcessAutopilot(stack))
     worst = 0.0
@@ -171,6 +174,29 @@ def test_truth_estimator_needs_truth_and_passes_it_through() -> None:
     assert (s.time_usec, s.position, s.velocity, s.attitude, s.angular_rate) == (
         2000, truth.position, truth.velocity, q, truth.angular_rate)
     assert s.euler == pytest.approx((0.1, -0.2, 0.3), abs=1e-12)
+
+
+@pytest.mark.parametrize("name", ESTIMATORS)
+def test_every_estimator_keeps_its_interface(name: str) -> None:
+    """Through the interface alone, on the real plant's frames (ideal sensors, truth sent):
+    no estimate makes an unhealthy status with a reason; once estimating, the status is
+    healthy, the logged signals match their names and stay clear of the plant's columns, and
+    the estimate is the vehicle's (within 5 cm, an ideal GPS's quantisation averaged)."""
+    scenario = load_scenario(SCENARIO)
+    plant = build_plant(scenario)
+    est = make_estimator(name, scenario.home, MODEL.gravity)
+    assert est.name == name
+    assert not set(est.signal_names) & set(PLANT_COLUMNS)
+    assert est.update(SensorFrame(imu(0))) is None
+    assert not est.status.healthy and est.status.reason
+    s = None
+    for k in range(200):
+        s = est.update(as_received(plant.sense(k)))
+        plant.apply(ActuatorCommand(k * 1000, (0.0,) * 4, armed=False))  # type: ignore[arg-type]
+        plant.advance()
+    assert s is not None and est.status.healthy and est.status.reason is None
+    assert len(est.signals()) == len(est.signal_names)
+    assert math.dist(s.position, plant.body.state.position) < 0.05
 
 
 # --------------------------------------------------------------------------- plant model
