@@ -1,6 +1,10 @@
-"""Test layout: ``tests/unit`` runs in one process (fast: ``pytest tests/unit``);
-``tests/flight`` starts the plant and the autopilot as OS processes on free ports, and the real
-ground-station tools against them. Every test in ``tests/flight`` is marked ``flight``."""
+"""Test layout:
+
+* ``tests/unit``: one process, no flights of seconds (the fast set: ``pytest tests/unit``);
+* ``tests/sim``: flights on the in-process loop (``sitl.simulate``), each some seconds, marked
+  ``sim``;
+* ``tests/flight``: the plant and the autopilot as OS processes on free ports, and the real
+  ground-station tools against them, marked ``flight``."""
 
 from __future__ import annotations
 
@@ -8,10 +12,13 @@ from pathlib import Path
 
 import pytest
 
-FLIGHT = Path(__file__).resolve().parent / "flight"
+HERE = Path(__file__).resolve().parent
+MARKED = {HERE / "flight": pytest.mark.flight, HERE / "sim": pytest.mark.sim}
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
-        if FLIGHT in Path(str(item.fspath)).resolve().parents:
-            item.add_marker(pytest.mark.flight)
+        parents = Path(str(item.fspath)).resolve().parents
+        for folder, mark in MARKED.items():
+            if folder in parents:
+                item.add_marker(mark)

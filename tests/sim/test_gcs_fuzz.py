@@ -33,9 +33,9 @@ from autopilot.gcs.wire import fit
 from autopilot.mission.store import MISSION, MISSION_TYPES, MissionStore
 from autopilot.settings import FlightSettings
 from sitl.common.frames import quaternion_from_euler
-from tests.unit.test_commander import Flight
-from tests.unit.test_gcs_commands import HOME, Station
-from tests.unit.test_gcs_commands import hovering as hovering  # noqa: F401 - the fixture
+from tests.sim.test_commander import Flight
+from tests.sim.test_gcs_commands import HOME, Station
+from tests.sim.test_gcs_commands import hovering as hovering  # noqa: F401 - the fixture
 
 EXAMPLES = int(os.environ.get("HSMO_FUZZ_EXAMPLES", "100"))
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, database=None,

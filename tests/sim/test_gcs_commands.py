@@ -20,7 +20,7 @@ from autopilot.gcs.commands import CommandHandler
 from autopilot.gcs.link import Channel, GcsLink, Peer
 from autopilot.gcs.telemetry import Telemetry, VehicleView
 from sitl.common.frames import euler_from_quaternion, wrap_pi
-from tests.unit.inprocess import SCENARIO, Flight
+from tests.sim.inprocess import SCENARIO, Flight
 
 HOME = SCENARIO.home
 INT32_MAX = 2**31 - 1

@@ -12,7 +12,7 @@ from autopilot.commander.land_detector import LandedState
 from autopilot.mission.files import load_mission
 from sitl.common.frames import euler_from_quaternion
 from tests.paths import PLANS
-from tests.unit.inprocess import Flight, takeoff, waypoint
+from tests.sim.inprocess import Flight, takeoff, waypoint
 
 
 def test_arm_takeoff_hold_land_disarm() -> None:

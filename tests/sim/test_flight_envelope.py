@@ -14,7 +14,7 @@ from collections.abc import Callable
 import pytest
 
 from autopilot.commander.commander import Commander, Mode
-from tests.unit.inprocess import Flight, takeoff, waypoint
+from tests.sim.inprocess import Flight, takeoff, waypoint
 
 CRUISE = 5.0  # m/s, FlightSettings' MPC_XY_CRUISE
 LEG = [takeoff(0, 10.0), waypoint(1, (80.0, 0.0, 10.0)), waypoint(2, (80.0, 60.0, 10.0)),

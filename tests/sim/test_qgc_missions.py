@@ -18,7 +18,7 @@ from autopilot.mission.items import MissionItem
 from autopilot.mission.store import FENCE, RALLY
 from sitl.common.frames import wrap_pi
 from tests.paths import PLANS
-from tests.unit.inprocess import HOME, Flight, item, land, takeoff, waypoint
+from tests.sim.inprocess import HOME, Flight, item, land, takeoff, waypoint
 
 SURVEY = PLANS / "qgc_survey.plan"
 
