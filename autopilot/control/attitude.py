@@ -79,16 +79,27 @@ def sliding_variable(e: float, e_dot: float, c: float, m: float, n: float) -> fl
     return e + c * signed_power(e_dot, n / m)
 
 
+def switching(sigma: float, phi: float) -> float:
+    """Eq. 23's switching function: sign(sigma) as printed (phi = 0), or its boundary-layer
+    form sat(sigma / phi), linear inside |sigma| < phi (Slotine and Li 1991, Sec. 7.2)."""
+    if phi <= 0.0:
+        return _sign(sigma)
+    return max(-1.0, min(1.0, sigma / phi))
+
+
 def cntsm_virtual_torque(
-    e: float, e_dot: float, f_a: float, d_hat: float, c: float, m: float, n: float, k: float
+    e: float, e_dot: float, f_a: float, d_hat: float, c: float, m: float, n: float, k: float,
+    phi: float = 0.0,
 ) -> tuple[float, float]:
     """Eq. 23 for one channel -> (tau_i, sigma_i).
 
-    tau_i = -f_Ai - D_hat_Ai - m/(c n) e'^(2 - n/m) - k sign(sigma_i). With D_hat = 0 and e'
-    from a differentiator this is the paper's "traditional" attitude law (Section 4.1).
+    tau_i = -f_Ai - D_hat_Ai - m/(c n) e'^(2 - n/m) - k sign(sigma_i) (sat(sigma_i / phi) with
+    a boundary layer). With D_hat = 0 and e' from a differentiator this is the paper's
+    "traditional" attitude law (Section 4.1).
     """
     sigma = sliding_variable(e, e_dot, c, m, n)
-    tau = -f_a - d_hat - m / (c * n) * signed_power(e_dot, 2.0 - n / m) - k * _sign(sigma)
+    tau = (-f_a - d_hat - m / (c * n) * signed_power(e_dot, 2.0 - n / m)
+           - k * switching(sigma, phi))
     return tau, sigma
 
 

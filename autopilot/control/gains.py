@@ -31,6 +31,8 @@ GAIN_MIN, GAIN_MAX = 1e-3, 1e4  # range of every real-valued gain
 NTSM_EXPONENT_MAX = 99
 # What the observers can take as their known input; the index is the HSMO_OBS_IN value.
 OBSERVER_INPUTS = ("commanded", "applied")
+# Where the observers' first state starts; the index is the HSMO_OBS_START value.
+OBSERVER_STARTS = ("measurement", "zero")
 
 
 def _per_axis(doc: str, axes: str) -> tuple[str, ...]:
@@ -77,10 +79,21 @@ class Gains:
     k: Triple = param((2.0, 2.0, 0.5), "NTSM_K_R", "NTSM_K_P", "NTSM_K_Y",
                       min=GAIN_MIN, max=GAIN_MAX,
                       doc=_per_axis("NTSM switching gain k, axis {} (Eq. 23)", "RPY"))
+    # boundary layer of Eq. 23's switching term: k sign(sigma) as printed for 0, else
+    # k sat(sigma / phi), continuous inside |sigma| < phi (Slotine and Li 1991, Sec. 7.2)
+    phi: Triple = param((0.0, 0.0, 0.0), "NTSM_PHI_R", "NTSM_PHI_P", "NTSM_PHI_Y",
+                        min=0.0, max=10.0,
+                        doc=_per_axis("NTSM boundary layer phi, axis {}: 0 is sign(sigma) as "
+                                      "in Eq. 23, > 0 is sat(sigma / phi)", "RPY"))
     # What the observers take as the known input (Eq. 11-13, 17-19): "commanded" virtual
     # controls (the paper's a_u of Eq. 21 and tau_i of Eq. 23) or "applied" ones (what the
     # limited rotors produce at the measured attitude).
     observer_input: str = "commanded"
+    # Where every observer starts (Eq. 11-13, 17-19 leave it open): "measurement" puts z1 at
+    # the first measurement (the velocity, or the attitude error: 15 deg of heading in the
+    # Section 4 experiment), "zero" puts it at 0; the derivative and disturbance states start
+    # at 0 either way. The choice moves the paper's heading figures (README).
+    observer_start: str = "measurement"
     # Fields whose rule involves both, so they may have to change together (from (3, 5) no
     # single change reaches (5, 7)): the parameter table lets one wait for the other.
     PAIRS: ClassVar[tuple[tuple[str, str], ...]] = (("m", "n"),)
@@ -90,6 +103,10 @@ class Gains:
         if self.observer_input not in OBSERVER_INPUTS:
             raise ConfigError(
                 f"observer_input must be 'commanded' or 'applied', got {self.observer_input!r}"
+            )
+        if self.observer_start not in OBSERVER_STARTS:
+            raise ConfigError(
+                f"observer_start must be 'measurement' or 'zero', got {self.observer_start!r}"
             )
         for m, n in zip(self.m, self.n, strict=True):  # NTSM exponents, Eq. 22
             if not m < n < 2 * m:
@@ -101,16 +118,18 @@ _SECTIONS = {
     "position_observer": {"l_po": "l_po"},
     "position_controller": {"k1": "k_p1", "k2": "k_p2"},
     "attitude_observer": {"l_ao": "l_ao"},
-    "attitude_controller": {"m": "m", "n": "n", "c": "c", "k": "k"},
+    "attitude_controller": {"m": "m", "n": "n", "c": "c", "k": "k", "phi": "phi"},
 }
 
 
 def _load_hsmo(path: Path, data: dict[str, Any]) -> Gains:
     """An HSMO gain file; every gain must be in it (a truncated file is not a gain set). The
     ranges are the fields' declarations."""
-    check_keys(data, {"family", "name", "observer_input", *_SECTIONS}, f"{path}")
+    check_keys(data, {"family", "name", "observer_input", "observer_start", *_SECTIONS},
+               f"{path}")
     values: dict[str, Any] = {"name": read_string(data, "name", f"{path}", default=path.stem),
-                              "observer_input": read_string(data, "observer_input", f"{path}")}
+                              "observer_input": read_string(data, "observer_input", f"{path}"),
+                              "observer_start": read_string(data, "observer_start", f"{path}")}
     specs = {f.name: spec for f, spec in declared(Gains)}
     for section, keys in _SECTIONS.items():
         table = data.get(section)

@@ -30,11 +30,12 @@ def _sign(x: float) -> float:
 class Hsmo:
     """One channel of the HSMO. ``input_level`` is 1 (position, Eq. 11) or 2 (attitude, Eq. 17)."""
 
-    def __init__(self, gain: float, input_level: int) -> None:
+    def __init__(self, gain: float, input_level: int, start_at_measurement: bool = True) -> None:
         if input_level not in (1, 2):
             raise ValueError("input_level must be 1 (position HSMO) or 2 (attitude HSMO)")
         self.set_gain(gain)
         self.input_level = input_level
+        self.start_at_measurement = start_at_measurement
         self.z1 = self.z2 = self.z3 = 0.0
         self.initialised = False
 
@@ -47,8 +48,9 @@ class Hsmo:
         self._l = 1.1 * gain
 
     def reset(self, y: float) -> None:
-        """Start at the measurement with zero derivative and disturbance estimates."""
-        self.z1, self.z2, self.z3 = y, 0.0, 0.0
+        """Start at the measurement (or at zero, if not ``start_at_measurement``) with zero
+        derivative and disturbance estimates."""
+        self.z1, self.z2, self.z3 = (y if self.start_at_measurement else 0.0), 0.0, 0.0
         self.initialised = True
 
     def update(self, y: float, u: float, dt: float) -> None:

@@ -62,8 +62,9 @@ class HsmoController:
         self.vehicle = vehicle
         self.composite = composite
         self.tilt_max = tilt_max  # rad, MPC_TILTMAX_AIR (the flight stack keeps it current)
-        self.position_observers = [Hsmo(g, input_level=1) for g in gains.l_po]
-        self.attitude_observers = [Hsmo(g, input_level=2) for g in gains.l_ao]
+        at_measurement = gains.observer_start == "measurement"
+        self.position_observers = [Hsmo(g, 1, at_measurement) for g in gains.l_po]
+        self.attitude_observers = [Hsmo(g, 2, at_measurement) for g in gains.l_ao]
         self.gains = gains
         self._last_t: float | None = None
         self._last_error: Vector3 | None = None
@@ -83,10 +84,13 @@ class HsmoController:
     def gains(self, gains: Gains) -> None:
         """Change gains between ticks (takes effect on the next update), observers kept."""
         self._gains = gains
+        at_measurement = gains.observer_start == "measurement"
         for obs, g in zip(self.position_observers, gains.l_po, strict=True):
             obs.set_gain(g)
+            obs.start_at_measurement = at_measurement
         for obs, g in zip(self.attitude_observers, gains.l_ao, strict=True):
             obs.set_gain(g)
+            obs.start_at_measurement = at_measurement
 
     def reset(self) -> None:
         """Forget the observers' state (while idle on the ground, where the ground reaction
@@ -149,7 +153,7 @@ class HsmoController:
         virtual, sigma = [], []
         for i in range(3):
             tau_i, s_i = cntsm_virtual_torque(e_att[i], e_dot[i], f_a[i], d_hat[i], g.c[i],
-                                              g.m[i], g.n[i], g.k[i])
+                                              g.m[i], g.n[i], g.k[i], g.phi[i])
             virtual.append(tau_i)
             sigma.append(s_i)
         torque = body_torque(virtual, roll, pitch, v.inertia)

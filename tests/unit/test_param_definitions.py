@@ -28,7 +28,8 @@ HSMO_ORDER = [
     "CNDI_K2_X", "CNDI_K2_Y", "CNDI_K2_Z", "HSMO_LAO_R", "HSMO_LAO_P", "HSMO_LAO_Y",
     "NTSM_M_R", "NTSM_M_P", "NTSM_M_Y", "NTSM_N_R", "NTSM_N_P", "NTSM_N_Y",
     "NTSM_C_R", "NTSM_C_P", "NTSM_C_Y", "NTSM_K_R", "NTSM_K_P", "NTSM_K_Y",
-    "HSMO_OBS_IN", "CTRL_COMPOSITE",
+    "NTSM_PHI_R", "NTSM_PHI_P", "NTSM_PHI_Y",  # the boundary layer of Eq. 23, added
+    "HSMO_OBS_IN", "HSMO_OBS_START", "CTRL_COMPOSITE",
 ]
 SETTINGS_ORDER = [
     "MPC_XY_CRUISE", "MPC_XY_VEL_MAX", "MPC_ACC_HOR", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN",
@@ -59,7 +60,8 @@ def test_names_are_unique_short_ascii_and_all_declared_ones_are_in_the_table() -
     names = [name for _, name, *_ in DECLARED]
     assert len(names) == len(set(names))
     assert all(0 < len(n) <= 16 and n.isascii() and n == n.upper() for n in names)
-    assert set(ParameterTable().names()) - set(names) == {"HSMO_OBS_IN", "CTRL_COMPOSITE",
+    assert set(ParameterTable().names()) - set(names) == {"HSMO_OBS_IN", "HSMO_OBS_START",
+                                                          "CTRL_COMPOSITE",
                                                           *CONSTANTS}
 
 

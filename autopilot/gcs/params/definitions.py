@@ -19,7 +19,7 @@ from typing import Any, Literal
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.control.gains import OBSERVER_INPUTS, Gains
+from autopilot.control.gains import OBSERVER_INPUTS, OBSERVER_STARTS, Gains
 from autopilot.gcs.params.encoding import INT32, REAL32, TYPE_NAMES, Value
 from autopilot.parameters import PARAM_ID_LEN, ParamSpec, declared
 from autopilot.settings import FlightSettings
@@ -147,6 +147,22 @@ def _observer_input(default: str) -> ParamDef:
                     "controls, 1 applied (rotor-limited) ones (Eq. 11-13, 17-19)", read, write)
 
 
+def _observer_start(default: str) -> ParamDef:
+    """HSMO_OBS_START: the ``observer_start`` string of the gains as 0 (at the first
+    measurement) / 1 (at zero)."""
+
+    def read(s: ParamState) -> Value:
+        return OBSERVER_STARTS.index(s.gains["observer_start"])
+
+    def write(s: ParamState, v: Value) -> None:
+        s.gains["observer_start"] = OBSERVER_STARTS[int(v)]
+
+    return ParamDef("HSMO_OBS_START", INT32, OBSERVER_STARTS.index(default), 0,
+                    len(OBSERVER_STARTS) - 1, "Observers' first state starts at: 0 the first "
+                    "measurement, 1 zero (Eq. 11-13, 17-19; takes effect at the next start)",
+                    read, write)
+
+
 def _read_composite(s: ParamState) -> Value:
     return int(s.composite)
 
@@ -167,6 +183,9 @@ def _controller_switches(gains_type: type) -> list[ParamDef]:
     observer_input = {f.name: f for f in fields(gains_type)}.get("observer_input")
     if observer_input is not None and isinstance(observer_input.default, str):
         switches.append(_observer_input(observer_input.default))
+    observer_start = {f.name: f for f in fields(gains_type)}.get("observer_start")
+    if observer_start is not None and isinstance(observer_start.default, str):
+        switches.append(_observer_start(observer_start.default))
     if issubclass(gains_type, Gains):
         switches.append(CTRL_COMPOSITE)
     return switches
