@@ -445,12 +445,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             import distributed  # noqa: F401
         except ImportError as exc:
             raise ConfigError("--cluster needs Dask: pip install 'hsmo-sitl[cluster]'") from exc
-    out = args.out or Path("runs") / "sweeps" / plan.name
-    rows = sweeps.run_sweep(plan, out, args.workers, args.cluster)
-    summary = sweeps.summarize(plan, rows)
-    print(sweeps.markdown(summary))
+    out = args.out or plan.results or Path("runs") / "sweeps" / plan.name
+    rows = sweeps.run_sweep(plan, out, args.workers, args.cluster, plots=not args.markdown)
+    table = sweeps.markdown(sweeps.summarize(plan, rows))
     failed = sum(1 for r in rows if r.get("error"))
-    print(f"\nsweep folder: {out} ({len(rows)} runs, {failed} failed)")
+    if args.markdown:
+        print(table)
+    else:
+        print(table)
+        print(f"\nsweep folder: {out} ({len(rows)} runs, {failed} failed)")
     return 1 if failed else 0
 
 
@@ -521,6 +524,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--workers", type=int, help="local processes (default: every core)")
     sw.add_argument("--cluster", metavar="ADDRESS", help="a Dask scheduler, e.g. "
                     "tcp://scheduler:8786: the runs go to its workers instead")
+    sw.add_argument("--markdown", action="store_true", help="print only the claims table "
+                    "(Markdown; the README's tables are this) and draw no plots")
     sw.set_defaults(func=cmd_sweep)
     rep = sub.add_parser("report", help="recompute metrics and plots of a run folder")
     rep.add_argument("run_dir", type=Path)

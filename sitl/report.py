@@ -268,33 +268,67 @@ def estimation_errors(ts: Timeseries) -> dict[str, Any] | None:
     return out
 
 
+PAPER_STEADY_FROM_S = 5.0  # the paper's zoomed insets of Figs. 4 and 5 start here
+ROTOR_RATE_WINDOW_S = (4.0, 6.0)  # Fig. 7's zoom, where the paper reads the rotors' rates
+PLOT_PERIOD_S = 0.01  # a rotor curve as a plotted figure shows it (100 points a second)
+
+
+def rotor_accelerations(ts: Timeseries, window: tuple[float, float] = ROTOR_RATE_WINDOW_S
+                        ) -> dict[str, float | None]:
+    """Largest |d omega_i / dt| [rad/s^2] of any rotor over ``window``: at the log's (control)
+    rate, and as a figure plotted at PLOT_PERIOD_S would show it (the rotor speeds sampled every
+    10 ms, then differenced). The paper's claim (< 500 rad/s^2, Section 4.2) was read off its
+    Fig. 7 zoom; a sign() in the attitude law makes the speeds jump every control step, which
+    only the control-rate figure shows."""
+    t = np.asarray(ts.get("t", np.empty(0)), dtype=float)
+    inside = (t >= window[0]) & (t <= window[1])
+    if inside.sum() < 3 or any(w not in ts for w in ROTORS):
+        return {"control_rate": None, "plotted_100hz": None}
+    tw = t[inside]
+    fine, plotted = 0.0, 0.0
+    grid = np.arange(tw[0], tw[-1] + 1e-9, PLOT_PERIOD_S)
+    for w in ROTORS:
+        omega = np.asarray(ts[w], dtype=float)[inside]
+        fine = max(fine, float(np.max(np.abs(np.diff(omega) / np.diff(tw)))))
+        coarse = np.interp(grid, tw, omega)
+        if coarse.size > 1:
+            plotted = max(plotted, float(np.max(np.abs(np.diff(coarse)) / PLOT_PERIOD_S)))
+    return {"control_rate": fine, "plotted_100hz": plotted}
+
+
 def compute_metrics(
     ts: Timeseries,
     t_steady: float = 20.0,
     t_estimate: float = 3.0,
     heading_band_fraction: float = 0.02,
+    t_paper_steady: float = PAPER_STEADY_FROM_S,
 ) -> dict[str, Any]:
     """Scalar performance metrics of one run as a JSON-able dict (None where undefined).
 
     Definitions (t is absolute log time, windows are ``t >= t_steady`` / ``t >= t_estimate``):
     - max_abs_error_m[a]: max |e_a| over the whole run, a in x, y, z.
-    - steady_state_abs_error_m[a]: max |e_a| for t >= t_steady.
+    - steady_state_abs_error_m[a]: max |e_a| for t >= t_steady; and
+      steady_state_from_5s_abs_error_m[a] the same for t >= t_paper_steady (5 s: the window the
+      paper's zoomed insets show).
     - position_settling_time_s[a]: first time after which |e_a| stays within
       max(0.02 * max|e_a|, 0.05 m) until the end (None if it never does).
     - heading: max / steady-state |psi - psid| in deg, and the settling time into a band of
       heading_band_fraction * |epsi(t0)| (of max |epsi| if |epsi(t0)| < 1e-9 rad).
     - max_rotor_speed_rpm: max of w1..w4 in r/min, plus the per-rotor maxima.
+    - rotor_acceleration_max_rad_s2: :func:`rotor_accelerations` over 4 <= t <= 6 s.
     - disturbance_estimate_max_error_N[a]: max |Fd{a}_hat - Fd{a}| for t >= t_estimate.
     - attitude_rate_estimate_max_error_rad_s[ang]: max |edot_{ang}_hat - d(ang - ang_d)/dt|
       for t >= t_estimate, truth derivative from np.gradient.
     """
     t = np.asarray(ts.get("t", np.empty(0)), dtype=float)
     steady = t >= t_steady
+    paper_steady = t >= t_paper_steady
     est = t >= t_estimate
 
     perr = position_errors(ts)
     max_err = {a: _max_abs(perr[a]) for a in AXES_XYZ}
     ss_err = {a: _max_abs(perr[a], steady) for a in AXES_XYZ}
+    ss_paper = {a: _max_abs(perr[a], paper_steady) for a in AXES_XYZ}
     settle: dict[str, float | None] = {}
     for a in AXES_XYZ:
         e, m = perr[a], max_err[a]
@@ -307,6 +341,7 @@ def compute_metrics(
     heading: dict[str, float | None] = {
         "max_abs_error_deg": None,
         "steady_state_abs_error_deg": None,
+        "steady_state_from_5s_abs_error_deg": None,
         "settling_time_s": None,
         "band_deg": None,
     }
@@ -320,6 +355,7 @@ def compute_metrics(
         heading = {
             "max_abs_error_deg": hmax,
             "steady_state_abs_error_deg": _max_abs(epsi_deg, steady),
+            "steady_state_from_5s_abs_error_deg": _max_abs(epsi_deg, paper_steady),
             "settling_time_s": settling_time(t, epsi_deg, band_deg),
             "band_deg": band_deg,
         }
@@ -344,16 +380,19 @@ def compute_metrics(
         "max_abs_error_m": max_err,
         "initial_abs_error_m": {a: _first_abs(perr[a]) for a in AXES_XYZ},
         "steady_state_abs_error_m": ss_err,
+        "steady_state_from_5s_abs_error_m": ss_paper,
         "position_settling_time_s": settle,
         "heading": heading,
         "max_rotor_speed_rpm": max(finite_rpm) if finite_rpm else None,
         "max_rotor_speed_rpm_per_rotor": per_rotor_rpm,
+        "rotor_acceleration_max_rad_s2": rotor_accelerations(ts),
         "disturbance_estimate_max_error_N": dist_err,
         "attitude_rate_estimate_max_error_rad_s": rate_err,
         "estimation_error": estimation,
         "duration_s": float(t[-1] - t[0]) if t.size else None,
         "samples": int(t.size),
         "t_steady_s": float(t_steady),
+        "t_paper_steady_s": float(t_paper_steady),
         "t_estimate_s": float(t_estimate),
     }
 

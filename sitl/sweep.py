@@ -18,12 +18,23 @@ A sweep file (TOML; paths relative to the file)::
     seed = 20201103           # the draws are this seed's, the same for every variant (paired)
     duration_s = 30.0         # optional: the scenario's by default
 
+    results = "results/chaos"   # optional: the sweep's folder (default runs/sweeps/<name>)
+    plot_against = ["model.mass"]  # optional: scatter plots of each claim against a draw
+
     [[variant]]               # what is compared; each is flown `runs` times
     label = "paper gains"
     controller = "composite"
     gains = "../gains/paper_sec41.toml"
     parameters = { NTSM_K_Y = 5.0 }          # optional: gains set by MAVLink name
     disturbance = { model = "none" }          # optional: replaces [plant.disturbance]
+    estimator = "truth"                       # optional: as sitl run --estimator
+    sensors = "typical"                       # optional: as sitl run --sensors
+    wind = "../wind/dryden_light.toml"        # optional: as sitl run --wind
+
+    [[comparison]]            # optional: a claim about two variants' flights of one run
+    claim = "nominal_recovery"                # a key of sitl.claims.COMPARISONS
+    subject = "composite, no disturbance"
+    baseline = "traditional, no disturbance"
 
     [perturb]                 # drawn per run: a number, {uniform = [lo, hi]},
                               # {normal = [mean, sd]} or {choice = [a, b, ...]}
@@ -35,6 +46,7 @@ A sweep file (TOML; paths relative to the file)::
                                                       # mass, inertia, lift_coefficient,
                                                       # drag_coefficient (factors)
     parameters = { NTSM_K_Y = { uniform = [1.0, 10.0] } }  # single gains, by MAVLink name
+    seed = true               # a seed of its own per run (sensor noise and turbulence)
 
 Results: ``results.jsonl`` (one line per finished run, appended as it finishes, so a killed
 sweep loses no finished run and resumes where it stopped), ``results.csv`` (the tidy table: one
@@ -50,7 +62,7 @@ import os
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -60,13 +72,15 @@ import numpy as np
 from autopilot.build import AutopilotSetup
 from autopilot.parameters import with_parameter
 from sitl import claims, report
-from sitl.common.config import ConfigError, read_toml
+from sitl.common.config import ConfigError, check_keys, read_toml
 from sitl.common.scenario import Scenario, load_scenario
 from sitl.simulate import fly_in_process
 
 MODEL_FACTORS = ("mass", "inertia", "lift_coefficient", "drag_coefficient")
 PERTURBATIONS = ("initial_position_m", "initial_euler_deg", "disturbance_scale",
-                 "disturbance_phase_rad", "model", "parameters")
+                 "disturbance_phase_rad", "model", "parameters", "seed")
+VARIANT_KEYS = ("label", "controller", "gains", "parameters", "disturbance", "estimator",
+                "sensors", "wind")
 MAX_RUNS = 100_000
 
 
@@ -97,6 +111,16 @@ class Variant:
     gains: Path | None
     parameters: tuple[tuple[str, float], ...] = ()
     disturbance: Mapping[str, Any] | None = None
+    estimator: str | None = None
+    sensors: str | None = None
+    wind: Path | None = None
+
+
+@dataclass(frozen=True)
+class ComparisonSpec:
+    claim: str  # a key of sitl.claims.COMPARISONS
+    subject: str  # variant labels
+    baseline: str
 
 
 @dataclass(frozen=True)
@@ -109,6 +133,9 @@ class Sweep:
     duration: float | None
     variants: tuple[Variant, ...]
     perturb: Mapping[str, Any] = field(default_factory=dict)  # name -> Distribution or dict
+    comparisons: tuple[ComparisonSpec, ...] = ()
+    results: Path | None = None  # the sweep's folder, if the file names one
+    plot_against: tuple[str, ...] = ()
 
 
 def _distribution(value: object, where: str) -> Distribution:
@@ -158,7 +185,7 @@ def _path(value: object, base: Path, where: str) -> Path:
 def _variant(table: object, base: Path, where: str) -> Variant:
     if not isinstance(table, Mapping):
         raise ConfigError(f"{where} must be a table")
-    unknown = set(table) - {"label", "controller", "gains", "parameters", "disturbance"}
+    unknown = set(table) - set(VARIANT_KEYS)
     if unknown:
         raise ConfigError(f"{where} has unknown keys {sorted(unknown)}")
     label = table.get("label")
@@ -174,7 +201,35 @@ def _variant(table: object, base: Path, where: str) -> Variant:
     disturbance = table.get("disturbance")
     if disturbance is not None and not isinstance(disturbance, Mapping):
         raise ConfigError(f"{where}.disturbance must be a table")
-    return Variant(label, controller, gains, parameters, disturbance)
+    names = {}
+    for key in ("estimator", "sensors"):
+        value = table.get(key)
+        if value is not None and (not isinstance(value, str) or not value):
+            raise ConfigError(f"{where}.{key} must be a name, got {value!r}")
+        names[key] = value
+    wind = _path(table["wind"], base, f"{where}.wind") if "wind" in table else None
+    return Variant(label, controller, gains, parameters, disturbance, names["estimator"],
+                   names["sensors"], wind)
+
+
+def _comparisons(raw: object, labels: list[str], where: str) -> tuple[ComparisonSpec, ...]:
+    if raw is None:
+        return ()
+    if not isinstance(raw, list):
+        raise ConfigError(f"{where}: [[comparison]] must be a list of tables")
+    out = []
+    for i, table in enumerate(raw):
+        w = f"{where}: comparison {i + 1}"
+        if not isinstance(table, Mapping) or set(table) != {"claim", "subject", "baseline"}:
+            raise ConfigError(f"{w} needs exactly claim, subject and baseline")
+        if table["claim"] not in claims.COMPARISONS:
+            raise ConfigError(f"{w}: unknown claim {table['claim']!r} (one of: "
+                              f"{', '.join(claims.COMPARISONS)})")
+        for key in ("subject", "baseline"):
+            if table[key] not in labels:
+                raise ConfigError(f"{w}: {key} {table[key]!r} is not a variant label")
+        out.append(ComparisonSpec(table["claim"], table["subject"], table["baseline"]))
+    return tuple(out)
 
 
 def load_sweep(path: str | Path) -> Sweep:
@@ -200,10 +255,21 @@ def load_sweep(path: str | Path) -> Sweep:
     labels = [v.label for v in variants]
     if len(set(labels)) != len(labels):
         raise ConfigError(f"{path}: variant labels must be unique, got {labels}")
+    check_keys(data, {"sweep", "variant", "perturb", "comparison"}, str(path))
+    check_keys(head, {"name", "scenario", "runs", "seed", "duration_s", "results",
+                      "plot_against"}, where)
+    results = head.get("results")
+    if results is not None and (not isinstance(results, str) or not results):
+        raise ConfigError(f"{where} results must be a folder name, got {results!r}")
+    against = head.get("plot_against", [])
+    if not isinstance(against, list) or not all(isinstance(a, str) for a in against):
+        raise ConfigError(f"{where} plot_against must be a list of draw names")
+    perturb = _perturbations(_table(data, "perturb", str(path)), f"{path}: [perturb]")
     return Sweep(path, str(head.get("name", path.stem)),
                  _path(head.get("scenario"), base, f"{where} scenario"), runs, seed,
-                 None if duration is None else float(duration), variants,
-                 _perturbations(_table(data, "perturb", str(path)), f"{path}: [perturb]"))
+                 None if duration is None else float(duration), variants, perturb,
+                 _comparisons(data.get("comparison"), labels, str(path)),
+                 None if results is None else (base / results).resolve(), tuple(against))
 
 
 def _perturbations(table: Mapping[str, Any], where: str) -> dict[str, Any]:
@@ -222,6 +288,11 @@ def _perturbations(table: Mapping[str, Any], where: str) -> dict[str, Any]:
         elif key == "parameters":
             params = _table(table, "parameters", where)
             out[key] = {k: _distribution(v, f"{where}.parameters.{k}") for k, v in params.items()}
+        elif key == "seed":
+            if not isinstance(value, bool):
+                raise ConfigError(f"{where}.seed must be true or false, got {value!r}")
+            if value:
+                out[key] = True
         else:
             out[key] = _distribution(value, f"{where}.{key}")
     return out
@@ -255,6 +326,8 @@ def draw(perturb: Mapping[str, Any], seed: int, run: int) -> dict[str, float]:
             for axis in ("x", "y", "z") if key == "initial_position_m" else ("roll", "pitch",
                                                                            "yaw"):
                 out[f"{key}.{axis}"] = spec.draw(rng)
+        elif key == "seed":
+            out[key] = float(rng.integers(0, 2**31 - 1))  # exact in a float (and in JSON)
         elif isinstance(spec, Mapping):
             for name, dist in spec.items():
                 out[f"{key}.{name}"] = dist.draw(rng)
@@ -316,8 +389,11 @@ def fly_job(job: Job) -> dict[str, Any]:
         scenario = _perturbed_scenario(load_scenario(job.scenario), job)
         with tempfile.TemporaryDirectory(prefix="sweep-") as tmp:
             folder = Path(tmp)
-            fly_in_process(scenario, folder, job.variant.controller, job.variant.gains,
-                           job.duration, adjust=lambda s: _perturbed_setup(s, job))
+            v = job.variant
+            seed = int(job.draws["seed"]) if "seed" in job.draws else None
+            fly_in_process(scenario, folder, v.controller, v.gains, job.duration,
+                           estimator=v.estimator, sensors=v.sensors, wind=v.wind, seed=seed,
+                           adjust=lambda s: _perturbed_setup(s, job))
             ts = report.merge_logs(folder / "plant.csv", folder / "autopilot.csv",
                                    folder / "timeseries.csv")
             metrics = report.compute_metrics(ts)
@@ -371,7 +447,8 @@ def _execute(todo: list[Job], workers: int, cluster: str | None
 
 
 def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
-              cluster: str | None = None, progress: bool = True) -> list[dict[str, Any]]:
+              cluster: str | None = None, progress: bool = True,
+              plots: bool = True) -> list[dict[str, Any]]:
     """Fly every job not yet in ``out_dir/results.jsonl`` and return all rows in job order."""
     out_dir.mkdir(parents=True, exist_ok=True)
     results = out_dir / "results.jsonl"
@@ -397,7 +474,8 @@ def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
                       f"({row['wall_s']:.1f} s; about {left:.0f} s left){flag}",
                       file=sys.stderr, flush=True)
     rows = [done[j.key] for j in all_jobs]
-    write_outputs(sweep, out_dir, rows)
+    if todo or plots:  # committed results read back for a table need no rewrite
+        write_outputs(sweep, out_dir, rows, plots)
     return rows
 
 
@@ -421,11 +499,13 @@ def flatten(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, float | N
 
 
 def tidy(rows: Iterable[Mapping[str, Any]]) -> tuple[list[str], list[list[Any]]]:
-    """The results as one table: a row per run, its draws, its claims and its metrics."""
+    """The results as one table: a row per run, its draws, its claims (judged now, by
+    :mod:`sitl.claims`) and its metrics."""
     rows = list(rows)
     flat = [{"variant": r["variant"], "run": r["run"], "controller": r["controller"],
              **{f"draw.{k}": v for k, v in r["draws"].items()},
-             **{f"claim.{k}": (None if v is None else float(v)) for k, v in r["claims"].items()},
+             **{f"claim.{k}": (None if v is None else float(v))
+                for k, v in claims.evaluate(r["metrics"], r["controller"]).items()},
              **flatten(r["metrics"]), "error": r.get("error") or ""} for r in rows]
     columns: list[str] = []
     for f in flat:
@@ -444,50 +524,68 @@ def distribution(values: Iterable[float | None]) -> dict[str, float | None]:
 
 
 def summarize(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per variant: each claim's metric as a distribution, and the fraction meeting the claim."""
+    """Per variant: each claim's metric as a distribution and the fraction of runs meeting the
+    claim; per comparison, the same over the runs both variants flew."""
     out: dict[str, Any] = {"sweep": sweep.name, "runs": sweep.runs, "seed": sweep.seed,
-                           "variants": {}}
+                           "variants": {}, "comparisons": {}}
     for v in sweep.variants:
         mine = [r for r in rows if r["variant"] == v.label]
         ok = [r for r in mine if not r.get("error")]
         entry: dict[str, Any] = {"controller": v.controller, "runs": len(mine),
                                  "failed": len(mine) - len(ok), "claims": {}}
         for claim in claims.CLAIMS:
-            if not claim.applies(v.controller):
-                continue
-            values = [claim.value(r["metrics"]) for r in ok]
-            met = [r["claims"].get(claim.key) for r in ok]
-            known = [m for m in met if m is not None]
-            entry["claims"][claim.key] = distribution(values) | {
-                "fraction_met": (sum(known) / len(known)) if known else None}
+            if claim.applies(v.controller):
+                entry["claims"][claim.key] = _judged(
+                    [claim.value(r["metrics"]) for r in ok],
+                    [claim.met(r["metrics"]) for r in ok])
         out["variants"][v.label] = entry
+    by_key = {(r["variant"], r["run"]): r for r in rows if not r.get("error")}
+    for spec in sweep.comparisons:
+        comparison = claims.COMPARISONS[spec.claim]
+        pairs = [(by_key[(spec.subject, n)]["metrics"], by_key[(spec.baseline, n)]["metrics"])
+                 for n in range(sweep.runs)
+                 if (spec.subject, n) in by_key and (spec.baseline, n) in by_key]
+        out["comparisons"][spec.claim] = _judged(
+            [comparison.value(a, b) for a, b in pairs],
+            [comparison.met(a, b) for a, b in pairs]) | {"subject": spec.subject,
+                                                          "baseline": spec.baseline}
     return out
 
 
+def _judged(values: list[float | None], met: list[bool | None]) -> dict[str, Any]:
+    known = [m for m in met if m is not None]
+    return distribution(values) | {"fraction_met": (sum(known) / len(known)) if known else None}
+
+
+def _cell(c: Mapping[str, Any] | None, scale: float) -> str:
+    if c is None:
+        return "-"
+    met = "" if c["fraction_met"] is None else f", met {c['fraction_met']:.0%}"
+    if c["median"] is None:
+        return ("never" if c["fraction_met"] == 0 else "no value") + met
+    return (f"{claims.fmt(c['median'], scale)} [{claims.fmt(c['p5'], scale)}, "
+            f"{claims.fmt(c['p95'], scale)}]{met}")
+
+
 def markdown(summary: Mapping[str, Any]) -> str:
-    """The summary as a Markdown table: one row per claim, one column per variant."""
+    """The summary as a Markdown table: one row per claim, one column per variant (median
+    [5th, 95th percentile] and the fraction of runs meeting the claim), then the comparisons."""
     labels = list(summary["variants"])
     lines = ["| claim | bound | " + " | ".join(labels) + " |",
              "|---|---|" + "---|" * len(labels)]
     for claim in claims.CLAIMS:
-        cells = []
-        for label in labels:
-            c = summary["variants"][label]["claims"].get(claim.key)
-            if c is None:
-                cells.append("-")
-            elif c["median"] is None:
-                cells.append("never" if c["fraction_met"] == 0 else "no value")
-            else:
-                met = "" if c["fraction_met"] is None else f", met {c['fraction_met']:.0%}"
-                cells.append(f"{claims.fmt(c['median'], claim.scale)} "
-                             f"[{claims.fmt(c['p5'], claim.scale)}, "
-                             f"{claims.fmt(c['p95'], claim.scale)}]{met}")
+        cells = [_cell(summary["variants"][label]["claims"].get(claim.key), claim.scale)
+                 for label in labels]
+        if all(c == "-" for c in cells):
+            continue
         title = claim.title.replace("|", "\\|")
         lines.append(f"| {title} | {claim.bound_text} | " + " | ".join(cells) + " |")
-    n = summary["runs"]
-    lines.append("")
-    lines.append(f"Median [5th, 95th percentile] over {n} runs per variant, and the fraction of "
-                 "runs meeting the claim.")
+    for key, c in summary.get("comparisons", {}).items():
+        comparison = claims.COMPARISONS[key]
+        cells = [_cell(c, comparison.scale) if label == c["subject"] else "-"
+                 for label in labels]
+        lines.append(f"| {comparison.title} (vs {c['baseline']}) | {comparison.bound_text} | "
+                     + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -506,6 +604,8 @@ def write_outputs(sweep: Sweep, out_dir: Path, rows: list[dict[str, Any]],
     (out_dir / "summary.md").write_text(markdown(summary) + "\n")
     if plots:
         plot_claims(sweep, rows, out_dir)
+        for draw_name in sweep.plot_against:
+            plot_against(sweep, rows, out_dir, draw_name)
     return summary
 
 
@@ -545,4 +645,43 @@ def plot_claims(sweep: Sweep, rows: list[dict[str, Any]], out_dir: Path) -> list
     return paths
 
 
-Runner = Callable[[Sweep, Path], list[dict[str, Any]]]
+def plot_against(sweep: Sweep, rows: list[dict[str, Any]], out_dir: Path,
+                 draw_name: str) -> Path | None:
+    """Each position claim's metric against one draw (e.g. the controller's model of the mass
+    as a factor of the plant's), one colour per variant: how the figures move with the
+    perturbation (the paper's "uncertain dynamics")."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = ["max_ex", "max_ey", "steady_ex", "steady_ey", "steady_ez", "heading_steady_from5"]
+    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
+    drawn = False
+    for ax, key in zip(axes.flat, keys, strict=True):
+        claim = claims.BY_KEY[key]
+        for v in sweep.variants:
+            points = [(r["draws"][draw_name], y * claim.scale) for r in rows
+                      if r["variant"] == v.label and not r.get("error")
+                      and draw_name in r["draws"]
+                      and (y := claim.value(r["metrics"])) is not None]
+            if points:
+                xs, ys = zip(*points, strict=True)
+                ax.plot(xs, ys, "o", ms=3, alpha=0.6, label=v.label)
+                drawn = True
+        ax.axhline(claim.bound * claim.scale, ls="--", color="k", lw=1)
+        ax.set_xlabel(draw_name)
+        ax.set_ylabel(f"{claim.title} [{claim.unit}]", fontsize=8)
+        ax.set_yscale("log")
+        ax.grid(True, alpha=0.3)
+    if not drawn:
+        plt.close(fig)
+        return None
+    axes.flat[0].legend(fontsize=7)
+    fig.suptitle(f"{sweep.name}: claims against {draw_name} ({sweep.runs} runs per variant; "
+                 "dashed: the paper's bound)", fontsize=10)
+    fig.tight_layout()
+    path = out_dir / f"against_{draw_name.replace('.', '_')}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -85,6 +85,16 @@ class Gains:
                         min=0.0, max=10.0,
                         doc=_per_axis("NTSM boundary layer phi, axis {}: 0 is sign(sigma) as "
                                       "in Eq. 23, > 0 is sat(sigma / phi)", "RPY"))
+    # Euler sub-steps per control tick for every HSMO (the measurement held): the discrete
+    # observer's sign() terms chatter by 1.1 L dt a step, which sub-steps divide; 1 is one
+    # step per tick, as before (Levant 2003 states the differentiator in continuous time)
+    observer_substeps: float = param(1.0, "HSMO_SUBSTEPS", min=1, max=100, integer=True,
+                                     doc="Euler sub-steps of the HSMOs per control tick "
+                                     "(Eq. 11-13, 17-19)")
+    # largest change of a rotor-speed command per second (a motor driver's slew limit); 0: none,
+    # the rotor speeds of Eq. 25 as computed
+    rotor_slew: float = param(0.0, "CTRL_ROTOR_SLEW", min=0.0, max=1e6, unit="rad/s^2",
+                              doc="Slew limit of the rotor-speed commands [rad/s^2], 0 for none")
     # What the observers take as the known input (Eq. 11-13, 17-19): "commanded" virtual
     # controls (the paper's a_u of Eq. 21 and tau_i of Eq. 23) or "applied" ones (what the
     # limited rotors produce at the measured attitude).
@@ -117,8 +127,9 @@ class Gains:
 _SECTIONS = {
     "position_observer": {"l_po": "l_po"},
     "position_controller": {"k1": "k_p1", "k2": "k_p2"},
-    "attitude_observer": {"l_ao": "l_ao"},
+    "attitude_observer": {"l_ao": "l_ao", "substeps": "observer_substeps"},
     "attitude_controller": {"m": "m", "n": "n", "c": "c", "k": "k", "phi": "phi"},
+    "mixer": {"rotor_slew": "rotor_slew"},
 }
 
 
@@ -148,8 +159,16 @@ def _load_hsmo(path: Path, data: dict[str, Any]) -> Gains:
         raise ConfigError(f"{path}: {exc}") from exc
 
 
-def _gain(raw: object, spec: ParamSpec, where: str) -> tuple[float, ...]:
-    """A gain file's list of numbers, checked against the field's declaration."""
+def _gain(raw: object, spec: ParamSpec, where: str) -> tuple[float, ...] | float:
+    """A gain file's list of numbers (one number for a single gain), checked against the
+    field's declaration."""
+    if len(spec.names) == 1:
+        if isinstance(raw, bool) or not isinstance(raw, int | float):
+            raise ConfigError(f"{where} must be a number, got {raw!r}")
+        reason = spec.field_problem(raw)
+        if reason is not None:
+            raise ConfigError(f"{where} {reason}")
+        return float(raw)
     if not isinstance(raw, list):
         raise ConfigError(f"{where} must be a list of {len(spec.names)} numbers, got {raw!r}")
     reason = spec.field_problem(tuple(raw))

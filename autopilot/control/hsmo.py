@@ -30,12 +30,14 @@ def _sign(x: float) -> float:
 class Hsmo:
     """One channel of the HSMO. ``input_level`` is 1 (position, Eq. 11) or 2 (attitude, Eq. 17)."""
 
-    def __init__(self, gain: float, input_level: int, start_at_measurement: bool = True) -> None:
+    def __init__(self, gain: float, input_level: int, start_at_measurement: bool = True,
+                 substeps: int = 1) -> None:
         if input_level not in (1, 2):
             raise ValueError("input_level must be 1 (position HSMO) or 2 (attitude HSMO)")
         self.set_gain(gain)
         self.input_level = input_level
         self.start_at_measurement = start_at_measurement
+        self.substeps = substeps
         self.z1 = self.z2 = self.z3 = 0.0
         self.initialised = False
 
@@ -54,9 +56,19 @@ class Hsmo:
         self.initialised = True
 
     def update(self, y: float, u: float, dt: float) -> None:
-        """Advance the observer over dt with measurement y (at the start) and known input u."""
+        """Advance the observer over dt with measurement y (at the start) and known input u,
+        held, in ``substeps`` explicit Euler steps."""
         if not self.initialised:
             self.reset(y)
+        if self.substeps == 1:
+            self._euler(y, u, dt)
+            return
+        h = dt / self.substeps
+        for _ in range(self.substeps):
+            self._euler(y, u, h)
+
+    def _euler(self, y: float, u: float, dt: float) -> None:
+        """One explicit Euler step of Eq. 11 (position) or Eq. 17 (attitude)."""
         e1 = self.z1 - y
         v1 = -self._l13 * abs(e1) ** (2 / 3) * _sign(e1) + self.z2
         e2 = self.z2 - v1

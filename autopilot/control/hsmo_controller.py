@@ -63,14 +63,16 @@ class HsmoController:
         self.composite = composite
         self.tilt_max = tilt_max  # rad, MPC_TILTMAX_AIR (the flight stack keeps it current)
         at_measurement = gains.observer_start == "measurement"
-        self.position_observers = [Hsmo(g, 1, at_measurement) for g in gains.l_po]
-        self.attitude_observers = [Hsmo(g, 2, at_measurement) for g in gains.l_ao]
+        n = int(gains.observer_substeps)
+        self.position_observers = [Hsmo(g, 1, at_measurement, n) for g in gains.l_po]
+        self.attitude_observers = [Hsmo(g, 2, at_measurement, n) for g in gains.l_ao]
         self.gains = gains
         self._last_t: float | None = None
         self._last_error: Vector3 | None = None
         self._yaw_unwrapped: float | None = None
         # (measurement, known input) per observer from the last tick, integrated at this one
         self._pending: list[tuple[Hsmo, float, float]] = []
+        self._last_omega: tuple[float, float, float, float] | None = None  # for the slew limit
 
     @property
     def name(self) -> str:
@@ -88,9 +90,11 @@ class HsmoController:
         for obs, g in zip(self.position_observers, gains.l_po, strict=True):
             obs.set_gain(g)
             obs.start_at_measurement = at_measurement
+            obs.substeps = int(gains.observer_substeps)
         for obs, g in zip(self.attitude_observers, gains.l_ao, strict=True):
             obs.set_gain(g)
             obs.start_at_measurement = at_measurement
+            obs.substeps = int(gains.observer_substeps)
 
     def reset(self) -> None:
         """Forget the observers' state (while idle on the ground, where the ground reaction
@@ -102,6 +106,20 @@ class HsmoController:
         self._last_error = None
         self._yaw_unwrapped = None
         self._pending = []
+        self._last_omega = None
+
+    def _slew(self, omega: tuple[float, float, float, float],
+              dt: float) -> tuple[float, float, float, float]:
+        """The rotor-speed commands moved at most ``rotor_slew * dt`` from the last tick's
+        (no limit when rotor_slew is 0, or on the first tick)."""
+        slew = self._gains.rotor_slew
+        last = self._last_omega
+        if slew > 0.0 and last is not None and dt > 0.0:
+            step = slew * dt
+            omega = tuple(min(max(w, p - step), p + step)  # type: ignore[assignment]
+                          for w, p in zip(omega, last, strict=True))
+        self._last_omega = omega
+        return omega
 
     def _continuous_yaw(self, yaw: float) -> float:
         """Measured yaw unwrapped over time, so e_psi never jumps by 2 pi."""
@@ -159,7 +177,7 @@ class HsmoController:
         torque = body_torque(virtual, roll, pitch, v.inertia)
 
         # Eq. 25 with rotor limits, then what the limited rotors really apply (Eq. 1).
-        omega = allocate(v, lift, *torque)
+        omega = self._slew(allocate(v, lift, *torque), dt)
         lift_applied, *torque_applied = rotor_wrench(v, omega)
         a_applied = thrust_acceleration(roll, pitch, yaw_wrapped, lift_applied, v.mass, v.gravity)
         virtual_applied = virtual_torque(torque_applied, roll, pitch, v.inertia)

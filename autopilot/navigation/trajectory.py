@@ -3,8 +3,10 @@
 A trajectory file (CSV: ``t, x, y, z, yaw``; seconds, metres and radians in the paper frame,
 x north, y west, z up, yaw counter-clockwise from north) is interpolated by a quintic spline,
 so position, velocity and acceleration feed-forward are smooth (C^4), and the derivatives come
-from the spline, not from the controller. Before the first row and after the last the setpoint
-holds that row's position and yaw at rest.
+from the spline, not from the controller. From the first row on the setpoint is the spline's, its
+derivatives included (the paper's reference is defined from t = 0: a setpoint held at rest at
+t = 0 would step to the spline's motion a millisecond later, the 6 deg pitch-reference spike of
+Fig. 9); before the first row and after the last it holds that row's position and yaw at rest.
 """
 
 from __future__ import annotations
@@ -97,7 +99,7 @@ class SampledTrajectory:
         return i
 
     def sample(self, t: float) -> Setpoint:
-        if t <= self.start_time:
+        if t < self.start_time:
             p = self._first
             return hold((p[0], p[1], p[2]), p[3])
         if t > self.duration:
