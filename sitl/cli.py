@@ -303,7 +303,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                                flight_dir / "timeseries.csv", t_end)
         runs[c] = ts
         metrics[c] = report.compute_metrics(ts) | {"controller": c, "gains": gains_name,
-                                                   "t_end_s": t_end, **described}
+                                                   "t_end_s": t_end, **described,
+                                                   **report.flown_with(setups[kind])}
     if not args.no_plots:
         print("sitl: writing plots", file=sys.stderr, flush=True)
     report.write_report(run_dir, runs if not args.no_plots else {}, metrics)
@@ -396,7 +397,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 RUN_KEYS = ("controller", "gains", "estimator", "sensors", "wind", "seed", "vehicle",
-            "truth_sent")
+            "truth_sent", "model", "observer_input")
 
 
 def _flown_as(metrics_json: Path) -> dict[str, dict[str, object]]:

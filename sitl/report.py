@@ -4,7 +4,9 @@ A run leaves ``plant.csv`` (ground truth) and ``autopilot.csv`` (references, com
 observer estimates). This module joins them on time, derives the tracking errors, computes
 the scalar metrics the paper quotes in Section 4.2 (max / steady-state error, settling time,
 rotor speed, estimation error), and redraws Figs. 3-9 of Zhao et al. (2020) with every run
-(e.g. "composite", "traditional" and "pid") on the same axes.
+(e.g. "composite", "traditional" and "pid") on the same axes, with the paper's zooms, observer
+outputs only for a controller that uses them, and the lumped disturbance the position observer
+really estimates (:func:`lumped_disturbance`) beside the external force in Fig. 8.
 
 Frame and units follow the logs: SI, radians, x north / y west / z up.
 """
@@ -14,7 +16,9 @@ from __future__ import annotations
 import itertools
 import json
 import math
-from collections.abc import Callable, Sequence
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +31,11 @@ import numpy as np  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from autopilot.build import AutopilotSetup  # noqa: E402
+from autopilot.control.gains import OBSERVER_INPUTS  # noqa: E402
+from autopilot.control.position import thrust_acceleration  # noqa: E402
+from autopilot.control.registry import ControllerKind  # noqa: E402
+from sitl.common.airframe import VehicleParams, rotor_wrench  # noqa: E402
 from sitl.common.frames import RAD_S_TO_RPM, wrap_pi_array  # noqa: E402
 
 Timeseries = dict[str, np.ndarray]
@@ -495,7 +504,147 @@ def format_metrics_table(metrics_by_label: dict[str, dict]) -> str:
     return "\n".join([*out, "", *notes]) + "\n"
 
 
+# --------------------------------------------------------------------------- the observers' view
+
+
+OBSERVER_CONTROLLERS = frozenset({ControllerKind.COMPOSITE.value})  # their laws use the HSMOs
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """What a run flew, as far as its figures need to know: the controller (a ControllerKind
+    name; None: unknown), the controller's model of the vehicle (the mass and drag its
+    observers use; None: unknown) and what its position observers are fed (the gain file's
+    ``observer_input``: "commanded", the default, or "applied")."""
+
+    controller: str | None = None
+    model: VehicleParams | None = None
+    observer_input: str = "commanded"
+
+    @property
+    def uses_observers(self) -> bool:
+        """Whether the run's control law uses the HSMO outputs (F_hat in Eq. 21, the estimated
+        de/dt and D_hat in Eq. 23-24): only then are its estimates drawn. The traditional
+        baseline logs its observers' estimates but flies without them, the PID has none, and
+        an unknown controller draws none."""
+        return self.controller in OBSERVER_CONTROLLERS
+
+
+def flown_with(setup: AutopilotSetup) -> dict[str, Any]:
+    """What a run's metrics keep of its autopilot setup for the figures (:func:`run_info`):
+    the controller's model of the vehicle (every number of its file; the plant's may differ,
+    ``--vehicle``) and, for an HSMO controller, what its position observers are fed."""
+    return {"model": asdict(setup.model),
+            "observer_input": getattr(setup.gains, "observer_input", None)}
+
+
+def run_info(label: str, metrics: Mapping[str, Any] | None = None) -> RunInfo:
+    """A run's :class:`RunInfo` from its metrics.json entry (``controller``, ``model``,
+    ``observer_input``, which `sitl run` writes); without a controller there, a label that is
+    a controller's name is taken as the controller (`sitl run` names each flight's folder, the
+    label of `sitl report`, after its controller)."""
+    m = metrics or {}
+    controller = m.get("controller")
+    if not isinstance(controller, str):
+        controller = label if label in ControllerKind.names() else None
+    model = None
+    raw = m.get("model")
+    if isinstance(raw, Mapping):
+        try:
+            model = VehicleParams(**raw)
+        except TypeError:  # an older or hand-edited entry: the lumped curve is left out
+            model = None
+    observer_input = m.get("observer_input")
+    if observer_input not in OBSERVER_INPUTS:
+        observer_input = "commanded"
+    return RunInfo(controller, model, observer_input)
+
+
+def _estimated_attitude(ts: Timeseries) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Roll, pitch and yaw as the controller saw them: the estimator's (``*_hat``) if logged,
+    else the truth (the truth estimator hands the controller the plant's own)."""
+    angles = [_col(ts, f"{a}_hat") for a in ANGLES]
+    if any(a is None for a in angles):
+        angles = [_col(ts, a) for a in ANGLES]
+    if any(a is None for a in angles):
+        return None
+    return angles[0], angles[1], angles[2]  # type: ignore[return-value]
+
+
+def observer_acceleration(ts: Timeseries, model: VehicleParams,
+                          observer_input: str = "commanded") -> list[np.ndarray] | None:
+    """The virtual acceleration a_obs the position HSMOs were fed at each logged tick (the a_u
+    in their known input u = -k_t/m v + a_u, Eq. 11-13), rebuilt from the log as
+    :class:`~autopilot.control.hsmo_controller.HsmoController` forms it:
+
+    * ``commanded``: Eq. 21's a_u after the tilt limit, found as Eq. 5 applied to the attitude
+      reference and lift Eq. 7 made of it (phid, thetad, U_L_cmd at the controller's heading).
+      Eq. 7 inverts Eq. 5 exactly, so inside the tilt limit this is the logged a_u (which is
+      before the limit); without those columns, the logged a_u.
+    * ``applied``: Eq. 5 at the controller's attitude with the lift the limited rotor
+      commands give (Eq. 1, the model's lift coefficient).
+
+    None when the columns needed are missing."""
+    attitude = _estimated_attitude(ts)
+    n = len(ts.get("t", ()))
+    if observer_input == "applied":
+        found = [_col(ts, f"{w}_cmd") for w in ROTORS]
+        omegas = [w for w in found if w is not None]
+        if attitude is None or len(omegas) < len(ROTORS):
+            return None
+        w1, w2, w3, w4 = omegas
+        lift = [rotor_wrench(model, (float(w1[k]), float(w2[k]), float(w3[k]), float(w4[k])))[0]
+                for k in range(n)]
+        roll, pitch, yaw = attitude
+    else:
+        ref = [_col(ts, c) for c in ("phid", "thetad", "U_L_cmd")]
+        if attitude is None or any(c is None for c in ref):
+            logged = [_col(ts, f"a_{a}u") for a in AXES_XYZ]
+            return None if any(c is None for c in logged) else logged  # type: ignore[return-value]
+        roll, pitch, lift = ref  # type: ignore[assignment]
+        yaw = attitude[2]
+    rows = [thrust_acceleration(float(roll[k]), float(pitch[k]), float(yaw[k]), float(lift[k]),
+                                model.mass, model.gravity) for k in range(n)]
+    return [np.array([r[i] for r in rows]) for i in range(3)]
+
+
+def lumped_disturbance(ts: Timeseries, model: VehicleParams,
+                       observer_input: str = "commanded") -> dict[str, np.ndarray]:
+    """The lumped disturbance force [N] the position HSMOs estimate, per axis, from the log.
+
+    The position observer (Eq. 11-13, :mod:`autopilot.control.hsmo`) models the velocity as
+    Eq. 2 and 6 do, dv/dt = -k_t/m v + a_u + F/m, with the a_u it is fed
+    (:func:`observer_acceleration`), and its z2 converges to F/m (F_hat = m z2). What it
+    estimates is therefore
+
+        F_lumped = m dv/dt + k_t v - m a_obs
+
+    everything its known input does not explain: the external force F_d, the drag it does not
+    model, and with the default ``commanded`` input the attitude loop's tracking error (the
+    tilt asked for is not yet the tilt flown) and rotor saturation. dv/dt is the forward
+    difference of the plant's velocity over each logged interval: the observer holds u_k from
+    tick k to tick k+1 (explicit Euler), as the plant holds the rotor speeds of tick k. m and
+    k_t are the controller's model (the numbers the observer uses). The last sample is NaN.
+    Empty when the log lacks the velocity or the commands."""
+    t = np.asarray(ts.get("t", np.empty(0)), dtype=float)
+    vel = [v for v in (_col(ts, f"v{a}") for a in AXES_XYZ) if v is not None]
+    if t.size < 2 or len(vel) < len(AXES_XYZ):
+        return {}
+    a_obs = observer_acceleration(ts, model, observer_input)
+    if a_obs is None:
+        return {}
+    out: dict[str, np.ndarray] = {}
+    for a, v, acc in zip(AXES_XYZ, vel, a_obs, strict=True):
+        dv = np.full(t.size, np.nan)
+        dv[:-1] = np.diff(v) / np.diff(t)
+        out[a] = model.mass * dv + model.drag_coefficient * v - model.mass * acc
+    return out
+
+
 # --------------------------------------------------------------------------- figures
+
+
+FIG9_ZOOMS_S = ((0.0, 5.0), (0.0, 2.0))  # the paper's Fig. 9 zooms on the observers' start
 
 
 def _col(ts: Timeseries, name: str) -> np.ndarray | None:
@@ -513,6 +662,11 @@ def _zoom_mask(t: np.ndarray, t_zoom: float) -> np.ndarray:
     if mask.sum() < 2 and t.size >= 2:
         mask = t >= t[0] + 0.75 * (t[-1] - t[0])
     return mask
+
+
+def _window_mask(t: np.ndarray, window: tuple[float, float]) -> np.ndarray:
+    """Samples inside a fixed window [lo, hi] of log time (a zoom panel's span)."""
+    return (t >= window[0]) & (t <= window[1])
 
 
 def _zoom_axis(ax: Axes, zoomed: Sequence[np.ndarray] = ()) -> None:
@@ -535,6 +689,14 @@ def _zoom_axis(ax: Axes, zoomed: Sequence[np.ndarray] = ()) -> None:
         ax.set_ylim(lo - 0.05 * mag, hi + 0.05 * mag)
 
 
+def _zoom_span(ax: Axes, times: Sequence[np.ndarray]) -> None:
+    """The x range of a steady-state zoom: from its first zoomed sample to the last of any run
+    (t_zoom to the end; the last quarter of a run too short for t_zoom)."""
+    spans = [(float(z[0]), float(z[-1])) for z in times if z.size > 1]
+    if spans:
+        ax.set_xlim(min(s[0] for s in spans), max(s[1] for s in spans))
+
+
 def _heading_deg(psi: np.ndarray, psid: np.ndarray | None) -> np.ndarray:
     """Unwrapped heading in deg, shifted by whole turns to start on the reference's branch."""
     u = np.unwrap(psi)
@@ -543,16 +705,14 @@ def _heading_deg(psi: np.ndarray, psid: np.ndarray | None) -> np.ndarray:
     return np.degrees(u)
 
 
-def _finish(fig: Figure, axes: Sequence[Axes], title: str, path: Path) -> Path:
-    """Add legends where curves exist, a suptitle, save at the report DPI and close."""
+def _dress(fig: Figure, axes: Sequence[Axes], title: str) -> Figure:
+    """Add a grid, legends where curves exist and a suptitle."""
     for ax in axes:
         ax.grid(True, alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
     fig.suptitle(title)
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return fig
 
 
 def _thinned(ts: Timeseries) -> Timeseries:
@@ -573,31 +733,80 @@ def _first_with(runs: dict[str, Timeseries], *names: str) -> Timeseries | None:
     return None
 
 
-def plot_runs(
-    runs: dict[str, Timeseries], out_dir: Path, t_zoom: float = 20.0, t_estimate: float = 3.0
-) -> list[Path]:
-    """Draw the paper's Figs. 3-9 with all runs overlaid; returns the PNG paths written.
+FIGURE_FILES = (
+    "fig3_trajectory.png", "fig4_tracking_error.png", "fig5_heading.png",
+    "fig6_virtual_control.png", "fig7_rotor_speeds.png", "fig8_disturbance_estimates.png",
+    "fig9_attitude_rate_estimates.png",
+)
 
-    Missing or all-NaN columns (e.g. observer estimates of a run without an observer) skip
-    their curve. ``t_zoom`` starts the zoomed error panels (millimetre-level steady state);
-    ``t_estimate`` starts the Fig. 9 zoom, past the observer's initial peaking.
-    """
+
+def plot_runs(runs: dict[str, Timeseries], out_dir: Path, t_zoom: float = PAPER_STEADY_FROM_S,
+              info: Mapping[str, RunInfo] | None = None) -> list[Path]:
+    """Draw the paper's Figs. 3-9 (and the estimation error, if any run logs an estimate) with
+    all runs overlaid into ``out_dir``; returns the PNG paths written. See :func:`figures`."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    runs = {label: _thinned(ts) for label, ts in runs.items()}
-    labels = list(runs)
-    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    color = {lb: cycle[i % len(cycle)] for i, lb in enumerate(labels)}
-    names = " vs ".join(labels)
-    ref_kw: dict[str, Any] = {"color": "k", "ls": "--", "lw": 1.2, "label": "reference"}
-    paths: list[Path] = []
+    paths = []
+    for name, fig in figures(runs, t_zoom, info).items():
+        path = out_dir / name
+        fig.savefig(path, dpi=DPI)
+        plt.close(fig)
+        paths.append(path)
+    return paths
 
-    # Fig. 3: 3-D trajectory and x, y, z against time.
+
+def figures(runs: dict[str, Timeseries], t_zoom: float = PAPER_STEADY_FROM_S,
+            info: Mapping[str, RunInfo] | None = None) -> dict[str, Figure]:
+    """The paper's Figs. 3-9 with all runs overlaid, by file name (the caller saves and closes
+    them), drawn as the paper draws them:
+
+    * Figs. 4 and 5: the zoomed panels start at ``t_zoom`` (the paper's 5 s), their y range
+      fitted to the most accurate run;
+    * Fig. 7: the rotor speeds, with the paper's 4 to 6 s zoom below each;
+    * Fig. 8: for each run whose controller uses the observers (``info``, see
+      :class:`RunInfo`; by default a label that is a controller's name), the external F_d,
+      the lumped disturbance Eq. 11 really estimates (:func:`lumped_disturbance`, with the
+      run's model) and the estimate;
+    * Fig. 9: the attitude-error rate estimates of those runs against the truth, whole and in
+      the paper's 0 to 5 s and 0 to 2 s zooms.
+
+    Missing or all-NaN columns skip their curve; the estimates of a run whose controller does
+    not use them (traditional, pid) are never drawn."""
+    info = {lb: (info or {}).get(lb) or run_info(lb) for lb in runs}
+    observed = [lb for lb in runs if info[lb].uses_observers]
+    lumped = {lb: lumped_disturbance(runs[lb], model, info[lb].observer_input)
+              for lb in observed if (model := info[lb].model) is not None}
+    lumped = {lb: _thinned({"t": runs[lb]["t"], **f})
+              for lb, f in lumped.items() if f}  # from every sample, then thinned
+    runs = {label: _thinned(ts) for label, ts in runs.items()}
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    color = {lb: cycle[i % len(cycle)] for i, lb in enumerate(runs)}
+    names = " vs ".join(runs)
+    out = {
+        "fig3_trajectory.png": _fig3(runs, color, names),
+        "fig4_tracking_error.png": _fig4(runs, color, names, t_zoom),
+        "fig5_heading.png": _fig5(runs, color, names, t_zoom),
+        "fig6_virtual_control.png": _fig6(runs, color, names),
+        "fig7_rotor_speeds.png": _fig7(runs, color, names),
+        "fig8_disturbance_estimates.png": _fig8(runs, color, observed, lumped),
+        "fig9_attitude_rate_estimates.png": _fig9(runs, color, observed),
+    }
+    estimated = {lb: estimate_errors(ts) for lb, ts in runs.items()}
+    if any(estimated.values()):
+        out["estimation_error.png"] = _plot_estimation(runs, estimated, color, names)
+    return out
+
+
+REF_KW: dict[str, Any] = {"color": "k", "ls": "--", "lw": 1.2, "label": "reference"}
+
+
+def _fig3(runs: dict[str, Timeseries], color: dict[str, str], names: str) -> Figure:
+    """Fig. 3: 3-D trajectory and x, y, z against time."""
     fig = plt.figure(figsize=(12, 9))
     ax3 = fig.add_subplot(2, 2, 1, projection="3d")
     ref = _first_with(runs, "xd", "yd", "zd")
     if ref is not None:
-        ax3.plot(ref["xd"], ref["yd"], ref["zd"], **ref_kw)
+        ax3.plot(ref["xd"], ref["yd"], ref["zd"], **REF_KW)
     for lb, ts in runs.items():
         if all(_col(ts, a) is not None for a in AXES_XYZ):
             ax3.plot(ts["x"], ts["y"], ts["z"], color=color[lb], lw=1.0, label=lb)
@@ -610,23 +819,22 @@ def plot_runs(
     for ax, a in zip(panels, AXES_XYZ, strict=True):
         ref = _first_with(runs, "t", f"{a}d")
         if ref is not None:
-            ax.plot(ref["t"], ref[f"{a}d"], **ref_kw)
+            ax.plot(ref["t"], ref[f"{a}d"], **REF_KW)
         for lb, ts in runs.items():
             y = _col(ts, a)
             if y is not None:
                 ax.plot(ts["t"], y, color=color[lb], lw=1.0, label=lb)
         ax.set_xlabel("time [s]")
         ax.set_ylabel(f"{a} [m]")
-    paths.append(
-        _finish(
-            fig, panels, f"Fig. 3 trajectory tracking: {names}", out_dir / "fig3_trajectory.png"
-        )
-    )
+    return _dress(fig, panels, f"Fig. 3 trajectory tracking: {names}")
 
-    # Fig. 4: tracking errors, full run (top) and zoom on the steady state (bottom).
+
+def _fig4(runs: dict[str, Timeseries], color: dict[str, str], names: str,
+          t_zoom: float) -> Figure:
+    """Fig. 4: tracking errors, whole run (top) and the zoom from t_zoom (bottom)."""
     fig, axs = plt.subplots(2, 3, figsize=(14, 7))
     for j, a in enumerate(AXES_XYZ):
-        zoomed = []
+        zoomed, times = [], []
         for lb, ts in runs.items():
             e = position_errors(ts)[a]
             if e is None or not np.isfinite(e).any():
@@ -636,54 +844,52 @@ def plot_runs(
             axs[0, j].plot(t, e, color=color[lb], lw=1.0, label=lb)
             axs[1, j].plot(t[z], e[z], color=color[lb], lw=1.0, label=lb)
             zoomed.append(e[z])
+            times.append(t[z])
         axs[0, j].set_ylabel(f"e{a} [m]")
         axs[1, j].set_ylabel(f"e{a} [m] (zoom)")
         axs[1, j].set_xlabel("time [s]")
         _zoom_axis(axs[1, j], zoomed)
-    paths.append(
-        _finish(
-            fig,
-            list(axs.flat),
-            f"Fig. 4 position tracking error: {names}",
-            out_dir / "fig4_tracking_error.png",
-        )
-    )
+        _zoom_span(axs[1, j], times)
+    return _dress(fig, list(axs.flat), f"Fig. 4 position tracking error: {names}")
 
-    # Fig. 5: heading vs reference (deg), heading error and its zoom.
-    fig, axs = plt.subplots(1, 3, figsize=(15, 4.5))
+
+def _fig5(runs: dict[str, Timeseries], color: dict[str, str], names: str,
+          t_zoom: float) -> Figure:
+    """Fig. 5: heading against its reference (deg), the heading error and its zoom."""
+    fig, axs = plt.subplots(1, 3, figsize=(15, 4.5), layout="constrained")
     ref = _first_with(runs, "t", "psid")
     if ref is not None:
-        axs[0].plot(ref["t"], np.degrees(np.unwrap(ref["psid"])), **ref_kw)
-    zoomed_heading = []
+        axs[0].plot(ref["t"], np.degrees(np.unwrap(ref["psid"])), **REF_KW)
+    zoomed, times = [], []
     for lb, ts in runs.items():
         psi = _col(ts, "psi")
         if psi is not None:
             own_ref = _col(ts, "psid")
             psid = own_ref if own_ref is not None else (None if ref is None else ref["psid"])
-            hdg = _heading_deg(psi, psid)
-            axs[0].plot(ts["t"], hdg, color=color[lb], lw=1.0, label=lb)
+            axs[0].plot(ts["t"], _heading_deg(psi, psid), color=color[lb], lw=1.0, label=lb)
         ep = heading_error(ts)
         if ep is not None and np.isfinite(ep).any():
             t = ts["t"]
             z = _zoom_mask(t, t_zoom)
             axs[1].plot(t, np.degrees(ep), color=color[lb], lw=1.0, label=lb)
             axs[2].plot(t[z], np.degrees(ep[z]), color=color[lb], lw=1.0, label=lb)
-            zoomed_heading.append(np.degrees(ep[z]))
+            zoomed.append(np.degrees(ep[z]))
+            times.append(t[z])
     axs[0].set_ylabel("psi [deg]")
     axs[1].set_ylabel("psi - psid [deg]")
     axs[2].set_ylabel("psi - psid [deg] (zoom)")
-    _zoom_axis(axs[2], zoomed_heading)
+    _zoom_axis(axs[2], zoomed)
+    _zoom_span(axs[2], times)
     for ax in axs:
         ax.set_xlabel("time [s]")
-    paths.append(
-        _finish(fig, list(axs), f"Fig. 5 heading tracking: {names}", out_dir / "fig5_heading.png")
-    )
+    return _dress(fig, list(axs), f"Fig. 5 heading tracking: {names}")
 
-    # Fig. 6: virtual control actually produced by the rotors (plant columns).
+
+def _fig6(runs: dict[str, Timeseries], color: dict[str, str], names: str) -> Figure:
+    """Fig. 6: the virtual control the rotors really produce (plant columns)."""
     fig, axs = plt.subplots(2, 2, figsize=(12, 7))
     for ax, (name, unit) in zip(
-        axs.flat,
-        [("U_L", "N"), ("tau_x", "N m"), ("tau_y", "N m"), ("tau_z", "N m")],
+        axs.flat, [("U_L", "N"), ("tau_x", "N m"), ("tau_y", "N m"), ("tau_z", "N m")],
         strict=True,
     ):
         for lb, ts in runs.items():
@@ -692,84 +898,98 @@ def plot_runs(
                 ax.plot(ts["t"], y, color=color[lb], lw=0.8, label=lb)
         ax.set_xlabel("time [s]")
         ax.set_ylabel(f"{name} [{unit}]")
-    paths.append(
-        _finish(
-            fig,
-            list(axs.flat),
-            f"Fig. 6 virtual control: {names}",
-            out_dir / "fig6_virtual_control.png",
-        )
-    )
+    return _dress(fig, list(axs.flat), f"Fig. 6 virtual control: {names}")
 
-    # Fig. 7: rotor speeds in r/min.
-    fig, axs = plt.subplots(2, 2, figsize=(12, 7))
-    for i, (ax, w) in enumerate(zip(axs.flat, ROTORS, strict=True)):
+
+def _fig7(runs: dict[str, Timeseries], color: dict[str, str], names: str) -> Figure:
+    """Fig. 7: rotor speeds in r/min, whole run (top) and the paper's 4 to 6 s zoom (bottom),
+    where it reads the rotors' rate of change."""
+    fig, axs = plt.subplots(2, 4, figsize=(18, 7), layout="constrained")
+    lo, hi = ROTOR_RATE_WINDOW_S
+    for i, w in enumerate(ROTORS):
         for lb, ts in runs.items():
             y = _col(ts, w)
-            if y is not None:
-                ax.plot(ts["t"], y * RAD_S_TO_RPM, color=color[lb], lw=1.0, label=lb)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel(f"speed of rotor {i + 1} [r/min]")
-    paths.append(
-        _finish(
-            fig, list(axs.flat), f"Fig. 7 rotor speeds: {names}", out_dir / "fig7_rotor_speeds.png"
-        )
-    )
-
-    # Fig. 8: disturbance-force estimates against the true disturbance.
-    fig, axs = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
-    for ax, a in zip(axs, AXES_XYZ, strict=True):
-        for lb, ts in runs.items():
-            true, hat = _col(ts, f"Fd{a}"), _col(ts, f"Fd{a}_hat")
-            if true is not None:
-                ax.plot(ts["t"], true, color=color[lb], ls="--", lw=1.2, label=f"{lb} true")
-            if hat is not None:
-                ax.plot(ts["t"], hat, color=color[lb], lw=0.9, label=f"{lb} estimate")
-        ax.set_ylabel(f"Fd{a} [N]")
-    axs[-1].set_xlabel("time [s]")
-    paths.append(
-        _finish(
-            fig,
-            list(axs),
-            f"Fig. 8 disturbance estimates: {names}",
-            out_dir / "fig8_disturbance_estimates.png",
-        )
-    )
-
-    # Fig. 9: attitude-error rate estimates against the truth derivative.
-    # Left column: whole run; right column: zoom on t >= t_estimate.
-    fig, axs = plt.subplots(3, 2, figsize=(14, 9))
-    rates = {lb: attitude_error_rates(ts) for lb, ts in runs.items()}
-    for row, ang in zip(axs, ANGLES, strict=True):
-        for lb, ts in runs.items():
+            if y is None:
+                continue
             t = ts["t"]
-            z = _zoom_mask(t, t_estimate)
-            true, hat = rates[lb].get(ang), _col(ts, f"edot_{ang}_hat")
-            for ax, m in ((row[0], slice(None)), (row[1], z)):
-                if true is not None:
-                    ax.plot(t[m], true[m], color=color[lb], ls="--", lw=1.2, label=f"{lb} true")
+            z = _window_mask(t, ROTOR_RATE_WINDOW_S)
+            axs[0, i].plot(t, y * RAD_S_TO_RPM, color=color[lb], lw=1.0, label=lb)
+            axs[1, i].plot(t[z], y[z] * RAD_S_TO_RPM, color=color[lb], lw=0.8, label=lb)
+        axs[0, i].set_ylabel(f"speed of rotor {i + 1} [r/min]")
+        axs[1, i].set_ylabel(f"rotor {i + 1} [r/min] ({lo:g} to {hi:g} s)")
+        axs[1, i].set_xlim(lo, hi)
+        for ax in axs[:, i]:
+            ax.set_xlabel("time [s]")
+    return _dress(fig, list(axs.flat), f"Fig. 7 rotor speeds: {names}")
+
+
+def _who(lb: str, drawn: Sequence[str], what: str) -> str:
+    """A curve's legend label, naming the run when more than one run is drawn."""
+    return what if len(drawn) <= 1 else f"{lb}: {what}"
+
+
+def _fig8(runs: dict[str, Timeseries], color: dict[str, str], observed: Sequence[str],
+          lumped: dict[str, Timeseries]) -> Figure:
+    """Fig. 8: the position observers' disturbance estimates F_hat = m z2 (Eq. 11-13) against
+    the lumped disturbance they really estimate and the external force F_d the plant applies,
+    for the runs whose controller uses them. Without such a run, the external force alone."""
+    fig, axs = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
+    drawn = list(observed) or [lb for lb in runs if _col(runs[lb], "Fdx") is not None][:1]
+    for ax, a in zip(axs, AXES_XYZ, strict=True):
+        for lb in drawn:
+            ts = runs[lb]
+            true = _col(ts, f"Fd{a}")
+            if true is not None:
+                ax.plot(ts["t"], true, color="k", ls="--", lw=1.2,
+                        label=_who(lb, drawn, "external F_d (true)"))
+            if lb in lumped:  # a wide pale band under the estimate: what it should follow
+                ax.plot(lumped[lb]["t"], lumped[lb][a], color=color[lb], lw=3.0, alpha=0.3,
+                        label=_who(lb, drawn, "lumped (what Eq. 11 estimates)"))
+            hat = _col(ts, f"Fd{a}_hat") if lb in observed else None
+            if hat is not None:
+                ax.plot(ts["t"], hat, color=color[lb], lw=1.0,
+                        label=_who(lb, drawn, "estimate F_hat"))
+        ax.set_ylabel(f"disturbance in {a} [N]")
+    axs[-1].set_xlabel("time [s]")
+    who = ", ".join(observed) if observed else "no run uses the observers"
+    return _dress(fig, list(axs), f"Fig. 8 lumped disturbance and its estimate: {who}")
+
+
+def _fig9(runs: dict[str, Timeseries], color: dict[str, str], observed: Sequence[str]
+          ) -> Figure:
+    """Fig. 9: the attitude observers' error-rate estimates (z2 of Eq. 17-19) against the true
+    d(e)/dt, whole run and the paper's 0 to 5 s and 0 to 2 s zooms, for the runs whose
+    controller uses them (without one: the true rates of every run)."""
+    fig, axs = plt.subplots(3, 3, figsize=(16, 9), layout="constrained")
+    drawn = list(observed) or list(runs)
+    for row, ang in zip(axs, ANGLES, strict=True):
+        for lb in drawn:
+            ts = runs[lb]
+            t = ts["t"]
+            true = attitude_error_rates(ts).get(ang)
+            hat = _col(ts, f"edot_{ang}_hat") if lb in observed else None
+            windows = [np.ones(t.size, dtype=bool)] + [_window_mask(t, w) for w in FIG9_ZOOMS_S]
+            for ax, m in zip(row, windows, strict=True):
+                if true is not None:  # black when one run is drawn, as the paper's "real value"
+                    ax.plot(t[m], true[m], color="k" if len(drawn) == 1 else color[lb], ls="--",
+                            lw=1.0, label=_who(lb, drawn, "true"))
                 if hat is not None:
-                    ax.plot(t[m], hat[m], color=color[lb], lw=0.9, label=f"{lb} estimate")
+                    ax.plot(t[m], hat[m], color=color[lb], lw=0.9,
+                            label=_who(lb, drawn, "estimate"))
         row[0].set_ylabel(f"d e_{ang}/dt [rad/s]")
-        row[1].set_ylabel(f"d e_{ang}/dt [rad/s] (zoom)")
+        for ax, (lo, hi) in zip(row[1:], FIG9_ZOOMS_S, strict=True):
+            ax.set_xlim(lo, hi)
+    axs[0, 0].set_title("whole run")
+    for ax, (lo, hi) in zip(axs[0, 1:], FIG9_ZOOMS_S, strict=True):
+        ax.set_title(f"zoom, {lo:g} to {hi:g} s")
     for ax in axs[-1]:
         ax.set_xlabel("time [s]")
-    paths.append(
-        _finish(
-            fig,
-            list(axs.flat),
-            f"Fig. 9 attitude-rate estimates: {names}",
-            out_dir / "fig9_attitude_rate_estimates.png",
-        )
-    )
-    estimated = {lb: estimate_errors(ts) for lb, ts in runs.items()}
-    if any(estimated.values()):
-        paths.append(_plot_estimation(runs, estimated, color, names, out_dir))
-    return paths
+    who = ", ".join(observed) if observed else "no run uses the observers, true rates only"
+    return _dress(fig, list(axs.flat), f"Fig. 9 attitude-error rate estimates: {who}")
 
 
 def _plot_estimation(runs: dict[str, Timeseries], errors: dict[str, dict[str, np.ndarray]],
-                     color: dict[str, str], names: str, out_dir: Path) -> Path:
+                     color: dict[str, str], names: str) -> Figure:
     """Estimate minus truth: position, velocity and attitude (rows) per axis (columns)."""
     fig, axs = plt.subplots(3, 3, figsize=(14, 9), sharex=True)
     for row, (key, columns, scale) in zip(axs, ESTIMATE_GROUPS, strict=True):
@@ -782,8 +1002,7 @@ def _plot_estimation(runs: dict[str, Timeseries], errors: dict[str, dict[str, np
             ax.set_ylabel(f"{name} estimate - truth [{unit}]")
     for ax in axs[-1]:
         ax.set_xlabel("time [s]")
-    return _finish(fig, list(axs.flat), f"Estimation error: {names}",
-                   out_dir / "estimation_error.png")
+    return _dress(fig, list(axs.flat), f"Estimation error: {names}")
 
 
 # --------------------------------------------------------------------------- report
@@ -807,7 +1026,10 @@ def _jsonable(obj: Any) -> Any:
 
 
 def write_report(run_dir: Path, runs: dict[str, dict], metrics_by_label: dict[str, dict]) -> None:
-    """Write metrics.json (keyed by label), summary.txt (the table) and Figs. 3-9 to run_dir."""
+    """Write metrics.json (keyed by label), summary.txt (the table) and Figs. 3-9 to run_dir.
+
+    The figures' zooms start at the paper's 5 s (``t_paper_steady_s``); what each run flew
+    (controller, model, observer input) comes from its metrics (:func:`run_info`)."""
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     with (run_dir / "metrics.json").open("w") as fh:
@@ -815,9 +1037,11 @@ def write_report(run_dir: Path, runs: dict[str, dict], metrics_by_label: dict[st
         fh.write("\n")
     (run_dir / "summary.txt").write_text(format_metrics_table(metrics_by_label))
     first = next(iter(metrics_by_label.values()), {})
-    plot_runs(
-        runs,
-        run_dir,
-        t_zoom=float(first.get("t_steady_s") or 20.0),
-        t_estimate=float(first.get("t_estimate_s") or 3.0),
-    )
+    info = {lb: run_info(lb, metrics_by_label.get(lb)) for lb in runs}
+    for lb, i in info.items():
+        if i.uses_observers and i.model is None:
+            print(f"sitl: warning: {lb}: the metrics do not say the controller's model of the "
+                  "vehicle (a run folder from before it was kept): Fig. 8 has no lumped "
+                  "disturbance", file=sys.stderr)
+    plot_runs(runs, run_dir, t_zoom=float(first.get("t_paper_steady_s") or PAPER_STEADY_FROM_S),
+              info=info)
