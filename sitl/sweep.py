@@ -26,6 +26,7 @@ A sweep file (TOML; paths relative to the file)::
     controller = "composite"
     gains = "../gains/paper_sec41.toml"
     parameters = { NTSM_K_Y = 5.0 }          # optional: gains set by MAVLink name
+    observer_start = "zero"                   # optional: replaces the gain file's
     disturbance = { model = "none" }          # optional: replaces [plant.disturbance]
     estimator = "truth"                       # optional: as sitl run --estimator
     sensors = "typical"                       # optional: as sitl run --sensors
@@ -70,6 +71,7 @@ from typing import Any
 import numpy as np
 
 from autopilot.build import AutopilotSetup
+from autopilot.control.gains import OBSERVER_STARTS
 from autopilot.parameters import with_parameter
 from sitl import claims, report
 from sitl.common.config import ConfigError, check_keys, read_toml
@@ -79,8 +81,8 @@ from sitl.simulate import fly_in_process
 MODEL_FACTORS = ("mass", "inertia", "lift_coefficient", "drag_coefficient")
 PERTURBATIONS = ("initial_position_m", "initial_euler_deg", "disturbance_scale",
                  "disturbance_phase_rad", "model", "parameters", "seed")
-VARIANT_KEYS = ("label", "controller", "gains", "parameters", "disturbance", "estimator",
-                "sensors", "wind")
+VARIANT_KEYS = ("label", "controller", "gains", "parameters", "observer_start", "disturbance",
+                "estimator", "sensors", "wind")
 MAX_RUNS = 100_000
 
 
@@ -114,6 +116,7 @@ class Variant:
     estimator: str | None = None
     sensors: str | None = None
     wind: Path | None = None
+    observer_start: str | None = None  # replaces the gain file's (HSMO_OBS_START)
 
 
 @dataclass(frozen=True)
@@ -202,14 +205,17 @@ def _variant(table: object, base: Path, where: str) -> Variant:
     if disturbance is not None and not isinstance(disturbance, Mapping):
         raise ConfigError(f"{where}.disturbance must be a table")
     names = {}
-    for key in ("estimator", "sensors"):
+    for key in ("estimator", "sensors", "observer_start"):
         value = table.get(key)
         if value is not None and (not isinstance(value, str) or not value):
             raise ConfigError(f"{where}.{key} must be a name, got {value!r}")
         names[key] = value
+    if names["observer_start"] not in (None, *OBSERVER_STARTS):
+        raise ConfigError(f"{where}.observer_start must be one of {', '.join(OBSERVER_STARTS)}, "
+                          f"got {names['observer_start']!r}")
     wind = _path(table["wind"], base, f"{where}.wind") if "wind" in table else None
     return Variant(label, controller, gains, parameters, disturbance, names["estimator"],
-                   names["sensors"], wind)
+                   names["sensors"], wind, names["observer_start"])
 
 
 def _comparisons(raw: object, labels: list[str], where: str) -> tuple[ComparisonSpec, ...]:
@@ -372,6 +378,8 @@ def _perturbed_setup(setup: AutopilotSetup, job: Job) -> AutopilotSetup:
         if "inertia" in factors:
             changes |= {j: getattr(model, j) * factors["inertia"] for j in ("jx", "jy", "jz")}
         model = replace(model, **changes)
+    if job.variant.observer_start is not None and hasattr(gains, "observer_start"):
+        gains = replace(gains, observer_start=job.variant.observer_start)
     for name, value in job.variant.parameters:
         gains = with_parameter(gains, name, value)
     for key, value in job.draws.items():
@@ -422,6 +430,21 @@ def _done(results: Path) -> dict[str, dict[str, Any]]:
         if isinstance(row, dict) and "key" in row:
             rows[row["key"]] = row
     return rows
+
+
+def committed_rows(sweep: Sweep, out_dir: Path | None = None) -> list[dict[str, Any]]:
+    """Every run of ``sweep`` as its results folder holds it, in job order, without flying:
+    what the README's tables and the claim tests read. Raises ConfigError naming the folder if
+    a run is missing (the sweep has not been flown to the end)."""
+    folder = out_dir or sweep.results
+    if folder is None:
+        raise ConfigError(f"{sweep.path}: [sweep] names no results folder")
+    done = _done(folder / "results.jsonl")
+    missing = [j.key for j in jobs(sweep) if j.key not in done]
+    if missing:
+        raise ConfigError(f"{folder}: {len(missing)} of {len(jobs(sweep))} runs not flown yet "
+                          f"(first: {missing[0]!r}); run: sitl sweep {sweep.path}")
+    return [done[j.key] for j in jobs(sweep)]
 
 
 def _execute(todo: list[Job], workers: int, cluster: str | None
@@ -545,9 +568,10 @@ def summarize(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, Any]:
         pairs = [(by_key[(spec.subject, n)]["metrics"], by_key[(spec.baseline, n)]["metrics"])
                  for n in range(sweep.runs)
                  if (spec.subject, n) in by_key and (spec.baseline, n) in by_key]
-        out["comparisons"][spec.claim] = _judged(
+        out["comparisons"][f"{spec.claim}: {spec.subject}"] = _judged(
             [comparison.value(a, b) for a, b in pairs],
-            [comparison.met(a, b) for a, b in pairs]) | {"subject": spec.subject,
+            [comparison.met(a, b) for a, b in pairs]) | {"claim": spec.claim,
+                                                          "subject": spec.subject,
                                                           "baseline": spec.baseline}
     return out
 
@@ -580,8 +604,8 @@ def markdown(summary: Mapping[str, Any]) -> str:
             continue
         title = claim.title.replace("|", "\\|")
         lines.append(f"| {title} | {claim.bound_text} | " + " | ".join(cells) + " |")
-    for key, c in summary.get("comparisons", {}).items():
-        comparison = claims.COMPARISONS[key]
+    for c in summary.get("comparisons", {}).values():
+        comparison = claims.COMPARISONS[c["claim"]]
         cells = [_cell(c, comparison.scale) if label == c["subject"] else "-"
                  for label in labels]
         lines.append(f"| {comparison.title} (vs {c['baseline']}) | {comparison.bound_text} | "

@@ -1,6 +1,8 @@
 """The paper's experiment (Section 4) flown through both processes, checked against the
-paper's claims (Section 4.2). Bounds are the paper's numbers; where the printed gains miss a
-claim the test says so (strict xfail) and the tuned gain set is held to it instead."""
+paper's claims (Section 4.2) that one flight can settle: the peaks, the rotor limit, the
+disturbance estimates and the heading, each far from its bound. The millimetre-level steady
+state is chaotic (a sign() flips on a difference of 1e-8 and runs part), so those claims are
+tested on distributions of 50 perturbed runs instead (tests/unit/test_paper_claims.py)."""
 
 from __future__ import annotations
 
@@ -19,32 +21,24 @@ def test_composite_paper_gains_position_claims(composite_paper: dict) -> None:
     ez0 = abs(composite_paper["ts"]["ez"][0])
     assert ez0 == pytest.approx(2.0)
     assert m["max_abs_error_m"]["z"] < ez0 + 0.01
-    assert m["steady_state_abs_error_m"]["x"] < 5e-3
-    assert m["steady_state_abs_error_m"]["z"] < 1e-3
     assert m["max_rotor_speed_rpm"] < 4000
     err = m["disturbance_estimate_max_error_N"]
     assert err["x"] < 5.0 and err["y"] < 3.0 and err["z"] < 6.0
 
 
-@pytest.mark.xfail(strict=True, reason="paper gains: steady-state |e_y| ~6 mm > 5 mm (README)")
-def test_composite_paper_gains_steady_state_y(composite_paper: dict) -> None:
-    assert composite_paper["metrics"]["steady_state_abs_error_m"]["y"] < 5e-3
-
-
-@pytest.mark.xfail(strict=True, reason="paper gains: k_3 = 0.5 cannot settle the heading (README)")
-def test_composite_paper_gains_heading(composite_paper: dict) -> None:
+def test_composite_paper_gains_miss_the_heading_claim(composite_paper: dict) -> None:
+    """k_3 = 0.5 cannot settle the heading (README): Eq. 23's equivalent control balances
+    k_3 sign(sigma) at |e'| = 5.8e-4 rad/s, so the 15 deg error stays for the whole run."""
     h = composite_paper["metrics"]["heading"]
-    assert h["steady_state_abs_error_deg"] < 0.1
-    assert h["settling_time_s"] is not None and h["settling_time_s"] < 3.0
+    assert h["steady_state_abs_error_deg"] > 10.0
+    assert h["settling_time_s"] is None
 
 
-def test_composite_tuned_gains_meet_every_claim(composite_tuned: dict) -> None:
+def test_composite_tuned_gains_meet_the_peak_claims(composite_tuned: dict) -> None:
     m = composite_tuned["metrics"]
     assert m["max_abs_error_m"]["x"] < 0.6
     assert m["max_abs_error_m"]["y"] < 0.3
     assert m["max_abs_error_m"]["z"] < abs(composite_tuned["ts"]["ez"][0]) + 0.01
-    ss = m["steady_state_abs_error_m"]
-    assert ss["x"] < 5e-3 and ss["y"] < 5e-3 and ss["z"] < 1e-3
     assert m["max_rotor_speed_rpm"] < 4000
     err = m["disturbance_estimate_max_error_N"]
     assert err["x"] < 5.0 and err["y"] < 3.0 and err["z"] < 6.0
