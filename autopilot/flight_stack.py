@@ -52,7 +52,7 @@ class FlightStack:
         self.state: VehicleEstimate | None = None
         self.gps: GpsSample | None = None  # the last fix, for telemetry
         self.time = 0.0  # s of simulated time at the last step
-        self.rotor_fraction = 0.0  # mean rotor command / omega_max (throttle)
+        self.rotor_fraction = 0.0  # mean rotor-speed command / omega_max (throttle)
         self.steps = 0
         self.failsafe: str | None = None  # why the estimator failsafe fired (None: it did not)
         self._last_step_usec = -1
@@ -79,14 +79,16 @@ class FlightStack:
         signals = None
         if commander.idle:  # disarmed, or armed on the ground with nowhere to go
             self.controller.reset()
-            fractions = (IDLE_FRACTION if commander.armed else 0.0,) * 4
+            speeds = (IDLE_FRACTION if commander.armed else 0.0,) * 4
         else:
             out = self.controller.update(t, state, commander.setpoint())
+            w1, w2, w3, w4 = out.rotor_speeds
             w_max = self.model.max_rotor_speed
-            fractions = tuple(w / w_max for w in out.rotor_speeds)  # type: ignore[assignment]
+            speeds = (w1 / w_max, w2 / w_max, w3 / w_max, w4 / w_max)
             signals = out.signals + self.estimator.signals()
         self.state, self.time = state, t
-        self.rotor_fraction = sum(fractions) / 4
+        self.rotor_fraction = sum(speeds) / 4
+        fractions = self.model.command_of(speeds)
         if self._last_step_usec >= 0:
             power = rotor_power(self.rotor_fraction, commander.armed)
             self.battery.update(power, (time_usec - self._last_step_usec) * 1e-6)

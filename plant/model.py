@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Protocol
+from typing import Any, Protocol
 
 from plant.disturbances import Disturbance
-from plant.rigid_body import RigidBody, RigidBodyState, Wrench
+from plant.rigid_body import Body, RigidBody, RigidBodyState, State, Wrench, derivative, rk4_step
 from plant.sensors import Gps, Imu, Mocap, SensorProfile
 from plant.wind import Wind
-from sitl.common.airframe import VehicleParams, rotor_wrench
-from sitl.common.frames import Home, euler_from_quaternion
+from sitl.common.airframe import VehicleParams, wrench_kernel
+from sitl.common.frames import Home, Vector3, euler_from_quaternion
+from sitl.common.jit import kernel
 from sitl.common.samples import ActuatorCommand, SensorFrame, TruthSample
 
 PLANT_COLUMNS = tuple(
@@ -51,6 +52,51 @@ class PlantModel(Protocol):
     def log_row(self) -> tuple[float, ...]: ...
 
 
+# Disturbance force and torque and the wind at one instant: 9 floats (F_d, tau_d, wind).
+External = tuple[float, ...]
+
+
+@kernel
+def motor_speeds(command: Rotors, now: Rotors, dt: float,
+                 time_constant: float) -> tuple[Rotors, Rotors, Rotors]:
+    """Rotor speeds at t, t + dt/2 and t + dt (the RK4 nodes). A first-order motor,
+    d omega/dt = (omega_cmd - omega) / T, solved exactly over the step (the command is held),
+    so RK4 sees the rotor speeds the motor really has at each node. The lag acts on rotor
+    speed, as in PX4's Gazebo motor model (gazebo_motor_model: a first-order filter on the
+    rotor velocity): the motor and propeller inertia resist changes of speed, and lift
+    follows as k_L omega^2 (Eq. 1). T = 0 (the paper's rotors) is the command itself."""
+    if time_constant == 0.0:
+        return (command, command, command)
+    half, full = math.exp(-dt / (2 * time_constant)), math.exp(-dt / time_constant)
+    c1, c2, c3, c4 = command
+    n1, n2, n3, n4 = now
+    return (now,
+            (c1 + (n1 - c1) * half, c2 + (n2 - c2) * half, c3 + (n3 - c3) * half,
+             c4 + (n4 - c4) * half),
+            (c1 + (n1 - c1) * full, c2 + (n2 - c2) * full, c3 + (n3 - c3) * full,
+             c4 + (n4 - c4) * full))
+
+
+@kernel
+def _wrench_at(omega: Rotors, rotors: tuple[Any, ...], e: External) -> Wrench:
+    lift, tx, ty, tz = wrench_kernel(omega[0], omega[1], omega[2], omega[3], rotors)
+    return (lift, tx, ty, tz, e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8])
+
+
+@kernel
+def flight_step(s: State, dt: float, body: Body, rotors: tuple[Any, ...], command: Rotors,
+                now: Rotors, time_constant: float, e0: External, eh: External,
+                e1: External) -> tuple[State, Vector3, Rotors]:
+    """One physics step in the air: the motors (:func:`motor_speeds`), Eq. 1 at the RK4 nodes,
+    RK4 (Eq. 2, 4) -> (the state at t + dt, the acceleration there under the wrench at t + dt,
+    the rotor speeds at t + dt)."""
+    o0, oh, o1 = motor_speeds(command, now, dt, time_constant)
+    w1 = _wrench_at(o1, rotors, e1)
+    s1 = rk4_step(s, dt, body, _wrench_at(o0, rotors, e0), _wrench_at(oh, rotors, eh), w1)
+    d = derivative(s1, body, w1)
+    return s1, (d[3], d[4], d[5]), o1
+
+
 class QuadrotorPlant:
     """The Zhao et al. (2020) quadrotor: rigid body (Eq. 2, 4), rotors (Eq. 1) with an optional
     first-order motor lag and command delay, disturbances, wind, sensors, a ground."""
@@ -67,6 +113,7 @@ class QuadrotorPlant:
         self.seed = seed
         self.send_truth = send_truth
         self.dt_usec = int(round(1e6 / physics_rate_hz))
+        self._dt = self.dt_usec * 1e-6
         profile = self.sensors
         self.imu = Imu(profile, home, vehicle.gravity, physics_rate_hz, seed)
         self.gps = Gps(profile.gps, home, physics_rate_hz, self.dt_usec, seed)
@@ -78,9 +125,9 @@ class QuadrotorPlant:
         self._omega_command: Rotors = STOPPED  # what the rotors are driven towards
         self._delayed: deque[ActuatorCommand] = deque()
         self._t_usec = 0
-        self._acceleration = (0.0, 0.0, 0.0)
-        self._wrenches: tuple[Wrench, Wrench, Wrench] | None = None
-        self._omega_at: tuple[Rotors, Rotors, Rotors] = (STOPPED, STOPPED, STOPPED)
+        self._acceleration: Vector3 = (0.0, 0.0, 0.0)
+        # the disturbances and wind over the coming step, at t, t + dt/2, t + dt (apply)
+        self._external: tuple[External, External, External] | None = None
 
     @property
     def time_usec(self) -> int:
@@ -100,81 +147,73 @@ class QuadrotorPlant:
 
     def apply(self, command: ActuatorCommand) -> None:
         """Drive the rotors by the command ``command_delay_steps`` steps old (none yet: stopped):
-        a fraction of omega_max, limited to [0, omega_max]; zero when disarmed; a non-finite
-        command is rejected and the last one held. The rotor speeds and the wrench over the
-        coming step are evaluated here, once (logging and RK4 share them)."""
+        each control the rotor speed it asks for in the vehicle file's command type, within
+        [0, omega_max]; zero when disarmed; a non-finite command is rejected and the last one
+        held. The disturbances and wind over the coming step are evaluated here, once (logging
+        and RK4 share them)."""
         delayed = self._delayed
         delayed.append(command)
         if len(delayed) > self.vehicle.command_delay_steps:
             self._drive(delayed.popleft())
-        self._omega_at = self._rotor_speeds(self.dt_usec * 1e-6)
-        self.omega = self._omega_at[0]
-        self._wrenches = self._wrenches_from(self._t_usec)
+        if self.vehicle.motor_time_constant == 0.0:
+            self.omega = self._omega_command
+        self._external = self._externals(self._t_usec)
 
     def _drive(self, command: ActuatorCommand) -> None:
         if not command.armed:
             self._omega_command = STOPPED
-        elif not all(math.isfinite(f) for f in command.rotor_fractions):
+            return
+        f1, f2, f3, f4 = command.rotor_fractions
+        if not (math.isfinite(f1) and math.isfinite(f2) and math.isfinite(f3)
+                and math.isfinite(f4)):
             self.rejected_commands += 1
-        else:
-            w_max = self.vehicle.max_rotor_speed
-            self._omega_command = tuple(  # type: ignore[assignment]
-                min(max(f, 0.0), 1.0) * w_max for f in command.rotor_fractions)
-
-    def _rotor_speeds(self, dt: float) -> tuple[Rotors, Rotors, Rotors]:
-        """Rotor speeds at t, t + dt/2 and t + dt (the RK4 nodes). A first-order motor,
-        d omega/dt = (omega_cmd - omega) / T, solved exactly over the step (the command is held),
-        so RK4 sees the rotor speeds the motor really has at each node. The lag acts on rotor
-        speed, as in PX4's Gazebo motor model (gazebo_motor_model: a first-order filter on the
-        rotor velocity): the motor and propeller inertia resist changes of speed, and lift
-        follows as k_L omega^2 (Eq. 1). T = 0 (the paper's rotors) is the command itself."""
-        command, tc = self._omega_command, self.vehicle.motor_time_constant
-        if tc == 0.0:
-            return (command, command, command)
-        now = self.omega
-        half, full = math.exp(-dt / (2 * tc)), math.exp(-dt / tc)
-        return (now,
-                tuple(c + (w - c) * half for c, w in zip(command, now, strict=True)),  # type: ignore
-                tuple(c + (w - c) * full for c, w in zip(command, now, strict=True)))  # type: ignore
+            return
+        speed = self.vehicle.commanded_speed
+        self._omega_command = (speed(f1), speed(f2), speed(f3), speed(f4))
 
     def advance(self) -> None:
         """Integrate from the last sensed step to the next one (RK4, rotor commands held)."""
-        wrenches = self._wrenches or self._wrenches_from(self._t_usec)
-        body, dt = self.body, self.dt_usec * 1e-6
-        flying, before = not body.on_ground, body.state.velocity
-        body.step(dt, wrenches)
-        if flying and body.on_ground:  # touched down: the step's mean acceleration, so the
-            after = body.state.velocity  # accelerometer sees the impact the ground stopped
-            self._acceleration = tuple((b - a) / dt for a, b in zip(before, after,  # type: ignore
-                                                                     strict=True))
+        e0, eh, e1 = self._external or self._externals(self._t_usec)
+        body, v, dt = self.body, self.vehicle, self._dt
+        command, now = self._omega_command, self.omega
+        if body.on_ground:
+            o0, oh, o1 = motor_speeds(command, now, dt, v.motor_time_constant)
+            w0, w1 = _wrench_at(o0, v.rotor_model, e0), _wrench_at(o1, v.rotor_model, e1)
+            body.step(dt, w0, _wrench_at(oh, v.rotor_model, eh), w1)
+            self._acceleration = body.acceleration(w1)
         else:
-            self._acceleration = body.acceleration(wrenches[2])
-        self.omega = self._omega_at[2]
+            before = body.s[3:6]
+            s1, acceleration, o1 = flight_step(body.s, dt, body.body, v.rotor_model, command,
+                                               now, v.motor_time_constant, e0, eh, e1)
+            body.settle(s1)
+            if body.on_ground:  # touched down: the step's mean acceleration, so the
+                after = body.s[3:6]  # accelerometer sees the impact the ground stopped
+                acceleration = ((after[0] - before[0]) / dt, (after[1] - before[1]) / dt,
+                                (after[2] - before[2]) / dt)
+            self._acceleration = acceleration
+        self.omega = o1
         if self.wind is not None:
             self.wind.advance()
-        self._wrenches = None
+        self._external = None
 
     def log_row(self) -> tuple[float, ...]:
         """The truth at the last sensed step, with the rotors and wrench applied over it."""
         s = self.body.state
-        w = (self._wrenches or self._wrenches_from(self._t_usec))[0]
-        wind = w.wind if self.wind is not None else ()
+        e = (self._external or self._externals(self._t_usec))[0]
+        lift, tx, ty, tz = wrench_kernel(*self.omega, self.vehicle.rotor_model)
+        wind = e[6:9] if self.wind is not None else ()
         return (
             self._t_usec * 1e-6, *s.position, *s.velocity, *euler_from_quaternion(s.attitude),
-            *s.angular_rate, *self.omega, w.lift, *w.torque, *w.disturbance_force,
-            *w.disturbance_torque, *wind,
+            *s.angular_rate, *self.omega, lift, tx, ty, tz, *e[0:6], *wind,
         )
 
-    def _wrench(self, t: float, omega: Rotors) -> Wrench:
-        lift, tx, ty, tz = rotor_wrench(self.vehicle, omega)
+    def _external_at(self, t: float) -> External:
         force, torque = self.disturbance.evaluate(t)
-        if self.wind is None:
-            return Wrench(lift, (tx, ty, tz), force, torque)
-        return Wrench(lift, (tx, ty, tz), force, torque, self.wind.velocity(t))
+        wind = self.wind.velocity(t) if self.wind is not None else (0.0, 0.0, 0.0)
+        return (*force, *torque, *wind)
 
-    def _wrenches_from(self, t_usec: int) -> tuple[Wrench, Wrench, Wrench]:
-        """The wrench over the coming step for RK4, at t, t + dt/2, t + dt."""
-        dt = self.dt_usec * 1e-6
+    def _externals(self, t_usec: int) -> tuple[External, External, External]:
+        """The disturbances and wind over the coming step for RK4, at t, t + dt/2, t + dt."""
+        dt = self._dt
         t = t_usec * 1e-6
-        w0, wh, w1 = self._omega_at
-        return (self._wrench(t, w0), self._wrench(t + dt / 2, wh), self._wrench(t + dt, w1))
+        return (self._external_at(t), self._external_at(t + dt / 2), self._external_at(t + dt))

@@ -74,7 +74,7 @@ def test_rotor_speeds_squared_is_the_printed_eq25_matrix(vehicle):
         tx, ty = rng.uniform(-0.5, 0.5, 2)
         tz = rng.uniform(-0.05, 0.05)
         expected = m25 @ np.array([lift / k_l, tx / (arm * k_l), ty / (arm * k_l), tz / b])
-        got = np.array(rotor_speeds_squared(vehicle, lift, tx, ty, tz))
+        got = np.array(rotor_speeds_squared(vehicle.mixer, lift, tx, ty, tz))
         np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-6)
 
 
@@ -88,7 +88,7 @@ def test_allocate_inverts_eq1_for_feasible_wrenches(vehicle):
         got = np.array(allocate(vehicle, *wrench))
         np.testing.assert_allclose(got, omega, rtol=1e-9)
         # and the squared speeds, before limits
-        sq = np.array(rotor_speeds_squared(vehicle, *wrench))
+        sq = np.array(rotor_speeds_squared(vehicle.mixer, *wrench))
         np.testing.assert_allclose(sq, omega**2, rtol=1e-9)
         # wrench -> speeds -> wrench
         np.testing.assert_allclose(np.array(rotor_wrench(vehicle, tuple(got))), wrench,
@@ -106,7 +106,7 @@ def test_yaw_gives_way_first(vehicle):
     weight = vehicle.mass * vehicle.gravity
     tx, ty = 0.05 * weight * vehicle.arm_length, -0.03 * weight * vehicle.arm_length
     tz = 2.0 * weight * vehicle.yaw_coefficient / vehicle.lift_coefficient  # far too much
-    assert min(rotor_speeds_squared(vehicle, weight, tx, ty, tz)) < 0
+    assert min(rotor_speeds_squared(vehicle.mixer, weight, tx, ty, tz)) < 0
     omega = allocate(vehicle, weight, tx, ty, tz)
     lift, *torque = rotor_wrench(vehicle, omega)
     assert lift == pytest.approx(weight, rel=1e-9)
@@ -119,7 +119,7 @@ def test_then_the_lift_moves_so_roll_and_pitch_fit(vehicle):
     full: the lift rises as little as it must (the attitude before the height)."""
     hover_lift = vehicle.mass * vehicle.gravity
     tx = 0.8 * hover_lift * vehicle.arm_length  # rotor 4 would need U/k_L (0.25 - 0.4) < 0
-    assert rotor_speeds_squared(vehicle, hover_lift, tx, 0.0, 0.0)[3] < 0
+    assert rotor_speeds_squared(vehicle.mixer, hover_lift, tx, 0.0, 0.0)[3] < 0
     omega = allocate(vehicle, hover_lift, tx, 0.0, 0.3)
     lift, *torque = rotor_wrench(vehicle, omega)
     assert torque[0] == pytest.approx(tx, rel=1e-9) and torque[1] == pytest.approx(0.0, abs=1e-9)

@@ -11,7 +11,7 @@ import pytest
 
 from plant.disturbances import NoDisturbance
 from plant.model import QuadrotorPlant
-from plant.rigid_body import RigidBodyState, Wrench, derivative
+from plant.rigid_body import RigidBodyState, body_model, derivative, wrench
 from plant.wind import Dryden, Gust, Wind, dryden_intensities, from_direction, load_wind
 from sitl.common.airframe import load_vehicle
 from sitl.common.config import ConfigError
@@ -32,14 +32,14 @@ def test_a_west_wind_blows_towards_the_east() -> None:
 def test_wind_acts_through_the_drag_term() -> None:
     """-k_t (v - v_wind): a vehicle at rest in a 4 m/s wind is pushed as one moving at -4 m/s
     in still air."""
-    state = [0.0, 0.0, 5.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-    moving = list(state)
-    moving[3] = -4.0
-    still_air = Wrench(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
-    windy = Wrench(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (4.0, 0.0, 0.0))
-    assert derivative(state, MODEL, windy)[3] == pytest.approx(
-        derivative(moving, MODEL, still_air)[3])
-    assert derivative(state, MODEL, windy)[3] == pytest.approx(MODEL.drag_coefficient * 4 / 0.8)
+    state = (0.0, 0.0, 5.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    moving = (*state[:3], -4.0, *state[4:])
+    still_air = wrench(0.0, (0.0, 0.0, 0.0))
+    windy = wrench(0.0, (0.0, 0.0, 0.0), wind=(4.0, 0.0, 0.0))
+    body = body_model(MODEL)
+    assert derivative(state, body, windy)[3] == pytest.approx(
+        derivative(moving, body, still_air)[3])
+    assert derivative(state, body, windy)[3] == pytest.approx(MODEL.drag_coefficient * 4 / 0.8)
 
 
 def test_a_gust_has_the_one_minus_cosine_shape() -> None:
