@@ -3,6 +3,8 @@ composite nonsingular terminal sliding mode (CNTSM) law (Eq. 22-23) and the map 
 body torques (Eq. 24). Paper frame: body FLU, ZYX Euler angles.
 
 W is the standard ZYX Euler-rate matrix; the printed W has "cot" where "cos" belongs (DESIGN.md).
+
+Every function is a kernel (:mod:`sitl.common.jit`): compiled by numba unless ``SITL_JIT=0``.
 """
 
 from __future__ import annotations
@@ -11,19 +13,23 @@ import math
 from collections.abc import Sequence
 
 from sitl.common.frames import Vector3
+from sitl.common.jit import kernel
 
 Matrix3 = tuple[Vector3, Vector3, Vector3]
 
 
+@kernel
 def _sign(x: float) -> float:
-    return (x > 0) - (x < 0)
+    return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
 
 
+@kernel
 def signed_power(x: float, exponent: float) -> float:
     """sign(x) |x|^exponent: x^(p/q) for odd p, q taken as a real odd power (Eq. 22-23)."""
     return _sign(x) * abs(x) ** exponent
 
 
+@kernel
 def euler_rate_matrix(roll: float, pitch: float) -> Matrix3:
     """W of Theta' = W Omega."""
     sf, cf = math.sin(roll), math.cos(roll)
@@ -31,6 +37,7 @@ def euler_rate_matrix(roll: float, pitch: float) -> Matrix3:
     return ((1.0, sf * tt, cf * tt), (0.0, cf, -sf), (0.0, sf / ct, cf / ct))
 
 
+@kernel
 def euler_rate_matrix_inverse(roll: float, pitch: float) -> Matrix3:
     """W^-1 of Omega = W^-1 Theta'."""
     sf, cf = math.sin(roll), math.cos(roll)
@@ -38,6 +45,7 @@ def euler_rate_matrix_inverse(roll: float, pitch: float) -> Matrix3:
     return ((1.0, 0.0, -st), (0.0, cf, sf * ct), (0.0, -sf, cf * ct))
 
 
+@kernel
 def euler_rate_matrix_derivative(roll: float, pitch: float, roll_rate: float,
                                  pitch_rate: float) -> Matrix3:
     """dW/dt for Euler rates (phi', theta')."""
@@ -53,6 +61,7 @@ def euler_rate_matrix_derivative(roll: float, pitch: float, roll_rate: float,
     )
 
 
+@kernel
 def mat_vec(a: Matrix3, v: Sequence[float]) -> Vector3:
     return (
         a[0][0] * v[0] + a[0][1] * v[1] + a[0][2] * v[2],
@@ -61,6 +70,7 @@ def mat_vec(a: Matrix3, v: Sequence[float]) -> Vector3:
     )
 
 
+@kernel
 def known_dynamics(roll: float, pitch: float, rates: Sequence[float],
                    inertia: Sequence[float]) -> Vector3:
     """f_A = -W J^-1 (Omega x J Omega) + W' Omega (Eq. 15)."""
@@ -74,11 +84,13 @@ def known_dynamics(roll: float, pitch: float, rates: Sequence[float],
     return (-a[0] + b[0], -a[1] + b[1], -a[2] + b[2])
 
 
+@kernel
 def sliding_variable(e: float, e_dot: float, c: float, m: float, n: float) -> float:
     """Eq. 22: sigma = e + c e'^(n/m)."""
     return e + c * signed_power(e_dot, n / m)
 
 
+@kernel
 def switching(sigma: float, phi: float) -> float:
     """Eq. 23's switching function: sign(sigma) as printed (phi = 0), or its boundary-layer
     form sat(sigma / phi), linear inside |sigma| < phi (Slotine and Li 1991, Sec. 7.2)."""
@@ -87,6 +99,7 @@ def switching(sigma: float, phi: float) -> float:
     return max(-1.0, min(1.0, sigma / phi))
 
 
+@kernel
 def cntsm_virtual_torque(
     e: float, e_dot: float, f_a: float, d_hat: float, c: float, m: float, n: float, k: float,
     phi: float = 0.0,
@@ -103,6 +116,7 @@ def cntsm_virtual_torque(
     return tau, sigma
 
 
+@kernel
 def body_torque(virtual: Sequence[float], roll: float, pitch: float,
                 inertia: Sequence[float]) -> Vector3:
     """Eq. 24: tau = J W^-1 [tau_1, tau_2, tau_3]."""
@@ -110,6 +124,7 @@ def body_torque(virtual: Sequence[float], roll: float, pitch: float,
     return (inertia[0] * omega_dot[0], inertia[1] * omega_dot[1], inertia[2] * omega_dot[2])
 
 
+@kernel
 def virtual_torque(torque: Sequence[float], roll: float, pitch: float,
                    inertia: Sequence[float]) -> Vector3:
     """Inverse of Eq. 24: [tau_1, tau_2, tau_3] = W J^-1 tau (what the rotors really apply)."""

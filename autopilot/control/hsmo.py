@@ -15,16 +15,60 @@ Both are Levant's (2003) second-order robust exact differentiator with a known i
   disturbance D_Ai.
 
 L must bound the derivative of the estimated disturbance (Eq. 10, Eq. 16). Integrated with
-explicit Euler at the control rate.
+explicit Euler at the control rate, in ``substeps`` equal steps per tick with the measurement and
+input held (HSMO_SUBSTEPS; 1, the default, is one step per tick).
 """
 
 from __future__ import annotations
 
 import math
 
+from sitl.common.jit import kernel
 
+Observer = tuple[float, float, float]  # z1, z2, z3
+
+
+@kernel
 def _sign(x: float) -> float:
-    return (x > 0) - (x < 0)
+    return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
+
+
+def observer_gains(gain: float) -> tuple[float, float, float]:
+    """The differentiator's coefficients for the gain L: (3 L^(1/3), 1.5 L^(1/2), 1.1 L)."""
+    if not gain > 0:
+        raise ValueError(f"HSMO gain must be positive, got {gain}")
+    return (3.0 * gain ** (1 / 3), 1.5 * gain**0.5, 1.1 * gain)
+
+
+@kernel
+def observer_step(z: Observer, y: float, u: float, dt: float, gains: tuple[float, float, float],
+                  input_level: int) -> Observer:
+    """One explicit-Euler step of the observer over dt, measurement y (at the start) and known
+    input u entering dz1/dt (``input_level`` 1, Eq. 11) or dz2/dt (2, Eq. 17)."""
+    z1, z2, z3 = z
+    l13, l12, l11 = gains  # 3 L^(1/3), 1.5 L^(1/2), 1.1 L
+    e1 = z1 - y
+    v1 = -l13 * abs(e1) ** (2 / 3) * _sign(e1) + z2
+    e2 = z2 - v1
+    v2 = -l12 * math.sqrt(abs(e2)) * _sign(e2) + z3
+    dz3 = -l11 * _sign(z3 - v2)
+    if input_level == 1:
+        return (z1 + dt * (u + v1), z2 + dt * v2, z3 + dt * dz3)
+    return (z1 + dt * v1, z2 + dt * (u + v2), z3 + dt * dz3)
+
+
+@kernel
+def observer_advance(z: Observer, y: float, u: float, dt: float,
+                     gains: tuple[float, float, float], input_level: int,
+                     substeps: int) -> Observer:
+    """The observer advanced over dt in ``substeps`` explicit-Euler steps of dt / substeps, the
+    measurement y and the known input u held (:func:`observer_step`)."""
+    if substeps == 1:
+        return observer_step(z, y, u, dt, gains, input_level)
+    h = dt / substeps
+    for _ in range(substeps):
+        z = observer_step(z, y, u, h, gains, input_level)
+    return z
 
 
 class Hsmo:
@@ -42,12 +86,8 @@ class Hsmo:
         self.initialised = False
 
     def set_gain(self, gain: float) -> None:
-        if not gain > 0:
-            raise ValueError(f"HSMO gain must be positive, got {gain}")
+        self._gains = observer_gains(gain)
         self.gain = gain
-        self._l13 = 3.0 * gain ** (1 / 3)
-        self._l12 = 1.5 * gain**0.5
-        self._l = 1.1 * gain
 
     def reset(self, y: float) -> None:
         """Start at the measurement (or at zero, if not ``start_at_measurement``) with zero
@@ -60,24 +100,6 @@ class Hsmo:
         held, in ``substeps`` explicit Euler steps."""
         if not self.initialised:
             self.reset(y)
-        if self.substeps == 1:
-            self._euler(y, u, dt)
-            return
-        h = dt / self.substeps
-        for _ in range(self.substeps):
-            self._euler(y, u, h)
-
-    def _euler(self, y: float, u: float, dt: float) -> None:
-        """One explicit Euler step of Eq. 11 (position) or Eq. 17 (attitude)."""
-        e1 = self.z1 - y
-        v1 = -self._l13 * abs(e1) ** (2 / 3) * _sign(e1) + self.z2
-        e2 = self.z2 - v1
-        v2 = -self._l12 * math.sqrt(abs(e2)) * _sign(e2) + self.z3
-        dz3 = -self._l * _sign(self.z3 - v2)
-        if self.input_level == 1:
-            self.z1 += dt * (u + v1)
-            self.z2 += dt * v2
-        else:
-            self.z1 += dt * v1
-            self.z2 += dt * (u + v2)
-        self.z3 += dt * dz3
+        self.z1, self.z2, self.z3 = observer_advance((self.z1, self.z2, self.z3), y, u, dt,
+                                                     self._gains, self.input_level,
+                                                     self.substeps)

@@ -3,7 +3,8 @@
 estimate -> setpoint -> position HSMOs (Eq. 11-13) and CNDI (Eq. 21) -> tilt limit
 (MPC_TILTMAX_AIR, :func:`autopilot.control.position.limit_tilt`) -> attitude reference and lift
 (Eq. 7) -> attitude HSMOs (Eq. 17-19) and CNTSM (Eq. 22-24) -> rotor speeds (Eq. 25, with
-yaw given up first when the rotors saturate), limited to [0, omega_max].
+yaw given up first when the rotors saturate), limited to [0, omega_max] and, if CTRL_ROTOR_SLEW
+is set, to a rate of change (a motor driver's slew limit; off by default, as in the paper).
 
 The tilt limit is the flight envelope's, not the paper's: Eq. 7 turns any a_u into an
 attitude, up to flipping over. A limited a_u is what the position observers are fed as the
@@ -16,11 +17,16 @@ nothing changes. The logged a_u is Eq. 21's, before the limit.
 without the disturbance estimates F_hat and D_hat, with the attitude-error rate from a plain
 backward-difference differentiator (the paper used MATLAB's derivative block). The observers
 still run, so their estimates are logged for comparison, but the baseline does not use them.
+
+The whole tick is one kernel, :func:`hsmo_step` (compiled by numba unless ``SITL_JIT=0``,
+:mod:`sitl.common.jit`): a function of the controller's memory, the estimate, the setpoint and
+the gains, all flat tuples, returning the new memory, the rotor speeds and the logged signals.
+:class:`HsmoController` holds the memory between ticks.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from typing import Any
 
 from autopilot.control.attitude import (
     body_torque,
@@ -29,9 +35,9 @@ from autopilot.control.attitude import (
     virtual_torque,
 )
 from autopilot.control.gains import Gains
-from autopilot.control.hsmo import Hsmo
+from autopilot.control.hsmo import Observer, observer_advance, observer_gains
 from autopilot.control.interface import ControlOutput
-from autopilot.control.mixer import allocate
+from autopilot.control.mixer import allocate_kernel
 from autopilot.control.position import (
     attitude_reference,
     cndi_acceleration,
@@ -41,8 +47,9 @@ from autopilot.control.position import (
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.navigation.setpoint import Setpoint
 from autopilot.settings import FlightSettings
-from sitl.common.airframe import VehicleParams, rotor_wrench
+from sitl.common.airframe import VehicleParams, wrench_kernel
 from sitl.common.frames import Vector3, wrap_pi
+from sitl.common.jit import kernel
 
 SIGNAL_NAMES = tuple((
     "xd yd zd psid vxd vyd vzd axd ayd azd a_xu a_yu a_zu phid thetad U_L_cmd "
@@ -50,6 +57,157 @@ SIGNAL_NAMES = tuple((
     "e_phi e_theta e_psi edot_phi_hat edot_theta_hat edot_psi_hat DA1_hat DA2_hat DA3_hat "
     "sigma1 sigma2 sigma3"
 ).split())
+
+# The controller's memory between ticks, a flat tuple:
+#   (started, observers_started, last_t, yaw_unwrapped, last_error (3),
+#    observers (6 x (z1, z2, z3): x, y, z position, then roll, pitch, yaw attitude),
+#    pending (6 x (y, u): each observer's measurement and known input from the last tick),
+#    last_omega (4): the last tick's rotor-speed commands, for the slew limit)
+Memory = tuple[Any, ...]
+ZERO3: Vector3 = (0.0, 0.0, 0.0)
+FRESH: Memory = (False, False, 0.0, 0.0, ZERO3, (ZERO3,) * 6, ((0.0, 0.0),) * 6,
+                 (0.0, 0.0, 0.0, 0.0))
+
+
+@kernel
+def _advance_observers(observers: tuple[Observer, ...], pending: tuple[Any, ...],
+                       started: bool, dt: float, gains: tuple[Any, ...],
+                       at_measurement: bool, substeps: int) -> tuple[Observer, ...]:
+    """Explicit Euler over the last interval (in ``substeps`` steps), measurement and input from
+    its start; observers not started yet start at the measurement (or zero) with zero derivative
+    and disturbance estimates first."""
+    out = []
+    for i in range(6):
+        z = observers[i]
+        y, u = pending[i]
+        if not started:
+            z = (y if at_measurement else 0.0, 0.0, 0.0)
+        if dt > 0:
+            z = observer_advance(z, y, u, dt, gains[i], 1 if i < 3 else 2, substeps)
+        out.append(z)
+    return (out[0], out[1], out[2], out[3], out[4], out[5])
+
+
+@kernel
+def _slew_one(w: float, last: float, step: float) -> float:
+    """w moved at most ``step`` from ``last``: Python's ``min(max(w, last - step), last + step)``
+    written out (its comparisons, so a NaN goes through as it does there)."""
+    low = last - step
+    if low > w:
+        w = low
+    high = last + step
+    if high < w:
+        w = high
+    return w
+
+
+@kernel
+def _slew(omega: tuple[float, float, float, float], last: tuple[float, float, float, float],
+          slew: float, dt: float) -> tuple[float, float, float, float]:
+    """The rotor-speed commands moved at most ``slew * dt`` from the last tick's (CTRL_ROTOR_SLEW
+    [rad/s^2]; no limit when it is 0 or dt is not positive)."""
+    if not (slew > 0.0 and dt > 0.0):
+        return omega
+    step = slew * dt
+    return (_slew_one(omega[0], last[0], step), _slew_one(omega[1], last[1], step),
+            _slew_one(omega[2], last[2], step), _slew_one(omega[3], last[3], step))
+
+
+@kernel
+def _cntsm(e: Vector3, e_dot: Vector3, f_a: Vector3, d_hat: Vector3,
+           g: tuple[Any, ...]) -> tuple[Vector3, Vector3]:
+    """Eq. 22-23 per axis -> (virtual torques tau_i, sliding variables sigma_i)."""
+    c, m, n, k, phi = g
+    t1, s1 = cntsm_virtual_torque(e[0], e_dot[0], f_a[0], d_hat[0], c[0], m[0], n[0], k[0],
+                                  phi[0])
+    t2, s2 = cntsm_virtual_torque(e[1], e_dot[1], f_a[1], d_hat[1], c[1], m[1], n[1], k[1],
+                                  phi[1])
+    t3, s3 = cntsm_virtual_torque(e[2], e_dot[2], f_a[2], d_hat[2], c[2], m[2], n[2], k[2],
+                                  phi[2])
+    return (t1, t2, t3), (s1, s2, s3)
+
+
+@kernel
+def hsmo_step(memory: Memory, t: float, position: Vector3, velocity: Vector3, euler: Vector3,
+              rates: Vector3, sp_position: Vector3, sp_velocity: Vector3,
+              sp_acceleration: Vector3, sp_yaw: float, gains: tuple[Any, ...],
+              model: tuple[Any, ...], tilt_max: float,
+              composite: bool) -> tuple[Memory, tuple[float, float, float, float], Any]:
+    """One control tick (the module docstring) -> (memory, rotor speeds [rad/s], signals).
+
+    ``gains`` is :meth:`HsmoController.kernel_gains`, ``model`` (mass, g, k_t, inertia, the
+    Eq. 25 mixer, the Eq. 1 rotor model)."""
+    (started, observers_started, last_t, yaw_unwrapped, last_error, observers, pending,
+     last_omega) = memory
+    observer_gain, k1, k2, attitude_gains, at_measurement, applied, substeps, slew = gains
+    mass, gravity, drag, inertia, mixer, rotors = model
+    dt = t - last_t if started else 0.0
+    if started:
+        observers = _advance_observers(observers, pending, observers_started, dt, observer_gain,
+                                       at_measurement, substeps)
+        observers_started = True
+    roll, pitch, yaw_wrapped = euler
+    # the measured yaw unwrapped over time, so e_psi never jumps by 2 pi
+    yaw = yaw_unwrapped + wrap_pi(yaw_wrapped - yaw_unwrapped) if started else yaw_wrapped
+
+    # Position loop: Eq. 21 with the HSMO estimates F_hat = m z2 (Eq. 11-13).
+    e_p = (position[0] - sp_position[0], position[1] - sp_position[1],
+           position[2] - sp_position[2])
+    e_v = (velocity[0] - sp_velocity[0], velocity[1] - sp_velocity[1],
+           velocity[2] - sp_velocity[2])
+    f_hat = (mass * observers[0][1], mass * observers[1][1], mass * observers[2][1])
+    f_used = f_hat if composite else ZERO3
+    a_u = cndi_acceleration(e_p, e_v, velocity, sp_acceleration, f_used, k1, k2, mass, drag)
+    # Eq. 7 within the tilt limit: attitude reference and lift (with the measured heading).
+    a_ref = limit_tilt(a_u, gravity, tilt_max)
+    roll_d, pitch_d, lift = attitude_reference(a_ref, yaw_wrapped, mass, gravity)
+
+    # Attitude loop: errors, HSMO estimates (Eq. 17-19), CNTSM (Eq. 22-23), Eq. 24.
+    e_att = (roll - roll_d, pitch - pitch_d, yaw - sp_yaw)
+    z_roll, z_pitch, z_yaw = observers[3], observers[4], observers[5]
+    if composite:
+        e_dot = (z_roll[1], z_pitch[1], z_yaw[1])
+        d_hat = (z_roll[2], z_pitch[2], z_yaw[2])
+    else:  # the traditional baseline: a backward difference, no disturbance estimate
+        e_dot = ((e_att[0] - last_error[0]) / dt, (e_att[1] - last_error[1]) / dt,
+                 (e_att[2] - last_error[2]) / dt) if started and dt > 0 else ZERO3
+        d_hat = ZERO3
+    f_a = known_dynamics(roll, pitch, rates, inertia)
+    virtual, sigma = _cntsm(e_att, e_dot, f_a, d_hat, attitude_gains)
+    torque = body_torque(virtual, roll, pitch, inertia)
+
+    # Eq. 25 with rotor limits (and the slew limit from the last tick's commands, once there is
+    # one), then what the limited rotors really apply (Eq. 1).
+    omega = allocate_kernel(mixer, lift, torque[0], torque[1], torque[2])
+    if started:
+        omega = _slew(omega, last_omega, slew, dt)
+    lift_applied, tx, ty, tz = wrench_kernel(omega[0], omega[1], omega[2], omega[3], rotors)
+    a_applied = thrust_acceleration(roll, pitch, yaw_wrapped, lift_applied, mass, gravity)
+    virtual_applied = virtual_torque((tx, ty, tz), roll, pitch, inertia)
+
+    # Observer inputs over the coming interval (Eq. 11-13, 17-19): the virtual controls as
+    # commanded (the paper: the observers then estimate the lumped disturbance, attitude-loop
+    # lag included) or as the limited rotors really apply them at the measured attitude.
+    a_obs = a_applied if applied else a_ref
+    virtual_obs = virtual_applied if applied else virtual
+    pending = (
+        (velocity[0], -drag / mass * velocity[0] + a_obs[0]),
+        (velocity[1], -drag / mass * velocity[1] + a_obs[1]),
+        (velocity[2], -drag / mass * velocity[2] + a_obs[2]),
+        (e_att[0], virtual_obs[0] + f_a[0]),
+        (e_att[1], virtual_obs[1] + f_a[1]),
+        (e_att[2], virtual_obs[2] + f_a[2]),
+    )
+    memory = (True, observers_started, t, yaw, e_att, observers, pending, omega)
+    signals = (
+        sp_position[0], sp_position[1], sp_position[2], sp_yaw, sp_velocity[0], sp_velocity[1],
+        sp_velocity[2], sp_acceleration[0], sp_acceleration[1], sp_acceleration[2],
+        a_u[0], a_u[1], a_u[2], roll_d, pitch_d, lift, torque[0], torque[1], torque[2],
+        omega[0], omega[1], omega[2], omega[3], f_hat[0], f_hat[1], f_hat[2],
+        e_att[0], e_att[1], e_att[2], z_roll[1], z_pitch[1], z_yaw[1],
+        z_roll[2], z_pitch[2], z_yaw[2], sigma[0], sigma[1], sigma[2],
+    )
+    return memory, omega, signals
 
 
 class HsmoController:
@@ -62,17 +220,10 @@ class HsmoController:
         self.vehicle = vehicle
         self.composite = composite
         self.tilt_max = tilt_max  # rad, MPC_TILTMAX_AIR (the flight stack keeps it current)
-        at_measurement = gains.observer_start == "measurement"
-        n = int(gains.observer_substeps)
-        self.position_observers = [Hsmo(g, 1, at_measurement, n) for g in gains.l_po]
-        self.attitude_observers = [Hsmo(g, 2, at_measurement, n) for g in gains.l_ao]
+        self.model = (vehicle.mass, vehicle.gravity, vehicle.drag_coefficient, vehicle.inertia,
+                      vehicle.mixer, vehicle.rotor_model)
         self.gains = gains
-        self._last_t: float | None = None
-        self._last_error: Vector3 | None = None
-        self._yaw_unwrapped: float | None = None
-        # (measurement, known input) per observer from the last tick, integrated at this one
-        self._pending: list[tuple[Hsmo, float, float]] = []
-        self._last_omega: tuple[float, float, float, float] | None = None  # for the slew limit
+        self.memory: Memory = FRESH
 
     @property
     def name(self) -> str:
@@ -86,126 +237,26 @@ class HsmoController:
     def gains(self, gains: Gains) -> None:
         """Change gains between ticks (takes effect on the next update), observers kept."""
         self._gains = gains
-        at_measurement = gains.observer_start == "measurement"
-        for obs, g in zip(self.position_observers, gains.l_po, strict=True):
-            obs.set_gain(g)
-            obs.start_at_measurement = at_measurement
-            obs.substeps = int(gains.observer_substeps)
-        for obs, g in zip(self.attitude_observers, gains.l_ao, strict=True):
-            obs.set_gain(g)
-            obs.start_at_measurement = at_measurement
-            obs.substeps = int(gains.observer_substeps)
+        self.kernel_gains = (
+            tuple(observer_gains(g) for g in (*gains.l_po, *gains.l_ao)),
+            gains.k_p1, gains.k_p2, (gains.c, gains.m, gains.n, gains.k, gains.phi),
+            gains.observer_start == "measurement", gains.observer_input == "applied",
+            int(gains.observer_substeps), float(gains.rotor_slew),
+        )
+
+    @property
+    def observers(self) -> tuple[Observer, ...]:
+        """(z1, z2, z3) of the x, y, z position and roll, pitch, yaw attitude observers."""
+        return self.memory[5]  # type: ignore[no-any-return]
 
     def reset(self) -> None:
         """Forget the observers' state (while idle on the ground, where the ground reaction
         would otherwise wind the disturbance estimates up)."""
-        for obs in (*self.position_observers, *self.attitude_observers):
-            obs.initialised = False
-            obs.z1 = obs.z2 = obs.z3 = 0.0
-        self._last_t = None
-        self._last_error = None
-        self._yaw_unwrapped = None
-        self._pending = []
-        self._last_omega = None
-
-    def _slew(self, omega: tuple[float, float, float, float],
-              dt: float) -> tuple[float, float, float, float]:
-        """The rotor-speed commands moved at most ``rotor_slew * dt`` from the last tick's
-        (no limit when rotor_slew is 0, or on the first tick)."""
-        slew = self._gains.rotor_slew
-        last = self._last_omega
-        if slew > 0.0 and last is not None and dt > 0.0:
-            step = slew * dt
-            omega = tuple(min(max(w, p - step), p + step)  # type: ignore[assignment]
-                          for w, p in zip(omega, last, strict=True))
-        self._last_omega = omega
-        return omega
-
-    def _continuous_yaw(self, yaw: float) -> float:
-        """Measured yaw unwrapped over time, so e_psi never jumps by 2 pi."""
-        if self._yaw_unwrapped is None:
-            self._yaw_unwrapped = yaw
-        else:
-            self._yaw_unwrapped += wrap_pi(yaw - self._yaw_unwrapped)
-        return self._yaw_unwrapped
-
-    def _advance_observers(self, dt: float) -> None:
-        """Explicit Euler over the last interval, measurement and input from its start."""
-        if dt > 0:
-            for obs, y, u in self._pending:
-                obs.update(y, u, dt)
-        else:
-            for obs, y, _ in self._pending:
-                if not obs.initialised:
-                    obs.reset(y)
+        self.memory = FRESH
 
     def update(self, t: float, state: VehicleEstimate, sp: Setpoint) -> ControlOutput:
-        v, g = self.vehicle, self._gains
-        dt = 0.0 if self._last_t is None else t - self._last_t
-        self._advance_observers(dt)
-        roll, pitch, yaw_wrapped = state.euler
-        yaw = self._continuous_yaw(yaw_wrapped)
-
-        # Position loop: Eq. 21 with the HSMO estimates F_hat = m z2 (Eq. 11-13).
-        e_p = tuple(p - pd for p, pd in zip(state.position, sp.position, strict=True))
-        e_v = tuple(vv - vd for vv, vd in zip(state.velocity, sp.velocity, strict=True))
-        f_hat = tuple(v.mass * obs.z2 for obs in self.position_observers)
-        f_used = f_hat if self.composite else (0.0, 0.0, 0.0)
-        a_u = cndi_acceleration(e_p, e_v, state.velocity, sp.acceleration, f_used, g.k_p1,
-                                g.k_p2, v.mass, v.drag_coefficient)
-        # Eq. 7 within the tilt limit: attitude reference and lift (with the measured heading).
-        a_ref = limit_tilt(a_u, v.gravity, self.tilt_max)
-        roll_d, pitch_d, lift = attitude_reference(a_ref, yaw_wrapped, v.mass, v.gravity)
-
-        # Attitude loop: errors, HSMO estimates (Eq. 17-19), CNTSM (Eq. 22-23), Eq. 24.
-        e_att = (roll - roll_d, pitch - pitch_d, yaw - sp.yaw)
-        if self.composite:
-            e_dot = tuple(obs.z2 for obs in self.attitude_observers)
-            d_hat = tuple(obs.z3 for obs in self.attitude_observers)
-        else:
-            prev = self._last_error
-            e_dot = ((0.0, 0.0, 0.0) if prev is None or dt <= 0 else
-                     tuple((e - ep) / dt for e, ep in zip(e_att, prev, strict=True)))
-            d_hat = (0.0, 0.0, 0.0)
-        f_a = known_dynamics(roll, pitch, state.angular_rate, v.inertia)
-        virtual, sigma = [], []
-        for i in range(3):
-            tau_i, s_i = cntsm_virtual_torque(e_att[i], e_dot[i], f_a[i], d_hat[i], g.c[i],
-                                              g.m[i], g.n[i], g.k[i], g.phi[i])
-            virtual.append(tau_i)
-            sigma.append(s_i)
-        torque = body_torque(virtual, roll, pitch, v.inertia)
-
-        # Eq. 25 with rotor limits, then what the limited rotors really apply (Eq. 1).
-        omega = self._slew(allocate(v, lift, *torque), dt)
-        lift_applied, *torque_applied = rotor_wrench(v, omega)
-        a_applied = thrust_acceleration(roll, pitch, yaw_wrapped, lift_applied, v.mass, v.gravity)
-        virtual_applied = virtual_torque(torque_applied, roll, pitch, v.inertia)
-
-        # Observer inputs over the coming interval (Eq. 11-13, 17-19): the virtual controls as
-        # commanded (the paper: the observers then estimate the lumped disturbance, attitude-loop
-        # lag included) or as the limited rotors really apply them at the measured attitude.
-        a_obs: Sequence[float]
-        virtual_obs: Sequence[float]
-        if g.observer_input == "commanded":
-            a_obs, virtual_obs = a_ref, virtual
-        else:
-            a_obs, virtual_obs = a_applied, virtual_applied
-        self._pending = [
-            (obs, state.velocity[i], -v.drag_coefficient / v.mass * state.velocity[i]
-             + a_obs[i])
-            for i, obs in enumerate(self.position_observers)
-        ] + [
-            (obs, e_att[i], virtual_obs[i] + f_a[i])
-            for i, obs in enumerate(self.attitude_observers)
-        ]
-        self._last_t = t
-        self._last_error = e_att  # type: ignore[assignment]
-
-        signals = (
-            *sp.position, sp.yaw, *sp.velocity, *sp.acceleration, *a_u, roll_d, pitch_d,
-            lift, *torque, *omega, *f_hat, *e_att,
-            *(obs.z2 for obs in self.attitude_observers),
-            *(obs.z3 for obs in self.attitude_observers), *sigma,
-        )
-        return ControlOutput(omega, signals)  # type: ignore[arg-type]
+        self.memory, omega, signals = hsmo_step(
+            self.memory, t, state.position, state.velocity, state.euler, state.angular_rate,
+            sp.position, sp.velocity, sp.acceleration, sp.yaw, self.kernel_gains, self.model,
+            self.tilt_max, self.composite)
+        return ControlOutput(omega, signals)

@@ -1,6 +1,6 @@
 """Position loop: the composite nonlinear dynamic inversion (CNDI) law, Eq. 21, and the
 attitude reference and total lift it implies, Eq. 7, within the flight envelope's tilt limit
-(MPC_TILTMAX_AIR). Paper frame (z up)."""
+(MPC_TILTMAX_AIR). Paper frame (z up). Every function is a kernel (:mod:`sitl.common.jit`)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,10 @@ import math
 from collections.abc import Sequence
 
 from sitl.common.frames import Vector3
+from sitl.common.jit import kernel
 
 
+@kernel
 def cndi_acceleration(
     position_error: Sequence[float],
     velocity_error: Sequence[float],
@@ -25,15 +27,14 @@ def cndi_acceleration(
 
     With F_hat = 0 this is the paper's "traditional" position law (Section 4.1).
     """
-    return tuple(  # type: ignore[return-value]
-        drag / mass * v - f / mass + a_ref - g1 * e - g2 * de
-        for v, f, a_ref, e, de, g1, g2 in zip(
-            velocity, disturbance_estimate, reference_acceleration, position_error,
-            velocity_error, k1, k2, strict=True,
-        )
-    )
+    v, f, a, e, de = (velocity, disturbance_estimate, reference_acceleration, position_error,
+                      velocity_error)
+    return (drag / mass * v[0] - f[0] / mass + a[0] - k1[0] * e[0] - k2[0] * de[0],
+            drag / mass * v[1] - f[1] / mass + a[1] - k1[1] * e[1] - k2[1] * de[1],
+            drag / mass * v[2] - f[2] / mass + a[2] - k1[2] * e[2] - k2[2] * de[2])
 
 
+@kernel
 def limit_tilt(a_u: Vector3, gravity: float, tilt_max: float,
                min_vertical: float = 0.05) -> Vector3:
     """The virtual acceleration Eq. 7 may turn into an attitude: ``a_u`` itself if its thrust
@@ -44,7 +45,7 @@ def limit_tilt(a_u: Vector3, gravity: float, tilt_max: float,
     taken as that floor, as :func:`attitude_reference` does.)"""
     ax, ay, az = a_u
     vertical = max(az + gravity, min_vertical * gravity)
-    horizontal = math.hypot(ax, ay)
+    horizontal = math.sqrt(ax * ax + ay * ay)  # not math.hypot: the same in CPython and numba
     allowed = vertical * math.tan(tilt_max)
     if horizontal <= allowed:
         return a_u
@@ -52,6 +53,7 @@ def limit_tilt(a_u: Vector3, gravity: float, tilt_max: float,
     return (ax * scale, ay * scale, az)
 
 
+@kernel
 def attitude_reference(
     a_u: Sequence[float], yaw: float, mass: float, gravity: float, min_vertical: float = 0.05
 ) -> tuple[float, float, float]:
@@ -69,6 +71,7 @@ def attitude_reference(
     return roll, pitch, lift
 
 
+@kernel
 def thrust_acceleration(
     roll: float, pitch: float, yaw: float, lift: float, mass: float, gravity: float
 ) -> Vector3:

@@ -29,6 +29,8 @@ import numpy as np
 import pymap3d
 from numpy.typing import ArrayLike
 
+from sitl.common.jit import kernel
+
 Vector3 = tuple[float, float, float]
 Quaternion = tuple[float, float, float, float]  # (w, x, y, z), body -> world
 
@@ -123,9 +125,11 @@ def rotate_inverse(q: Sequence[float], v: Sequence[float]) -> Vector3:
     return rotate((q[0], -q[1], -q[2], -q[3]), v)
 
 
+@kernel
 def wrap_pi(angle: float) -> float:
-    """Wrap an angle to (-pi, pi]."""
-    a = math.fmod(angle + math.pi, 2 * math.pi)
+    """Wrap an angle to (-pi, pi]. (Python's float ``%`` is C's ``fmod`` plus 2 pi when that
+    is negative; numba's ``%`` is the same, so the compiled controllers wrap alike.)"""
+    a = (angle + math.pi) % (2 * math.pi)
     if a <= 0:
         a += 2 * math.pi
     return a - math.pi
