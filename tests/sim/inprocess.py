@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import replace
+from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -32,13 +33,16 @@ class Flight:
     largest tilt, the largest distance from the setpoint in the air, the path (every 10 ms)
     and the landed states (EXTENDED_SYS_STATE) in the order they appeared."""
 
-    def __init__(self, start: Vector3 = (0.0, 0.0, 0.0), disturbance: dict | None = None) -> None:
+    def __init__(self, start: Vector3 = (0.0, 0.0, 0.0), disturbance: dict | None = None,
+                 vehicle: Path | None = None) -> None:
         """The vehicle at rest on the ground at ``start`` (paper frame; home is the origin),
-        under ``disturbance`` (a ``[plant.disturbance]`` table; default none)."""
+        under ``disturbance`` (a ``[plant.disturbance]`` table; default none); ``vehicle`` is
+        a vehicle file for both the plant and the autopilot's model (default the scenario's)."""
         plant_cfg = {**SCENARIO.plant, "initial_state": {"position": list(start)}}
         if disturbance is not None:
             plant_cfg["disturbance"] = disturbance
-        scenario = replace(SCENARIO, plant=plant_cfg)
+        scenario = replace(SCENARIO, plant=plant_cfg,
+                           vehicle_path=vehicle or SCENARIO.vehicle_path)
         self.setup = load_setup(scenario)
         self.stack = build_stack(self.setup)
         self.plant = build_plant(scenario)
