@@ -17,7 +17,7 @@ process (:mod:`autopilot.runner`) is MAVLink transport around this object; the i
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from autopilot.battery import Battery, rotor_power
 from autopilot.commander.commander import Commander
@@ -32,8 +32,7 @@ from sitl.common.samples import ActuatorCommand, GpsSample, SensorFrame
 IDLE_FRACTION = 0.1  # armed on the ground: rotors spin slowly (lift far below weight)
 
 
-@dataclass(frozen=True)
-class StepResult:
+class StepResult(NamedTuple):
     command: ActuatorCommand
     signals: tuple[float, ...] | None  # controller's + estimator's; None while idling (not logged)
 

@@ -26,8 +26,7 @@ by name from a scenario or the command line. Example, a hover-thrust-only contro
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.navigation.setpoint import Setpoint
@@ -35,8 +34,7 @@ from autopilot.navigation.setpoint import Setpoint
 Rotors = tuple[float, float, float, float]
 
 
-@dataclass(frozen=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """One control tick's result."""
 
     rotor_speeds: Rotors  # rad/s, each within [0, omega_max] of the controller's model

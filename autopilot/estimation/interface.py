@@ -24,14 +24,14 @@ with a constant 1 cm position offset::
             if s is None:
                 return None
             x, y, z = s.position
-            return replace(s, position=(x + 0.01, y, z))
+            return s._replace(position=(x + 0.01, y, z))
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -39,8 +39,7 @@ from sitl.common.frames import Quaternion, Vector3
 from sitl.common.samples import SensorFrame
 
 
-@dataclass(frozen=True)
-class VehicleEstimate:
+class VehicleEstimate(NamedTuple):
     """The vehicle state the controller uses (paper frame: world NWU, body FLU)."""
 
     time_usec: int

@@ -13,14 +13,12 @@ Example, a hover at 2 m that turns slowly::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 from sitl.common.frames import Vector3
 
 
-@dataclass(frozen=True)
-class Setpoint:
+class Setpoint(NamedTuple):
     position: Vector3  # paper frame (NWU), m
     velocity: Vector3  # m/s
     acceleration: Vector3  # m/s^2

@@ -5,11 +5,15 @@ Everything here is in the project's frame (:mod:`sitl.common.frames`): world NWU
 The plant produces these values, the autopilot consumes them; between two processes
 :mod:`mavlink_link.codec` carries them as MAVLink messages, and in one process
 (:func:`sitl.simulate.simulate`) they are handed over directly.
+
+They are named tuples, immutable and typed like the frozen dataclasses they were, because one of
+each is made at every physics step and a tuple is made several times faster (``_replace`` makes
+a changed copy).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from sitl.common.frames import Quaternion, Vector3
 
@@ -21,8 +25,7 @@ SENSOR_BARO = (1 << 9) | (1 << 11) | (1 << 12)
 SENSOR_ALL = SENSOR_ACCEL | SENSOR_GYRO | SENSOR_MAG | SENSOR_BARO
 
 
-@dataclass(frozen=True)
-class ImuSample:
+class ImuSample(NamedTuple):
     """What HIL_SENSOR carries, in body FLU: specific force, rates, field, barometer."""
 
     time_usec: int
@@ -35,8 +38,7 @@ class ImuSample:
     fields_updated: int = SENSOR_ALL
 
 
-@dataclass(frozen=True)
-class TruthSample:
+class TruthSample(NamedTuple):
     """The true vehicle state: position/velocity (NWU), attitude (FLU->NWU), rates (FLU)."""
 
     time_usec: int
@@ -47,8 +49,7 @@ class TruthSample:
     acceleration: Vector3 = (0.0, 0.0, 0.0)  # world, m/s^2 (HIL_STATE_QUATERNION only)
 
 
-@dataclass(frozen=True)
-class GpsSample:
+class GpsSample(NamedTuple):
     """A GPS fix: geodetic position and NWU velocity."""
 
     time_usec: int
@@ -62,8 +63,7 @@ class GpsSample:
     epv_m: float = 0.4  # vertical, as HIL_GPS epv
 
 
-@dataclass(frozen=True)
-class PoseSample:
+class PoseSample(NamedTuple):
     """A motion-capture pose (ATT_POS_MOCAP on the wire): position (NWU), attitude (FLU->NWU)."""
 
     time_usec: int
@@ -71,8 +71,7 @@ class PoseSample:
     attitude: Quaternion
 
 
-@dataclass(frozen=True)
-class SensorFrame:
+class SensorFrame(NamedTuple):
     """One physics step as the autopilot receives it: the IMU sample that marks the step, the GPS
     fix if one arrives at this step, the ground truth if the plant sends it, and a
     motion-capture pose if one arrives at this step."""
@@ -87,9 +86,11 @@ class SensorFrame:
         return self.imu.time_usec
 
 
-@dataclass(frozen=True)
-class ActuatorCommand:
-    """HIL_ACTUATOR_CONTROLS: rotor i+1 speed as omega_i / omega_max in [0, 1]."""
+class ActuatorCommand(NamedTuple):
+    """HIL_ACTUATOR_CONTROLS: ``rotor_fractions[i]`` drives rotor i + 1 of the vehicle file
+    (its wire order), in [0, 1] of the vehicle's command type: omega_i / omega_max
+    (``rotor_speed_fraction``, the paper vehicle's) or T_i / T_max (``thrust_fraction``, as PX4's
+    mixer outputs; :mod:`sitl.common.airframe`)."""
 
     time_usec: int
     rotor_fractions: tuple[float, float, float, float]

@@ -146,7 +146,7 @@ def _nan_accel(frame: SensorFrame) -> SensorFrame:
     bad = ImuSample(imu.time_usec, (math.nan, 0.0, 9.81), imu.angular_rate, imu.magnetic_field,
                     imu.pressure_hpa, imu.pressure_altitude, imu.temperature,
                     imu.fields_updated)
-    return replace(frame, imu=bad)
+    return frame._replace(imu=bad)
 
 
 class Corrupt:
