@@ -22,13 +22,53 @@ the same order as CPython's.
 
 from __future__ import annotations
 
+import hashlib
 import os
+import shutil
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 ENABLED = os.environ.get("SITL_JIT", "1").strip().lower() not in ("0", "false", "no", "off")
+
+_PACKAGES = Path(__file__).resolve().parents[2]
+# Where kernels live (and what they call): a change to any file here recompiles every kernel.
+KERNEL_SOURCES = ("autopilot/control", "plant", "sitl/common")
+KEPT_CACHES = 3  # cache folders of earlier sources kept beside the current one (branch switches)
+
+
+def sources_fingerprint() -> str:
+    """A hash of every kernel source file. numba's own cache is invalidated only when the file
+    of the cached function changes, not when a kernel it calls (in another file) does: a cached
+    ``hsmo_step`` would keep an old ``observer_step`` compiled in. The cache folder is named by
+    this hash instead, so any edit of a kernel source recompiles."""
+    digest = hashlib.sha256()
+    for folder in KERNEL_SOURCES:
+        for path in sorted((_PACKAGES / folder).glob("*.py")):
+            digest.update(path.name.encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _cache_dir() -> Path:
+    """This source's kernel cache: ``$NUMBA_CACHE_DIR/<hash>`` if the user set one, else
+    ``sitl/common/__pycache__/kernels-<hash>`` (earlier sources' folders beyond KEPT_CACHES are
+    removed)."""
+    user = os.environ.get("NUMBA_CACHE_DIR")
+    if user:
+        return Path(user) / sources_fingerprint()
+    base = Path(__file__).resolve().parent / "__pycache__"
+    here = base / f"kernels-{sources_fingerprint()}"
+    try:
+        old = sorted((p for p in base.glob("kernels-*") if p != here),
+                     key=lambda p: p.stat().st_mtime, reverse=True)
+    except OSError:
+        old = []
+    for stale in old[KEPT_CACHES:]:
+        shutil.rmtree(stale, ignore_errors=True)
+    return here
 
 
 def square(x: float) -> float:
@@ -41,6 +81,8 @@ if ENABLED:
     import numba
     from llvmlite import ir
     from numba.extending import intrinsic, overload
+
+    numba.config.CACHE_DIR = str(_cache_dir())  # type: ignore[attr-defined]
 
     @intrinsic
     def _libm_pow(typingctx, x, y):  # type: ignore[no-untyped-def]  # numba's signature
