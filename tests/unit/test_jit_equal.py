@@ -1,0 +1,116 @@
+"""The compiled kernels (numba) and the same source run by CPython (``SITL_JIT=0``) give the same
+bits (sitl/common/jit.py): the plant's physics (both vehicles, motor lag included) and the HSMO
+controller's tick (composite and traditional, every gain file's settings and the sub-steps, the
+boundary layer and the slew limit) are driven through random inputs, saturation included, once in
+a process with the JIT and once in one without, and every output is compared as hex floats."""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import subprocess
+import sys
+from dataclasses import replace
+
+from autopilot.control.gains import Gains, load_gains
+from autopilot.control.hsmo_controller import HsmoController
+from autopilot.estimation.interface import VehicleEstimate
+from autopilot.navigation.setpoint import Setpoint
+from plant.build import build_plant
+from sitl.common.airframe import load_vehicle
+from sitl.common.frames import quaternion_from_euler
+from sitl.common.samples import ActuatorCommand
+from sitl.common.scenario import load_scenario
+from tests.paths import ROOT
+
+SCENARIO = ROOT / "missions" / "scenarios" / "zhao2020_sec4.toml"
+VEHICLES = ("zhao2020_table1.toml", "px4_quad_x.toml")
+GAINS = ("paper_sec41.toml", "tuned_heading.toml", "applied_inputs.toml", "beyond_paper.toml")
+STEPS = 400
+
+
+def _plant_trace(vehicle: str, rng: random.Random) -> list[float]:
+    """The plant's log rows under random rotor commands (held for a few steps, often at the
+    limits), through the paper's disturbance."""
+    plant = build_plant(load_scenario(SCENARIO), vehicle=ROOT / "missions" / "vehicles" / vehicle)
+    out: list[float] = []
+    fractions = (0.0, 0.0, 0.0, 0.0)
+    for k in range(STEPS):
+        frame = plant.sense(k)
+        if k % 7 == 0:
+            fractions = tuple(min(1.0, max(0.0, rng.uniform(-0.2, 1.2))) for _ in range(4))
+        plant.apply(ActuatorCommand(frame.time_usec, fractions, True))  # type: ignore[arg-type]
+        out.extend(plant.log_row())
+        plant.advance()
+    return out
+
+
+def _controller_trace(gains: Gains, composite: bool, rng: random.Random) -> list[float]:
+    """The controller's rotor speeds and signals for a random walk of estimates and setpoints
+    (large enough errors to saturate the rotors and the tilt limit)."""
+    controller = HsmoController(load_vehicle(ROOT / "missions" / "vehicles" / VEHICLES[0]),
+                                gains, composite=composite, tilt_max=math.radians(60.0))
+    state = [rng.gauss(0.0, 1.0) for _ in range(12)]
+    out: list[float] = []
+    for k in range(STEPS):
+        state = [s + rng.gauss(0.0, 0.05) for s in state]
+        euler = (state[6] * 0.3, state[7] * 0.3, state[8] * 3.0)
+        estimate = VehicleEstimate(k * 1000, tuple(state[0:3]), tuple(state[3:6]),  # type: ignore
+                                   quaternion_from_euler(*euler), euler, tuple(state[9:12]))
+        sp = Setpoint((rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(0, 5)),
+                      (rng.gauss(0, 1), rng.gauss(0, 1), rng.gauss(0, 1)),
+                      (rng.gauss(0, 2), rng.gauss(0, 2), rng.gauss(0, 2)),
+                      rng.uniform(-4.0, 4.0), 0.0)
+        if k == STEPS // 2:
+            controller.reset()  # a landing and a new take-off: the memory starts afresh
+        result = controller.update(k * 1e-3, estimate, sp)
+        out.extend(result.rotor_speeds)
+        out.extend(result.signals)
+    return out
+
+
+def trace() -> list[str]:
+    """Every kernel output of the drives above, as hex floats."""
+    rng = random.Random(20201103)
+    values: list[float] = []
+    for vehicle in VEHICLES:
+        values += _plant_trace(vehicle, rng)
+    gain_sets = [load_gains(ROOT / "missions" / "gains" / g) for g in GAINS]
+    gain_sets.append(replace(Gains(), observer_substeps=3.0, rotor_slew=2000.0,
+                             observer_start="zero", phi=(0.01, 0.02, 0.001)))
+    for gains in gain_sets:
+        for composite in (True, False):
+            values += _controller_trace(gains, composite, rng)  # type: ignore[arg-type]
+    return [float(v).hex() for v in values]
+
+
+def _trace_in(jit: str) -> list[str]:
+    env = dict(os.environ, SITL_JIT=jit)
+    done = subprocess.run(
+        [sys.executable, "-c", "from tests.unit.test_jit_equal import trace; "
+         "print('\\n'.join(trace()))"],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600, check=True)
+    return done.stdout.split()
+
+
+def test_compiled_kernels_equal_python_bit_for_bit() -> None:
+    compiled, python = _trace_in("1"), _trace_in("0")
+    assert len(compiled) == len(python) > 10_000
+    first = next((i for i, (a, b) in enumerate(zip(compiled, python, strict=True)) if a != b),
+                 None)
+    assert first is None, f"value {first}: compiled {compiled[first]} != python {python[first]}"
+
+
+def test_the_two_modes_are_really_two() -> None:
+    """The switch works: a kernel is a numba dispatcher with the JIT and a plain function
+    without (else the test above would compare one mode with itself)."""
+    probe = ("from autopilot.control.hsmo_controller import hsmo_step; "
+             "print(type(hsmo_step).__module__, hasattr(hsmo_step, 'py_func'))")
+    kinds = {}
+    for jit in ("1", "0"):
+        done = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, check=True,
+                              env=dict(os.environ, SITL_JIT=jit), capture_output=True, text=True)
+        kinds[jit] = done.stdout.strip()
+    assert kinds["1"].startswith("numba") and kinds["1"].endswith("True")
+    assert kinds["0"] == "builtins False"
