@@ -262,7 +262,78 @@ def main(argv: list[str] | None = None) -> int:
         print(s.row(floor if s.title.startswith("Pair") else None))
     print(f"\n{scenario.name}, {args.duration:g} s simulated per run, median of {args.runs}; "
           f"{machine()}.")
+    in_process_section(scenario.path, args.runs, args.duration)
     return 0
+
+
+# --- in-process section: the loop with and without the JIT, and the cost of start-up --------
+
+IN_PROCESS_PROBE = """
+import json, sys, time
+started = time.perf_counter()
+import sitl.common.jit as jit
+numba_import = time.perf_counter() - started
+from autopilot.build import build_stack, load_setup
+from plant.build import build_plant
+from sitl.common.scenario import load_scenario
+from sitl.simulate import InProcessAutopilot, simulate
+scenario = load_scenario(sys.argv[1])
+plant = build_plant(scenario)
+stack = build_stack(load_setup(scenario, estimator="truth"))
+port = InProcessAutopilot(stack, wire_rounding=False)
+built = time.perf_counter() - started
+frame = plant.sense(0)
+plant.apply(port.exchange(frame))
+plant.advance()
+first_step = time.perf_counter() - started
+first_step_at = time.time()
+stats = simulate(plant, port, float(sys.argv[2]))
+print(json.dumps({"jit": jit.ENABLED, "numba_import": numba_import, "built": built,
+                  "first_step": first_step, "first_step_at": first_step_at,
+                  "steps": stats.steps, "wall": stats.wall_time, "dt": plant.dt_usec * 1e-6}))
+"""
+
+
+def in_process_section(scenario: Path, runs: int, duration: float) -> None:
+    """The in-process loop (plant model + flight stack, the paper's composite controller, the
+    truth estimator, no logs, no sockets) with the JIT (SITL_JIT=1, kernels loaded from the
+    cache) and without (SITL_JIT=0), each run a fresh process, medians of ``runs``; and start-up
+    per process: interpreter start to the first step flown (the process's wall clock), numba's
+    import, the first step (with the JIT: loading the cached kernels), and the first-ever
+    compile (an empty kernel cache)."""
+    import json
+
+    def probe(jit: str, cache: str | None = None) -> dict[str, float]:
+        env = dict(os.environ, SITL_JIT=jit)
+        if cache is not None:
+            env["NUMBA_CACHE_DIR"] = cache
+        started = time.time()
+        done = subprocess.run([sys.executable, "-c", IN_PROCESS_PROBE, str(scenario),
+                               repr(duration)], cwd=ROOT, env=env, capture_output=True,
+                              text=True, check=True)
+        result: dict[str, float] = json.loads(done.stdout.strip().splitlines()[-1])
+        result["to_first_step"] = result["first_step_at"] - started  # the interpreter's start too
+        return result
+
+    probe("1")  # the kernels compiled and cached, if they are not yet
+    print(f"\nin-process loop: {scenario.name}, {duration:g} s simulated per run, median of "
+          f"{runs} processes\nmachine: {machine()}", flush=True)
+    print("| SITL_JIT | real time (median) | range | us/step | start to first step | numba "
+          "import | first step (kernels loaded) |\n|---|---:|---:|---:|---:|---:|---:|")
+    for jit in ("1", "0"):
+        results = [probe(jit) for _ in range(runs)]
+        rtf = [r["steps"] * r["dt"] / r["wall"] for r in results]
+        med = statistics.median
+        print(f"| {jit} | {med(rtf):.1f}x | {min(rtf):.1f}x-{max(rtf):.1f}x | "
+              f"{1e6 * med(r['wall'] / r['steps'] for r in results):.1f} | "
+              f"{med(r['to_first_step'] for r in results):.2f} s | "
+              f"{med(r['numba_import'] for r in results):.2f} s | "
+              f"{med(r['first_step'] - r['built'] for r in results) * 1e3:.0f} ms |", flush=True)
+    with tempfile.TemporaryDirectory(prefix="kernel-cache-") as empty:
+        fresh = probe("1", cache=empty)
+    print(f"first-ever compile (empty kernel cache): the first step takes "
+          f"{fresh['first_step'] - fresh['built']:.2f} s, process start to first step "
+          f"{fresh['to_first_step']:.2f} s", flush=True)
 
 
 if __name__ == "__main__":
