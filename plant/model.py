@@ -128,6 +128,21 @@ class QuadrotorPlant:
         self._acceleration: Vector3 = (0.0, 0.0, 0.0)
         # the disturbances and wind over the coming step, at t, t + dt/2, t + dt (apply)
         self._external: tuple[External, External, External] | None = None
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Call each physics kernel once, results discarded, so that compiling or loading it
+        (sitl/common/jit.py) happens now and not at the first step: in free-run the plant's
+        clock is running by then."""
+        v, s, dt = self.vehicle, self.body.s, self._dt
+        e = self._externals(0)[0]
+        o0, _, _ = motor_speeds(STOPPED, STOPPED, dt, v.motor_time_constant)
+        w = _wrench_at(o0, v.rotor_model, e)
+        rk4_step(s, dt, self.body.body, w, w, w)
+        derivative(s, self.body.body, w)
+        flight_step(s, dt, self.body.body, v.rotor_model, STOPPED, STOPPED, v.motor_time_constant,
+                    e, e, e)
+        wrench_kernel(*STOPPED, v.rotor_model)
 
     @property
     def time_usec(self) -> int:

@@ -277,6 +277,7 @@ from autopilot.build import build_stack, load_setup
 from plant.build import build_plant
 from sitl.common.scenario import load_scenario
 from sitl.simulate import InProcessAutopilot, simulate
+imported = time.perf_counter() - started
 scenario = load_scenario(sys.argv[1])
 plant = build_plant(scenario)
 stack = build_stack(load_setup(scenario, estimator="truth"))
@@ -288,7 +289,8 @@ plant.advance()
 first_step = time.perf_counter() - started
 first_step_at = time.time()
 stats = simulate(plant, port, float(sys.argv[2]))
-print(json.dumps({"jit": jit.ENABLED, "numba_import": numba_import, "built": built,
+print(json.dumps({"jit": jit.ENABLED, "numba_import": numba_import, "imported": imported,
+                  "built": built,
                   "first_step": first_step, "first_step_at": first_step_at,
                   "steps": stats.steps, "wall": stats.wall_time, "dt": plant.dt_usec * 1e-6}))
 """
@@ -299,8 +301,8 @@ def in_process_section(scenario: Path, runs: int, duration: float) -> None:
     truth estimator, no logs, no sockets) with the JIT (SITL_JIT=1, kernels loaded from the
     cache) and without (SITL_JIT=0), each run a fresh process, medians of ``runs``; and start-up
     per process: interpreter start to the first step flown (the process's wall clock), numba's
-    import, the first step (with the JIT: loading the cached kernels), and the first-ever
-    compile (an empty kernel cache)."""
+    import, building the plant and the flight stack (with the JIT this loads the cached kernels:
+    each is called once there), and the first-ever compile (an empty kernel cache)."""
     import json
 
     def probe(jit: str, cache: str | None = None) -> dict[str, float]:
@@ -319,7 +321,7 @@ def in_process_section(scenario: Path, runs: int, duration: float) -> None:
     print(f"\nin-process loop: {scenario.name}, {duration:g} s simulated per run, median of "
           f"{runs} processes\nmachine: {machine()}", flush=True)
     print("| SITL_JIT | real time (median) | range | us/step | start to first step | numba "
-          "import | first step (kernels loaded) |\n|---|---:|---:|---:|---:|---:|---:|")
+          "import | building plant and stack |\n|---|---:|---:|---:|---:|---:|---:|")
     for jit in ("1", "0"):
         results = [probe(jit) for _ in range(runs)]
         rtf = [r["steps"] * r["dt"] / r["wall"] for r in results]
@@ -328,11 +330,11 @@ def in_process_section(scenario: Path, runs: int, duration: float) -> None:
               f"{1e6 * med(r['wall'] / r['steps'] for r in results):.1f} | "
               f"{med(r['to_first_step'] for r in results):.2f} s | "
               f"{med(r['numba_import'] for r in results):.2f} s | "
-              f"{med(r['first_step'] - r['built'] for r in results) * 1e3:.0f} ms |", flush=True)
+              f"{med(r['built'] - r['imported'] for r in results) * 1e3:.0f} ms |", flush=True)
     with tempfile.TemporaryDirectory(prefix="kernel-cache-") as empty:
         fresh = probe("1", cache=empty)
-    print(f"first-ever compile (empty kernel cache): the first step takes "
-          f"{fresh['first_step'] - fresh['built']:.2f} s, process start to first step "
+    print(f"first-ever compile (empty kernel cache): building plant and stack takes "
+          f"{fresh['built'] - fresh['imported']:.2f} s, process start to first step "
           f"{fresh['to_first_step']:.2f} s", flush=True)
 
 

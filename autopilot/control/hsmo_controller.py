@@ -224,6 +224,15 @@ class HsmoController:
                       vehicle.mixer, vehicle.rotor_model)
         self.gains = gains
         self.memory: Memory = FRESH
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """One tick on a vehicle at rest, forgotten at once: compiling or loading the kernel
+        (sitl/common/jit.py) happens here, before the autopilot answers its first step."""
+        zero = (0.0, 0.0, 0.0)
+        rest = VehicleEstimate(0, zero, zero, (1.0, 0.0, 0.0, 0.0), zero, zero)
+        self.update(0.0, rest, Setpoint(zero, zero, zero, 0.0, 0.0))
+        self.memory = FRESH
 
     @property
     def name(self) -> str:

@@ -20,13 +20,13 @@ numba is compiled with fastmath off, so the other operations (``+ - * /``, ``sqr
 the same order as CPython's.
 
 What it costs at start-up, per process (``scripts/benchmark.py``'s in-process section, 2-vCPU
-AMD EPYC, Python 3.11, numba 0.68; quieter / loaded machine): importing numba 0.13 / 0.28 s,
-loading the cached kernels at the first step 0.11 / 0.20 s, so 0.52 / 1.01 s from the
-interpreter's start to the first step against 0.36 / 0.70 s with ``SITL_JIT=0`` (numba imports
-numpy, which the rest then finds loaded). The first-ever compile, once per change of the kernel
-sources, makes the first step take 2.9 / 6.2 s. In exchange a step of the in-process loop costs
-22.7 instead of 49.5 us (quieter), so the JIT pays for itself after about 6 simulated seconds at
-1 kHz; it is on by default.
+AMD EPYC, Python 3.11, numba 0.68; quiet / loaded machine): importing numba 0.15 / 0.28 s,
+loading the cached kernels 0.11 / 0.20 s (the plant and the HSMO controller call their kernels
+once when they are built, so this happens before a free-running plant's clock starts), so 0.56 /
+1.01 s from the interpreter's start to the first step against 0.35 / 0.70 s with ``SITL_JIT=0``.
+The first-ever compile, once per change of the kernel sources, takes 3.2 / 6.2 s. In exchange a
+step of the in-process loop costs 21.9 instead of 49.4 us (quiet), so the JIT pays for itself
+after about 8 simulated seconds at 1 kHz; it is on by default.
 
 The compiled kernels are cached in ``__pycache__/kernels-<hash>`` next to this file, the hash
 of every kernel source (:func:`sources_fingerprint`): numba itself only notices a change of the
