@@ -55,6 +55,7 @@ class Simulation:
         self.log = log
         self.k = 0  # the next step to fly
         self.last_command: ActuatorCommand | None = None
+        plant.warm_up()  # the physics kernels loaded (or compiled) before the first step
 
     @property
     def time(self) -> float:

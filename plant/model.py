@@ -51,6 +51,8 @@ class PlantModel(Protocol):
 
     def log_row(self) -> tuple[float, ...]: ...
 
+    def warm_up(self) -> None: ...
+
 
 # Disturbance force and torque and the wind at one instant: 9 floats (F_d, tau_d, wind).
 External = tuple[float, ...]
@@ -128,12 +130,12 @@ class QuadrotorPlant:
         self._acceleration: Vector3 = (0.0, 0.0, 0.0)
         # the disturbances and wind over the coming step, at t, t + dt/2, t + dt (apply)
         self._external: tuple[External, External, External] | None = None
-        self._warm_up()
 
-    def _warm_up(self) -> None:
+    def warm_up(self) -> None:
         """Call each physics kernel once, results discarded, so that compiling or loading it
-        (sitl/common/jit.py) happens now and not at the first step: in free-run the plant's
-        clock is running by then."""
+        (sitl/common/jit.py) happens before the loop's first step (in free-run the plant's clock
+        is running by then); the loop calls it. Building a plant only to check a scenario's
+        files (``sitl fly`` does) costs no compile."""
         v, s, dt = self.vehicle, self.body.s, self._dt
         e = self._externals(0)[0]
         o0, _, _ = motor_speeds(STOPPED, STOPPED, dt, v.motor_time_constant)

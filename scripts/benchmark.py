@@ -272,27 +272,29 @@ IN_PROCESS_PROBE = """
 import json, sys, time
 started = time.perf_counter()
 import sitl.common.jit as jit
+if jit.ENABLED:
+    import numba  # what the first kernel call imports (sitl/common/jit.py), timed here
 numba_import = time.perf_counter() - started
 from autopilot.build import build_stack, load_setup
 from plant.build import build_plant
 from sitl.common.scenario import load_scenario
-from sitl.simulate import InProcessAutopilot, simulate
+from sitl.simulate import InProcessAutopilot, Simulation
 imported = time.perf_counter() - started
 scenario = load_scenario(sys.argv[1])
 plant = build_plant(scenario)
 stack = build_stack(load_setup(scenario, estimator="truth"))
-port = InProcessAutopilot(stack, wire_rounding=False)
+sim = Simulation(plant, InProcessAutopilot(stack, wire_rounding=False))
 built = time.perf_counter() - started
-frame = plant.sense(0)
-plant.apply(port.exchange(frame))
-plant.advance()
+sim.step()
 first_step = time.perf_counter() - started
 first_step_at = time.time()
-stats = simulate(plant, port, float(sys.argv[2]))
+steps = int(round(float(sys.argv[2]) * 1e6 / plant.dt_usec))
+loop_started = time.perf_counter()
+sim.run(steps * plant.dt_usec * 1e-6)
+wall = time.perf_counter() - loop_started
 print(json.dumps({"jit": jit.ENABLED, "numba_import": numba_import, "imported": imported,
-                  "built": built,
-                  "first_step": first_step, "first_step_at": first_step_at,
-                  "steps": stats.steps, "wall": stats.wall_time, "dt": plant.dt_usec * 1e-6}))
+                  "built": built, "first_step": first_step, "first_step_at": first_step_at,
+                  "steps": steps, "wall": wall, "dt": plant.dt_usec * 1e-6}))
 """
 
 
@@ -301,8 +303,9 @@ def in_process_section(scenario: Path, runs: int, duration: float) -> None:
     truth estimator, no logs, no sockets) with the JIT (SITL_JIT=1, kernels loaded from the
     cache) and without (SITL_JIT=0), each run a fresh process, medians of ``runs``; and start-up
     per process: interpreter start to the first step flown (the process's wall clock), numba's
-    import, building the plant and the flight stack (with the JIT this loads the cached kernels:
-    each is called once there), and the first-ever compile (an empty kernel cache)."""
+    import, building the plant, the flight stack and the loop (with the JIT this loads the
+    cached kernels: the controller and the loop call each once), and the first-ever compile (an
+    empty kernel cache)."""
     import json
 
     def probe(jit: str, cache: str | None = None) -> dict[str, float]:
@@ -321,7 +324,7 @@ def in_process_section(scenario: Path, runs: int, duration: float) -> None:
     print(f"\nin-process loop: {scenario.name}, {duration:g} s simulated per run, median of "
           f"{runs} processes\nmachine: {machine()}", flush=True)
     print("| SITL_JIT | real time (median) | range | us/step | start to first step | numba "
-          "import | building plant and stack |\n|---|---:|---:|---:|---:|---:|---:|")
+          "import | building plant, stack and loop |\n|---|---:|---:|---:|---:|---:|---:|")
     for jit in ("1", "0"):
         results = [probe(jit) for _ in range(runs)]
         rtf = [r["steps"] * r["dt"] / r["wall"] for r in results]
@@ -333,7 +336,7 @@ def in_process_section(scenario: Path, runs: int, duration: float) -> None:
               f"{med(r['built'] - r['imported'] for r in results) * 1e3:.0f} ms |", flush=True)
     with tempfile.TemporaryDirectory(prefix="kernel-cache-") as empty:
         fresh = probe("1", cache=empty)
-    print(f"first-ever compile (empty kernel cache): building plant and stack takes "
+    print(f"first-ever compile (empty kernel cache): building plant, stack and loop takes "
           f"{fresh['built'] - fresh['imported']:.2f} s, process start to first step "
           f"{fresh['to_first_step']:.2f} s", flush=True)
 

@@ -19,14 +19,19 @@ numba is compiled with fastmath off, so the other operations (``+ - * /``, ``sqr
 ``atan2``, ``pow`` with a non-constant exponent, float ``%``) are the same IEEE operations in
 the same order as CPython's.
 
-What it costs at start-up, per process (``scripts/benchmark.py``'s in-process section, 2-vCPU
-AMD EPYC, Python 3.11, numba 0.68; quiet / loaded machine): importing numba 0.15 / 0.28 s,
-loading the cached kernels 0.11 / 0.20 s (the plant and the HSMO controller call their kernels
-once when they are built, so this happens before a free-running plant's clock starts), so 0.56 /
-1.01 s from the interpreter's start to the first step against 0.35 / 0.70 s with ``SITL_JIT=0``.
-The first-ever compile, once per change of the kernel sources, takes 3.2 / 6.2 s. In exchange a
-step of the in-process loop costs 21.9 instead of 49.4 us (quiet), so the JIT pays for itself
-after about 8 simulated seconds at 1 kHz; it is on by default.
+numba is imported at the first call of a kernel, not at import: a process that never steps a
+vehicle (``sitl fly``'s parent, which only checks the files, ``sitl report``, the ground-station
+tools) does not pay for it. The HSMO controller (when built) and the simulation loop (when it
+starts, :class:`plant.loop.Simulation`) call their kernels once, so that loading or compiling
+them happens before the first step, not while a free-running plant's clock runs.
+
+What it costs at start-up, per process that flies (``scripts/benchmark.py``'s in-process
+section, 2-vCPU AMD EPYC, Python 3.11, numba 0.68; quiet / loaded machine): importing numba
+0.15 / 0.28 s, loading the cached kernels 0.11 / 0.20 s, so 0.56 / 1.01 s from the
+interpreter's start to the first step against 0.35 / 0.70 s with ``SITL_JIT=0``. The first-ever
+compile, once per change of the kernel sources, takes 3.2 / 6.2 s. In exchange a step of the
+in-process loop costs 21.9 instead of 49.4 us (quiet), so the JIT pays for itself after about 8
+simulated seconds at 1 kHz; it is on by default.
 
 The compiled kernels are cached in ``__pycache__/kernels-<hash>`` next to this file, the hash
 of every kernel source (:func:`sources_fingerprint`): numba itself only notices a change of the
@@ -38,6 +43,7 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -90,7 +96,16 @@ def square(x: float) -> float:
     return x ** 2
 
 
-if ENABLED:
+_numba: Any = None  # the numba module, once a kernel has been called (with the JIT on)
+
+
+def _start_numba() -> Any:
+    """Import numba (0.15-0.3 s) and teach it :func:`square` as libm ``pow``. Done at the first
+    call of a kernel, not at import: a process that never steps a vehicle (``sitl fly``'s parent,
+    ``sitl report``, ``sitl paper-table``) does not pay for it."""
+    global _numba
+    if _numba is not None:
+        return _numba
     import numba
     from llvmlite import ir
     from numba.extending import intrinsic, overload
@@ -118,15 +133,59 @@ if ENABLED:
     def _square_compiled(x):  # type: ignore[no-untyped-def]  # numba's overload signature
         return lambda x: _libm_pow(x, 2.0)
 
-    def kernel(function: F) -> F:
-        """Compile ``function`` with numba (nopython, fastmath off, cached on disk)."""
-        return numba.njit(cache=True, fastmath=False)(function)  # type: ignore[return-value]
+    _numba = numba
+    return numba
 
-else:
 
-    def kernel(function: F) -> F:
-        """``SITL_JIT=0``: the kernel runs as written, in CPython."""
+class _Kernel:
+    """A kernel before numba is started: the first call of any kernel starts numba, makes every
+    kernel a numba dispatcher (nopython, fastmath off, cached on disk) and puts the dispatchers
+    in place of these stand-ins in every module's namespace, so that kernels calling kernels
+    compile and later calls go straight to numba."""
+
+    made: list[_Kernel] = []
+
+    def __init__(self, function: Callable[..., Any]) -> None:
+        self.py_func = function
+        self.dispatcher: Any = None
+        self.__name__ = function.__name__
+        self.__doc__ = function.__doc__
+        self.__wrapped__ = function
+        _Kernel.made.append(self)
+
+    def compiled(self) -> Any:
+        if self.dispatcher is None:
+            self.dispatcher = _numba.njit(cache=True, fastmath=False)(self.py_func)
+        return self.dispatcher
+
+    def __call__(self, *args: Any) -> Any:
+        if _numba is None:
+            _start_numba()
+            _swap_in_dispatchers()
+        return self.compiled()(*args)
+
+
+def _swap_in_dispatchers() -> None:
+    """Every module attribute that is a :class:`_Kernel` becomes its numba dispatcher."""
+    for kernel_ in _Kernel.made:
+        kernel_.compiled()
+    for module in list(sys.modules.values()):
+        namespace = getattr(module, "__dict__", None)
+        if not isinstance(namespace, dict):
+            continue
+        for name, value in list(namespace.items()):
+            if type(value) is _Kernel:
+                namespace[name] = value.dispatcher
+
+
+def kernel(function: F) -> F:
+    """With the JIT (the default): ``function`` compiled by numba when a kernel is first called
+    (:class:`_Kernel`); with ``SITL_JIT=0`` the function itself, run by CPython."""
+    if not ENABLED:
         return function
+    if _numba is not None:
+        return _numba.njit(cache=True, fastmath=False)(function)  # type: ignore[no-any-return]
+    return _Kernel(function)  # type: ignore[return-value]
 
 
 def python_version(function: Callable[..., Any]) -> Callable[..., Any]:

@@ -103,10 +103,14 @@ def test_compiled_kernels_equal_python_bit_for_bit() -> None:
 
 
 def test_the_two_modes_are_really_two() -> None:
-    """The switch works: a kernel is a numba dispatcher with the JIT and a plain function
-    without (else the test above would compare one mode with itself)."""
-    probe = ("from autopilot.control.hsmo_controller import hsmo_step; "
-             "print(type(hsmo_step).__module__, hasattr(hsmo_step, 'py_func'))")
+    """The switch works: once a kernel has been called, it is a numba dispatcher with the JIT
+    and the plain function without, numba not even imported (else the test above would compare
+    one mode with itself)."""
+    probe = ("import sys, autopilot.control.hsmo_controller as hc; "
+             "from tests.unit.test_jit_equal import _controller_trace; import random; "
+             "from autopilot.control.gains import Gains; "
+             "_controller_trace(Gains(), True, random.Random(1)); "
+             "print(type(hc.hsmo_step).__module__, 'numba' in sys.modules)")
     kinds = {}
     for jit in ("1", "0"):
         done = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, check=True,
