@@ -8,7 +8,7 @@ import math
 from collections.abc import Sequence
 
 from sitl.common.frames import Vector3
-from sitl.common.jit import kernel
+from sitl.common.jit import hypot, kernel
 
 
 @kernel
@@ -45,7 +45,7 @@ def limit_tilt(a_u: Vector3, gravity: float, tilt_max: float,
     taken as that floor, as :func:`attitude_reference` does.)"""
     ax, ay, az = a_u
     vertical = max(az + gravity, min_vertical * gravity)
-    horizontal = math.sqrt(ax * ax + ay * ay)  # not math.hypot: the same in CPython and numba
+    horizontal = hypot(ax, ay)  # CPython's math.hypot, also when compiled (sitl/common/jit.py)
     allowed = vertical * math.tan(tilt_max)
     if horizontal <= allowed:
         return a_u

@@ -13,7 +13,8 @@ compiled flight is today's flight exactly:
 
 * ``x ** 2``: CPython calls libm ``pow`` (not always ``x * x``), numba multiplies. Kernels call
   :func:`square`, which is libm ``pow`` in both.
-* ``math.hypot``: CPython 3.11 has its own algorithm. Kernels use ``sqrt(x * x + y * y)``.
+* ``math.hypot``: CPython 3.11 has its own algorithm, libm another. Kernels call :func:`hypot`,
+  CPython's algorithm written out.
 
 numba is compiled with fastmath off, so the other operations (``+ - * /``, ``sqrt``, ``sin``,
 ``atan2``, ``pow`` with a non-constant exponent, float ``%``) are the same IEEE operations in
@@ -42,6 +43,7 @@ cached function's own file.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import shutil
 import sys
@@ -193,3 +195,57 @@ def python_version(function: Callable[..., Any]) -> Callable[..., Any]:
     """The uncompiled source of a kernel (itself when the JIT is off), for tests that hold the
     two equal."""
     return getattr(function, "py_func", function)
+
+
+@kernel
+def _two_product(x: float, y: float) -> tuple[float, float]:
+    """x * y as hi + lo exactly (Dekker's split: the same hi and lo as an fma gives)."""
+    c = 134217729.0  # 2**27 + 1
+    t = c * x
+    hx = t - (t - x)
+    tx = x - hx
+    t = c * y
+    hy = t - (t - y)
+    ty = y - hy
+    hi = x * y
+    return hi, (((hx * hy - hi) + hx * ty) + tx * hy) + tx * ty
+
+
+@kernel
+def _fast_two_sum(a: float, b: float) -> tuple[float, float]:
+    """a + b as hi + lo exactly, for |a| >= |b|."""
+    hi = a + b
+    return hi, b - (hi - a)
+
+
+@kernel
+def hypot(x: float, y: float) -> float:
+    """``math.hypot(x, y)`` as CPython 3.10+ computes it (Modules/mathmodule.c, vector_norm:
+    power-of-two scaling, exact squares, compensated sum, a corrected square root), so that a
+    kernel gives the same bits compiled and in CPython; libm's ``hypot``, which numba calls,
+    rounds differently now and then. Subnormal inputs (below 2**-1022) take a plain square root."""
+    x, y = abs(x), abs(y)
+    if math.isinf(x) or math.isinf(y):
+        return math.inf
+    if math.isnan(x) or math.isnan(y):
+        return math.nan
+    top = x if x > y else y
+    if top == 0.0:
+        return top
+    exponent = math.frexp(top)[1]
+    if exponent < -1021:
+        return math.sqrt(x * x + y * y)
+    scale = math.ldexp(1.0, -exponent)
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for v in (x * scale, y * scale):
+        hi, lo = _two_product(v, v)
+        csum, low = _fast_two_sum(csum, hi)
+        frac1 += lo
+        frac2 += low
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _two_product(-h, h)
+    csum, low = _fast_two_sum(csum, hi)
+    frac1 += lo
+    frac2 += low
+    h += (csum - 1.0 + (frac1 + frac2)) / (2.0 * h)
+    return h / scale

@@ -20,6 +20,7 @@ from autopilot.navigation.setpoint import Setpoint
 from plant.build import build_plant
 from sitl.common.airframe import load_vehicle
 from sitl.common.frames import quaternion_from_euler
+from sitl.common.jit import hypot
 from sitl.common.samples import ActuatorCommand
 from sitl.common.scenario import load_scenario
 from tests.paths import ROOT
@@ -82,7 +83,26 @@ def trace() -> list[str]:
     for gains in gain_sets:
         for composite in (True, False):
             values += _controller_trace(gains, composite, rng)  # type: ignore[arg-type]
+    values += [hypot(x, y) for x, y in _hypot_inputs(rng)]
     return [float(v).hex() for v in values]
+
+
+def _hypot_inputs(rng: random.Random, n: int = 20_000) -> list[tuple[float, float]]:
+    out = []
+    for _ in range(n):
+        e = rng.choice((0, 0, 1, 3, -3, 10, -10, 100, -100, 300, -300))
+        out.append((rng.uniform(-1, 1) * 10.0**e,
+                    rng.uniform(-1, 1) * 10.0 ** (e + rng.choice((0, 0, 1, -1, 5)))))
+    return out + [(0.0, 0.0), (3.0, 4.0), (math.inf, math.nan), (math.nan, 1.0), (-0.0, 2.0)]
+
+
+def test_hypot_is_cpythons() -> None:
+    """The kernels' hypot (the tilt limit's) is CPython's math.hypot bit for bit: libm's,
+    which numba would call, is not (it changed the traditional controller's flight with
+    beyond_paper.toml at t = 0.573 s, where the tilt limit binds)."""
+    for x, y in _hypot_inputs(random.Random(7)):
+        got, want = hypot(x, y), math.hypot(x, y)
+        assert got == want or (math.isnan(got) and math.isnan(want)), (x, y, got, want)
 
 
 def _trace_in(jit: str) -> list[str]:
