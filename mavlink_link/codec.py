@@ -1,20 +1,21 @@
-"""The HIL message codec: typed samples in the project frame <-> MAVLink messages in NED/FRD.
+"""The HIL message codec: typed samples in the project frame <-> MAVLink payloads in NED/FRD.
 
 This is the MAVLink boundary of the simulator link (DESIGN.md, "The simulator link"). Vector
 and attitude flips go through :mod:`sitl.common.frames`; nothing else in the project converts
-frames for this link.
+frames for this link. Each per-step message is one precompiled ``struct`` call on the
+dialect's wire format (:mod:`mavlink_link.wire` frames it), because the link sends these every
+physics step; the bytes are pymavlink's (``tests/unit/test_wire.py``).
 
-Per physics step the plant sends one datagram: ODOMETRY and HIL_STATE_QUATERNION (ground
-truth, unless the plant is told not to send it), HIL_GPS when a fix arrives, ATT_POS_MOCAP when
-a motion-capture pose arrives (PX4's mocap input), and HIL_SENSOR last (it marks the step).
-ODOMETRY is there because HIL_STATE_QUATERNION carries position as integer 1e-7 degrees
-(about 1.1 cm) and velocity as integer cm/s: too coarse for the millimetre steady-state errors
-the paper reports, so the truth estimator reads the float32 ODOMETRY (local NED, as PX4's
-external-vision input).
+Per sensor step the plant sends one datagram (:class:`FrameEncoder`): ODOMETRY (ground truth,
+float32, for the truth estimator) and HIL_STATE_QUATERNION (ground truth in PX4's integer
+units) when asked for, HIL_GPS when a fix arrives, ATT_POS_MOCAP when a motion-capture pose
+arrives (PX4's mocap input), and HIL_SENSOR last (it marks the step). ODOMETRY is there because
+HIL_STATE_QUATERNION carries position as integer 1e-7 degrees (about 1.1 cm) and velocity as
+integer cm/s: too coarse for the millimetre steady-state errors the paper reports.
 
 :func:`as_received` gives a frame exactly as the far side decodes it (float32 and integer
 rounding included), so the in-process loop can fly the same numbers as the pair without
-packing a message; a unit test holds it to the real encode/decode round trip.
+packing a message; a unit test holds it to the encode/decode round trip.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from collections.abc import Sequence
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from mavlink_link.wire import Framer, MessageType, Received, fields
 from sitl.common.frames import Home, flip, flip_quaternion
 from sitl.common.samples import (
     ActuatorCommand,
@@ -35,62 +37,71 @@ from sitl.common.samples import (
     TruthSample,
 )
 
-_NAN_COVARIANCE = [math.nan] + [0.0] * 20  # MAVLink: first element NaN = covariance unknown
+HIL_SENSOR = MessageType.of(mavlink.MAVLink_hil_sensor_message)
+ODOMETRY = MessageType.of(mavlink.MAVLink_odometry_message)
+HIL_STATE_QUATERNION = MessageType.of(mavlink.MAVLink_hil_state_quaternion_message)
+HIL_GPS = MessageType.of(mavlink.MAVLink_hil_gps_message)
+ATT_POS_MOCAP = MessageType.of(mavlink.MAVLink_att_pos_mocap_message)
+HIL_ACTUATOR_CONTROLS = MessageType.of(mavlink.MAVLink_hil_actuator_controls_message)
+HEARTBEAT = MessageType.of(mavlink.MAVLink_heartbeat_message)
+
+_NAN_COVARIANCE = (math.nan,) + (0.0,) * 20  # MAVLink: first element NaN = covariance unknown
+# ODOMETRY after its 14 varying fields: covariances unknown, local NED, as PX4's vision input
+_ODOMETRY_HEAD = struct.Struct("<Q13f")
+_ODOMETRY_TAIL = struct.pack("<21f21fBBBBb", *_NAN_COVARIANCE, *_NAN_COVARIANCE,
+                             mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED, 0,
+                             mavlink.MAV_ESTIMATOR_TYPE_NAIVE, 100)
+_MOCAP_HEAD = struct.Struct("<Q7f")
+_MOCAP_TAIL = struct.pack("<21f", *_NAN_COVARIANCE)
+_CONTROLS_HEAD = struct.Struct("<QQ4f")  # time, flags, controls 1-4 ...
+_CONTROLS_TAIL = struct.Struct("<12fB")  # ... controls 5-16 (zero), mode
 _F32 = struct.Struct("<f")
+ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # 128, in HIL_ACTUATOR_CONTROLS.mode and base_mode
+LOCKSTEP = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 
 
-def encode_imu(s: ImuSample) -> mavlink.MAVLink_message:
+def encode_imu(s: ImuSample, offset_usec: int = 0) -> bytes:
     f, w, m = flip(s.specific_force), flip(s.angular_rate), flip(s.magnetic_field)
-    return mavlink.MAVLink_hil_sensor_message(
-        s.time_usec, f[0], f[1], f[2], w[0], w[1], w[2], m[0], m[1], m[2],
-        s.pressure_hpa, 0.0, s.pressure_altitude, s.temperature, s.fields_updated, 0,
-    )
+    return HIL_SENSOR.payload.pack(
+        s.time_usec + offset_usec, f[0], f[1], f[2], w[0], w[1], w[2], m[0], m[1], m[2],
+        s.pressure_hpa, 0.0, s.pressure_altitude, s.temperature, s.fields_updated, 0)
 
 
-def decode_imu(msg: mavlink.MAVLink_hil_sensor_message) -> ImuSample:
-    return ImuSample(
-        msg.time_usec,
-        flip((msg.xacc, msg.yacc, msg.zacc)),
-        flip((msg.xgyro, msg.ygyro, msg.zgyro)),
-        flip((msg.xmag, msg.ymag, msg.zmag)),
-        msg.abs_pressure, msg.pressure_alt, msg.temperature, msg.fields_updated,
-    )
+def decode_imu(payload: bytes, offset_usec: int = 0) -> ImuSample:
+    (t, xa, ya, za, xg, yg, zg, xm, ym, zm, pressure, _, altitude, temperature, updated,
+     _) = fields(HIL_SENSOR, payload)
+    return ImuSample(t - offset_usec, flip((xa, ya, za)), flip((xg, yg, zg)), flip((xm, ym, zm)),
+                     pressure, altitude, temperature, updated)
 
 
-def encode_odometry(s: TruthSample) -> mavlink.MAVLink_message:
+def encode_odometry(s: TruthSample, offset_usec: int = 0) -> bytes:
     p, v, w = flip(s.position), flip(s.velocity), flip(s.angular_rate)
-    return mavlink.MAVLink_odometry_message(
-        s.time_usec, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED,
-        p[0], p[1], p[2], flip_quaternion(s.attitude), v[0], v[1], v[2], w[0], w[1], w[2],
-        _NAN_COVARIANCE, _NAN_COVARIANCE, 0, mavlink.MAV_ESTIMATOR_TYPE_NAIVE, 100,
-    )
+    q = flip_quaternion(s.attitude)
+    return _ODOMETRY_HEAD.pack(s.time_usec + offset_usec, p[0], p[1], p[2], q[0], q[1], q[2],
+                               q[3], v[0], v[1], v[2], w[0], w[1], w[2]) + _ODOMETRY_TAIL
 
 
-def decode_odometry(msg: mavlink.MAVLink_odometry_message) -> TruthSample:
-    return TruthSample(
-        msg.time_usec,
-        flip((msg.x, msg.y, msg.z)),
-        flip((msg.vx, msg.vy, msg.vz)),
-        flip_quaternion(msg.q),
-        flip((msg.rollspeed, msg.pitchspeed, msg.yawspeed)),
-    )
+def decode_odometry(payload: bytes, offset_usec: int = 0) -> TruthSample:
+    f = fields(ODOMETRY, payload)
+    return TruthSample(f[0] - offset_usec, flip(f[1:4]), flip(f[8:11]), flip_quaternion(f[4:8]),
+                       flip(f[11:14]))
 
 
 def _clamp_int16(value: float) -> int:
     return max(-32768, min(32767, int(round(value))))
 
 
-def encode_state_quaternion(s: TruthSample, home: Home) -> mavlink.MAVLink_message:
+def encode_state_quaternion(s: TruthSample, home: Home, offset_usec: int = 0) -> bytes:
     """HIL_STATE_QUATERNION: the ground truth PX4 simulators send, in its integer units."""
     lat, lon, alt = home.to_geodetic_linear(s.position)
     v, w, a = flip(s.velocity), flip(s.angular_rate), flip(s.acceleration)
-    return mavlink.MAVLink_hil_state_quaternion_message(
-        s.time_usec, flip_quaternion(s.attitude), w[0], w[1], w[2],
+    q = flip_quaternion(s.attitude)
+    return HIL_STATE_QUATERNION.payload.pack(
+        s.time_usec + offset_usec, q[0], q[1], q[2], q[3], w[0], w[1], w[2],
         int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
-        _clamp_int16(v[0] * 100), _clamp_int16(v[1] * 100), _clamp_int16(v[2] * 100),
-        0, 0, _clamp_int16(a[0] / 9.80665 * 1000), _clamp_int16(a[1] / 9.80665 * 1000),
-        _clamp_int16(a[2] / 9.80665 * 1000),
-    )
+        _clamp_int16(v[0] * 100), _clamp_int16(v[1] * 100), _clamp_int16(v[2] * 100), 0, 0,
+        _clamp_int16(a[0] / 9.80665 * 1000), _clamp_int16(a[1] / 9.80665 * 1000),
+        _clamp_int16(a[2] / 9.80665 * 1000))
 
 
 def _dop_cm(metres: float) -> int:
@@ -102,65 +113,99 @@ def _dop_m(cm: int) -> float:
     return math.nan if cm == 65535 else cm * 0.01
 
 
-def encode_gps(s: GpsSample) -> mavlink.MAVLink_message:
+def encode_gps(s: GpsSample, offset_usec: int = 0) -> bytes:
     vn, ve, vd = flip(s.velocity)
     speed = math.hypot(vn, ve)
     cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100)) if speed > 0.05 else 65535
-    return mavlink.MAVLink_hil_gps_message(
-        s.time_usec, s.fix_type, int(round(s.lat_deg * 1e7)), int(round(s.lon_deg * 1e7)),
+    return HIL_GPS.payload.pack(
+        s.time_usec + offset_usec, int(round(s.lat_deg * 1e7)), int(round(s.lon_deg * 1e7)),
         int(round(s.alt_m * 1000)), _dop_cm(s.eph_m), _dop_cm(s.epv_m), int(round(speed * 100)),
-        _clamp_int16(vn * 100), _clamp_int16(ve * 100), _clamp_int16(vd * 100), cog,
-        s.satellites, 0, 0,
-    )
+        _clamp_int16(vn * 100), _clamp_int16(ve * 100), _clamp_int16(vd * 100), cog, s.fix_type,
+        s.satellites, 0, 0)
 
 
-def decode_gps(msg: mavlink.MAVLink_hil_gps_message) -> GpsSample:
-    return GpsSample(
-        msg.time_usec, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3,
-        flip((msg.vn * 0.01, msg.ve * 0.01, msg.vd * 0.01)), msg.satellites_visible,
-        msg.fix_type, _dop_m(msg.eph), _dop_m(msg.epv),
-    )
+def decode_gps(payload: bytes, offset_usec: int = 0) -> GpsSample:
+    (t, lat, lon, alt, eph, epv, _, vn, ve, vd, _, fix_type, satellites, _,
+     _) = fields(HIL_GPS, payload)
+    return GpsSample(t - offset_usec, lat * 1e-7, lon * 1e-7, alt * 1e-3,
+                     flip((vn * 0.01, ve * 0.01, vd * 0.01)), satellites, fix_type, _dop_m(eph),
+                     _dop_m(epv))
 
 
-def encode_mocap(s: PoseSample) -> mavlink.MAVLink_message:
+def encode_mocap(s: PoseSample, offset_usec: int = 0) -> bytes:
     """ATT_POS_MOCAP: the pose a motion-capture system gives PX4 (local NED, FRD->NED)."""
     x, y, z = flip(s.position)
-    return mavlink.MAVLink_att_pos_mocap_message(s.time_usec, flip_quaternion(s.attitude),
-                                                 x, y, z, _NAN_COVARIANCE)
+    q = flip_quaternion(s.attitude)
+    return _MOCAP_HEAD.pack(s.time_usec + offset_usec, q[0], q[1], q[2], q[3], x, y,
+                            z) + _MOCAP_TAIL
 
 
-def decode_mocap(msg: mavlink.MAVLink_att_pos_mocap_message) -> PoseSample:
-    return PoseSample(msg.time_usec, flip((msg.x, msg.y, msg.z)), flip_quaternion(msg.q))
+def decode_mocap(payload: bytes, offset_usec: int = 0) -> PoseSample:
+    f = fields(ATT_POS_MOCAP, payload)
+    return PoseSample(f[0] - offset_usec, flip(f[5:8]), flip_quaternion(f[1:5]))
 
 
-def encode_actuators(c: ActuatorCommand) -> mavlink.MAVLink_message:
-    controls = [float(x) for x in c.rotor_fractions] + [0.0] * 12
-    mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if c.armed else 0
-    flags = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP if c.lockstep else 0
-    return mavlink.MAVLink_hil_actuator_controls_message(c.time_usec, controls, mode, flags)
+_ZERO_CONTROLS = (0.0,) * 12
 
 
-def decode_actuators(msg: mavlink.MAVLink_hil_actuator_controls_message) -> ActuatorCommand:
-    return ActuatorCommand(
-        msg.time_usec,
-        tuple(float(x) for x in msg.controls[:4]),  # type: ignore[arg-type]
-        bool(msg.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED),
-        bool(msg.flags & mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP),
-    )
+def encode_actuators(c: ActuatorCommand, offset_usec: int = 0) -> bytes:
+    """HIL_ACTUATOR_CONTROLS: ``controls[0:4]`` the command's four controls, the other twelve 0;
+    ``mode`` has the armed bit while armed, ``flags`` the lockstep bit."""
+    f1, f2, f3, f4 = c.rotor_fractions
+    return (_CONTROLS_HEAD.pack(c.time_usec + offset_usec, LOCKSTEP if c.lockstep else 0, f1,
+                                f2, f3, f4)
+            + _CONTROLS_TAIL.pack(*_ZERO_CONTROLS, ARMED if c.armed else 0))
 
 
-def encode_frame(frame: SensorFrame, home: Home) -> list[mavlink.MAVLink_message]:
-    """One physics step's messages in wire order: ODOMETRY, HIL_STATE_QUATERNION (if truth is
-    sent), HIL_GPS (if a fix arrives), ATT_POS_MOCAP (if a pose arrives), HIL_SENSOR last."""
-    messages = []
-    if frame.truth is not None:
-        messages += [encode_odometry(frame.truth), encode_state_quaternion(frame.truth, home)]
-    if frame.gps is not None:
-        messages.append(encode_gps(frame.gps))
-    if frame.mocap is not None:
-        messages.append(encode_mocap(frame.mocap))
-    messages.append(encode_imu(frame.imu))
-    return messages
+def decode_actuators(payload: bytes, offset_usec: int = 0) -> ActuatorCommand:
+    f = fields(HIL_ACTUATOR_CONTROLS, payload)
+    return ActuatorCommand(f[0] - offset_usec, (f[2], f[3], f[4], f[5]), bool(f[18] & ARMED),
+                           bool(f[1] & LOCKSTEP))
+
+
+def heartbeat(system_status: int = mavlink.MAV_STATE_ACTIVE, armed: bool = False) -> bytes:
+    """The autopilot's HEARTBEAT on the simulator link: PX4's identity (a quadrotor flown by
+    MAV_AUTOPILOT_PX4) and, as PX4's SimulatorMavlink sends it, only the armed bit (128) in
+    ``base_mode``: simulators read it to run or stop the motors."""
+    return HEARTBEAT.payload.pack(0, mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
+                                  ARMED if armed else 0, system_status, 3)
+
+
+class FrameEncoder:
+    """Plant side: one sensor step's frame as the step's messages in wire order, each framed
+    by ``framer``. ODOMETRY goes with a frame that has truth when ``odometry`` is set;
+    HIL_STATE_QUATERNION every ``state_quaternion_period_usec`` (None: never; 0: every step),
+    as the autopilot asked (MAV_CMD_SET_MESSAGE_INTERVAL). ``offset_usec`` is added to every
+    time stamp: the clock the plant shows the autopilot (0: simulated time)."""
+
+    def __init__(self, framer: Framer, home: Home, *, odometry: bool = True,
+                 state_quaternion_period_usec: int | None = None, offset_usec: int = 0) -> None:
+        self.framer = framer
+        self.home = home
+        self.odometry = odometry
+        self.state_quaternion_period_usec = state_quaternion_period_usec
+        self.offset_usec = offset_usec
+        self._next_state_quaternion = 0
+
+    def encode(self, frame: SensorFrame) -> list[bytes]:
+        """ODOMETRY, HIL_STATE_QUATERNION, HIL_GPS, ATT_POS_MOCAP (each when due) and
+        HIL_SENSOR last."""
+        framer, offset, truth = self.framer, self.offset_usec, frame.truth
+        out = []
+        if truth is not None:
+            if self.odometry:
+                out.append(framer.frame(ODOMETRY, encode_odometry(truth, offset)))
+            period = self.state_quaternion_period_usec
+            if period is not None and truth.time_usec >= self._next_state_quaternion:
+                self._next_state_quaternion = truth.time_usec + period
+                out.append(framer.frame(HIL_STATE_QUATERNION,
+                                        encode_state_quaternion(truth, self.home, offset)))
+        if frame.gps is not None:
+            out.append(framer.frame(HIL_GPS, encode_gps(frame.gps, offset)))
+        if frame.mocap is not None:
+            out.append(framer.frame(ATT_POS_MOCAP, encode_mocap(frame.mocap, offset)))
+        out.append(framer.frame(HIL_SENSOR, encode_imu(frame.imu, offset)))
+        return out
 
 
 class FrameAssembler:
@@ -171,26 +216,30 @@ class FrameAssembler:
     after it arrived: in lockstep that is its own step's, and in free-run, when the autopilot
     answers only the newest of several waiting steps, a fix that came with a dropped step is
     not lost (its ``time_usec`` still says when it was measured).
+
+    Times are shifted by ``offset_usec`` (subtracted): the autopilot's clock starts at the
+    simulator's first step (see :mod:`autopilot.runner`).
     """
 
     def __init__(self) -> None:
         self.truth: TruthSample | None = None
         self.gps: GpsSample | None = None
         self.mocap: PoseSample | None = None
-        self._gps_delivered = -1  # time_usec of the last fix and pose handed out
-        self._mocap_delivered = -1
+        self.offset_usec = 0
+        self._gps_delivered = -(1 << 62)  # time_usec of the last fix and pose handed out
+        self._mocap_delivered = -(1 << 62)
 
-    def add(self, msg: mavlink.MAVLink_message) -> ImuSample | None:
+    def add(self, msg: Received) -> ImuSample | None:
         """Take one message; returns the IMU sample when it is HIL_SENSOR (the step is whole)."""
-        msg_id = msg.get_msgId()
-        if msg_id == mavlink.MAVLINK_MSG_ID_HIL_SENSOR:
-            return decode_imu(msg)
-        if msg_id == mavlink.MAVLINK_MSG_ID_ODOMETRY:
-            self.truth = decode_odometry(msg)
-        elif msg_id == mavlink.MAVLINK_MSG_ID_HIL_GPS:
-            self.gps = decode_gps(msg)
-        elif msg_id == mavlink.MAVLINK_MSG_ID_ATT_POS_MOCAP:
-            self.mocap = decode_mocap(msg)
+        msg_id, offset = msg.msg_id, self.offset_usec
+        if msg_id == HIL_SENSOR.id:
+            return decode_imu(msg.payload, offset)
+        if msg_id == ODOMETRY.id:
+            self.truth = decode_odometry(msg.payload, offset)
+        elif msg_id == HIL_GPS.id:
+            self.gps = decode_gps(msg.payload, offset)
+        elif msg_id == ATT_POS_MOCAP.id:
+            self.mocap = decode_mocap(msg.payload, offset)
         return None
 
     def frame(self, imu: ImuSample) -> SensorFrame:
@@ -208,18 +257,6 @@ class FrameAssembler:
         else:
             self._mocap_delivered = mocap.time_usec
         return SensorFrame(imu, gps, truth, mocap)
-
-
-def heartbeat(system_status: int = mavlink.MAV_STATE_ACTIVE) -> mavlink.MAVLink_message:
-    """The autopilot's HEARTBEAT on the simulator link (PX4 identity)."""
-    return mavlink.MAVLink_heartbeat_message(
-        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, system_status, 3
-    )
-
-
-def pack_all(link: mavlink.MAVLink, messages: Sequence[mavlink.MAVLink_message]) -> bytes:
-    """Serialise messages back to back into one datagram (MAVLink allows several per datagram)."""
-    return b"".join(m.pack(link) for m in messages)
 
 
 # --- what the far side decodes, without packing ------------------------------------------------
@@ -264,7 +301,7 @@ def _received_mocap(s: PoseSample) -> PoseSample:
 
 
 def as_received(frame: SensorFrame) -> SensorFrame:
-    """``frame`` as the autopilot decodes it after :func:`encode_frame` (bit for bit)."""
+    """``frame`` as the autopilot decodes it after :class:`FrameEncoder` (bit for bit)."""
     return SensorFrame(
         _received_imu(frame.imu),
         None if frame.gps is None else _received_gps(frame.gps),
