@@ -2,8 +2,11 @@
 
 * **Flushed every simulated second** (on the log's own time column) and on close, so a
   ``kill -9`` loses at most the last second of rows, and a caught signal none (the processes
-  close their logs on SIGINT, SIGTERM and SIGHUP). A flush is one write of at most a second of
-  rows, not a stall: the rows are formatted as they come.
+  close their logs on SIGINT, SIGTERM and SIGHUP). A row is kept as numbers when it comes and
+  formatted by :meth:`CsvLog.format_pending`, which the processes call while they wait for
+  their peer (off the lockstep path; a flush formats whatever is left); the write itself is
+  one ``write`` of at most a second of rows, done by a writer thread (:class:`Writer`), so a
+  slow disk never stalls the loop.
 * **One writer**: a log file is locked (``fcntl.flock``) when the process starts, so a second
   process given the same folder is refused with :class:`LogInUse` and the first one's log is
   untouched. The file is emptied only when its first row comes: a process that never flies
@@ -16,6 +19,8 @@ from __future__ import annotations
 
 import fcntl
 import os
+import queue
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
@@ -52,6 +57,49 @@ def write_all(f: BinaryIO, data: bytes) -> None:
         view = view[f.write(view) or 0:]
 
 
+class Writer:
+    """The writes of one log file, in a thread: :meth:`submit` hands over bytes (written in
+    order, whole) and returns at once, so the loop never waits for the disk. The first write
+    after ``truncate`` empties the file first."""
+
+    def __init__(self, f: BinaryIO) -> None:
+        self.file = f
+        self._queue: queue.SimpleQueue[tuple[bytes, bool] | None] = queue.SimpleQueue()
+        self._done = threading.Condition()
+        self._submitted = self._written = 0
+        self.error: OSError | None = None
+        self._thread = threading.Thread(target=self._run, name=f"log {f.name}", daemon=True)
+        self._thread.start()
+
+    def submit(self, data: bytes, truncate: bool = False) -> None:
+        self._submitted += 1
+        self._queue.put((data, truncate))
+
+    def drain(self) -> None:
+        """Block until everything submitted is written (or failed)."""
+        with self._done:
+            self._done.wait_for(lambda: self._written >= self._submitted)
+
+    def close(self) -> None:
+        """Write what is left, stop the thread and close the file."""
+        self._queue.put(None)
+        self._thread.join()
+        self.file.close()
+
+    def _run(self) -> None:
+        while (item := self._queue.get()) is not None:
+            data, truncate = item
+            try:
+                if truncate:
+                    self.file.truncate(0)
+                write_all(self.file, data)
+            except OSError as exc:  # a full disk loses rows, never the flight
+                self.error = self.error or exc
+            with self._done:
+                self._written += 1
+                self._done.notify_all()
+
+
 class PeriodFilter:
     """Keeps the first time stamp of each ``period_usec`` (0: keeps everything), and every
     record that shares a kept time stamp."""
@@ -80,10 +128,12 @@ class CsvLog:
                  keep_period_s: float = 0.0) -> None:
         self.path = Path(path)
         self.columns = tuple(columns)
-        self._file = open_exclusive(self.path)
+        self._writer = Writer(open_exclusive(self.path))
         self._row_format = ",".join(["%.10g"] * len(self.columns)) + "\n"
-        self._pending: list[str] = []
+        self._rows: list[Sequence[float]] = []  # kept, not yet formatted
+        self._text: list[str] = []  # formatted, not yet flushed
         self._started = False
+        self._closed = False
         self._next_flush_usec = 0
         self._filter = PeriodFilter(int(round(keep_period_s * 1e6)))
         self.rows_written = 0
@@ -92,30 +142,45 @@ class CsvLog:
         t_usec = int(round(row[0] * 1e6))
         if not self._filter.keep(t_usec):
             return
-        self._pending.append(self._row_format % tuple(row))
+        self._rows.append(row)
         if t_usec >= self._next_flush_usec:
             self.flush()
             self._next_flush_usec = t_usec + int(FLUSH_PERIOD_S * 1e6)
 
+    def format_pending(self) -> None:
+        """Format the rows kept since the last call (cheap to call when there are none)."""
+        if self._rows:
+            fmt = self._row_format
+            self._text.extend(fmt % tuple(row) for row in self._rows)
+            self._rows.clear()
+
     def flush(self) -> None:
-        """Hand the rows so far to the operating system (they survive a kill of the process)."""
-        if self._pending and not self._file.closed:
+        """Hand the rows so far to the writer (they survive a kill of the process)."""
+        self.format_pending()
+        if self._text and not self._closed:
+            data = "".join(self._text).encode()
             if not self._started:  # the first rows: this run's log replaces any earlier one
-                self._file.truncate(0)
-                write_all(self._file, (",".join(self.columns) + "\n").encode())
-                self._started = True
-            write_all(self._file, "".join(self._pending).encode())
-            self.rows_written += len(self._pending)
-            self._pending.clear()
+                data = (",".join(self.columns) + "\n").encode() + data
+            self._writer.submit(data, truncate=not self._started)
+            self._started = True
+            self.rows_written += len(self._text)
+            self._text.clear()
+
+    def drain(self) -> None:
+        """Block until every flushed row is in the file."""
+        self._writer.drain()
 
     def close(self) -> None:
         """Flush and close; a log that got no row keeps what the file held before, or just
         its header if it was empty."""
-        if not self._file.closed:
+        if not self._closed:
             self.flush()
-            if not self._started and os.fstat(self._file.fileno()).st_size == 0:
-                write_all(self._file, (",".join(self.columns) + "\n").encode())
-            self._file.close()
+            self._writer.drain()
+            f = self._writer.file
+            if not self._started and os.fstat(f.fileno()).st_size == 0:
+                self._writer.submit((",".join(self.columns) + "\n").encode())
+            self._closed = True
+            self._writer.close()
 
     def __enter__(self) -> CsvLog:
         return self
