@@ -19,7 +19,8 @@ from sitl.common.sensor_profile import scenario_profile
 
 # Keys of a scenario's [plant] table; a loader that adds one (a sensor profile, a wind file)
 # lists it here, so a misspelt table is an error instead of a silently different flight.
-PLANT_KEYS = {"initial_state", "disturbance", "sensors", "seed", "wind", "send_truth"}
+PLANT_KEYS = {"initial_state", "disturbance", "sensors", "seed", "wind", "send_truth",
+              "sensor_rate_hz"}
 INITIAL_STATE_KEYS = {"position", "velocity", "euler_deg", "angular_rate"}
 MAX_DISTANCE_M = 10_000.0  # from home, for an initial position
 MAX_SPEED_M_S = 1_000.0
@@ -102,3 +103,24 @@ def _wind(scenario: Scenario, override: Path | None, dt: float, seed: int) -> Wi
     if isinstance(value, Mapping):
         return wind_from_config(value, dt, seed)
     raise ConfigError(f"[plant] wind must be a wind file or a table, got {value!r}")
+
+
+def sensor_every(scenario: Scenario, plant: QuadrotorPlant, rate_hz: float | None = None) -> int:
+    """Physics steps per sensor step: the physics rate over ``[plant] sensor_rate_hz`` (or
+    ``rate_hz``, the command line's), a whole number; 1 (every step sensed and exchanged, the
+    paper's experiment) when neither is set. Between two sensor steps the rotors hold the last
+    command, as a PX4 simulator's do between two HIL_SENSOR (e.g. 250 Hz sensors with 1 kHz
+    physics: 4). Raises ConfigError naming the key."""
+    where = "--sensor-rate" if rate_hz is not None else f"{scenario.path}: [plant] sensor_rate_hz"
+    rate = rate_hz if rate_hz is not None else scenario.plant.get("sensor_rate_hz")
+    if rate is None:
+        return 1
+    physics = 1e6 / plant.dt_usec
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 < rate <= physics:
+        raise ConfigError(f"{where} must be a number in (0, {physics:g}] Hz (the physics "
+                          f"rate), got {rate!r}")
+    every = physics / rate
+    if abs(every - round(every)) > 1e-9:
+        raise ConfigError(f"{where}: {rate:g} Hz does not divide the physics rate "
+                          f"{physics:g} Hz into whole steps")
+    return int(round(every))

@@ -11,6 +11,10 @@ the autopilot process answers with the same flight stack. Per step k (t = k dt):
     log.append(plant.log_row())         # the truth at t
     plant.advance()                     # RK4 to t + dt
 
+With a sensor rate below the physics rate (``sensor_every`` = N > 1) only every N-th step is
+sensed and exchanged; the steps between are ``plant.hold(k)`` and fly the last answer (the
+actuators are held between exchanges, as a simulator's are between two sensor messages).
+
 This module imports nothing of the autopilot: the plant process runs it with a port.
 """
 
@@ -49,10 +53,11 @@ class Simulation:
     :func:`simulate` runs it to the end)."""
 
     def __init__(self, plant: PlantModel, autopilot: AutopilotPort,
-                 log: CsvLog | None = None) -> None:
+                 log: CsvLog | None = None, sensor_every: int = 1) -> None:
         self.plant = plant
         self.autopilot = autopilot
         self.log = log
+        self.sensor_every = sensor_every  # physics steps per sensor step
         self.k = 0  # the next step to fly
         self.last_command: ActuatorCommand | None = None
 
@@ -62,10 +67,13 @@ class Simulation:
         return self.k * self.plant.dt_usec * 1e-6
 
     def step(self, advance: bool = True) -> ActuatorCommand:
-        """Fly step k: sense, exchange, apply, log, then (unless it is the last) integrate."""
-        plant = self.plant
-        frame = plant.sense(self.k)
-        command = self.autopilot.exchange(frame)
+        """Fly step k: sense and exchange (a sensor step) or hold the last answer, apply, log,
+        then (unless it is the last) integrate."""
+        plant, k, command = self.plant, self.k, self.last_command
+        if command is None or k % self.sensor_every == 0:
+            command = self.autopilot.exchange(plant.sense(k))
+        else:
+            plant.hold(k)
         plant.apply(command)
         if self.log is not None:
             self.log.append(plant.log_row())
@@ -86,15 +94,16 @@ class Simulation:
 
 def simulate(plant: PlantModel, autopilot: AutopilotPort, duration: float, *,
              log: CsvLog | None = None, progress: str | None = None,
-             progress_every: float = 5.0, stop: StopRequest | None = None) -> SimulationStats:
-    """Fly ``duration`` simulated seconds: steps 0..n with n = duration / dt, each answered by
-    ``autopilot``. ``progress`` is a prefix for a progress line on stderr every
-    ``progress_every`` simulated seconds (None: quiet). A signal recorded by ``stop`` ends the
-    flight after the step in hand (``stopped_by`` in the result; a port's waits may also raise
-    :class:`Stopped`)."""
+             progress_every: float = 5.0, stop: StopRequest | None = None,
+             sensor_every: int = 1) -> SimulationStats:
+    """Fly ``duration`` simulated seconds: steps 0..n with n = duration / dt, every
+    ``sensor_every``-th answered by ``autopilot``. ``progress`` is a prefix for a progress
+    line on stderr every ``progress_every`` simulated seconds (None: quiet). A signal recorded
+    by ``stop`` ends the flight after the step in hand (``stopped_by`` in the result; a port's
+    waits may also raise :class:`Stopped`)."""
     n_steps = int(round(duration * 1e6 / plant.dt_usec))
     every = max(1, int(round(progress_every * 1e6 / plant.dt_usec)))
-    sim = Simulation(plant, autopilot, log)
+    sim = Simulation(plant, autopilot, log, sensor_every)
     started = time.monotonic()
     stopped_by = None
     try:

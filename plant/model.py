@@ -44,6 +44,8 @@ class PlantModel(Protocol):
 
     def sense(self, k: int) -> SensorFrame: ...
 
+    def hold(self, k: int) -> None: ...
+
     def apply(self, command: ActuatorCommand) -> None: ...
 
     def advance(self) -> None: ...
@@ -85,6 +87,11 @@ class QuadrotorPlant:
     @property
     def time_usec(self) -> int:
         return self._t_usec
+
+    def hold(self, k: int) -> None:
+        """Step k without measuring: a physics step between two sensor steps (DESIGN.md, "The
+        loop"); the rotors keep the last command."""
+        self._t_usec = k * self.dt_usec
 
     def sense(self, k: int) -> SensorFrame:
         """The sensors at step k (t = k dt): the IMU sample always, a GPS fix or a mocap pose
