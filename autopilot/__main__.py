@@ -17,7 +17,7 @@ from autopilot.control.registry import HSMO_KINDS, ControllerKind
 from autopilot.estimation.registry import DESCRIPTIONS, ESTIMATORS
 from autopilot.flight_stack import FlightStack
 from autopilot.gcs.checks import item_limits
-from autopilot.gcs.link import Channel, GcsLink, LinkSettings
+from autopilot.gcs.link import Channel, GcsLink, LinkSettings, set_system_id
 from autopilot.gcs.missions import MissionServer
 from autopilot.gcs.params.encoding import PARAM_ENCODING_CAPABILITY
 from autopilot.gcs.params.files import load_params, save_params
@@ -30,6 +30,7 @@ from autopilot.mission.files import Mission, load_mission
 from autopilot.mission.store import FENCE, RALLY
 from autopilot.runner import Autopilot, AutopilotConfig
 from autopilot.settings import FlightSettings
+from mavlink_link.transport import DEFAULT_PORT, PlantAddress, parse_plant_address
 from sitl.common.config import ConfigError, check_port, cli_number
 from sitl.common.logs import CsvLog
 from sitl.common.scenario import Scenario, load_scenario
@@ -41,10 +42,14 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m autopilot",
         description="Trajectory-tracking quadrotor autopilot (the HSMO composite controller of "
         "Zhao et al. 2020, its baseline, or PX4's cascaded PID) speaking PX4's simulator MAVLink "
-        "API to a plant over UDP.",
+        "API to a plant over UDP or TCP.",
     )
     p.add_argument("scenario", type=Path, help="scenario TOML file (see missions/)")
-    p.add_argument("--plant", default="127.0.0.1:4560", help="plant address host:port")
+    p.add_argument("--plant", help="the simulator: tcp://host:port (PX4's way), "
+                   "udp://host:port or host:port (UDP) (default 127.0.0.1:4560 + instance, UDP)")
+    p.add_argument("-i", "--instance", type=cli_number(0, 254), default=0,
+                   help="instance number N as PX4 SITL: simulator port 4560 + N, API port "
+                   "14540 + N, MAVLink system id N + 1 (default 0)")
     p.add_argument("--bind", default="127.0.0.1:0",
                    help="local address host:port for the simulator link (port 0: any free)")
     kinds = "; ".join(f"{k.value}: {k.description}" for k in ControllerKind)
@@ -67,8 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "saves to it (1) or reloads it (0)")
     p.add_argument("--gcs", default="127.0.0.1:14550",
                    help="ground-station address telemetry goes to (QGroundControl, MAVProxy)")
-    p.add_argument("--api", default="127.0.0.1:14540",
-                   help="API-client address telemetry goes to (MAVSDK)")
+    p.add_argument("--api", help="API-client address telemetry goes to (MAVSDK; default "
+                   "127.0.0.1:14540 + instance)")
     p.add_argument("--no-gcs", action="store_true", help="no ground-station link at all")
     p.add_argument("--gcs-bind", default="127.0.0.1", metavar="HOST",
                    help="local address of the ground-station and API sockets (default "
@@ -111,6 +116,25 @@ def _address(text: str, option: str, allow_zero: bool = False) -> tuple[str, int
         raise ConfigError(f"{option}: unknown host {host!r}") from exc
 
 
+def _plant_address(text: str | None, instance: int) -> PlantAddress:
+    """``--plant`` (its host resolved), or instance N's default 127.0.0.1:4560 + N over UDP."""
+    if text is None:
+        return PlantAddress("udp", "127.0.0.1", DEFAULT_PORT + instance)
+    try:
+        plant = parse_plant_address(text)
+    except ValueError as exc:
+        raise ConfigError(f"--plant: bad address {text!r}: {exc}") from exc
+    host, port = _address(f"{plant.host}:{plant.port}", "--plant")
+    return PlantAddress(plant.scheme, host, port)
+
+
+def truth_messages(estimator: str) -> tuple[int, ...]:
+    """The ground-truth messages an estimator reads, asked of the plant in the greeting:
+    ODOMETRY for the truth estimator (float32 local NED: HIL_STATE_QUATERNION is too coarse
+    for millimetre errors), none for the others (they fly on the sensors)."""
+    return (mavlink.MAVLINK_MSG_ID_ODOMETRY,) if estimator == "truth" else ()
+
+
 CAPABILITIES = (
     mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
@@ -141,12 +165,15 @@ def check_inputs(args: argparse.Namespace) -> AutopilotInputs:
                        trajectory=args.trajectory, model=args.model,
                        estimator=args.estimator, sensors=args.sensors)
     bind_host, bind_port = _address(args.bind, "--bind", allow_zero=True)
+    instance = int(args.instance)
     config = AutopilotConfig(
-        plant=_address(args.plant, "--plant"), bind_host=bind_host, bind_port=bind_port,
+        plant=_plant_address(args.plant, instance), bind_host=bind_host, bind_port=bind_port,
+        system_id=instance + 1, truth_messages=truth_messages(setup.estimator),
         log_dir=args.log_dir, idle_exit=args.idle_exit, step_delay=args.debug_step_delay,
     )
     mission = load_mission(args.mission) if args.mission else None
-    gcs, api = _address(args.gcs, "--gcs"), _address(args.api, "--api")
+    api_text = args.api or f"127.0.0.1:{14540 + instance}"
+    gcs, api = _address(args.gcs, "--gcs"), _address(api_text, "--api")
     try:
         signing = Signing(args.signing_key) if args.signing_key and not args.no_gcs else None
     except SigningKeyError as exc:
@@ -180,6 +207,7 @@ def _autopilot(args: argparse.Namespace, inputs: AutopilotInputs,
                stop: StopRequest) -> Autopilot:
     """The process's autopilot: flight stack, log (locked), ground-station face and socket."""
     setup = inputs.setup
+    set_system_id(inputs.config.system_id)
     stack = build_stack(setup)
     log = None
     if args.log_dir:

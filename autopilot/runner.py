@@ -1,14 +1,19 @@
 """The autopilot process: MAVLink transport around the flight stack (DESIGN.md, "Lockstep").
 
-It sends HEARTBEAT at 1 Hz (wall clock) until the plant starts, then answers HIL_SENSOR with
-HIL_ACTUATOR_CONTROLS echoing its ``time_usec``. Its clock is the plant's ``time_usec``; a
+It connects to the plant over UDP or TCP (``--plant udp://|tcp://host:port``), sends HEARTBEAT
+by the wall clock (1 Hz, with the armed bit 128 in ``base_mode`` while armed, and at once in the
+reply whose command changes the armed state, so a lockstep flight does not depend on wall
+time), and answers HIL_SENSOR with HIL_ACTUATOR_CONTROLS echoing its ``time_usec``. Its clock
+starts where the simulator's does: the first step's ``time_usec`` is its t = 0 (a simulator
+stamping Unix-epoch microseconds is flown as one stamping from 0). A
 repeated step is answered from the reply cache without stepping the flight stack again; an older
 step is ignored. Of the new steps waiting in one read only the newest is flown: in lockstep
 there is never more than one (every step is answered), in free-run a slow autopilot answers the
 present instead of working through a backlog (the dropped steps are counted, and a large
-backlog is reported once). Later heartbeats go out once per simulated second inside the reply
-datagram, so a lockstep run's traffic depends on simulated time only. Only the plant's address
-is listened to on the simulator link. Between datagrams it serves the ground-station link
+backlog is reported once). Only the plant's address is listened to on the simulator link.
+The ground-truth messages it needs are asked for in the greeting (MAV_CMD_SET_MESSAGE_INTERVAL:
+ODOMETRY for the truth estimator; nothing else reads truth), so the plant sends no unused work.
+Between datagrams it serves the ground-station link
 (telemetry, commands, parameters, missions).
 """
 
@@ -17,7 +22,7 @@ from __future__ import annotations
 import select
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -25,15 +30,23 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.flight_stack import FlightStack
 from autopilot.gcs.server import GcsServer
 from autopilot.gcs.telemetry import VehicleView
-from mavlink_link.codec import FrameAssembler, encode_actuators, heartbeat
+from mavlink_link.codec import (
+    HEARTBEAT,
+    HIL_ACTUATOR_CONTROLS,
+    HIL_SENSOR,
+    FrameAssembler,
+    encode_actuators,
+    heartbeat,
+)
 from mavlink_link.lockstep import ACCEPTED, FINISHED, REFUSED, ReplyCache
-from mavlink_link.udp import Address, UdpEndpoint
+from mavlink_link.transport import Link, LinkClosed, PlantAddress, connect
+from mavlink_link.wire import Framer, Received, fields, to_pymavlink
 from sitl.common.config import ConfigError
 from sitl.common.logs import CsvLog
 from sitl.common.samples import ImuSample, SensorFrame
 from sitl.common.stopping import StopRequest
 
-HEARTBEAT_PERIOD_USEC = 1_000_000
+HEARTBEAT_PERIOD_S = 1.0  # wall clock (PX4 sends 1 Hz; simulators reset after about 3 s)
 JOIN_WAIT_S = 0.3  # before answering a first step past t = 0 without the plant's ACCEPTED
 GCS_TICK = 0.01  # s of wall time between telemetry/protocol ticks
 BEHIND_WARNING_USEC = 50_000  # say so once when this much simulated time was waiting
@@ -41,9 +54,11 @@ BEHIND_WARNING_USEC = 50_000  # say so once when this much simulated time was wa
 
 @dataclass
 class AutopilotConfig:
-    plant: Address = ("127.0.0.1", 4560)
+    plant: PlantAddress = PlantAddress("udp", "127.0.0.1", 4560)
     bind_host: str = "127.0.0.1"
     bind_port: int = 0  # 0: any free port (the plant answers whoever sent the first HEARTBEAT)
+    system_id: int = 1  # MAVLink system id (PX4 SITL instance N: N + 1)
+    truth_messages: tuple[int, ...] = field(default_factory=tuple)  # asked of the plant
     log_dir: Path | None = None
     idle_exit: float = 5.0  # exit 1 after this many wall seconds without HIL_SENSOR (0: never)
     step_delay: float = 0.0  # debugging: wall seconds of extra work per answered step
@@ -80,20 +95,25 @@ class Autopilot:
         self.log = log
         self.stop_request = stop
         self.frames = FrameAssembler()
+        self.framer = Framer(config.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1)
+        self.link: Link | None = None
+        self._offset: int | None = None  # the simulator's time_usec of our t = 0
         self._pending: ImuSample | None = None  # a step whose state has not arrived yet
-        self._next_heartbeat_usec = 0
+        self._last_heartbeat = -HEARTBEAT_PERIOD_S
+        self._heartbeat_armed = False  # the armed bit of the last HEARTBEAT sent
         self._last_answered: int = -1
         self._running = True
         self._accepted = False  # our plant said this flight is ours
         self._join_wait_from: float | None = None
         self._joining: ImuSample | None = None  # a first step held for JOIN_WAIT_S
         self.exit_code = 0
-        try:
-            self.endpoint = UdpEndpoint(config.bind_host, config.bind_port, system_id=1,
-                                        component_id=1)
-        except (OSError, OverflowError) as exc:
-            raise ConfigError(f"--bind: cannot bind udp {config.bind_host}:{config.bind_port}: "
-                              f"{exc}") from exc
+        self._connect_tried = 0.0
+        if config.plant.scheme == "udp":  # bound now: a taken --bind is an input error
+            try:
+                self.link = connect(config.plant, (config.bind_host, config.bind_port))
+            except (OSError, OverflowError) as exc:
+                raise ConfigError(f"--bind: cannot bind udp {config.bind_host}:"
+                                  f"{config.bind_port}: {exc}") from exc
 
     @property
     def steps(self) -> int:
@@ -102,44 +122,83 @@ class Autopilot:
     def run(self) -> int:
         """Serve until the flight ends; the exit code (see the class docstring)."""
         cfg = self.config
-        endpoint = self.endpoint
-        print(f"autopilot: udp {endpoint.address[0]}:{endpoint.address[1]} -> plant "
-              f"{cfg.plant[0]}:{cfg.plant[1]}", file=sys.stderr, flush=True)
-        last_wall_heartbeat = 0.0
+        print(f"autopilot: system {cfg.system_id} -> plant {cfg.plant}", file=sys.stderr,
+              flush=True)
         self.last_sensor_wall = last_tick = time.monotonic()
-        sockets = [endpoint.sock] + (self.gcs.link.sockets if self.gcs else [])
         try:
             while self._running and not (self.stop_request and self.stop_request.requested):
                 now = time.monotonic()
-                if self.steps == 0 and now - last_wall_heartbeat >= 1.0:
-                    # BOOT until the first step: a plant mid-flight knows a restarted process
-                    endpoint.send_message(heartbeat(mavlink.MAV_STATE_BOOT), cfg.plant)
-                    last_wall_heartbeat = now
                 if self.gcs and now - last_tick >= GCS_TICK:
                     if self.view:
                         self.view.sensors_ok = now - self.last_sensor_wall < 1.0
                     self.gcs.tick()
                     last_tick = now
-                if self._joining is not None and self._may_join(self._joining.time_usec):
+                link = self.link or self._connect(now)
+                if link is None:
+                    continue
+                if now - self._last_heartbeat >= HEARTBEAT_PERIOD_S:
+                    link.send(self._heartbeat(now))
+                if self._joining is not None and self._may_join():
                     joining, self._joining = self._joining, None
                     self._on_step(self.frames.frame(joining))
                     continue
-                wait = GCS_TICK if self.gcs or self._joining is not None else 0.2
-                readable, _, _ = select.select(sockets, [], [], wait)
-                if not readable:
+                try:
+                    received = self._receive(link)
+                except LinkClosed as exc:
+                    self.stop(1, f"error: the plant closed the link: {exc}")
+                    break
+                if received is None:
                     self._check_idle(now)
                     continue
-                if self.gcs and len(readable) > (endpoint.sock in readable):
-                    self.gcs.poll()
-                if endpoint.sock in readable:
-                    self._serve(endpoint.receive_from(cfg.plant, self._foreign))
+                self._serve(received)
         finally:
-            endpoint.close()
+            if self.link:
+                self.link.close()
             if self.gcs:
                 self.gcs.link.close()
             if self.log:
                 self.log.close()
         return self.exit_code
+
+    def _connect(self, now: float) -> Link | None:
+        """TCP: connect to the plant, once every 0.2 s until it listens (PX4 retries too)."""
+        if now - self._connect_tried < 0.2:
+            time.sleep(GCS_TICK)
+            return None
+        self._connect_tried = now
+        self.link = connect(self.config.plant, (self.config.bind_host, self.config.bind_port))
+        if self.link is not None:
+            print(f"autopilot: connected to the plant ({self.link.description})",
+                  file=sys.stderr, flush=True)
+        return self.link
+
+    def _receive(self, link: Link) -> list[Received] | None:
+        """The plant's next datagram (or read): one blocking receive without a ground-station
+        link; with one, a ``select`` over both so its tick keeps time."""
+        if self.gcs is None and self._joining is None:
+            return link.receive(0.2)
+        sock = link.sock  # type: ignore[attr-defined]
+        readable, _, _ = select.select([sock, *self.gcs.link.sockets] if self.gcs else [sock],
+                                       [], [], GCS_TICK)
+        if self.gcs and len(readable) > (sock in readable):
+            self.gcs.poll()
+        return link.receive(0) if sock in readable else None
+
+    def _heartbeat(self, now: float) -> bytes:
+        """HEARTBEAT (BOOT until the first step, so a plant mid-flight knows a restarted
+        process; the armed bit while armed) and, until the first step, the requests for the
+        truth messages this stack reads, in one datagram (the plant obeys them before it
+        sends its first step)."""
+        self._last_heartbeat = now
+        armed = self.stack.commander.armed
+        self._heartbeat_armed = armed
+        status = mavlink.MAV_STATE_BOOT if self.steps == 0 else mavlink.MAV_STATE_ACTIVE
+        data = self.framer.frame(HEARTBEAT, heartbeat(status, armed))
+        if self.steps == 0:
+            for msg_id in self.config.truth_messages:
+                data += self.framer.pack(mavlink.MAVLink_command_long_message(
+                    1, 0, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 0, 0, 0, 0, 0, 0))
+        return data
 
     def stop(self, exit_code: int = 0, why: str | None = None) -> None:
         """End :meth:`run` after the datagram in hand, with ``exit_code`` (and say why)."""
@@ -154,30 +213,29 @@ class Autopilot:
             self.stop(1, f"error: no sensor data from the plant for {idle:g} s (t = "
                          f"{self.stack.time:.3f} s): the plant stopped or died")
 
-    def _foreign(self, data: bytes, address: Address) -> None:
-        self.foreign += 1  # not the plant: ignored unparsed
-
-    def _serve(self, received: list[mavlink.MAVLink_message]) -> None:
+    def _serve(self, received: list[Received]) -> None:
         """One read of the plant's datagrams: repeats answered from the cache, the plant's
         notices obeyed, and only the newest new step flown (older ones are dropped)."""
-        plant = self.config.plant
+        assert self.link is not None
         newest: ImuSample | None = None
         oldest_new_usec: int | None = None
+        if self._offset is None:
+            self._fix_clock(received)
         for msg in received:
-            if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_STATUSTEXT:
-                self._plant_notice(msg)
+            if msg.msg_id == mavlink.MAVLINK_MSG_ID_STATUSTEXT:
+                self._plant_notice(to_pymavlink(msg))
                 continue
             imu = self.frames.add(msg)
             if imu is None:
                 continue
             self.last_sensor_wall = time.monotonic()
             t = imu.time_usec
-            if not self._may_join(t):
+            if not self._may_join():
                 self._joining = imu  # answered once the wait is over (see the run loop)
                 continue
             cached = self.cache.lookup(t)
             if cached is not None:
-                self.endpoint.send(cached, plant)
+                self.link.send(cached)
             elif t <= self._last_answered:
                 self.ignored_old += 1
             elif newest is None or t > newest.time_usec:
@@ -192,13 +250,21 @@ class Autopilot:
         elif self._pending is not None:
             self._on_step(self.frames.frame(self._pending))
 
-    def _may_join(self, time_usec: int) -> bool:
+    def _fix_clock(self, received: list[Received]) -> None:
+        """Our t = 0 is the first HIL_SENSOR's ``time_usec`` (the simulator's clock, from 0 or
+        in epoch microseconds): every time read from or written to the link is shifted by it."""
+        for msg in received:
+            if msg.msg_id == HIL_SENSOR.id:
+                self._offset = self.frames.offset_usec = fields(HIL_SENSOR, msg.payload)[0]
+                return
+
+    def _may_join(self) -> bool:
         """Whether to answer a first step: at once if our plant greeted us (ACCEPTED) or the
-        step is t = 0; a first step later in a flight may be a plant flying with an earlier
-        process of ours, which refuses this one as soon as it hears our BOOT heartbeat, so
-        wait JOIN_WAIT_S for that before joining (a simulator of another make, stamping its own
-        clock, is then flown: it re-sends the step in lockstep)."""
-        if self.steps or self._accepted or time_usec == 0:
+        simulator's clock starts at 0; a first step later in a flight may be a plant flying
+        with an earlier process of ours, which refuses this one as soon as it hears our BOOT
+        heartbeat, so wait JOIN_WAIT_S for that before joining (a simulator of another make,
+        stamping its own clock, is then flown: it re-sends the step in lockstep)."""
+        if self.steps or self._accepted or self._offset == 0:
             return True
         now = time.monotonic()
         if self._join_wait_from is None:
@@ -239,12 +305,13 @@ class Autopilot:
             time.sleep(self.config.step_delay)
         if self.log and result.signals is not None:
             self.log.append((time_usec * 1e-6, *result.signals))
-        link = self.endpoint.link
-        reply = encode_actuators(result.command).pack(link)
+        assert self.link is not None
+        reply = self.framer.frame(HIL_ACTUATOR_CONTROLS,
+                                  encode_actuators(result.command, self._offset or 0))
         self.cache.store(time_usec, reply)
-        datagram = reply
-        if time_usec >= self._next_heartbeat_usec:
-            datagram = reply + heartbeat().pack(link)
-            self._next_heartbeat_usec = time_usec + HEARTBEAT_PERIOD_USEC
-        self.endpoint.send(datagram, self.config.plant)
+        now = time.monotonic()
+        if (result.command.armed != self._heartbeat_armed
+                or now - self._last_heartbeat >= HEARTBEAT_PERIOD_S):
+            reply = self._heartbeat(now) + reply  # first: the plant reads it before the answer
+        self.link.send(reply)
         self._last_answered = time_usec

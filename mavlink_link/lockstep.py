@@ -1,24 +1,40 @@
 """The lockstep protocol of the simulator link (DESIGN.md, "Lockstep").
 
-The plant sends step k and waits for the HIL_ACTUATOR_CONTROLS whose ``time_usec`` echoes it,
-re-sending step k after a timeout; replies for any other step are ignored. The autopilot
-answers a repeated step from its cached reply without running its controllers again.
+The plant sends a sensor step and waits for the HIL_ACTUATOR_CONTROLS whose ``time_usec``
+echoes it, re-sending the step after a timeout; replies for any other step are ignored. The
+autopilot answers a repeated step from its cached reply without running its controllers again.
 :class:`RemoteAutopilot` is the autopilot as the plant's simulation loop sees it.
+
+As PX4's simulators do, the plant runs free until the autopilot's first answer and locks then:
+PX4 boots on the simulator's clock, so it needs the clock to move before it can answer. The
+plant first re-sends its first step for ``first_answer_wait`` seconds (an autopilot that
+answers from the first step, as ours does, flies a deterministic flight), then runs at the
+wall clock with the motors stopped until an answer comes, flies the newest answer and locks.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from mavlink_link.codec import decode_actuators, encode_frame
+from mavlink_link.codec import (
+    ARMED,
+    HEARTBEAT,
+    HIL_ACTUATOR_CONTROLS,
+    HIL_STATE_QUATERNION,
+    ODOMETRY,
+    FrameEncoder,
+    decode_actuators,
+)
 from mavlink_link.tlog import TlogWriter
-from mavlink_link.udp import Address, UdpEndpoint
+from mavlink_link.transport import Address, Link
+from mavlink_link.wire import Framer, Received, fields, parse_datagram, to_pymavlink
 from sitl.common.frames import Home
 from sitl.common.samples import ActuatorCommand, SensorFrame
 
@@ -37,13 +53,16 @@ REFUSED = "REFUSED"  # to a second autopilot: the plant flies with another one
 FINISHED = "FINISHED"  # to its autopilot: the flight is over
 ACCEPTED = "ACCEPTED"  # to its autopilot, with the first step: this flight is yours
 REFUSAL_PERIOD_S = 1.0  # at most one refusal a second to each refused address
+HEARTBEAT_TIMEOUT_S = 3.0  # wall seconds without HEARTBEAT: motors off, lockstep released
+PLANT_SYSTEM_ID = 1
+PLANT_COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
 
 StopCheck = Callable[[], None]  # raises to end the flight (a signal arrived)
 
 
 @dataclass
 class LockstepStats:
-    steps: int = 0
+    steps: int = 0  # answers flown
     resends: int = 0
     stale_replies: int = 0  # answers for another step, ignored
     late_replies: int = 0  # free-run: no answer to this step before the next was due
@@ -51,9 +70,424 @@ class LockstepStats:
     refused_autopilots: int = 0  # HEARTBEATs of another autopilot, answered with REFUSED
     max_lag_usec: int = 0  # free-run: the largest age of the newest answer [us, simulated]
     failsafe_steps: int = 0  # free-run: steps flown on the failsafe command
+    unanswered_steps: int = 0  # lockstep: steps run free before the first answer
+    locked_at_usec: int | None = None  # lockstep: the step whose answer locked the plant
+    disarmed_steps: int = 0  # answers flown with the motors off: HEARTBEAT not armed or silent
+    heartbeat_losses: int = 0  # times no HEARTBEAT came for HEARTBEAT_TIMEOUT_S
 
 
-DatagramHandler = Callable[[bytes, Address], None]
+def statustext(text: str, severity: int) -> mavlink.MAVLink_message:
+    """A STATUSTEXT of at most 50 characters (the message's field)."""
+    return mavlink.MAVLink_statustext_message(severity, text[:50].encode("ascii", "replace"))
+
+
+def has_heartbeat(messages: list[Received]) -> bool:
+    return any(m.msg_id == HEARTBEAT.id for m in messages)
+
+
+def _no_stop() -> None:
+    return None
+
+
+def _nothing() -> None:
+    return None
+
+
+@dataclass
+class TruthStreams:
+    """Which ground-truth messages go to the autopilot, and how often [us between two; None:
+    never; 0: every sensor step]. The scenario can fix them; otherwise the autopilot asks
+    (MAV_CMD_SET_MESSAGE_INTERVAL, as PX4 asks its simulator for HIL_STATE_QUATERNION)."""
+
+    odometry_usec: int | None = None
+    state_quaternion_usec: int | None = None
+    allowed: bool = True  # False: the plant sends no truth at all and denies requests
+
+
+class RemoteAutopilot:
+    """The autopilot process as the plant's loop sees it: each sensor step goes out as one
+    datagram (:class:`mavlink_link.codec.FrameEncoder`) and the answer comes back as
+    HIL_ACTUATOR_CONTROLS. Lockstep waits for the answer to this step (re-sending; see the
+    module docstring for the start); free-run paces the loop to the wall clock times
+    ``speed``, flies the newest answer when this step's is late, and flies ``failsafe`` (rotor
+    fractions; None: motors cut) once the autopilot has been silent ``failsafe_after`` wall
+    seconds, giving up after ``give_up_after``.
+
+    Only the autopilot's link is listened to; another autopilot's HEARTBEAT is answered with a
+    REFUSED STATUSTEXT (:meth:`refuse`), and every foreign message is counted and ignored. An
+    autopilot process greets with HEARTBEAT ``system_status = MAV_STATE_BOOT`` (as PX4 does
+    while it boots): one from our own autopilot once the flight has begun is a restarted
+    process, whose controllers and estimator know nothing of this flight, and it is refused
+    the same way (restart the plant to fly again).
+
+    As PX4's simulators do, the motors run only while the autopilot's newest HEARTBEAT has the
+    armed bit (128) in ``base_mode`` (and its answer's ``mode`` too); with no HEARTBEAT for
+    :data:`HEARTBEAT_TIMEOUT_S` of wall time the motors stop and a locked plant lets go of
+    lockstep (it runs free, motors off, until an answer comes again). A HEARTBEAT counts when
+    the plant reads it, so a stall of the plant itself is not a silent autopilot."""
+
+    LAG_WARNING_USEC = 50_000  # free-run: say so once when the answers lag this much
+
+    def __init__(self, link: Link, home: Home, dt_usec: int, *, period_usec: int | None = None,
+                 lockstep: bool = True, speed: float = 1.0, resend_timeout: float = 0.05,
+                 give_up_after: float = 10.0, first_answer_wait: float = 5.0,
+                 first_answer_timeout: float = 60.0, tlog: TlogWriter | None = None,
+                 failsafe: tuple[float, float, float, float] | None = None,
+                 failsafe_after: float = 0.5, check_stop: StopCheck = _no_stop,
+                 while_waiting: Callable[[], None] = _nothing,
+                 truth: TruthStreams | None = None, offset_usec: int = 0) -> None:
+        self.link = link
+        self.dt_usec = dt_usec
+        self.period_usec = period_usec or dt_usec  # between two sensor steps
+        self.lockstep = lockstep
+        self.speed = speed
+        self.resend_timeout = resend_timeout
+        self.give_up_after = give_up_after
+        self.first_answer_wait = first_answer_wait
+        self.first_answer_timeout = first_answer_timeout
+        self.tlog = tlog
+        self.failsafe = failsafe
+        self.failsafe_after = failsafe_after
+        self.check_stop = check_stop
+        self.while_waiting = while_waiting
+        self.truth = truth or TruthStreams()
+        self.offset_usec = offset_usec
+        self.framer = Framer(PLANT_SYSTEM_ID, PLANT_COMPONENT_ID)
+        self.encoder = FrameEncoder(self.framer, home, offset_usec=offset_usec)
+        self._apply_truth()
+        self.stats = LockstepStats()
+        self.locked = False
+        self._answer = ActuatorCommand(0, (0.0, 0.0, 0.0, 0.0), armed=False, lockstep=False)
+        self._started: float | None = None  # free-run: wall time of the first step
+        self._start_usec = 0
+        self._last_answer_wall = 0.0
+        self._in_failsafe = False
+        self._warned_lag = False
+        self._greeted = False
+        self._now_usec = 0  # the step in hand
+        self._refused: dict[Address, float] = {}
+        self._refusal_framers: dict[Address, Framer] = {}
+        self._refusal_lock = threading.Lock()
+        self._heartbeat_armed = False
+        self._last_heartbeat = time.monotonic()
+        self._silent = False
+
+    # --- the flight ---------------------------------------------------------------------
+
+    def greet(self, messages: list[Received]) -> None:
+        """The autopilot's first messages (its HEARTBEAT and any requests): logged at t = 0
+        and obeyed."""
+        if self.tlog:
+            self.tlog.write(0, [m.raw for m in messages])
+        for message in messages:
+            self._from_peer(message, mid_flight=False)
+
+    def exchange(self, frame: SensorFrame) -> ActuatorCommand:
+        self._now_usec = t_usec = frame.time_usec
+        if not self._greeted:  # before the first step: a restarted process never hears it
+            self._greeted = True
+            self._send_text(f"{ACCEPTED}: flight starts at t={t_usec * 1e-6:.3f} s",
+                            mavlink.MAV_SEVERITY_INFO, t_usec)
+        frames = self.encoder.encode(frame)
+        if self.tlog:
+            self.tlog.write(t_usec, frames)
+        datagram = b"".join(frames)
+        self.link.send(datagram)
+        self.while_waiting()
+        if not self.lockstep:
+            command = self._free_run_wait(t_usec)
+        elif not self.locked:
+            command = self._first_answer(datagram, t_usec)
+        else:
+            command = self._wait_for(datagram, t_usec, self.give_up_after, self._give_up)
+        return self._armed_by_heartbeat(t_usec, command)
+
+    def _armed_by_heartbeat(self, t_usec: int, command: ActuatorCommand) -> ActuatorCommand:
+        """``command``, or the motors off when the autopilot's HEARTBEAT says disarmed or has
+        not come for HEARTBEAT_TIMEOUT_S (a locked plant then runs free until an answer)."""
+        silent = time.monotonic() - self._last_heartbeat > HEARTBEAT_TIMEOUT_S
+        if silent and not self._silent:
+            self._silent = True
+            self.stats.heartbeat_losses += 1
+            print(f"plant: no HEARTBEAT from the autopilot for {HEARTBEAT_TIMEOUT_S:g} s at t = "
+                  f"{t_usec * 1e-6:.3f} s: motors off"
+                  + (", running free until it answers" if self.locked else ""),
+                  file=sys.stderr, flush=True)
+            if self.locked:
+                self.locked = False
+                self._started, self._start_usec = time.monotonic(), t_usec
+                self._last_answer_wall = self._started
+        if command.armed and (silent or not self._heartbeat_armed):
+            self.stats.disarmed_steps += 1
+            return ActuatorCommand(command.time_usec, (0.0, 0.0, 0.0, 0.0), armed=False,
+                                   lockstep=command.lockstep)
+        return command
+
+    def finish(self, t_usec: int) -> None:
+        """Tell the autopilot the flight is over (it exits at once instead of waiting)."""
+        self._send_text(f"{FINISHED}: flight over at t={t_usec * 1e-6:.3f} s",
+                        mavlink.MAV_SEVERITY_INFO, t_usec)
+
+    def _send_text(self, text: str, severity: int, t_usec: int) -> None:
+        data = self.framer.pack(statustext(text, severity))
+        self.link.send(data)
+        if self.tlog:
+            self.tlog.write(t_usec, [data])
+
+    # --- lockstep -----------------------------------------------------------------------
+
+    def _wait_for(self, datagram: bytes, t_usec: int, limit: float,
+                  on_limit: Callable[[int], ActuatorCommand | None]) -> ActuatorCommand:
+        """This step's answer, re-sending the step every ``resend_timeout``; after ``limit``
+        seconds ``on_limit`` raises or gives the command to fly instead."""
+        link, timeout = self.link, self.resend_timeout
+        wire_t = t_usec + self.offset_usec
+        started = last_sent = time.monotonic()
+        while True:
+            messages = link.receive(timeout)
+            if messages is not None:
+                for m in messages:
+                    if m.msg_id != HIL_ACTUATOR_CONTROLS.id:
+                        self._from_peer(m)
+                    elif fields(HIL_ACTUATOR_CONTROLS, m.payload)[0] == wire_t:
+                        return self._flown(t_usec, m)
+                    else:
+                        self.stats.stale_replies += 1
+            now = time.monotonic()
+            if now - last_sent >= timeout:
+                self.check_stop()
+                if now - started > limit:
+                    instead = on_limit(t_usec)
+                    if instead is not None:
+                        return instead
+                link.send(datagram)
+                self.stats.resends += 1
+                last_sent = now
+
+    def _flown(self, t_usec: int, message: Received) -> ActuatorCommand:
+        self.stats.steps += 1
+        if self.tlog:
+            self.tlog.write(t_usec, [message.raw])
+        return decode_actuators(message.payload, self.offset_usec)
+
+    def _give_up(self, t_usec: int) -> ActuatorCommand | None:
+        raise LinkTimeout(f"no HIL_ACTUATOR_CONTROLS for t={t_usec} us within "
+                          f"{self.give_up_after:.1f} s")
+
+    def _first_answer(self, datagram: bytes, t_usec: int) -> ActuatorCommand:
+        """Before the first answer: the first step is re-sent for ``first_answer_wait``, then
+        the plant runs free at the wall clock (motors stopped) until any answer comes."""
+        if self._started is None:  # the first step
+            self._started = time.monotonic()
+            command = self._wait_for(datagram, t_usec, self.first_answer_wait, self._stopped)
+            if self.stats.steps:
+                return self._lock(t_usec, command)
+            print(f"plant: no answer to the first step within {self.first_answer_wait:g} s: "
+                  f"running free at {self.speed:g}x real time until the autopilot answers "
+                  "(PX4 boots on the simulator's clock), then lockstep", file=sys.stderr,
+                  flush=True)
+            self._started, self._start_usec = time.monotonic(), t_usec
+            self._last_answer_wall = self._started
+            self.stats.unanswered_steps += 1
+            return command
+        newest = self._take_answers(t_usec, self._deadline(t_usec))
+        if newest is not None:
+            return self._lock(t_usec, newest)
+        self.stats.unanswered_steps += 1
+        if time.monotonic() - self._last_answer_wall > self.first_answer_timeout:
+            raise LinkTimeout(f"no HIL_ACTUATOR_CONTROLS within {self.first_answer_timeout:g} "
+                              "s of the first step")
+        self._pace(t_usec)
+        return self._stopped(t_usec)
+
+    def _lock(self, t_usec: int, command: ActuatorCommand) -> ActuatorCommand:
+        self.locked = True
+        self.stats.locked_at_usec = t_usec
+        if self.stats.unanswered_steps:
+            print(f"plant: the autopilot answered at t = {t_usec * 1e-6:.3f} s (its answer to "
+                  f"t = {command.time_usec * 1e-6:.3f} s): lockstep from here", file=sys.stderr,
+                  flush=True)
+        return command
+
+    @staticmethod
+    def _stopped(t_usec: int) -> ActuatorCommand:
+        return ActuatorCommand(t_usec, (0.0, 0.0, 0.0, 0.0), armed=False, lockstep=False)
+
+    # --- free-run -----------------------------------------------------------------------
+
+    def _deadline(self, t_usec: int) -> float:
+        """Wall time at which the next sensor step is due (free-run pacing)."""
+        assert self._started is not None
+        return self._started + (t_usec - self._start_usec + self.period_usec) * 1e-6 / self.speed
+
+    def _pace(self, t_usec: int) -> None:
+        remaining = self._deadline(t_usec) - time.monotonic()
+        if remaining > 0:
+            time.sleep(remaining)
+        self.check_stop()
+
+    def _take_answers(self, t_usec: int, deadline: float) -> ActuatorCommand | None:
+        """The newest answer for a step up to this one that comes before ``deadline`` (an
+        answer to this very step ends the wait), or None."""
+        newest: ActuatorCommand | None = None
+        wire_t = t_usec + self.offset_usec
+        while True:
+            messages = self.link.receive(deadline - time.monotonic())
+            for m in messages or ():
+                if m.msg_id != HIL_ACTUATOR_CONTROLS.id:
+                    self._from_peer(m)
+                    continue
+                answer_t = fields(HIL_ACTUATOR_CONTROLS, m.payload)[0]
+                if answer_t > wire_t or (newest is not None and
+                                         answer_t < newest.time_usec + self.offset_usec):
+                    self.stats.stale_replies += 1
+                    continue
+                newest = decode_actuators(m.payload, self.offset_usec)
+                self.stats.steps += 1
+                self._last_answer_wall = time.monotonic()
+                if self.tlog:
+                    self.tlog.write(t_usec, [m.raw])
+                if answer_t == wire_t:
+                    return newest
+            if time.monotonic() >= deadline:
+                return newest
+
+    def _free_run_wait(self, t_usec: int) -> ActuatorCommand:
+        """Take answers until this step's wall deadline; fly the newest one if this step's is
+        late, or the failsafe if the autopilot has gone silent."""
+        if self._started is None:
+            self._started = self._last_answer_wall = time.monotonic()
+            self._start_usec = t_usec
+        newest = self._take_answers(t_usec, self._deadline(t_usec))
+        if newest is None or newest.time_usec != t_usec:
+            self.stats.late_replies += 1
+        if newest is not None and newest.time_usec >= self._answer.time_usec:
+            self._answer = newest
+        self._lag(t_usec, t_usec - self._answer.time_usec)
+        command = self._failsafe_if_silent(t_usec, self._answer)
+        self._pace(t_usec)
+        return command
+
+    def _lag(self, t_usec: int, lag_usec: int) -> None:
+        """Keep the largest age of the answer flown; say once when it passes the warning
+        level."""
+        if not self.stats.steps:
+            return  # nothing answered yet: the autopilot is still starting
+        self.stats.max_lag_usec = max(self.stats.max_lag_usec, lag_usec)
+        if lag_usec >= self.LAG_WARNING_USEC and not self._warned_lag:
+            self._warned_lag = True
+            print(f"plant: warning: the autopilot is falling behind: at t = {t_usec * 1e-6:.3f}"
+                  f" s its newest answer is {lag_usec / 1000:.0f} ms old (simulated); that "
+                  "answer is flown until a newer one comes", file=sys.stderr, flush=True)
+
+    def _failsafe_if_silent(self, t_usec: int, newest: ActuatorCommand) -> ActuatorCommand:
+        """``newest``, or the failsafe command once the autopilot is silent too long (before
+        its first answer: after ``first_answer_timeout``, as it may still be booting)."""
+        silent = time.monotonic() - self._last_answer_wall
+        if silent < self.failsafe_after:
+            if self._in_failsafe:
+                self._in_failsafe = False
+                print(f"plant: the autopilot answers again at t = {t_usec * 1e-6:.3f} s",
+                      file=sys.stderr, flush=True)
+            return newest
+        limit = self.give_up_after if self.stats.steps else self.first_answer_timeout
+        if silent > limit:
+            raise LinkTimeout(f"no answer from the autopilot for {limit:.1f} s")
+        if not self.stats.steps:
+            return newest  # still booting: the rotors idle, no failsafe to announce
+        if not self._in_failsafe:
+            self._in_failsafe = True
+            what = "motors cut" if self.failsafe is None else "descending"
+            print(f"plant: no answer from the autopilot for {silent:.1f} s at t = "
+                  f"{t_usec * 1e-6:.3f} s: failsafe, {what}", file=sys.stderr, flush=True)
+        self.stats.failsafe_steps += 1
+        if self.failsafe is None:
+            return ActuatorCommand(t_usec, (0.0, 0.0, 0.0, 0.0), armed=False, lockstep=False)
+        return ActuatorCommand(t_usec, self.failsafe, armed=True, lockstep=False)
+
+    # --- the autopilot's other messages, and everyone else ---------------------------------
+
+    def _from_peer(self, message: Received, mid_flight: bool = True) -> None:
+        """Our autopilot's messages besides its answers: requests for truth messages are
+        obeyed; a BOOT HEARTBEAT mid-flight is a restarted autopilot process, refused."""
+        if message.msg_id == mavlink.MAVLINK_MSG_ID_COMMAND_LONG:
+            self._command(to_pymavlink(message))
+        elif message.msg_id == HEARTBEAT.id:
+            _, _, _, base_mode, system_status, _ = fields(HEARTBEAT, message.payload)
+            if mid_flight and self.stats.steps and system_status == mavlink.MAV_STATE_BOOT:
+                self._restarted()
+            self._heartbeat_armed = bool(base_mode & ARMED)
+            self._last_heartbeat = time.monotonic()
+            if self._silent:
+                self._silent = False
+                print("plant: the autopilot's HEARTBEAT is back", file=sys.stderr, flush=True)
+
+    def _restarted(self) -> None:
+        where = self.link.description
+        print(f"plant: refused a restarted autopilot at {where} (this flight began with an "
+              "earlier process)", file=sys.stderr, flush=True)
+        self.stats.refused_autopilots += 1
+        text = f"{REFUSED}: restarted mid-flight; restart the plant to fly again"
+        self.link.send(self.framer.pack(statustext(text, mavlink.MAV_SEVERITY_CRITICAL)))
+        raise AutopilotRestarted(f"the autopilot at {where} was restarted mid-flight (its "
+                                 "controllers know nothing of this flight): refused, flight "
+                                 "ended")
+
+    def _command(self, msg: mavlink.MAVLink_message) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for ODOMETRY or HIL_STATE_QUATERNION (param2: us
+        between two, 0: every step, -1: none), answered with COMMAND_ACK; other commands are
+        UNSUPPORTED."""
+        if msg.target_system not in (0, PLANT_SYSTEM_ID):
+            return
+        result = mavlink.MAV_RESULT_UNSUPPORTED
+        if msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL and \
+                int(msg.param1) in (ODOMETRY.id, HIL_STATE_QUATERNION.id):
+            result = mavlink.MAV_RESULT_DENIED
+            interval = msg.param2
+            if self.truth.allowed and math.isfinite(interval) and interval >= -1:
+                period = None if interval < 0 else int(interval)
+                if int(msg.param1) == ODOMETRY.id:
+                    self.truth.odometry_usec = period
+                else:
+                    self.truth.state_quaternion_usec = period
+                self._apply_truth()
+                result = mavlink.MAV_RESULT_ACCEPTED
+        ack = mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0,
+                                                  msg.get_srcSystem(), msg.get_srcComponent())
+        data = self.framer.pack(ack)
+        self.link.send(data)
+        if self.tlog:
+            self.tlog.write(self._now_usec, [data])
+
+    def _apply_truth(self) -> None:
+        truth, encoder = self.truth, self.encoder
+        encoder.odometry = truth.allowed and truth.odometry_usec is not None
+        encoder.state_quaternion_period_usec = truth.state_quaternion_usec \
+            if truth.allowed else None
+
+    def refuse(self, data: bytes, address: Address, send: Callable[[bytes], None]) -> None:
+        """Someone other than our autopilot: a TCP connection (``data`` empty) or a datagram
+        holding a HEARTBEAT is told REFUSED (at most once a second each); anything else is
+        ignored. Safe to call from the doorman's thread."""
+        with self._refusal_lock:
+            self.stats.foreign_datagrams += bool(data)
+            if data and not parse_heartbeat(data):
+                return
+            now = time.monotonic()
+            if now - self._refused.get(address, -math.inf) < REFUSAL_PERIOD_S:
+                return
+            if address not in self._refused:
+                print(f"plant: refused a second autopilot at {address[0]}:{address[1]} (flying "
+                      f"with {self.link.description})", file=sys.stderr, flush=True)
+            self._refused[address] = now
+            self.stats.refused_autopilots += 1
+            framer = self._refusal_framers.setdefault(
+                address, Framer(PLANT_SYSTEM_ID, PLANT_COMPONENT_ID))
+            text = f"{REFUSED}: busy with autopilot {self.link.description.split(' ')[-1]}"
+        try:
+            send(framer.pack(statustext(text, mavlink.MAV_SEVERITY_CRITICAL)))
+        except OSError:
+            pass  # it went away
 
 
 def may_be_heartbeat(data: bytes) -> bool:
@@ -63,61 +497,9 @@ def may_be_heartbeat(data: bytes) -> bool:
     return data[:1] == b"\xfe" and data[5:6] == b"\x00"
 
 
-def _no_stop() -> None:
-    return None
-
-
-class PlantLockstep:
-    """Plant side: send a step, wait for its answer, re-send on timeout.
-
-    Only ``peer``'s datagrams count; any other goes to ``on_foreign`` unparsed."""
-
-    def __init__(
-        self,
-        endpoint: UdpEndpoint,
-        resend_timeout: float = 0.05,
-        give_up_after: float = 10.0,
-        on_foreign: DatagramHandler | None = None,
-        check_stop: StopCheck = _no_stop,
-        on_peer_message: Callable[[mavlink.MAVLink_message], None] | None = None,
-    ) -> None:
-        self.endpoint = endpoint
-        self.resend_timeout = resend_timeout
-        self.give_up_after = give_up_after
-        self.on_foreign = on_foreign or (lambda msg, addr: None)
-        self.check_stop = check_stop
-        self.on_peer_message = on_peer_message or (lambda msg: None)
-        self.stats = LockstepStats()
-
-    def exchange(self, datagram: bytes, time_usec: int, peer: Address) -> ActuatorCommand:
-        """Send step ``time_usec`` until the matching HIL_ACTUATOR_CONTROLS arrives."""
-        endpoint = self.endpoint
-        endpoint.send(datagram, peer)
-        started = last_sent = time.monotonic()
-        while True:
-            now = time.monotonic()
-            if now - last_sent >= self.resend_timeout:
-                self.check_stop()
-                if now - started > self.give_up_after:
-                    raise LinkTimeout(
-                        f"no HIL_ACTUATOR_CONTROLS for t={time_usec} us within "
-                        f"{self.give_up_after:.1f} s"
-                    )
-                endpoint.send(datagram, peer)
-                self.stats.resends += 1
-                last_sent = now
-            if not endpoint.wait(self.resend_timeout - (now - last_sent)):
-                continue
-            for msg in endpoint.receive_from(peer, self.on_foreign):
-                if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
-                    if msg.time_usec == time_usec:
-                        self.stats.steps += 1
-                        command = decode_actuators(msg)
-                        self.last_reply = msg
-                        return command
-                    self.stats.stale_replies += 1
-                else:
-                    self.on_peer_message(msg)
+def parse_heartbeat(data: bytes) -> bool:
+    """Whether a datagram holds a valid HEARTBEAT (cheap test first: a flood costs a read)."""
+    return may_be_heartbeat(data) and has_heartbeat(parse_datagram(data)[0])
 
 
 class ReplyCache:
@@ -137,208 +519,3 @@ class ReplyCache:
     def store(self, time_usec: int, datagram: bytes) -> None:
         self.time_usec = time_usec
         self.datagram = datagram
-
-
-def wait_for_heartbeat(endpoint: UdpEndpoint, timeout: float,
-                       check_stop: StopCheck = _no_stop) -> tuple[Address, mavlink.MAVLink_message]:
-    """Plant side: the address of the first peer that sends HEARTBEAT, and that message."""
-    print(f"plant: listening on udp {endpoint.address[0]}:{endpoint.address[1]}, "
-          "waiting for the autopilot's HEARTBEAT", file=sys.stderr, flush=True)
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        check_stop()
-        endpoint.wait(0.2)
-        for msg, address in endpoint.receive():
-            if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-                print(f"plant: autopilot at {address[0]}:{address[1]}, starting",
-                      file=sys.stderr, flush=True)
-                return address, msg
-    raise TimeoutError(f"no HEARTBEAT within {timeout:.0f} s")
-
-
-def statustext(text: str, severity: int) -> mavlink.MAVLink_message:
-    """A STATUSTEXT of at most 50 characters (the message's field)."""
-    return mavlink.MAVLink_statustext_message(severity, text[:50].encode("ascii", "replace"))
-
-
-class RemoteAutopilot:
-    """The autopilot process as the plant's loop sees it: each step goes out as one datagram
-    (:func:`mavlink_link.codec.encode_frame`) and the answer comes back as
-    HIL_ACTUATOR_CONTROLS. Lockstep waits for the answer to this step (re-sending); free-run
-    paces the loop to the wall clock times ``speed``, flies the newest answer when this step's
-    is late, and flies ``failsafe`` (rotor fractions; None: motors cut) once the autopilot has
-    been silent ``failsafe_after`` wall seconds, giving up after ``give_up_after``.
-
-    Only the autopilot's address is listened to; another autopilot's HEARTBEAT is answered
-    with a REFUSED STATUSTEXT, and every foreign message is counted and ignored. An autopilot
-    process greets with HEARTBEAT ``system_status = MAV_STATE_BOOT`` (as PX4 does while it
-    boots): one from our own autopilot's address once the flight has begun is a restarted
-    process, whose controllers and estimator know nothing of this flight, and it is refused
-    the same way (restart the plant to fly again)."""
-
-    LAG_WARNING_USEC = 50_000  # free-run: say so once when the answers lag this much
-
-    def __init__(self, endpoint: UdpEndpoint, peer: Address, home: Home, dt_usec: int, *,
-                 lockstep: bool = True, speed: float = 1.0, resend_timeout: float = 0.05,
-                 give_up_after: float = 10.0, tlog: TlogWriter | None = None,
-                 failsafe: tuple[float, float, float, float] | None = None,
-                 failsafe_after: float = 0.5, check_stop: StopCheck = _no_stop) -> None:
-        self.endpoint = endpoint
-        self.peer = peer
-        self.home = home
-        self.dt_usec = dt_usec
-        self.lockstep = lockstep
-        self.speed = speed
-        self.tlog = tlog
-        self.give_up_after = give_up_after
-        self.failsafe = failsafe
-        self.failsafe_after = failsafe_after
-        self.check_stop = check_stop
-        self.protocol = PlantLockstep(endpoint, resend_timeout, give_up_after, self._foreign,
-                                      check_stop, self._from_peer)
-        self.stats = self.protocol.stats
-        # free-run: the newest answer so far (the rotors idle until the first one)
-        self._answer = ActuatorCommand(0, (0.0, 0.0, 0.0, 0.0), armed=False, lockstep=lockstep)
-        self._started: float | None = None
-        self._last_answer_wall = 0.0
-        self._in_failsafe = False
-        self._warned_lag = False
-        self._refused: dict[Address, float] = {}
-        self._greeted = False
-
-    def exchange(self, frame: SensorFrame) -> ActuatorCommand:
-        t_usec = frame.time_usec
-        if not self._greeted:  # before the first step: a restarted process never hears it
-            self._greeted = True
-            greeting = statustext(f"{ACCEPTED}: flight starts at t={t_usec * 1e-6:.3f} s",
-                                  mavlink.MAV_SEVERITY_INFO)
-            self.endpoint.send_message(greeting, self.peer)
-            if self.tlog:
-                self.tlog.write(t_usec, greeting)
-        messages = encode_frame(frame, self.home)
-        link = self.endpoint.link
-        datagram = b"".join(m.pack(link) for m in messages)
-        if self.tlog:
-            for m in messages:
-                self.tlog.write(t_usec, m)
-        if self.lockstep:
-            command = self.protocol.exchange(datagram, t_usec, self.peer)
-            if self.tlog:
-                self.tlog.write(t_usec, self.protocol.last_reply)
-        else:
-            self.endpoint.send(datagram, self.peer)
-            command = self._free_run_wait(t_usec)
-        return command
-
-    def finish(self, t_usec: int) -> None:
-        """Tell the autopilot the flight is over (it exits at once instead of waiting)."""
-        message = statustext(f"{FINISHED}: flight over at t={t_usec * 1e-6:.3f} s",
-                             mavlink.MAV_SEVERITY_INFO)
-        self.endpoint.send_message(message, self.peer)
-        if self.tlog:
-            self.tlog.write(t_usec, message)
-
-    def _from_peer(self, msg: mavlink.MAVLink_message) -> None:
-        """Our autopilot's messages besides its answers: a BOOT HEARTBEAT mid-flight is a
-        restarted autopilot process, refused."""
-        if (msg.get_msgId() != mavlink.MAVLINK_MSG_ID_HEARTBEAT
-                or msg.system_status != mavlink.MAV_STATE_BOOT):
-            return
-        now = time.monotonic()
-        if now - self._refused.get(self.peer, -math.inf) < REFUSAL_PERIOD_S:
-            return
-        if self.peer not in self._refused:
-            print(f"plant: refused a restarted autopilot at {self.peer[0]}:{self.peer[1]} "
-                  "(this flight began with an earlier process)", file=sys.stderr, flush=True)
-        self._refused[self.peer] = now
-        self.stats.refused_autopilots += 1
-        text = f"{REFUSED}: restarted mid-flight; restart the plant to fly again"
-        self.endpoint.send_message(statustext(text, mavlink.MAV_SEVERITY_CRITICAL), self.peer)
-        raise AutopilotRestarted(f"the autopilot at {self.peer[0]}:{self.peer[1]} was restarted "
-                                 "mid-flight (its controllers know nothing of this flight): "
-                                 "refused, flight ended")
-
-    def _foreign(self, data: bytes, address: Address) -> None:
-        """A datagram from anyone but our autopilot: ignored; a HEARTBEAT is refused."""
-        self.stats.foreign_datagrams += 1
-        if not may_be_heartbeat(data):
-            return
-        now = time.monotonic()
-        if now - self._refused.get(address, -math.inf) < REFUSAL_PERIOD_S:
-            return
-        messages = self.endpoint.decode(data, address)
-        if not any(m.get_msgId() == mavlink.MAVLINK_MSG_ID_HEARTBEAT for m in messages):
-            return
-        if address not in self._refused:
-            print(f"plant: refused a second autopilot at {address[0]}:{address[1]} (flying "
-                  f"with {self.peer[0]}:{self.peer[1]})", file=sys.stderr, flush=True)
-        self._refused[address] = now
-        self.stats.refused_autopilots += 1
-        text = f"{REFUSED}: busy with autopilot {self.peer[0]}:{self.peer[1]}"
-        self.endpoint.send_message(statustext(text, mavlink.MAV_SEVERITY_CRITICAL), address)
-
-    def _free_run_wait(self, t_usec: int) -> ActuatorCommand:
-        """Take answers until this step's wall deadline; fly the newest one if this step's is
-        late, or the failsafe if the autopilot has gone silent."""
-        if self._started is None:
-            self._started = self._last_answer_wall = time.monotonic()
-        deadline = self._started + (t_usec + self.dt_usec) * 1e-6 / self.speed
-        endpoint, peer, newest, on_time = self.endpoint, self.peer, self._answer, False
-        while True:
-            for msg in endpoint.receive_from(peer, self._foreign):
-                if msg.get_msgId() != mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
-                    self._from_peer(msg)
-                    continue
-                if newest.time_usec <= msg.time_usec <= t_usec:
-                    newest = decode_actuators(msg)
-                    self._last_answer_wall = time.monotonic()
-                    on_time = on_time or msg.time_usec == t_usec
-                    if self.tlog:
-                        self.tlog.write(t_usec, msg)
-                else:
-                    self.stats.stale_replies += 1
-            remaining = deadline - time.monotonic()
-            if on_time or remaining <= 0:
-                break
-            endpoint.wait(remaining)
-        if not on_time:
-            self.stats.late_replies += 1
-        self._answer = newest
-        self._lag(t_usec, t_usec - newest.time_usec)
-        command = self._failsafe_if_silent(t_usec, newest)
-        remaining = deadline - time.monotonic()
-        if remaining > 0:
-            time.sleep(remaining)
-        self.check_stop()
-        return command
-
-    def _lag(self, t_usec: int, lag_usec: int) -> None:
-        """Keep the largest age of the answer flown; say once when it passes the warning
-        level."""
-        self.stats.max_lag_usec = max(self.stats.max_lag_usec, lag_usec)
-        if lag_usec >= self.LAG_WARNING_USEC and not self._warned_lag:
-            self._warned_lag = True
-            print(f"plant: warning: the autopilot is falling behind: at t = {t_usec * 1e-6:.3f}"
-                  f" s its newest answer is {lag_usec / 1000:.0f} ms old (simulated); that "
-                  "answer is flown until a newer one comes", file=sys.stderr, flush=True)
-
-    def _failsafe_if_silent(self, t_usec: int, newest: ActuatorCommand) -> ActuatorCommand:
-        """``newest``, or the failsafe command once the autopilot is silent too long."""
-        silent = time.monotonic() - self._last_answer_wall
-        if silent < self.failsafe_after:
-            if self._in_failsafe:
-                self._in_failsafe = False
-                print(f"plant: the autopilot answers again at t = {t_usec * 1e-6:.3f} s",
-                      file=sys.stderr, flush=True)
-            return newest
-        if silent > self.give_up_after:
-            raise LinkTimeout(f"no answer from the autopilot for {self.give_up_after:.1f} s")
-        if not self._in_failsafe:
-            self._in_failsafe = True
-            what = "motors cut" if self.failsafe is None else "descending"
-            print(f"plant: no answer from the autopilot for {silent:.1f} s at t = "
-                  f"{t_usec * 1e-6:.3f} s: failsafe, {what}", file=sys.stderr, flush=True)
-        self.stats.failsafe_steps += 1
-        if self.failsafe is None:
-            return ActuatorCommand(t_usec, (0.0, 0.0, 0.0, 0.0), armed=False, lockstep=False)
-        return ActuatorCommand(t_usec, self.failsafe, armed=True, lockstep=False)

@@ -37,7 +37,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.gcs.signing import Signing
 from autopilot.gcs.wire import fit
 
-SYSTEM_ID = 1
+SYSTEM_ID = 1  # PX4 SITL instance N flies as system N + 1 (set_system_id, once at start)
 COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1  # 1
 
 Address = tuple[str, int]
@@ -51,6 +51,13 @@ class Peer:
     address: Address
     system_id: int
     component_id: int
+
+
+def set_system_id(system_id: int) -> None:
+    """This process's MAVLink system id (``python -m autopilot -i N``: N + 1, as PX4 SITL);
+    set before any link is opened."""
+    global SYSTEM_ID
+    SYSTEM_ID = system_id
 
 
 def addressed_to_us(msg: mavlink.MAVLink_message) -> bool:

@@ -36,7 +36,8 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.gcs.link import SYSTEM_ID, Outbox, Peer, addressed_to_us
+from autopilot.gcs import link as gcs_link
+from autopilot.gcs.link import Outbox, Peer, addressed_to_us
 from autopilot.gcs.ratelimit import TokenBucket
 from autopilot.mission.items import (
     GLOBAL_FRAMES,
@@ -179,7 +180,7 @@ def _for_us(msg: mavlink.MAVLink_message) -> bool:
     if addressed_to_us(msg):
         return True
     return (
-        getattr(msg, "target_system", 0) in (0, SYSTEM_ID)
+        getattr(msg, "target_system", 0) in (0, gcs_link.SYSTEM_ID)
         and getattr(msg, "target_component", 0) == mavlink.MAV_COMP_ID_MISSIONPLANNER
     )
 

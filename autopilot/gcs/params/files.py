@@ -7,7 +7,8 @@ import os
 from pathlib import Path
 from typing import Literal
 
-from autopilot.gcs.link import COMPONENT_ID, SYSTEM_ID
+from autopilot.gcs import link as gcs_link
+from autopilot.gcs.link import COMPONENT_ID
 from autopilot.gcs.params.encoding import TYPE_NAMES, Value
 from autopilot.gcs.params.table import ParameterTable
 
@@ -21,10 +22,11 @@ def save_params(table: ParameterTable, path: str | Path,
     """Write every parameter: QGroundControl's format (default) or MAVProxy's ``param save``."""
     values = table.values()
     if fmt == "qgc":
-        lines = [f"# Onboard parameters for Vehicle {SYSTEM_ID}", "#",
+        system_id = gcs_link.SYSTEM_ID
+        lines = [f"# Onboard parameters for Vehicle {system_id}", "#",
                  "# Stack: PX4 Pro (hsmo-sitl)", "# Vehicle: Multi-Rotor", "#",
                  "# Vehicle-Id Component-Id Name Value Type"]
-        lines += [f"{SYSTEM_ID}\t{COMPONENT_ID}\t{d.name}\t{_file_value(values[d.name])}\t{d.type}"
+        lines += [f"{system_id}\t{COMPONENT_ID}\t{d.name}\t{_file_value(values[d.name])}\t{d.type}"
                   for d in table.definitions]
     elif fmt == "mavproxy":
         lines = ["# hsmo-sitl parameters (MAVProxy param file: NAME value)"]
