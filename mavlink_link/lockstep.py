@@ -465,7 +465,7 @@ class RemoteAutopilot:
         encoder.state_quaternion_period_usec = truth.state_quaternion_usec \
             if truth.allowed else None
 
-    def refuse(self, data: bytes, address: Address, send: Callable[[bytes], None]) -> None:
+    def refuse(self, data: bytes, address: Address, send: Callable[[bytes], object]) -> None:
         """Someone other than our autopilot: a TCP connection (``data`` empty) or a datagram
         holding a HEARTBEAT is told REFUSED (at most once a second each); anything else is
         ignored. Safe to call from the doorman's thread."""

@@ -329,7 +329,7 @@ class Doorman(threading.Thread):
     sleeps in ``select``, so the flight's own receive stays one system call."""
 
     def __init__(self, server: SimulatorServer, flight: Link,
-                 refuse: Callable[[bytes, Address, Callable[[bytes], None]], None]) -> None:
+                 refuse: Callable[[bytes, Address, Callable[[bytes], object]], None]) -> None:
         super().__init__(name="doorman", daemon=True)
         self.server = server
         self.refuse = refuse

@@ -109,6 +109,8 @@ def _frame_at(data: bytes, i: int) -> tuple[Received | None, int]:
         if n - i < 12:
             return None, -1
         length, incompat = data[i + 1], data[i + 2]
+        if incompat & ~IFLAG_SIGNED:  # unknown flag: no frame here (do not wait for its end)
+            return None, i + 1
         end = i + 12 + length + (SIGNATURE_LEN if incompat & IFLAG_SIGNED else 0)
         if end > n:
             return None, -1

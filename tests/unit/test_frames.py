@@ -14,6 +14,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from pymavlink.quaternion import QuaternionBase
 
 from mavlink_link import codec
+from mavlink_link import wire as mavlink_wire
 from sitl.common import frames, samples
 from sitl.common.frames import Home
 from sitl.common.samples import ActuatorCommand, GpsSample, ImuSample, TruthSample
@@ -44,17 +45,29 @@ def random_euler(rng):
     return rng.uniform(-3.0, 3.0), rng.uniform(-1.5, 1.5), rng.uniform(-3.1, 3.1)
 
 
-def wire(msg):
-    """Pack with a real MAVLink 2 link and parse the bytes back with a fresh parser."""
-    sender = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
-    data = msg.pack(sender)
+_KINDS = {k.payload.size: k for k in (codec.HIL_SENSOR, codec.ODOMETRY, codec.HIL_GPS,
+          codec.HIL_STATE_QUATERNION, codec.HIL_ACTUATOR_CONTROLS, codec.ATT_POS_MOCAP)}
+
+
+def wire(payload):
+    """Frame a codec payload as the link does and parse the bytes back with pymavlink's own
+    parser (the message type is known from the encoder that made the payload)."""
+    kind = _KINDS[len(payload)]
+    data = mavlink_wire.Framer(1, 1).frame(kind, payload)
     assert isinstance(data, bytes | bytearray) and data[0] == 0xFD  # MAVLink 2 magic
     parser = mavlink.MAVLink(None)
     messages = parser.parse_buffer(data)
     assert messages is not None and len(messages) == 1
     out = messages[0]
-    assert out.get_type() == msg.get_type()
+    assert out.get_msgId() == kind.id
     return out
+
+
+def payload(msg):
+    """A parsed pymavlink message's payload bytes (MAVLink 2, unsigned: after the 10-byte
+    header, ``len`` bytes)."""
+    buf = bytes(msg.get_msgbuf())
+    return buf[10:10 + buf[1]]
 
 
 def f32(x):
@@ -242,7 +255,7 @@ def test_imu_round_trip_float32():
             angular_rate=(0.3141592, -0.2718281, -1.4142135),
             magnetic_field=(0.2, -0.05, 0.44), fields_updated=samples.SENSOR_ACCEL
             | samples.SENSOR_GYRO)
-    back = codec.decode_imu(wire(codec.encode_imu(s)))
+    back = codec.decode_imu(payload(wire(codec.encode_imu(s))))
     assert back.time_usec == s.time_usec
     assert back.fields_updated == samples.SENSOR_ACCEL | samples.SENSOR_GYRO
     for got, want in ((back.specific_force, s.specific_force),
@@ -298,7 +311,7 @@ def test_odometry_round_trip_float32():
     q = frames.quaternion_from_euler(0.3, -0.2, 2.5)
     s = truth(position=(12.345678, -7.654321, 3.1415926), velocity=(1.1, -2.2, 0.33),
               attitude=q, angular_rate=(0.01, -0.02, 0.3))
-    back = codec.decode_odometry(wire(codec.encode_odometry(s)))
+    back = codec.decode_odometry(payload(wire(codec.encode_odometry(s))))
     assert back.time_usec == s.time_usec
     assert back.position == tuple(f32(x) for x in s.position)
     assert back.velocity == tuple(f32(x) for x in s.velocity)
@@ -335,7 +348,7 @@ def test_gps_encoding_and_round_trip():
     assert msg.cog == round(course * 100)
     assert msg.fix_type == 3 and msg.satellites_visible == 12
     assert msg.lat == 473977421 and msg.lon == 85455939 and msg.alt == 490123
-    back = codec.decode_gps(msg)
+    back = codec.decode_gps(payload(msg))
     assert back.lat_deg == pytest.approx(s.lat_deg, abs=1e-7)
     assert back.lon_deg == pytest.approx(s.lon_deg, abs=1e-7)
     assert back.alt_m == pytest.approx(s.alt_m, abs=1e-3)
@@ -359,14 +372,15 @@ def test_actuator_controls(armed, lockstep):
     assert all(x == 0.0 for x in msg.controls[4:])
     assert bool(msg.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED) is armed
     assert msg.flags & 1 == int(lockstep)
-    back = codec.decode_actuators(msg)
+    back = codec.decode_actuators(payload(msg))
     assert back.time_usec == c.time_usec
     assert back.armed is armed and back.lockstep is lockstep
     assert back.rotor_fractions == tuple(f32(x) for x in c.rotor_fractions)
 
 
 def test_several_messages_in_one_datagram():
-    link = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
-    data = codec.pack_all(link, [codec.encode_odometry(truth()), codec.encode_imu(imu())])
+    framer = mavlink_wire.Framer(1, 1)
+    data = (framer.frame(codec.ODOMETRY, codec.encode_odometry(truth()))
+            + framer.frame(codec.HIL_SENSOR, codec.encode_imu(imu())))
     parsed = mavlink.MAVLink(None).parse_buffer(data)
     assert [m.get_type() for m in parsed] == ["ODOMETRY", "HIL_SENSOR"]

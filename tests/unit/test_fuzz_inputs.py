@@ -407,7 +407,9 @@ def _checked(check: Callable[[], Any]) -> Any:
 @FUZZ
 @given(st.lists(st.tuples(st.sampled_from(["--speed", "--rate", "--duration", "--port",
                                            "--log-rate", "--resend-timeout", "--give-up-after",
-                                           "--failsafe-after"]), OPTION_VALUES), max_size=4))
+                                           "--failsafe-after", "--sensor-rate", "-i",
+                                           "--first-answer-wait"]), OPTION_VALUES),
+                max_size=4))
 def test_plant_command_line(options: list[tuple[str, str]]) -> None:
     args = _parse(plant_main.build_parser(), [str(SCENARIO), *[x for o in options for x in o]])
     if args is None:
@@ -417,13 +419,15 @@ def test_plant_command_line(options: list[tuple[str, str]]) -> None:
         return
     assert 0 < run.duration <= MAX_DURATION_S and math.isfinite(run.duration)
     assert run.plant.dt_usec >= 1
-    assert 0 < args.speed <= 1000 and 0 <= args.port <= 65535
+    assert 0 < args.speed <= 1000 and (args.port is None or 0 <= args.port <= 65535)
+    assert 0 <= args.instance <= 255 and run.sensor_every >= 1
     assert math.isfinite(args.give_up_after) and args.give_up_after > 0
 
 
 @FUZZ
 @given(st.lists(st.tuples(st.sampled_from(["--plant", "--bind", "--gcs", "--api"]),
-                          st.builds(lambda h, p: f"{h}:{p}",
+                          st.builds(lambda s, h, p: f"{s}{h}:{p}",
+                                    st.sampled_from(["", "udp://", "tcp://", "ftp://"]),
                                     st.sampled_from(["127.0.0.1", "", "localhost", "no such",
                                                      "999.1.1.1", "::1"]), OPTION_VALUES)),
                 max_size=3),
@@ -440,7 +444,8 @@ def test_autopilot_command_line(addresses: list, numbers: list, mission: str | N
     inputs = _checked(lambda: autopilot_main.check_inputs(args))
     if inputs is None:
         return
-    for _, port in (inputs.config.plant, inputs.gcs, inputs.api):
+    assert inputs.config.plant.scheme in ("udp", "tcp") and 1 <= inputs.config.plant.port <= 65535
+    for _, port in (inputs.gcs, inputs.api):
         assert 1 <= port <= 65535
     assert 0 <= inputs.config.idle_exit <= 3600
 

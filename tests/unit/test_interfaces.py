@@ -12,7 +12,6 @@ import math
 from pathlib import Path
 
 import pytest
-from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.build import build_stack, load_setup
 from autopilot.control.interface import Controller
@@ -27,8 +26,11 @@ from autopilot.navigation.reference import TargetFollower
 from autopilot.navigation.setpoint import Setpoint, Trajectory, hold
 from autopilot.navigation.trajectory import SampledTrajectory
 from autopilot.settings import FlightSettings
+from mavlink_link import codec
 from mavlink_link.codec import as_received
-from mavlink_link.udp import UdpEndpoint
+from mavlink_link.lockstep import has_heartbeat
+from mavlink_link.transport import PlantAddress, SimulatorServer, connect
+from mavlink_link.wire import Framer
 from plant.build import build_plant
 from plant.model import PLANT_COLUMNS
 from sitl.common.airframe import load_vehicle
@@ -268,20 +270,27 @@ def test_offboard_follower_is_a_smooth_setpoint_source_that_settles() -> None:
 # --------------------------------------------------------------------------- transport
 
 
-def test_udp_endpoint_carries_a_message_on_loopback() -> None:
-    a = UdpEndpoint("127.0.0.1", 0, system_id=1, component_id=1)
-    b = UdpEndpoint("127.0.0.1", 0, system_id=2, component_id=1)
+@pytest.mark.parametrize("scheme", ["udp", "tcp"])
+def test_the_plant_server_meets_its_autopilot_over_udp_and_tcp(scheme: str) -> None:
+    """The plant offers TCP and UDP on one port; the autopilot's HEARTBEAT picks the link,
+    and an answer goes back over it (the link's messages: :mod:`mavlink_link.wire`)."""
+    server = SimulatorServer("127.0.0.1", 0)
+    client = None
     try:
-        assert a.address[1] != 0 and a.address != b.address  # free ports, chosen by the OS
-        sent = mavlink.MAVLink_hil_actuator_controls_message(
-            123456, [0.25, 0.5, 0.75, 1.0] + [0.0] * 12, 0, 0)
-        a.send_message(sent, b.address)
-        assert b.wait(2.0)
-        (got, sender), = b.receive()
-        assert sender == a.address
-        assert got.get_type() == "HIL_ACTUATOR_CONTROLS" and got.time_usec == 123456
-        assert list(got.controls[:4]) == [0.25, 0.5, 0.75, 1.0]
-        assert got.get_srcSystem() == 1 and b.stats.bad_datagrams == 0
+        client = connect(PlantAddress(scheme, "127.0.0.1", server.port))
+        assert client is not None
+        framer = Framer(2, 1)
+        client.send(framer.frame(codec.HEARTBEAT, codec.heartbeat()))
+        link, greeting = server.wait_for_autopilot(5.0, has_heartbeat, lambda: None)
+        assert link.description.startswith(scheme)
+        assert [(m.msg_id, m.system_id) for m in greeting] == [(codec.HEARTBEAT.id, 2)]
+        command = ActuatorCommand(123456, (0.25, 0.5, 0.75, 1.0), armed=True)
+        link.send(Framer(1, 1).frame(codec.HIL_ACTUATOR_CONTROLS,
+                                     codec.encode_actuators(command)))
+        (got,) = client.receive(2.0) or []
+        assert codec.decode_actuators(got.payload) == command
+        assert got.system_id == 1 and client.stats.bad_datagrams == 0
     finally:
-        a.close()
-        b.close()
+        if client is not None:
+            client.close()
+        server.close()

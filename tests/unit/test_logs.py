@@ -23,9 +23,12 @@ def test_rows_reach_the_file_every_simulated_second(tmp_path: Path) -> None:
         for k in range(2500):  # 1 kHz
             log.append((k * 1e-3, float(k)))
             if k == 999:
+                log.drain()  # the writer thread has written what was handed over
                 assert len(_rows_on_disk(path)) == 1  # t = 0 went out at once
             if k == 1000:
+                log.drain()
                 assert len(_rows_on_disk(path)) == 1001  # t = 1 s flushed with all before it
+        log.drain()
         assert len(_rows_on_disk(path)) == 2001
     assert len(_rows_on_disk(path)) == 2500
     assert _rows_on_disk(path)[-1] == "2.499,2499"
@@ -71,6 +74,6 @@ def test_a_tlog_is_whole_records_and_keeps_every_message_of_a_kept_step(tmp_path
     record = 8 + len(hb.get_msgbuf())
     with TlogWriter(path, keep_period_s=0.01) as tlog:
         for t_usec in range(0, 30_000, 1000):
-            tlog.write(t_usec, hb)
-            tlog.write(t_usec, hb)  # a step's second message
+            tlog.write(t_usec, [bytes(hb.get_msgbuf())])
+            tlog.write(t_usec, [bytes(hb.get_msgbuf())])  # a step's second message
     assert path.stat().st_size == 3 * 2 * record  # t = 0, 10, 20 ms, both messages each

@@ -1,26 +1,37 @@
-"""UDP endpoint robustness (bad datagrams counted and dropped) and the plant's lockstep
-exchange (re-send on timeout, stale replies ignored, give up with LinkTimeout)."""
+"""Simulator-link robustness: bad datagrams and bytes counted and dropped (UDP and TCP), and the
+plant's lockstep exchange (re-send on timeout, stale replies ignored, the newest answer, the
+HEARTBEAT's armed bit, free-run before the first answer, giving up with LinkTimeout)."""
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from mavlink_link import codec
-from mavlink_link.lockstep import LinkTimeout, PlantLockstep
-from mavlink_link.udp import UdpEndpoint
-from sitl.common.samples import ActuatorCommand, ImuSample
+from mavlink_link import codec, wire
+from mavlink_link.lockstep import LinkTimeout, RemoteAutopilot
+from mavlink_link.transport import TcpLink, UdpLink
+from sitl.common.frames import Home
+from sitl.common.samples import ActuatorCommand, ImuSample, SensorFrame
 
 HOST = "127.0.0.1"
 
 
+def _udp() -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind((HOST, 0))
+    return sock
+
+
 @pytest.fixture
 def pair():
-    a = UdpEndpoint(HOST, 0, 1, 1)
-    b = UdpEndpoint(HOST, 0, 2, 1)
+    """Two UDP links, each the other's peer (the plant's side unconnected, as the plant's)."""
+    a_sock, b_sock = _udp(), _udp()
+    a = UdpLink(a_sock, b_sock.getsockname())
+    b = UdpLink(b_sock, a_sock.getsockname())
     try:
         yield a, b
     finally:
@@ -28,108 +39,91 @@ def pair():
         b.close()
 
 
-def heartbeat():
-    return mavlink.MAVLink_heartbeat_message(
-        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, mavlink.MAV_STATE_ACTIVE, 3)
+def heartbeat(framer: wire.Framer, armed: bool = False) -> bytes:
+    return framer.frame(codec.HEARTBEAT, codec.heartbeat(mavlink.MAV_STATE_ACTIVE, armed))
 
 
-def good_bytes(endpoint: UdpEndpoint) -> bytes:
-    return heartbeat().pack(endpoint.link)
-
-
-def receive_until(endpoint: UdpEndpoint, datagrams: int, timeout: float = 2.0):
-    """Drain the socket until ``datagrams`` datagrams have arrived (or timeout)."""
-    out = []
-    deadline = time.monotonic() + timeout
-    while endpoint.stats.datagrams_in < datagrams and time.monotonic() < deadline:
-        if endpoint.wait(deadline - time.monotonic()):
-            out.extend(endpoint.receive())
-    out.extend(endpoint.receive())
-    return out
-
-
-def bad_payloads(sender: UdpEndpoint) -> dict[str, bytes]:
-    data = good_bytes(sender)
+def bad_payloads() -> dict[str, bytes]:
+    data = heartbeat(wire.Framer(1, 1))
     assert data[0] == 0xFD and len(data) == 12 + 9  # MAVLink 2 header + CRC, 9-byte payload
-    crc_hi = bytes([data[-1] ^ 0x5A])
     return {
         "garbage": bytes((i * 37 + 11) % 251 for i in range(40)),  # no 0xFD / 0xFE magic
         "truncated": data[:-3],
-        "bad_crc": data[:-1] + crc_hi,
+        "bad_crc": data[:-1] + bytes([data[-1] ^ 0x5A]),
         "empty": b"",
     }
 
 
+def receive_all(link, datagrams: int, timeout: float = 2.0) -> list[wire.Received]:
+    out: list[wire.Received] = []
+    deadline = time.monotonic() + timeout
+    while link.stats.datagrams_in < datagrams and time.monotonic() < deadline:
+        out.extend(link.receive(0.1) or ())
+    return out
+
+
 @pytest.mark.parametrize("case", ["garbage", "truncated", "bad_crc", "empty"])
-def test_bad_datagram_yields_nothing_and_good_one_still_arrives(pair, case):
+def test_a_bad_datagram_is_counted_and_a_good_one_still_arrives(pair, case):
     a, b = pair
-    bad = bad_payloads(a)[case]
-    a.send(bad, b.address)
-    a.send(good_bytes(a), b.address)
-    got = receive_until(b, 2)
-    assert b.stats.datagrams_in == 2
-    assert [m.get_type() for m, _ in got] == ["HEARTBEAT"]
-    msg, addr = got[0]
-    assert addr == a.address
-    assert msg.get_srcSystem() == 1 and msg.type == mavlink.MAV_TYPE_QUADROTOR
+    a.send(bad_payloads()[case])
+    a.send(heartbeat(wire.Framer(1, 1)))
+    got = receive_all(b, 2)
+    assert [m.msg_id for m in got] == [codec.HEARTBEAT.id]
+    assert got[0].system_id == 1 and b.stats.bad_datagrams == 1
 
 
-@pytest.mark.parametrize(
-    "case",
-    [
-        "garbage",
-        "truncated",
-        "bad_crc",
-        "empty",
-    ],
-)
-def test_bad_datagram_is_counted(pair, case):
+def test_a_datagram_from_anyone_else_is_not_parsed(pair):
     a, b = pair
-    a.send(bad_payloads(a)[case], b.address)
-    a.send(good_bytes(a), b.address)
-    receive_until(b, 2)
-    assert b.stats.datagrams_in == 2
-    assert b.stats.bad_datagrams == 1
+    seen = []
+    b.on_foreign = lambda data, address: seen.append(address)
+    with _udp() as stranger:
+        stranger.sendto(heartbeat(wire.Framer(9, 1)), b.sock.getsockname())
+        a.send(heartbeat(wire.Framer(1, 1)))
+        got = receive_all(b, 2)
+    assert [m.system_id for m in got] == [1] and len(seen) == 1 and b.stats.foreign == 1
 
 
-def test_all_bad_kinds_in_a_row_then_good(pair):
-    a, b = pair
-    for bad in bad_payloads(a).values():
-        a.send(bad, b.address)
-    a.send(good_bytes(a), b.address)
-    got = receive_until(b, 5)
-    assert [m.get_type() for m, _ in got] == ["HEARTBEAT"]
-    assert b.stats.bad_datagrams == len(bad_payloads(a))
-
-
-def test_good_datagram_with_several_messages(pair):
-    a, b = pair
-    imu = ImuSample(10, (0.0, 0.0, 9.81), (0.0, 0.0, 0.0), (0.2, 0.0, 0.4), 1000.0, 0.0, 20.0)
-    data = codec.pack_all(a.link, [heartbeat(), codec.encode_imu(imu)])
-    a.send(data, b.address)
-    got = receive_until(b, 1)
-    assert [m.get_type() for m, _ in got] == ["HEARTBEAT", "HIL_SENSOR"]
-    assert b.stats.bad_datagrams == 0
-    assert got[1][0].zacc == pytest.approx(-9.81, rel=1e-6)
+def test_tcp_frames_split_across_reads_and_garbage_between_them():
+    listener = socket.create_server((HOST, 0))
+    client = socket.create_connection(listener.getsockname())
+    server, _ = listener.accept()
+    link = TcpLink(server)
+    try:
+        framer = wire.Framer(1, 1)
+        data = b"\x00garbage" + heartbeat(framer) + b"\xfd\x01" + heartbeat(framer)
+        got: list[wire.Received] = []
+        for i in range(0, len(data), 5):  # five bytes a write
+            client.sendall(data[i:i + 5])
+            time.sleep(0.001)
+        deadline = time.monotonic() + 2.0
+        while len(got) < 2 and time.monotonic() < deadline:
+            got.extend(link.receive(0.1) or ())
+        assert [m.seq for m in got] == [0, 1]
+        assert link.stats.bad_bytes == len(b"\x00garbage") + 2
+    finally:
+        for s in (client, server, listener):
+            s.close()
 
 
 # --------------------------------------------------------------------------------- lockstep
 
 
-def sensor_datagram(endpoint: UdpEndpoint, time_usec: int) -> bytes:
+def frame_at(time_usec: int) -> SensorFrame:
     imu = ImuSample(time_usec, (0.0, 0.0, 9.81), (0.0, 0.0, 0.0), (0.2, 0.0, 0.4), 1000.0,
                     0.0, 20.0)
-    return codec.encode_imu(imu).pack(endpoint.link)
+    return SensorFrame(imu, None, None, None)
 
 
-class FakeAutopilot(threading.Thread):
+class ScriptedAutopilot(threading.Thread):
     """Ignores the first HIL_SENSOR, then answers each one with a stale reply followed by the
-    right one."""
+    right one, after a HEARTBEAT with the armed bit as ``heartbeat_armed``."""
 
-    def __init__(self, endpoint: UdpEndpoint, fractions) -> None:
+    def __init__(self, link: UdpLink, fractions, heartbeat_armed: bool = True) -> None:
         super().__init__(daemon=True)
-        self.endpoint = endpoint
+        self.link = link
         self.fractions = fractions
+        self.heartbeat_armed = heartbeat_armed
+        self.framer = wire.Framer(1, 1)
         self.stop = threading.Event()
         self.sensors_seen = 0
         self.error: BaseException | None = None
@@ -137,53 +131,65 @@ class FakeAutopilot(threading.Thread):
     def run(self) -> None:
         try:
             while not self.stop.is_set():
-                if not self.endpoint.wait(0.02):
-                    continue
-                for msg, addr in self.endpoint.receive():
-                    if msg.get_type() != "HIL_SENSOR":
-                        continue
-                    self.sensors_seen += 1
-                    if self.sensors_seen == 1:
-                        continue  # "lost"
-                    for t in (msg.time_usec - 4000, msg.time_usec):
-                        reply = codec.encode_actuators(
-                            ActuatorCommand(t, self.fractions if t == msg.time_usec
-                                            else (0.9, 0.9, 0.9, 0.9), armed=True))
-                        self.endpoint.send_message(reply, addr)
+                for m in self.link.receive(0.02) or ():
+                    if m.msg_id == codec.HIL_SENSOR.id:
+                        self._answer(wire.fields(codec.HIL_SENSOR, m.payload)[0])
         except BaseException as exc:  # surfaced by the test
             self.error = exc
 
+    def _answer(self, t: int) -> None:
+        self.sensors_seen += 1
+        if self.sensors_seen == 1:
+            return  # "lost"
+        data = heartbeat(self.framer, self.heartbeat_armed)
+        for answer_t in (t - 4000, t):
+            fractions = self.fractions if answer_t == t else (0.9, 0.9, 0.9, 0.9)
+            command = ActuatorCommand(answer_t, fractions, armed=True)
+            data += self.framer.frame(codec.HIL_ACTUATOR_CONTROLS, codec.encode_actuators(command))
+        self.link.send(data)
 
-def test_lockstep_resends_and_ignores_stale_replies(pair):
-    plant_ep, ap_ep = pair
+
+def _fly_one_step(pair, heartbeat_armed: bool):
+    plant_link, autopilot_link = pair
     fractions = (0.41, 0.42, 0.43, 0.44)
-    autopilot = FakeAutopilot(ap_ep, fractions)
+    autopilot = ScriptedAutopilot(autopilot_link, fractions, heartbeat_armed)
     autopilot.start()
     try:
-        lockstep = PlantLockstep(plant_ep, resend_timeout=0.05, give_up_after=3.0)
-        t_usec = 1_004_000
-        command = lockstep.exchange(sensor_datagram(plant_ep, t_usec), t_usec, ap_ep.address)
+        remote = RemoteAutopilot(plant_link, Home(), 1000, resend_timeout=0.05,
+                                 give_up_after=3.0, first_answer_wait=3.0)
+        command = remote.exchange(frame_at(1_004_000))
     finally:
         autopilot.stop.set()
         autopilot.join(timeout=2.0)
-    assert not autopilot.is_alive()
-    assert autopilot.error is None
-    assert command.time_usec == t_usec
+    assert not autopilot.is_alive() and autopilot.error is None
+    return remote, command, fractions, autopilot
+
+
+def test_lockstep_resends_ignores_stale_replies_and_locks(pair):
+    remote, command, fractions, autopilot = _fly_one_step(pair, heartbeat_armed=True)
+    assert command.time_usec == 1_004_000
     assert command.rotor_fractions == pytest.approx(fractions, abs=1e-7)
     assert command.armed and command.lockstep
-    assert lockstep.stats.resends >= 1
-    assert lockstep.stats.stale_replies >= 1
-    assert lockstep.stats.steps == 1
-    assert autopilot.sensors_seen >= 2
+    assert remote.locked and remote.stats.locked_at_usec == 1_004_000
+    assert remote.stats.resends >= 1 and remote.stats.stale_replies >= 1
+    assert remote.stats.steps == 1 and autopilot.sensors_seen >= 2
 
 
-def test_lockstep_gives_up_when_nobody_answers(pair):
-    plant_ep, silent = pair  # ``silent`` is bound but never reads or answers
-    lockstep = PlantLockstep(plant_ep, resend_timeout=0.02, give_up_after=0.2)
+def test_motors_stay_off_while_the_heartbeat_lacks_the_armed_bit(pair):
+    remote, command, _, _ = _fly_one_step(pair, heartbeat_armed=False)
+    assert command.rotor_fractions == (0.0, 0.0, 0.0, 0.0) and not command.armed
+    assert remote.stats.disarmed_steps == 1
+
+
+def test_no_answer_runs_free_with_motors_stopped_then_gives_up(pair):
+    plant_link, _silent = pair  # the other side is bound but never answers
+    remote = RemoteAutopilot(plant_link, Home(), 1000, resend_timeout=0.02,
+                             first_answer_wait=0.2, first_answer_timeout=0.5, speed=10.0)
     started = time.monotonic()
+    first = remote.exchange(frame_at(0))  # re-sent for first_answer_wait, then free-run
+    assert first.rotor_fractions == (0.0, 0.0, 0.0, 0.0) and not remote.locked
+    assert 0.2 <= time.monotonic() - started < 2.0 and remote.stats.resends >= 5
     with pytest.raises(LinkTimeout):
-        lockstep.exchange(sensor_datagram(plant_ep, 5000), 5000, silent.address)
-    elapsed = time.monotonic() - started
-    assert 0.2 <= elapsed < 2.0
-    assert lockstep.stats.resends >= 5
-    assert lockstep.stats.steps == 0
+        for k in range(1, 100_000):
+            remote.exchange(frame_at(k * 1000))
+    assert remote.stats.unanswered_steps > 1 and remote.stats.steps == 0

@@ -8,7 +8,7 @@ import random
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from mavlink_link import codec
+from mavlink_link import codec, wire
 from sitl.common.frames import Home, quaternion_from_euler
 from sitl.common.samples import (
     ActuatorCommand,
@@ -41,11 +41,14 @@ def _frame(rng: random.Random, t: int) -> SensorFrame:
 
 
 def _through_pymavlink(frame: SensorFrame) -> SensorFrame:
-    sender, receiver = mavlink.MAVLink(None), mavlink.MAVLink(None)
-    data = codec.pack_all(sender, codec.encode_frame(frame, HOME))
+    encoder = codec.FrameEncoder(wire.Framer(1, 1), HOME, state_quaternion_period_usec=0)
+    data = b"".join(encoder.encode(frame))
+    assert len(mavlink.MAVLink(None).parse_buffer(data)) == len(encoder.encode(frame))
     assembler = codec.FrameAssembler()
     imu = None
-    for msg in receiver.parse_buffer(data):
+    messages, malformed = wire.parse_datagram(data)
+    assert not malformed
+    for msg in messages:
         imu = assembler.add(msg) or imu
     assert imu is not None
     return assembler.frame(imu)
@@ -60,10 +63,11 @@ def test_as_received_equals_pack_and_parse_for_random_frames() -> None:
 
 def test_command_as_received_equals_pack_and_parse() -> None:
     rng = random.Random(7)
-    link = mavlink.MAVLink(None)
+    framer = wire.Framer(1, 1)
     for k in range(500):
         command = ActuatorCommand(k, tuple(rng.uniform(-0.2, 1.2) for _ in range(4)),  # type: ignore
                                   armed=rng.random() < 0.8)
-        data = codec.encode_actuators(command).pack(link)
+        data = framer.frame(codec.HIL_ACTUATOR_CONTROLS, codec.encode_actuators(command))
         (msg,) = mavlink.MAVLink(None).parse_buffer(data)
-        assert codec.command_as_received(command) == codec.decode_actuators(msg)
+        payload = bytes(msg.get_msgbuf())[10:-2]
+        assert codec.command_as_received(command) == codec.decode_actuators(payload)
