@@ -47,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", type=Path, help="scenario TOML file (see missions/)")
     p.add_argument("--plant", help="the simulator: tcp://host:port (PX4's way), "
                    "udp://host:port or host:port (UDP) (default 127.0.0.1:4560 + instance, UDP)")
-    p.add_argument("-i", "--instance", type=cli_number(0, 254), default=0,
+    p.add_argument("-i", "--instance", type=cli_number(0, 254, integer=True), default=0,
                    help="instance number N as PX4 SITL: simulator port 4560 + N, API port "
                    "14540 + N, MAVLink system id N + 1 (default 0)")
     p.add_argument("--bind", default="127.0.0.1:0",

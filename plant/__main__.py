@@ -35,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=cli_port, help=f"TCP and UDP port to serve (default "
                    f"{DEFAULT_PORT} + instance)")
-    p.add_argument("-i", "--instance", type=cli_number(0, 255), default=0,
+    p.add_argument("-i", "--instance", type=cli_number(0, 255, integer=True), default=0,
                    help="instance number N as PX4 SITL: port 4560 + N (default 0)")
     p.add_argument("--transport", choices=("both", "tcp", "udp"), default="both",
                    help="which transports to offer on the port (default both)")

@@ -5,19 +5,30 @@ Every mode flies the same scenario (default: the paper's Section 4 experiment, c
 controller, 1 kHz physics) through the one simulation loop, ``sitl.simulate.simulate``:
 
 * **pair** - ``python -m plant`` and ``python -m autopilot`` as two processes in UDP lockstep,
-  timed by the plant's own ``plant: done, N steps in W s wall`` line (the stepping loop only);
+  one exchange per physics step, timed by the plant's own ``plant: done, N steps in W s
+  wall`` line (the stepping loop only);
+* **pair, sensors 250 Hz** - the same with the scenario setting ``[plant] sensor_rate_hz =
+  250`` (``--sensor-rate 250``): one exchange per four physics steps, the rotors holding the
+  last command between exchanges (PX4's simulators at their default 250 Hz HIL_SENSOR);
 * **in-process** - the plant model and the flight stack in one process, no MAVLink;
-* **in-process + codec** - as in-process, but each step's frame and command are packed and
-  parsed by pymavlink as the link does (no sockets);
+* **in-process + codec** - as in-process, but each step's frame and command are encoded and
+  decoded by the link's codec (no sockets);
 * **floor** - two bare Python processes trading one datagram per step of the pair's sizes
-  (the step's sensor datagram one way, the actuator reply the other), blocking ``recvfrom`` on
-  both sides: what a two-process lockstep costs with no simulation at all.
+  (the step's sensor datagram one way, the actuator reply the other), blocking ``recv`` on
+  both sides: what a two-process lockstep costs with no simulation at all, measured in the
+  same run.
 
-Steps/s counts lockstep exchanges per wall second; the real-time factor is simulated seconds
-per wall second. Each mode runs ``--runs`` times; the summary gives medians and ranges, the
+Besides: each process's start-up (spawn to ready for its first step: the plant serving its
+port, the autopilot's first HEARTBEAT at the plant), and the aggregate steps/s of 1, 2 and 4
+pairs at once (pair i pinned to CPU i mod the CPUs, so pairs do not starve each other).
+``--long`` flies one hour of simulated time and prints each process's RSS at its start and
+end (memory must stay flat).
+
+Steps/s counts physics steps per wall second; the real-time factor is simulated seconds per
+wall second. Each mode runs ``--runs`` times; the summary gives medians and ranges, the
 machine, and a Markdown table for the README::
 
-    python scripts/benchmark.py [--runs 5] [--duration 10]
+    python scripts/benchmark.py [--runs 5] [--duration 10] [--long]
 """
 
 from __future__ import annotations
@@ -29,21 +40,19 @@ import re
 import statistics
 import subprocess
 import sys
-import tempfile
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime
-from importlib import metadata
 from pathlib import Path
-
-from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.build import build_stack, load_setup
 from autopilot.flight_stack import FlightStack
 from mavlink_link import codec
+from mavlink_link.transport import free_port
+from mavlink_link.wire import Framer
 from plant.build import build_plant
-from sitl.cli import free_udp_port
 from sitl.common.samples import ActuatorCommand, SensorFrame
 from sitl.common.scenario import Scenario, load_scenario
 from sitl.simulate import InProcessAutopilot, simulate
@@ -72,53 +81,139 @@ class Sample:
 # --- the modes -----------------------------------------------------------------------------
 
 
-def run_pair(scenario: Path, duration: float) -> Sample:
-    """Both processes in lockstep; the plant times its own loop."""
-    port = free_udp_port()
-    with tempfile.TemporaryDirectory() as tmp:
-        log = Path(tmp) / "plant.err"
-        with open(log, "wb") as err:
-            plant = subprocess.Popen(
-                [sys.executable, "-m", "plant", str(scenario), "--port", str(port),
-                 "--duration", repr(duration)], cwd=ROOT, stderr=err,
-                stdout=subprocess.DEVNULL)
-            autopilot = subprocess.Popen(
-                [sys.executable, "-m", "autopilot", str(scenario), "--no-gcs",
-                 "--estimator", ESTIMATOR, "--plant", f"127.0.0.1:{port}", "--idle-exit", "2"],
-                cwd=ROOT,
-                stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+class Watched:
+    """A child process whose stderr lines are read as they come, each with its wall time, and
+    whose RSS is sampled every ``rss_every`` seconds (0: never)."""
+
+    def __init__(self, cmd: list[str], rss_every: float = 0.0, cpu: int | None = None) -> None:
+        self.spawned = time.perf_counter()
+        self.name = cmd[2]
+        self.proc = subprocess.Popen(cmd, cwd=ROOT, stderr=subprocess.PIPE,
+                                     stdout=subprocess.DEVNULL, text=True, preexec_fn=(
+                                         None if cpu is None else lambda: os.sched_setaffinity(
+                                             0, {cpu})))
+        self.lines: list[tuple[float, str]] = []
+        self.rss_kib: list[int] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        if rss_every:
+            threading.Thread(target=self._sample, args=(rss_every,), daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.proc.stderr:  # type: ignore[union-attr]
+            self.lines.append((time.perf_counter(), line))
+
+    def _sample(self, every: float) -> None:
+        status = Path(f"/proc/{self.proc.pid}/status")
+        while self.proc.poll() is None:
             try:
-                plant.wait(timeout=120 + 20 * duration)
-            finally:
-                for p in (plant, autopilot):
-                    if p.poll() is None:
-                        p.terminate()
-                        p.wait(10)
-        match = DONE_LINE.search(log.read_text(errors="replace"))
+                match = re.search(r"VmRSS:\s+(\d+)", status.read_text())
+            except OSError:
+                return
+            if match:
+                self.rss_kib.append(int(match.group(1)))
+            time.sleep(every)
+
+    def wait_for(self, text: str, timeout: float) -> float:
+        """Wall seconds from spawn to the first stderr line holding ``text``."""
+        deadline = time.perf_counter() + timeout
+        while time.perf_counter() < deadline:
+            for at, line in list(self.lines):
+                if text in line:
+                    return at - self.spawned
+            if self.proc.poll() is not None and not self._reader.is_alive():
+                break
+            time.sleep(0.002)
+        raise RuntimeError(f"no {text!r} from {self.name}: "
+                           + "".join(line for _, line in self.lines[-5:]))
+
+    def stop(self, timeout: float) -> None:
+        try:
+            self.proc.wait(timeout=timeout)
+        finally:
+            if self.proc.poll() is None:
+                self.proc.terminate()
+                self.proc.wait(10)
+            self._reader.join(5)
+
+    def text(self) -> str:
+        return "".join(line for _, line in self.lines)
+
+
+@dataclass(frozen=True)
+class PairRun:
+    sample: Sample
+    plant_startup: float  # spawn to serving its port [s]
+    autopilot_startup: float  # spawn to its first HEARTBEAT at the plant [s]
+    rss_kib: tuple[list[int], list[int]]  # plant, autopilot samples
+
+
+def start_pair(scenario: Path, duration: float, extra: list[str] | None = None,
+               rss_every: float = 0.0, cpu: int | None = None) -> tuple[Watched, Watched]:
+    """The plant, then (once it serves) the autopilot, on a free port."""
+    port = free_port()
+    plant = Watched([sys.executable, "-m", "plant", str(scenario), "--port", str(port),
+                     "--duration", repr(duration), *(extra or [])], rss_every, cpu)
+    plant.wait_for("plant: serving", 60)
+    autopilot = Watched([sys.executable, "-m", "autopilot", str(scenario), "--no-gcs",
+                         "--estimator", ESTIMATOR, "--plant", f"127.0.0.1:{port}",
+                         "--idle-exit", "5"], rss_every, cpu)
+    return plant, autopilot
+
+
+def finish_pair(plant: Watched, autopilot: Watched, duration: float) -> Sample:
+    try:
+        plant.stop(120 + 20 * duration)
+    finally:
+        autopilot.stop(10)
+    match = DONE_LINE.search(plant.text())
     if match is None:
-        raise RuntimeError("the pair did not finish (no 'plant: done' line)")
+        raise RuntimeError("the pair did not finish (no 'plant: done' line): "
+                           + plant.text()[-500:])
     steps, wall = int(match.group(1)), float(match.group(2))
     return Sample(steps, wall, duration / (steps - 1))
 
 
+def run_pair(scenario: Path, duration: float, extra: list[str] | None = None,
+             rss_every: float = 0.0) -> PairRun:
+    """Both processes in lockstep; the plant times its own loop."""
+    plant, autopilot = start_pair(scenario, duration, extra, rss_every)
+    plant_startup = plant.wait_for("plant: serving", 60)
+    started = plant.wait_for("plant: autopilot at", 60) + plant.spawned - autopilot.spawned
+    sample = finish_pair(plant, autopilot, duration)
+    return PairRun(sample, plant_startup, started, (plant.rss_kib, autopilot.rss_kib))
+
+
+def run_pairs(scenario: Path, duration: float, count: int) -> Sample:
+    """``count`` pairs at once, pair i pinned to CPU i mod the CPUs: their steps over the
+    longest wall time."""
+    cpus = sorted(os.sched_getaffinity(0))
+    pairs = [start_pair(scenario, duration, cpu=cpus[i % len(cpus)]) for i in range(count)]
+    samples = [finish_pair(plant, autopilot, duration) for plant, autopilot in pairs]
+    return Sample(sum(s.steps for s in samples), max(s.wall for s in samples),
+                  samples[0].dt)
+
+
 class CodecAutopilot:
-    """The flight stack behind a pymavlink pack-and-parse of every frame and reply."""
+    """The flight stack behind the link's encode and decode of every frame and reply."""
 
     def __init__(self, stack: FlightStack, home) -> None:
-        self.stack, self.home = stack, home
-        self.plant_link, self.autopilot_link = mavlink.MAVLink(None), mavlink.MAVLink(None)
-        self.to_autopilot, self.to_plant = mavlink.MAVLink(None), mavlink.MAVLink(None)
+        self.stack = stack
+        self.plant_framer, self.autopilot_framer = Framer(1, 1), Framer(1, 1)
+        self.encoder = codec.FrameEncoder(self.plant_framer, home)
         self.frames = codec.FrameAssembler()
 
     def exchange(self, frame: SensorFrame) -> ActuatorCommand:
-        data = codec.pack_all(self.plant_link, codec.encode_frame(frame, self.home))
+        from mavlink_link.wire import parse_datagram
+
         imu = None
-        for msg in self.to_autopilot.parse_buffer(data):
+        for msg in parse_datagram(b"".join(self.encoder.encode(frame)))[0]:
             imu = self.frames.add(msg) or imu
         result = self.stack.step(self.frames.frame(imu))  # type: ignore[arg-type]
-        reply = codec.encode_actuators(result.command).pack(self.autopilot_link)  # type: ignore
-        (msg,) = self.to_plant.parse_buffer(reply)
-        return codec.decode_actuators(msg)
+        reply = self.autopilot_framer.frame(codec.HIL_ACTUATOR_CONTROLS,
+                                            codec.encode_actuators(result.command))
+        ((msg,), _) = parse_datagram(reply)
+        return codec.decode_actuators(msg.payload)
 
 
 def _in_process(scenario: Scenario, duration: float,
@@ -152,12 +247,13 @@ while True:
 
 
 def datagram_sizes(scenario: Scenario) -> tuple[int, int]:
-    """(sensor datagram, actuator reply) sizes of one step of the pair, in bytes."""
+    """(sensor datagram, actuator reply) sizes of one step of the pair, in bytes: HIL_SENSOR
+    and ODOMETRY (the truth estimator asks for it) one way, HIL_ACTUATOR_CONTROLS back."""
     plant = build_plant(scenario)
-    link = mavlink.MAVLink(None)
-    frame = plant.sense(0)
-    sent = len(codec.pack_all(link, codec.encode_frame(frame, scenario.home)))
-    reply = len(codec.encode_actuators(ActuatorCommand(0, (0.5,) * 4, True)).pack(link))
+    framer = Framer(1, 1)
+    sent = len(b"".join(codec.FrameEncoder(framer, scenario.home).encode(plant.sense(0))))
+    reply = len(framer.frame(codec.HIL_ACTUATOR_CONTROLS, codec.encode_actuators(
+        ActuatorCommand(0, (0.5,) * 4, True))))
     return sent, reply
 
 
@@ -196,7 +292,7 @@ def machine() -> str:
         cpu_name = platform.processor() or platform.machine()
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return (f"{cpu_name}, {cores} logical CPUs, {platform.platform(terse=True)}, Python "
-            f"{platform.python_version()}, pymavlink {metadata.version('pymavlink')}, "
+            f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f}, "
             f"{datetime.now().astimezone():%Y-%m-%d %H:%M %Z}")
 
 
@@ -220,29 +316,49 @@ class Summary:
                 f"{min(rtfs):.2f}x-{max(rtfs):.2f}x | {1e6 / self.median_sps:.0f} | {share} |")
 
 
+def _median(values: list[float]) -> float:
+    return statistics.median(values)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO)
     p.add_argument("--runs", type=int, default=5)
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run")
+    p.add_argument("--long", action="store_true",
+                   help="also fly one hour of simulated time and print the RSS at start and end")
+    p.add_argument("--skip", default="", help="comma-separated modes to leave out: "
+                   "in-process, codec, scale")
     args = p.parse_args(argv)
     if args.runs < 1 or not args.duration > 0:
         print("benchmark: --runs must be >= 1 and --duration > 0", file=sys.stderr)
         return 2
+    skip = set(filter(None, args.skip.split(",")))
     scenario = load_scenario(args.scenario)
     dt = 1.0 / scenario.physics_rate_hz
     steps = int(round(args.duration / dt)) + 1
     sizes = datagram_sizes(scenario)
+    pair_runs: list[PairRun] = []
+
+    def pair(extra: list[str] | None = None) -> Sample:
+        run = run_pair(scenario.path, args.duration, extra)
+        if extra is None:
+            pair_runs.append(run)
+        return run.sample
+
     modes: list[tuple[str, Callable[[], Sample]]] = [
         ("Floor: two bare processes, one datagram each way per step", lambda: run_floor(
             steps, sizes, dt)),
-        ("Pair: plant + autopilot processes, UDP lockstep", lambda: run_pair(
-            scenario.path, args.duration)),
-        ("In-process: plant model + flight stack", lambda: run_in_process(
-            scenario, args.duration)),
-        ("In-process + pymavlink pack/parse, no sockets", lambda: run_in_process_codec(
-            scenario, args.duration)),
+        ("Pair: plant + autopilot processes, UDP lockstep, 1 kHz", pair),
+        ("Pair, sensors 250 Hz (physics 1 kHz, actuators held)", lambda: pair(
+            ["--sensor-rate", "250"])),
     ]
+    if "in-process" not in skip:
+        modes.append(("In-process: plant model + flight stack", lambda: run_in_process(
+            scenario, args.duration)))
+    if "codec" not in skip:
+        modes.append(("In-process + link codec, no sockets", lambda: run_in_process_codec(
+            scenario, args.duration)))
     print(f"benchmark: {scenario.name}, {args.duration:g} s at {scenario.physics_rate_hz:g} Hz, "
           f"{args.runs} runs per mode; datagrams {sizes[0]} B out, {sizes[1]} B back\n"
           f"machine: {machine()}", flush=True)
@@ -260,6 +376,22 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---:|---:|---:|---:|---:|")
     for s in summaries:
         print(s.row(floor if s.title.startswith("Pair") else None))
+    print(f"\nstart-up, spawn to ready for the first step (median of {len(pair_runs)}): plant "
+          f"{_median([r.plant_startup for r in pair_runs]):.2f} s, autopilot "
+          f"{_median([r.autopilot_startup for r in pair_runs]):.2f} s")
+    if "scale" not in skip:
+        print("\n| pairs at once | aggregate steps/s | per pair |\n|---:|---:|---:|")
+        for count in (1, 2, 4):
+            sample = run_pairs(scenario.path, args.duration, count)
+            print(f"| {count} | {sample.steps_per_second:,.0f} | "
+                  f"{sample.steps_per_second / count:,.0f} |", flush=True)
+    if args.long:
+        hour = run_pair(scenario.path, 3600.0, rss_every=1.0)
+        (plant_rss, autopilot_rss) = hour.rss_kib
+        print(f"\none hour simulated: {hour.sample.real_time_factor:.1f}x real time; RSS start -> "
+              f"end: plant {plant_rss[0] / 1024:.1f} -> {plant_rss[-1] / 1024:.1f} MiB, "
+              f"autopilot {autopilot_rss[0] / 1024:.1f} -> {autopilot_rss[-1] / 1024:.1f} MiB "
+              f"(max {max(plant_rss) / 1024:.1f}, {max(autopilot_rss) / 1024:.1f})")
     print(f"\n{scenario.name}, {args.duration:g} s simulated per run, median of {args.runs}; "
           f"{machine()}.")
     return 0

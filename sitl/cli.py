@@ -18,6 +18,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -29,8 +30,9 @@ from autopilot.control.gains import gain_file_family
 from autopilot.control.registry import DEFAULT_COMPARISON, DEFAULT_KIND, ControllerKind
 from autopilot.estimation.registry import DEFAULT_ESTIMATOR, ESTIMATORS, check_estimator
 from autopilot.mission.files import load_mission
+from mavlink_link.transport import free_port
 from plant.build import build_plant, check_seed, plant_seed
-from sitl.common.config import ConfigError, cli_number
+from sitl.common.config import ConfigError, check_port, cli_number, cli_port
 from sitl.common.logs import LIVE_LOG_RATE_HZ
 from sitl.common.scenario import MAX_DURATION_S, Scenario, load_scenario
 from sitl.common.sensor_profile import scenario_profile
@@ -185,6 +187,7 @@ def fly(
     autopilot_target: int | None = None, extra_autopilot: list[str] | None = None,
     gcs: tuple[str, str] | None = None, mission: Path | None = None,
     log_rate: float | None = None, flight: FlightOptions | None = None,
+    transport: str = "udp", instance: int = 0,
 ) -> int:
     """One flight through both processes: 0 when it finished, else the failing process's
     exit code (1 if it exited with 0 too early). Whichever child ends first, the other is
@@ -195,14 +198,16 @@ def fly(
     (ground-station address, API address) for telemetry; None (the default) opens no
     ground-station link at all, so nothing outside can see or steer the flight. ``log_rate``
     is the steps per simulated second the logs keep (default: every step in lockstep,
-    :data:`LIVE_LOG_RATE_HZ` in free-run). ``flight`` carries the estimator, sensor profile,
+    :data:`LIVE_LOG_RATE_HZ` in free-run). ``transport`` is how the autopilot reaches the plant
+    (``udp`` or ``tcp``; the plant offers both); ``instance`` is PX4 SITL's ``-i N`` (system id
+    N + 1). ``flight`` carries the estimator, sensor profile,
     wind, seed and vehicle options to the process they belong to (the profile to both: the
     plant measures with it, the autopilot's estimator is set up for it).
     """
     options = flight or FlightOptions()
     check_flight(scenario, controller, gains, mission, options)
     out_dir.mkdir(parents=True, exist_ok=True)
-    port = port or free_udp_port()
+    port = port or free_port()
     if log_rate is None:
         log_rate = LIVE_LOG_RATE_HZ if free_run else 0.0
     python = sys.executable
@@ -214,7 +219,8 @@ def fly(
         plant_cmd += ["--duration", str(duration)]
     plant_cmd += options.plant_args() + (extra_plant or [])
     target = autopilot_target or port
-    autopilot_cmd = [python, "-m", "autopilot", str(scenario), "--plant", f"127.0.0.1:{target}",
+    autopilot_cmd = [python, "-m", "autopilot", str(scenario), "--plant",
+                     f"{transport}://127.0.0.1:{target}", "-i", str(instance),
                      "--controller", controller, "--log-dir", str(out_dir),
                      "--log-rate", str(log_rate)]
     if gains:
@@ -358,7 +364,11 @@ def _recorded_window(flight_dir: Path) -> float | None:
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
-    """One live flight for ground stations: free-run at 1x by default, until Ctrl-C."""
+    """Live flights for ground stations: free-run at 1x by default, until Ctrl-C. With
+    ``--vehicles N`` N pairs as PX4 SITL's instances 0..N-1: plant port ``--port`` + i, system
+    id i + 1, API telemetry to ``--api``'s port + i; every vehicle's ground-station telemetry
+    goes to ``--gcs`` (PX4 sends every instance's to QGroundControl's 14550), so one ground
+    station sees them all."""
     scenario = load_scenario(args.scenario)
     out = args.out or Path("runs") / f"{scenario.name}-{datetime.now():%Y%m%d-%H%M%S}"
     where = f"{scenario.path}: [autopilot] controller"
@@ -368,12 +378,36 @@ def cmd_fly(args: argparse.Namespace) -> int:
     free_run = not args.lockstep
     rate = args.log_rate if args.log_rate is not None else (LIVE_LOG_RATE_HZ if free_run else 0)
     kept = f"{rate:g} steps per simulated second" if rate else "every step"
-    print(f"sitl: vehicle up; ground stations: udp {args.gcs} (QGroundControl, MAVProxy), "
-          f"{args.api} (MAVSDK); logs in {out} keep {kept} (--log-rate). Ctrl-C stops.",
-          file=sys.stderr, flush=True)
-    return fly(args.scenario, out, controller, args.gains, free_run=free_run,
-               speed=args.speed, duration=args.duration, gcs=(args.gcs, args.api),
-               mission=args.mission, log_rate=rate)
+    count = int(args.vehicles)
+    api_host, _, api_port = args.api.rpartition(":")
+    try:
+        api_base = check_port(float(api_port), "--api port", allow_zero=False)
+    except ValueError as exc:
+        raise ConfigError(f"--api: bad address {args.api!r}, expected host:port") from exc
+    if api_base + count - 1 > 65535 or args.port + count - 1 > 65535:
+        raise ConfigError(f"--vehicles {count}: the ports of the last instance pass 65535")
+    apis = [f"{api_host}:{api_base + i}" for i in range(count)]
+    print(f"sitl: {count} vehicle(s) up (system ids 1..{count}); ground stations: udp "
+          f"{args.gcs} (QGroundControl, MAVProxy), {', '.join(apis)} (MAVSDK); logs in {out} "
+          f"keep {kept} (--log-rate). Ctrl-C stops.", file=sys.stderr, flush=True)
+
+    def one(i: int) -> int:
+        return fly(args.scenario, out / f"vehicle{i}" if count > 1 else out, controller,
+                   args.gains, free_run=free_run, speed=args.speed, duration=args.duration,
+                   gcs=(args.gcs, apis[i]), mission=args.mission, log_rate=rate,
+                   port=args.port + i, instance=i, transport=args.transport)
+
+    if count == 1:
+        return one(0)
+    codes = [0] * count
+    threads = [threading.Thread(target=lambda i=i: codes.__setitem__(i, one(i)), daemon=True)
+               for i in range(count)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        while t.is_alive():
+            t.join(0.2)
+    return max(codes, key=lambda c: c != 0)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -503,6 +537,12 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--gains", type=Path)
     live.add_argument("--gcs", default="127.0.0.1:14550", help="ground-station address")
     live.add_argument("--api", default="127.0.0.1:14540", help="API-client address")
+    live.add_argument("--vehicles", type=cli_number(1, 16, integer=True), default=1,
+                      help="vehicles at once, as PX4 SITL instances 0..N-1 (default 1)")
+    live.add_argument("--port", type=cli_port, default=4560,
+                      help="simulator port of instance 0; instance i: + i (default 4560)")
+    live.add_argument("--transport", choices=("udp", "tcp"), default="udp",
+                      help="how each autopilot reaches its plant (default udp)")
     live.add_argument("--lockstep", action="store_true", help="lockstep instead of free-run")
     live.add_argument("--speed", type=SPEED, default=1.0, help="free-run speed factor")
     live.add_argument("--duration", type=DURATION, help="simulated seconds (default: scenario's)")

@@ -10,6 +10,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from mavlink_link.transport import free_port
 from sitl.cli import _start, _stop, free_udp_port
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -29,7 +30,7 @@ def live_pair(log_dir: Path, scenario: Path = GROUND_STATION, free_run: bool = F
               speed: float = 1.0, extra_autopilot: list[str] | None = None,
               duration: float = 600.0) -> Iterator[LivePair]:
     """Plant + autopilot running until the ``with`` block ends (then both are stopped)."""
-    pair = LivePair(free_udp_port(), free_udp_port(), free_udp_port(), log_dir)
+    pair = LivePair(free_port(), free_udp_port(), free_udp_port(), log_dir)
     plant_cmd = [sys.executable, "-m", "plant", str(scenario), "--port", str(pair.plant_port),
                  "--duration", str(duration), "--log-dir", str(log_dir)]
     if free_run:
