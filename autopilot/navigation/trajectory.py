@@ -16,7 +16,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import PPoly, make_interp_spline
 
 from autopilot.navigation.setpoint import Setpoint, hold
 from sitl.common.config import ConfigError, read_text
@@ -58,6 +57,8 @@ class SampledTrajectory:
             raise ConfigError("trajectory times must be strictly increasing")
         if not np.all(np.isfinite(xyz_yaw)):
             raise ConfigError("trajectory values must be finite")
+        from scipy.interpolate import PPoly, make_interp_spline  # 0.7 s to import: only here
+
         values = np.array(xyz_yaw, dtype=float)
         values[:, 3] = np.unwrap(values[:, 3])
         pieces = [PPoly.from_spline(make_interp_spline(t, values[:, ch], k=5)) for ch in range(4)]
