@@ -16,7 +16,7 @@ from pathlib import Path
 from autopilot.build import AutopilotSetup, build_stack, load_setup
 from autopilot.flight_stack import FlightStack
 from mavlink_link.codec import as_received, command_as_received
-from plant.build import build_plant
+from plant.build import build_plant, sensor_every
 from plant.loop import Simulation, SimulationStats, simulate
 from sitl.common.logs import CsvLog
 from sitl.common.samples import ActuatorCommand, SensorFrame
@@ -67,10 +67,11 @@ def fly_in_process(scenario: Path | Scenario, out_dir: Path | None,
     setup = load_setup(sc, controller=controller, gains=gains, estimator=estimator,
                        sensors=sensors)
     stack = build_stack(adjust(setup) if adjust else setup)
+    every = sensor_every(sc, plant)
     if out_dir is None:
         return simulate(plant, InProcessAutopilot(stack), duration or sc.duration,
-                        progress=progress)
+                        progress=progress, sensor_every=every)
     with CsvLog(out_dir / "plant.csv", plant.log_columns) as plant_log, \
             CsvLog(out_dir / "autopilot.csv", stack.log_columns) as autopilot_log:
         return simulate(plant, InProcessAutopilot(stack, autopilot_log), duration or sc.duration,
-                        log=plant_log, progress=progress)
+                        log=plant_log, progress=progress, sensor_every=every)
