@@ -1,9 +1,12 @@
 """The autopilot process: MAVLink transport around the flight stack (DESIGN.md, "Lockstep").
 
 It connects to the plant over UDP or TCP (``--plant udp://|tcp://host:port``), sends HEARTBEAT
-by the wall clock (1 Hz, with the armed bit 128 in ``base_mode`` while armed, and at once in the
-reply whose command changes the armed state, so a lockstep flight does not depend on wall
-time), and answers HIL_SENSOR with HIL_ACTUATOR_CONTROLS echoing its ``time_usec``. Its clock
+(the armed bit 128 in ``base_mode`` while armed) once per simulated second inside the reply,
+at once in the reply whose command changes the armed state, and by the wall clock whenever a
+second of wall time passed without one (before the first step, or a flight slower than real
+time), so simulators that reset after 3 s without one keep it, and a lockstep flight faster
+than real time sends the same bytes every run; and it answers HIL_SENSOR with
+HIL_ACTUATOR_CONTROLS echoing its ``time_usec``. Its clock
 starts where the simulator's does: the first step's ``time_usec`` is its t = 0 (a simulator
 stamping Unix-epoch microseconds is flown as one stamping from 0). A
 repeated step is answered from the reply cache without stepping the flight stack again; an older
@@ -46,7 +49,8 @@ from sitl.common.logs import CsvLog
 from sitl.common.samples import ImuSample, SensorFrame
 from sitl.common.stopping import StopRequest
 
-HEARTBEAT_PERIOD_S = 1.0  # wall clock (PX4 sends 1 Hz; simulators reset after about 3 s)
+HEARTBEAT_PERIOD_S = 1.0  # at least this often by the wall clock (simulators reset after 3 s)
+HEARTBEAT_PERIOD_USEC = 1_000_000  # and once per simulated second, inside the reply
 JOIN_WAIT_S = 0.3  # before answering a first step past t = 0 without the plant's ACCEPTED
 GCS_TICK = 0.01  # s of wall time between telemetry/protocol ticks
 BEHIND_WARNING_USEC = 50_000  # say so once when this much simulated time was waiting
@@ -100,6 +104,7 @@ class Autopilot:
         self._offset: int | None = None  # the simulator's time_usec of our t = 0
         self._pending: ImuSample | None = None  # a step whose state has not arrived yet
         self._last_heartbeat = -HEARTBEAT_PERIOD_S
+        self._next_heartbeat_usec = 0
         self._heartbeat_armed = False  # the armed bit of the last HEARTBEAT sent
         self._last_answered: int = -1
         self._running = True
@@ -176,13 +181,20 @@ class Autopilot:
         """The plant's next datagram (or read): one blocking receive without a ground-station
         link; with one, a ``select`` over both so its tick keeps time."""
         if self.gcs is None and self._joining is None:
-            return link.receive(0.2)
-        sock = link.sock  # type: ignore[attr-defined]
-        readable, _, _ = select.select([sock, *self.gcs.link.sockets] if self.gcs else [sock],
-                                       [], [], GCS_TICK)
-        if self.gcs and len(readable) > (sock in readable):
-            self.gcs.poll()
-        return link.receive(0) if sock in readable else None
+            received = link.receive(0.2)
+        else:
+            sock = link.sock  # type: ignore[attr-defined]
+            readable, _, _ = select.select(
+                [sock, *self.gcs.link.sockets] if self.gcs else [sock], [], [], GCS_TICK)
+            if self.gcs and len(readable) > (sock in readable):
+                self.gcs.poll()
+            received = link.receive(0) if sock in readable else None
+        while received:  # and whatever else is waiting: free-run answers only the newest
+            more = link.receive(0)
+            if more is None:
+                break
+            received += more
+        return received
 
     def _heartbeat(self, now: float) -> bytes:
         """HEARTBEAT (BOOT until the first step, so a plant mid-flight knows a restarted
@@ -311,7 +323,8 @@ class Autopilot:
         self.cache.store(time_usec, reply)
         now = time.monotonic()
         if (result.command.armed != self._heartbeat_armed
-                or now - self._last_heartbeat >= HEARTBEAT_PERIOD_S):
+                or time_usec >= self._next_heartbeat_usec):
             reply = self._heartbeat(now) + reply  # first: the plant reads it before the answer
+            self._next_heartbeat_usec = time_usec + HEARTBEAT_PERIOD_USEC
         self.link.send(reply)
         self._last_answered = time_usec

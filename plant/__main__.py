@@ -11,7 +11,13 @@ from pathlib import Path
 
 from mavlink_link.lockstep import LinkTimeout, RemoteAutopilot, TruthStreams, has_heartbeat
 from mavlink_link.tlog import TlogWriter
-from mavlink_link.transport import DEFAULT_PORT, Doorman, LinkClosed, SimulatorServer
+from mavlink_link.transport import (
+    DEFAULT_PORT,
+    Doorman,
+    LinkClosed,
+    SimulatorServer,
+    UdpLink,
+)
 from plant.build import build_plant, sensor_every
 from plant.loop import SimulationStats, simulate
 from plant.model import QuadrotorPlant
@@ -172,6 +178,9 @@ def main(argv: list[str] | None = None) -> int:
             truth=TruthStreams(allowed=plant.send_truth),
             offset_usec=epoch_offset_usec() if args.epoch_clock else 0)
         autopilot.greet(greeting)
+        if isinstance(link, UdpLink):  # refused on the flight's own socket, unparsed first
+            link.on_foreign = lambda data, address: autopilot.refuse(
+                data, address, lambda reply: link.send_to(reply, address))
         doorman = Doorman(server, link, autopilot.refuse)
         doorman.start()
         stats = simulate(plant, autopilot, run.duration, log=log, progress="plant", stop=stop,
