@@ -11,6 +11,7 @@ import subprocess
 import sys
 import threading
 import time
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -24,6 +25,7 @@ from tests.paths import MISSIONS, PAPER_GAINS, ROOT, SCENARIO
 SHORT = 2.0  # simulated seconds
 GROUND = MISSIONS / "scenarios" / "ground_station.toml"  # on the ground at home, disarmed
 PAPER_VEHICLE = MISSIONS / "vehicles" / "zhao2020_table1.toml"
+X_VEHICLE = MISSIONS / "vehicles" / "px4_quad_x.toml"  # PX4's quad X, thrust fractions
 
 
 def _logs(d: Path) -> tuple[bytes, bytes]:
@@ -76,15 +78,19 @@ class Px4StyleClient(threading.Thread):
     HEARTBEAT (armed bit) at 1 Hz of wall time and one HIL_ACTUATOR_CONTROLS per HIL_SENSOR,
     echoing its time stamp. Its controller is a plain cascade on ODOMETRY (PX4's external
     vision input; it asks for it with MAV_CMD_SET_MESSAGE_INTERVAL): position PD -> tilt and
-    thrust -> attitude PD -> torques -> the '+' mixer of the paper's vehicle (rotor-speed
-    fractions). It hovers 1 m up, then steps 1 m north after ``step_at`` simulated seconds."""
+    thrust -> attitude PD -> torques -> a mixer: PX4's quad X in PX4's motor order with thrust
+    fractions (``airframe`` "x"), or the paper's '+' vehicle with rotor-speed fractions ("+").
+    It hovers 1 m up, then steps 1 m north after ``step_at`` simulated seconds."""
 
     def __init__(self, port: int, silent_s: float, step_at: float,
-                 greet_at_once: bool = False) -> None:
+                 greet_at_once: bool = False, airframe: str = "+") -> None:
         super().__init__(daemon=True)
         self.port, self.silent_s, self.step_at = port, silent_s, step_at
         self.greet_at_once = greet_at_once  # HEARTBEAT at once, answers only after silent_s
+        self.airframe = airframe
         self.vehicle = load_vehicle(PAPER_VEHICLE)
+        if airframe == "x":
+            self.x = tomllib.loads(X_VEHICLE.read_text())["vehicle"]
         self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
         self.parser = mavlink.MAVLink(None)
         self.odometry: mavlink.MAVLink_odometry_message | None = None
@@ -155,7 +161,7 @@ class Px4StyleClient(threading.Thread):
             mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP).pack(self.mav)
 
     def _control(self, t: float) -> list[float]:
-        """NED position PD, small-angle tilt, attitude PD (FRD), '+' mixer (Eq. 1 inverted)."""
+        """NED position PD, small-angle tilt, attitude PD (FRD), then the mixer."""
         o, v = self.odometry, self.vehicle
         assert o is not None
         target = (1.0 if t >= self.step_at else 0.0, 0.0, -1.0)
@@ -166,35 +172,54 @@ class Px4StyleClient(threading.Thread):
         roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
         pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
         yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-        g = v.gravity
+        g, mass, (jx, jy, jz) = v.gravity, v.mass, v.inertia
+        if self.airframe == "x":
+            g, mass, jx, jy, jz = (self.x[k] for k in ("gravity", "mass", "jx", "jy", "jz"))
         pitch_ref = max(-0.3, min(0.3, -ax / g))
         roll_ref = max(-0.3, min(0.3, ay / g))
-        thrust = v.mass * (g - az) / max(0.5, math.cos(roll) * math.cos(pitch))
-        jx, jy, jz = v.inertia
+        thrust = mass * (g - az) / max(0.5, math.cos(roll) * math.cos(pitch))
         tx = jx * (60.0 * (roll_ref - roll) - 12.0 * o.rollspeed)
         ty = jy * (60.0 * (pitch_ref - pitch) - 12.0 * o.pitchspeed)
         tz = jz * (4.0 * (0.0 - yaw) - 2.0 * o.yawspeed)
+        if self.airframe == "x":
+            return self._mix_x(thrust, tx, ty, tz)
         k, arm, b = v.lift_coefficient, v.arm_length, v.yaw_coefficient
         yaw_share = tz * k / (4 * b)
         lifts = (thrust / 4 + ty / (2 * arm) + yaw_share, thrust / 4 + tx / (2 * arm) - yaw_share,
                  thrust / 4 - ty / (2 * arm) + yaw_share, thrust / 4 - tx / (2 * arm) - yaw_share)
         return [min(1.0, math.sqrt(max(f, 0.0) / k) / v.max_rotor_speed) for f in lifts]
 
+    def _mix_x(self, thrust: float, tx: float, ty: float, tz: float) -> list[float]:
+        """PX4's quad X (FRD): 1 front-right, 2 back-left, 3 front-left, 4 back-right; 1 and 2
+        counter-clockwise (their drag turns the body clockwise: +yaw). controls = T_i / T_max."""
+        d = self.x["arm_length"] / math.sqrt(2.0)
+        t_max = self.x["max_thrust_per_rotor"]
+        c = self.x["max_yaw_torque_per_rotor"] / t_max  # yaw torque per newton of thrust
+        r, p, y = tx / (4 * d), ty / (4 * d), tz / (4 * c)
+        lifts = (thrust / 4 - r + p + y, thrust / 4 + r - p + y,
+                 thrust / 4 + r + p - y, thrust / 4 - r - p - y)
+        return [min(1.0, max(0.0, f / t_max)) for f in lifts]
 
+
+@pytest.mark.parametrize("airframe", ["x", "+"])
 @pytest.mark.parametrize("greet_at_once", [False, True], ids=["silent", "booting"])
 def test_a_px4_style_client_over_tcp_waits_locks_and_flies_hover_and_step(
-        tmp_path: Path, greet_at_once: bool) -> None:
+        tmp_path: Path, greet_at_once: bool, airframe: str) -> None:
     """Silent: nothing at all for 2 s (the plant waits for its HEARTBEAT). Booting: HEARTBEAT
     at once but no answer for 2 s (the plant re-sends its first step for 0.5 s, then runs free
     with the motors off until the first answer, then locks). Either way it then flies the
     client's hover and 1 m step on HIL_SENSOR at 250 Hz, physics at 1 kHz."""
+    if airframe == "x" and not X_VEHICLE.exists():
+        pytest.skip("the PX4 X vehicle (missions/vehicles/px4_quad_x.toml) is not on this branch")
     port = free_port()
+    vehicle = ["--vehicle", str(X_VEHICLE)] if airframe == "x" else []
     with open(tmp_path / "plant.stderr", "w") as err:
         plant = _start([sys.executable, "-m", "plant", str(GROUND), "--port", str(port),
                         "--transport", "tcp", "--sensor-rate", "250", "--duration", "12",
-                        "--first-answer-wait", "0.5", "--log-dir", str(tmp_path)],
+                        "--first-answer-wait", "0.5", "--log-dir", str(tmp_path), *vehicle],
                        err.fileno())
-    client = Px4StyleClient(port, silent_s=2.0, step_at=4.0, greet_at_once=greet_at_once)
+    client = Px4StyleClient(port, silent_s=2.0, step_at=4.0, greet_at_once=greet_at_once,
+                            airframe=airframe)
     started = time.monotonic()
     client.start()
     try:
