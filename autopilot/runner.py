@@ -237,6 +237,9 @@ class Autopilot:
             if msg.msg_id == mavlink.MAVLINK_MSG_ID_STATUSTEXT:
                 self._plant_notice(to_pymavlink(msg))
                 continue
+            if msg.msg_id == mavlink.MAVLINK_MSG_ID_COMMAND_ACK:
+                self._truth_answer(to_pymavlink(msg))
+                continue
             imu = self.frames.add(msg)
             if imu is None:
                 continue
@@ -293,6 +296,15 @@ class Autopilot:
             self.stop(0, f"the plant says: {text}")
         elif text.startswith(REFUSED):
             self.stop(1, f"error: the plant refused this autopilot: {text}")
+
+    def _truth_answer(self, ack: mavlink.MAVLink_message) -> None:
+        """The plant's answer to a request for a truth message: anything but ACCEPTED means
+        this estimator cannot fly (the plant sends no ground truth, e.g. ``--no-truth``)."""
+        if (ack.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL and self.steps == 0
+                and ack.result != mavlink.MAV_RESULT_ACCEPTED and self._running):
+            self.stop(1, "error: the plant refused to send the ground truth this estimator "
+                         f"reads (MAV_CMD_SET_MESSAGE_INTERVAL result {ack.result}): it sends "
+                         "none (--no-truth?); fly an estimator on the sensors (--estimator ekf)")
 
     def _note_backlog(self, waiting_usec: int) -> None:
         """Keep the largest backlog; warn once (stderr and STATUSTEXT) when it is large."""

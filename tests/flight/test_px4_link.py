@@ -293,3 +293,21 @@ def test_three_vehicles_at_once_each_armed_and_flown_by_its_own_client(tmp_path:
             conn.close()
         launcher.terminate()
         launcher.wait(20)
+
+
+def test_the_truth_estimator_against_a_plant_that_sends_no_truth_is_a_clear_error() -> None:
+    """The autopilot asks for ODOMETRY (the truth estimator's input); a plant with --no-truth
+    answers DENIED, and the autopilot exits 1 saying what to fly instead."""
+    port = free_port()
+    plant = _start([sys.executable, "-m", "plant", str(SCENARIO), "--port", str(port),
+                    "--no-truth", "--duration", "2"], subprocess.DEVNULL)
+    try:
+        autopilot = subprocess.run(
+            [sys.executable, "-m", "autopilot", str(SCENARIO), "--no-gcs", "--estimator",
+             "truth", "--plant", f"udp://127.0.0.1:{port}"], capture_output=True, text=True,
+            timeout=60, cwd=ROOT)
+    finally:
+        _stop(plant)
+    assert autopilot.returncode == 1
+    assert "refused to send the ground truth" in autopilot.stderr
+    assert "--estimator ekf" in autopilot.stderr
