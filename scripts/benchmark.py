@@ -34,6 +34,7 @@ machine, and a Markdown table for the README::
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import re
@@ -93,7 +94,7 @@ class Watched:
                                          None if cpu is None else lambda: os.sched_setaffinity(
                                              0, {cpu})))
         self.lines: list[tuple[float, str]] = []
-        self.rss_kib: list[int] = []
+        self.rss_kib: list[tuple[float, int]] = []  # (wall time, RSS)
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
         if rss_every:
@@ -111,7 +112,7 @@ class Watched:
             except OSError:
                 return
             if match:
-                self.rss_kib.append(int(match.group(1)))
+                self.rss_kib.append((time.perf_counter(), int(match.group(1))))
             time.sleep(every)
 
     def wait_for(self, text: str, timeout: float) -> float:
@@ -145,7 +146,8 @@ class PairRun:
     sample: Sample
     plant_startup: float  # spawn to serving its port [s]
     autopilot_startup: float  # spawn to its first HEARTBEAT at the plant [s]
-    rss_kib: tuple[list[int], list[int]]  # plant, autopilot samples
+    rss_mib: tuple[tuple[float, float, float], tuple[float, float, float]]  # plant, autopilot:
+    # RSS a second after the first step, half-way and at the end [MiB]
 
 
 def start_pair(scenario: Path, duration: float, extra: list[str] | None = None,
@@ -179,9 +181,19 @@ def run_pair(scenario: Path, duration: float, extra: list[str] | None = None,
     """Both processes in lockstep; the plant times its own loop."""
     plant, autopilot = start_pair(scenario, duration, extra, rss_every)
     plant_startup = plant.wait_for("plant: serving", 60)
-    started = plant.wait_for("plant: autopilot at", 60) + plant.spawned - autopilot.spawned
+    flying = plant.wait_for("plant: autopilot at", 60) + plant.spawned
     sample = finish_pair(plant, autopilot, duration)
-    return PairRun(sample, plant_startup, started, (plant.rss_kib, autopilot.rss_kib))
+    return PairRun(sample, plant_startup, flying - autopilot.spawned,
+                   (_rss_over_flight(plant, flying), _rss_over_flight(autopilot, flying)))
+
+
+def _rss_over_flight(process: Watched, flying: float) -> tuple[float, float, float]:
+    """RSS [MiB] a second after the flight began (imports done, first steps flown), half-way
+    through the rest of the samples, and the last sample; NaN without samples."""
+    samples = [kib for at, kib in process.rss_kib if at >= flying + 1.0]
+    if not samples:
+        return (math.nan,) * 3
+    return samples[0] / 1024, samples[len(samples) // 2] / 1024, samples[-1] / 1024
 
 
 def run_pairs(scenario: Path, duration: float, count: int) -> Sample:
@@ -387,11 +399,11 @@ def main(argv: list[str] | None = None) -> int:
                   f"{sample.steps_per_second / count:,.0f} |", flush=True)
     if args.long:
         hour = run_pair(scenario.path, 3600.0, rss_every=1.0)
-        (plant_rss, autopilot_rss) = hour.rss_kib
-        print(f"\none hour simulated: {hour.sample.real_time_factor:.1f}x real time; RSS start -> "
-              f"end: plant {plant_rss[0] / 1024:.1f} -> {plant_rss[-1] / 1024:.1f} MiB, "
-              f"autopilot {autopilot_rss[0] / 1024:.1f} -> {autopilot_rss[-1] / 1024:.1f} MiB "
-              f"(max {max(plant_rss) / 1024:.1f}, {max(autopilot_rss) / 1024:.1f})")
+        (plant_rss, autopilot_rss) = hour.rss_mib
+        print(f"\none hour simulated: {hour.sample.real_time_factor:.1f}x real time; RSS a second "
+              "after the first step -> half-way -> end: plant "
+              f"{' -> '.join(f'{m:.1f}' for m in plant_rss)} MiB, autopilot "
+              f"{' -> '.join(f'{m:.1f}' for m in autopilot_rss)} MiB")
     print(f"\n{scenario.name}, {args.duration:g} s simulated per run, median of {args.runs}; "
           f"{machine()}.")
     return 0
