@@ -116,9 +116,9 @@ def frame_at(time_usec: int) -> SensorFrame:
 
 class ScriptedAutopilot(threading.Thread):
     """Ignores the first HIL_SENSOR, then answers each one with a stale reply followed by the
-    right one, after a HEARTBEAT with the armed bit as ``heartbeat_armed``."""
+    right one, after a HEARTBEAT with the armed bit as ``heartbeat_armed`` (None: none)."""
 
-    def __init__(self, link: UdpLink, fractions, heartbeat_armed: bool = True) -> None:
+    def __init__(self, link: UdpLink, fractions, heartbeat_armed: bool | None = True) -> None:
         super().__init__(daemon=True)
         self.link = link
         self.fractions = fractions
@@ -141,7 +141,8 @@ class ScriptedAutopilot(threading.Thread):
         self.sensors_seen += 1
         if self.sensors_seen == 1:
             return  # "lost"
-        data = heartbeat(self.framer, self.heartbeat_armed)
+        data = b"" if self.heartbeat_armed is None else heartbeat(self.framer,
+                                                                  self.heartbeat_armed)
         for answer_t in (t - 4000, t):
             fractions = self.fractions if answer_t == t else (0.9, 0.9, 0.9, 0.9)
             command = ActuatorCommand(answer_t, fractions, armed=True)
@@ -193,3 +194,36 @@ def test_no_answer_runs_free_with_motors_stopped_then_gives_up(pair):
         for k in range(1, 100_000):
             remote.exchange(frame_at(k * 1000))
     assert remote.stats.unanswered_steps > 1 and remote.stats.steps == 0
+
+
+def test_without_heartbeat_for_the_timeout_the_motors_stop_and_lockstep_lets_go(
+        pair, monkeypatch):
+    """PX4's simulators: no HEARTBEAT for about 3 s (0.3 s here) of wall time stops the motors;
+    the plant runs free until an answer comes, then locks again."""
+    from mavlink_link import lockstep
+
+    monkeypatch.setattr(lockstep, "HEARTBEAT_TIMEOUT_S", 0.3)
+    plant_link, autopilot_link = pair
+    fractions = (0.41, 0.42, 0.43, 0.44)
+    autopilot = ScriptedAutopilot(autopilot_link, fractions)
+    autopilot.start()
+    try:
+        remote = RemoteAutopilot(plant_link, Home(), 1000, resend_timeout=0.05,
+                                 give_up_after=3.0, first_answer_wait=3.0, speed=1.0)
+        t0 = 1_000_000
+        assert remote.exchange(frame_at(t0)).rotor_fractions == pytest.approx(fractions, 1e-6)
+        assert remote.locked
+        autopilot.heartbeat_armed = None  # answers on, heartbeats off
+        started = time.monotonic()
+        commands = []
+        k = 1
+        while time.monotonic() - started < 1.0:
+            commands.append(remote.exchange(frame_at(t0 + k * 1000)))
+            k += 1
+    finally:
+        autopilot.stop.set()
+        autopilot.join(timeout=2.0)
+    assert autopilot.error is None
+    assert remote.stats.heartbeat_losses == 1 and remote.stats.disarmed_steps > 0
+    assert commands[-1].rotor_fractions == (0.0, 0.0, 0.0, 0.0) and not commands[-1].armed
+    assert remote.stats.locked_at_usec is not None and remote.stats.locked_at_usec > t0  # again
