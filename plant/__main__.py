@@ -113,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         run = check_inputs(args)
         plant = run.plant
+        plant.warm_up()  # its kernels loaded before the autopilot is heard (sitl/common/jit.py)
         endpoint = _bind(args.host, args.port)
         if args.log_dir:
             tlog = TlogWriter(args.log_dir / "simlink.tlog", keep_period_s=run.log_period_s)

@@ -22,7 +22,8 @@ the same order as CPython's.
 numba is imported at the first call of a kernel, not at import: a process that never steps a
 vehicle (``sitl fly``'s parent, which only checks the files, ``sitl report``, the ground-station
 tools) does not pay for it. The HSMO controller (when built) and the simulation loop (when it
-starts, :class:`plant.loop.Simulation`) call their kernels once, so that loading or compiling
+starts, :class:`plant.loop.Simulation`; the plant process before it waits for the autopilot)
+call their kernels once, so that loading or compiling
 them happens before the first step, not while a free-running plant's clock runs.
 
 What it costs at start-up, per process that flies (``scripts/benchmark.py``'s in-process
