@@ -60,6 +60,7 @@ class Simulation:
         self.sensor_every = sensor_every  # physics steps per sensor step
         self.k = 0  # the next step to fly
         self.last_command: ActuatorCommand | None = None
+        plant.warm_up()  # the physics kernels loaded (or compiled) before the first step
 
     @property
     def time(self) -> float:

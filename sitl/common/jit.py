@@ -1,0 +1,195 @@
+"""The per-step kernels' compiler switch: numba when it is on, plain Python when it is off.
+
+The scalar kernels of the physics and the controllers (``plant/rigid_body.py``,
+``autopilot/control/``) are written in one style that CPython runs and numba compiles unchanged:
+functions of floats and tuples of floats that return tuples, no objects, no generators. With the
+JIT (the default) each is compiled once and cached on disk (``__pycache__``, numba's
+``cache=True``), so a process pays the compile once per source change and then only loads it.
+``SITL_JIT=0`` in the environment runs the same source in CPython (the reference: tests run the
+kernels both ways and hold them equal bit for bit).
+
+Two operations differ between CPython and LLVM in the last bit, and the kernels avoid them so the
+compiled flight is today's flight exactly:
+
+* ``x ** 2``: CPython calls libm ``pow`` (not always ``x * x``), numba multiplies. Kernels call
+  :func:`square`, which is libm ``pow`` in both.
+* ``math.hypot``: CPython 3.11 has its own algorithm. Kernels use ``sqrt(x * x + y * y)``.
+
+numba is compiled with fastmath off, so the other operations (``+ - * /``, ``sqrt``, ``sin``,
+``atan2``, ``pow`` with a non-constant exponent, float ``%``) are the same IEEE operations in
+the same order as CPython's.
+
+numba is imported at the first call of a kernel, not at import: a process that never steps a
+vehicle (``sitl fly``'s parent, which only checks the files, ``sitl report``, the ground-station
+tools) does not pay for it. The HSMO controller (when built) and the simulation loop (when it
+starts, :class:`plant.loop.Simulation`; the plant process before it waits for the autopilot)
+call their kernels once, so that loading or compiling
+them happens before the first step, not while a free-running plant's clock runs.
+
+What it costs at start-up, per process that flies (``scripts/benchmark.py``'s in-process
+section, 2-vCPU AMD EPYC, Python 3.11, numba 0.68; quiet / loaded machine): importing numba
+0.15 / 0.28 s, loading the cached kernels 0.11 / 0.20 s, so 0.56 / 1.01 s from the
+interpreter's start to the first step against 0.35 / 0.70 s with ``SITL_JIT=0``. The first-ever
+compile, once per change of the kernel sources, takes 3.2 / 6.2 s. In exchange a step of the
+in-process loop costs 21.9 instead of 49.4 us (quiet), so the JIT pays for itself after about 8
+simulated seconds at 1 kHz; it is on by default.
+
+The compiled kernels are cached in ``__pycache__/kernels-<hash>`` next to this file, the hash
+of every kernel source (:func:`sources_fingerprint`): numba itself only notices a change of the
+cached function's own file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+ENABLED = os.environ.get("SITL_JIT", "1").strip().lower() not in ("0", "false", "no", "off")
+
+_PACKAGES = Path(__file__).resolve().parents[2]
+# Where kernels live (and what they call): a change to any file here recompiles every kernel.
+KERNEL_SOURCES = ("autopilot/control", "plant", "sitl/common")
+KEPT_CACHES = 3  # cache folders of earlier sources kept beside the current one (branch switches)
+
+
+def sources_fingerprint() -> str:
+    """A hash of every kernel source file. numba's own cache is invalidated only when the file
+    of the cached function changes, not when a kernel it calls (in another file) does: a cached
+    ``hsmo_step`` would keep an old ``observer_step`` compiled in. The cache folder is named by
+    this hash instead, so any edit of a kernel source recompiles."""
+    digest = hashlib.sha256()
+    for folder in KERNEL_SOURCES:
+        for path in sorted((_PACKAGES / folder).glob("*.py")):
+            digest.update(path.name.encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _cache_dir() -> Path:
+    """This source's kernel cache: ``$NUMBA_CACHE_DIR/<hash>`` if the user set one, else
+    ``sitl/common/__pycache__/kernels-<hash>`` (earlier sources' folders beyond KEPT_CACHES are
+    removed)."""
+    user = os.environ.get("NUMBA_CACHE_DIR")
+    if user:
+        return Path(user) / sources_fingerprint()
+    base = Path(__file__).resolve().parent / "__pycache__"
+    here = base / f"kernels-{sources_fingerprint()}"
+    try:
+        old = sorted((p for p in base.glob("kernels-*") if p != here),
+                     key=lambda p: p.stat().st_mtime, reverse=True)
+    except OSError:
+        old = []
+    for stale in old[KEPT_CACHES:]:
+        shutil.rmtree(stale, ignore_errors=True)
+    return here
+
+
+def square(x: float) -> float:
+    """``x ** 2`` as CPython computes it (libm ``pow``, which rounds differently from
+    ``x * x`` once in about a thousand values): the compiled kernels call the same ``pow``."""
+    return x ** 2
+
+
+_numba: Any = None  # the numba module, once a kernel has been called (with the JIT on)
+
+
+def _start_numba() -> Any:
+    """Import numba (0.15-0.3 s) and teach it :func:`square` as libm ``pow``. Done at the first
+    call of a kernel, not at import: a process that never steps a vehicle (``sitl fly``'s parent,
+    ``sitl report``, ``sitl paper-table``) does not pay for it."""
+    global _numba
+    if _numba is not None:
+        return _numba
+    import numba
+    from llvmlite import ir
+    from numba.extending import intrinsic, overload
+
+    numba.config.CACHE_DIR = str(_cache_dir())  # type: ignore[attr-defined]
+
+    @intrinsic
+    def _libm_pow(typingctx, x, y):  # type: ignore[no-untyped-def]  # numba's signature
+        """libm ``pow`` declared ``nobuiltin``, so LLVM calls it instead of folding
+        pow(x, 2.0) into x * x."""
+        signature = numba.types.float64(numba.types.float64, numba.types.float64)
+
+        def codegen(context, builder, sig, args):  # type: ignore[no-untyped-def]
+            function = builder.module.globals.get("pow")
+            if function is None:
+                double = ir.DoubleType()
+                function = ir.Function(builder.module, ir.FunctionType(double, [double, double]),
+                                       name="pow")
+                function.attributes.add("nobuiltin")
+            return builder.call(function, args)
+
+        return signature, codegen
+
+    @overload(square)
+    def _square_compiled(x):  # type: ignore[no-untyped-def]  # numba's overload signature
+        return lambda x: _libm_pow(x, 2.0)
+
+    _numba = numba
+    return numba
+
+
+class _Kernel:
+    """A kernel before numba is started: the first call of any kernel starts numba, makes every
+    kernel a numba dispatcher (nopython, fastmath off, cached on disk) and puts the dispatchers
+    in place of these stand-ins in every module's namespace, so that kernels calling kernels
+    compile and later calls go straight to numba."""
+
+    made: list[_Kernel] = []
+
+    def __init__(self, function: Callable[..., Any]) -> None:
+        self.py_func = function
+        self.dispatcher: Any = None
+        self.__name__ = function.__name__
+        self.__doc__ = function.__doc__
+        self.__wrapped__ = function
+        _Kernel.made.append(self)
+
+    def compiled(self) -> Any:
+        if self.dispatcher is None:
+            self.dispatcher = _numba.njit(cache=True, fastmath=False)(self.py_func)
+        return self.dispatcher
+
+    def __call__(self, *args: Any) -> Any:
+        if _numba is None:
+            _start_numba()
+            _swap_in_dispatchers()
+        return self.compiled()(*args)
+
+
+def _swap_in_dispatchers() -> None:
+    """Every module attribute that is a :class:`_Kernel` becomes its numba dispatcher."""
+    for kernel_ in _Kernel.made:
+        kernel_.compiled()
+    for module in list(sys.modules.values()):
+        namespace = getattr(module, "__dict__", None)
+        if not isinstance(namespace, dict):
+            continue
+        for name, value in list(namespace.items()):
+            if type(value) is _Kernel:
+                namespace[name] = value.dispatcher
+
+
+def kernel(function: F) -> F:
+    """With the JIT (the default): ``function`` compiled by numba when a kernel is first called
+    (:class:`_Kernel`); with ``SITL_JIT=0`` the function itself, run by CPython."""
+    if not ENABLED:
+        return function
+    if _numba is not None:
+        return _numba.njit(cache=True, fastmath=False)(function)  # type: ignore[no-any-return]
+    return _Kernel(function)  # type: ignore[return-value]
+
+
+def python_version(function: Callable[..., Any]) -> Callable[..., Any]:
+    """The uncompiled source of a kernel (itself when the JIT is off), for tests that hold the
+    two equal."""
+    return getattr(function, "py_func", function)
