@@ -71,7 +71,7 @@ from typing import Any
 import numpy as np
 
 from autopilot.build import AutopilotSetup
-from autopilot.control.gains import OBSERVER_STARTS
+from autopilot.control.gains import OBSERVER_STARTS, Gains
 from autopilot.parameters import with_parameter
 from sitl import claims, report
 from sitl.common.config import ConfigError, check_keys, read_toml
@@ -378,7 +378,7 @@ def _perturbed_setup(setup: AutopilotSetup, job: Job) -> AutopilotSetup:
         if "inertia" in factors:
             changes |= {j: getattr(model, j) * factors["inertia"] for j in ("jx", "jy", "jz")}
         model = replace(model, **changes)
-    if job.variant.observer_start is not None and hasattr(gains, "observer_start"):
+    if job.variant.observer_start is not None and isinstance(gains, Gains):
         gains = replace(gains, observer_start=job.variant.observer_start)
     for name, value in job.variant.parameters:
         gains = with_parameter(gains, name, value)
