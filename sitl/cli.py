@@ -481,6 +481,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         except ImportError as exc:
             raise ConfigError("--cluster needs Dask: pip install 'hsmo-sitl[cluster]'") from exc
     out = args.out or plan.results or Path("runs") / "sweeps" / plan.name
+    if args.fresh and (out / "results.jsonl").exists():
+        kept = out / time.strftime("results-%Y%m%d-%H%M%S.jsonl")
+        (out / "results.jsonl").rename(kept)
+        print(f"sweep: earlier results kept as {kept}", file=sys.stderr)
     rows = sweeps.run_sweep(plan, out, args.workers, args.cluster, plots=not args.markdown)
     table = sweeps.markdown(sweeps.summarize(plan, rows))
     failed = sum(1 for r in rows if r.get("error"))
@@ -565,6 +569,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--workers", type=int, help="local processes (default: every core)")
     sw.add_argument("--cluster", metavar="ADDRESS", help="a Dask scheduler, e.g. "
                     "tcp://scheduler:8786: the runs go to its workers instead")
+    sw.add_argument("--fresh", action="store_true", help="fly every run again: the folder's "
+                    "results.jsonl is kept beside as results-<time>.jsonl, not deleted")
     sw.add_argument("--markdown", action="store_true", help="print only the claims table "
                     "(Markdown; the README's tables are this) and draw no plots")
     sw.set_defaults(func=cmd_sweep)

@@ -17,6 +17,8 @@ A sweep file (TOML; paths relative to the file)::
     runs = 50                 # draws per variant
     seed = 20201103           # the draws are this seed's, the same for every variant (paired)
     duration_s = 30.0         # optional: the scenario's by default
+    estimator = "truth"       # optional: every variant's estimator and sensor profile unless it
+    sensors = "ideal"         # names its own (the paper's idealised loop); else sitl run's
 
     results = "results/chaos"   # optional: the sweep's folder (default runs/sweeps/<name>)
     plot_against = ["model.mass"]  # optional: scatter plots of each claim against a draw
@@ -72,6 +74,7 @@ import numpy as np
 
 from autopilot.build import AutopilotSetup
 from autopilot.control.gains import OBSERVER_STARTS, Gains
+from autopilot.estimation.registry import check_estimator
 from autopilot.parameters import with_parameter
 from sitl import claims, report
 from sitl.common.config import ConfigError, check_keys, read_toml
@@ -263,7 +266,16 @@ def load_sweep(path: str | Path) -> Sweep:
         raise ConfigError(f"{path}: variant labels must be unique, got {labels}")
     check_keys(data, {"sweep", "variant", "perturb", "comparison"}, str(path))
     check_keys(head, {"name", "scenario", "runs", "seed", "duration_s", "results",
-                      "plot_against"}, where)
+                      "plot_against", "estimator", "sensors"}, where)
+    defaults = {key: head[key] for key in ("estimator", "sensors") if key in head}
+    for key, value in defaults.items():
+        if not isinstance(value, str) or not value:
+            raise ConfigError(f"{where} {key} must be a name, got {value!r}")
+    variants = tuple(replace(v, **{k: d for k, d in defaults.items() if getattr(v, k) is None})
+                     for v in variants)
+    for i, v in enumerate(variants):
+        if v.estimator is not None:
+            check_estimator(v.estimator, f"{path}: variant {i + 1} ({v.label}) estimator")
     results = head.get("results")
     if results is not None and (not isinstance(results, str) or not results):
         raise ConfigError(f"{where} results must be a folder name, got {results!r}")
@@ -649,12 +661,16 @@ def plot_claims(sweep: Sweep, rows: list[dict[str, Any]], out_dir: Path) -> list
                 for v in variants]
         if not any(data):
             continue
-        fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(variants), 4.2))
+        fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(variants), 5.0))
         ax.boxplot([d if d else [math.nan] for d in data], showfliers=False)
         rng = np.random.default_rng(0)
         for i, d in enumerate(data, start=1):
             ax.plot(i + rng.uniform(-0.15, 0.15, len(d)), d, "o", ms=3, alpha=0.5)
         ax.axhline(claim.bound * claim.scale, ls="--", color="k", lw=1, label="paper's bound")
+        positive = [x for d in data for x in d if x > 0]
+        if positive and len(positive) == sum(map(len, data)) and max(positive) > 100 * min(
+                positive + [claim.bound * claim.scale]):
+            ax.set_yscale("log")  # variants decades apart (the baseline's metres, the mm bound)
         ax.set_xticks(range(1, len(variants) + 1), [v.label for v in variants], fontsize=8,
                       rotation=15)
         ax.set_ylabel(f"{claim.title} [{claim.unit}]")

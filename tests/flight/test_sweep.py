@@ -142,3 +142,20 @@ def test_an_unknown_parameter_is_a_failed_run_not_a_crash(tmp_path: Path) -> Non
     tuned = [r for r in rows if r["variant"] == "tuned"]
     assert all("unknown parameter 'NTSM_K_Q'" in r["error"] for r in tuned)
     assert all(r["error"] is None for r in rows if r["variant"] == "paper")
+
+
+def test_fresh_flies_again_and_keeps_the_earlier_results(tmp_path: Path) -> None:
+    path = write(tmp_path, SWEEP.replace("runs = 3", "runs = 1").replace("duration_s = 2.0",
+                                                                          "duration_s = 1.0"))
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "sitl.cli", "sweep", str(path), "--out", str(out),
+               "--workers", "1", "--markdown"]
+    first = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    again = subprocess.run(command + ["--fresh"], cwd=ROOT, capture_output=True, text=True,
+                           timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert again.stdout == first.stdout  # the same flights, flown again
+    kept = list(out.glob("results-*.jsonl"))
+    assert len(kept) == 1 and len(kept[0].read_text().splitlines()) == 2
+    assert len((out / "results.jsonl").read_text().splitlines()) == 2
