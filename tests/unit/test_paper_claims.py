@@ -60,20 +60,15 @@ def test_every_run_flew(table: dict[str, Any]) -> None:
         assert variant["failed"] == 0, label
 
 
-def test_beyond_the_paper_meets_every_claim_but_one_in_95_percent_of_runs(
-        table: dict[str, Any]) -> None:
-    """beyond_paper.toml meets every claim in 95 % of the perturbed runs, nominal recovery
-    (against the baseline with the same gains) included, but one: the rotors' rate of change
-    at the control rate stays below 500 rad/s^2 in most runs, not in 95 % (README). The 100 Hz
-    reading of the same claim holds in every run."""
+def test_beyond_the_paper_meets_every_claim_in_95_percent_of_runs(table: dict[str, Any]) -> None:
+    """beyond_paper.toml meets every claim in 95 % of the perturbed runs, the rotor-rate claim
+    at the control rate and nominal recovery (against the baseline with the same gains)
+    included, where the paper's gains meet neither in any run."""
     for claim in table["variants"]["beyond the paper"]["claims"]:
-        if claim != "rotor_rate_control":
-            assert met(table, "beyond the paper", claim) >= 0.95, claim
-    assert 0.5 <= met(table, "beyond the paper", "rotor_rate_control") < 0.95
-    assert median(table, "beyond the paper", "rotor_rate_control") < 500.0
-    assert met(table, "beyond the paper", "rotor_rate_plotted") == 1.0
+        assert met(table, "beyond the paper", claim) >= 0.95, claim
     recovery = table["comparisons"]["nominal_recovery: beyond the paper, no disturbance"]
     assert recovery["fraction_met"] >= 0.95
+    assert met(table, "paper gains", "rotor_rate_control") == 0.0
 
 
 def test_the_paper_gains_do_not_recover_the_nominal_performance(table: dict[str, Any]) -> None:
