@@ -77,7 +77,7 @@ from autopilot.control.gains import OBSERVER_STARTS, Gains
 from autopilot.estimation.registry import check_estimator
 from autopilot.parameters import with_parameter
 from sitl import claims, report
-from sitl.common.config import ConfigError, check_keys, read_toml
+from sitl.common.config import ConfigError, check_keys, read_table, read_toml
 from sitl.common.scenario import Scenario, load_scenario
 from sitl.simulate import fly_in_process
 
@@ -171,13 +171,6 @@ def _finite(value: object, where: str) -> float:
     return float(value)
 
 
-def _table(parent: Mapping[str, Any], key: str, where: str) -> Mapping[str, Any]:
-    value = parent.get(key, {})
-    if not isinstance(value, Mapping):
-        raise ConfigError(f"{where}: [{key}] must be a table, got {value!r}")
-    return value
-
-
 def _path(value: object, base: Path, where: str) -> Path:
     if not isinstance(value, str) or not value:
         raise ConfigError(f"{where} must be a file name, got {value!r}")
@@ -191,9 +184,7 @@ def _path(value: object, base: Path, where: str) -> Path:
 def _variant(table: object, base: Path, where: str) -> Variant:
     if not isinstance(table, Mapping):
         raise ConfigError(f"{where} must be a table")
-    unknown = set(table) - set(VARIANT_KEYS)
-    if unknown:
-        raise ConfigError(f"{where} has unknown keys {sorted(unknown)}")
+    check_keys(table, VARIANT_KEYS, where)
     label = table.get("label")
     if not isinstance(label, str) or not label:
         raise ConfigError(f"{where} needs a 'label'")
@@ -201,7 +192,7 @@ def _variant(table: object, base: Path, where: str) -> Variant:
     if not isinstance(controller, str):
         raise ConfigError(f"{where}.controller must be a name, got {controller!r}")
     gains = _path(table["gains"], base, f"{where}.gains") if "gains" in table else None
-    params = _table(table, "parameters", where)
+    params = read_table(table, "parameters", where)
     parameters = tuple((str(k), _finite(v, f"{where}.parameters.{k}"))
                        for k, v in params.items())
     disturbance = table.get("disturbance")
@@ -246,7 +237,7 @@ def load_sweep(path: str | Path) -> Sweep:
     path = Path(path).resolve()
     data = read_toml(path, "sweep file")
     base = path.parent
-    head = _table(data, "sweep", str(path))
+    head = read_table(data, "sweep", str(path))
     where = f"{path}: [sweep]"
     runs, seed = head.get("runs", 1), head.get("seed", 0)
     if isinstance(runs, bool) or not isinstance(runs, int) or not 1 <= runs <= MAX_RUNS:
@@ -282,7 +273,7 @@ def load_sweep(path: str | Path) -> Sweep:
     against = head.get("plot_against", [])
     if not isinstance(against, list) or not all(isinstance(a, str) for a in against):
         raise ConfigError(f"{where} plot_against must be a list of draw names")
-    perturb = _perturbations(_table(data, "perturb", str(path)), f"{path}: [perturb]")
+    perturb = _perturbations(read_table(data, "perturb", str(path)), f"{path}: [perturb]")
     return Sweep(path, str(head.get("name", path.stem)),
                  _path(head.get("scenario"), base, f"{where} scenario"), runs, seed,
                  None if duration is None else float(duration), variants, perturb,
@@ -291,20 +282,15 @@ def load_sweep(path: str | Path) -> Sweep:
 
 
 def _perturbations(table: Mapping[str, Any], where: str) -> dict[str, Any]:
-    unknown = set(table) - set(PERTURBATIONS)
-    if unknown:
-        raise ConfigError(f"{where} has unknown keys {sorted(unknown)} "
-                          f"(expected {', '.join(PERTURBATIONS)})")
+    check_keys(table, PERTURBATIONS, where)
     out: dict[str, Any] = {}
     for key, value in table.items():
         if key == "model":
-            model = _table(table, "model", where)
-            bad = set(model) - set(MODEL_FACTORS)
-            if bad:
-                raise ConfigError(f"{where}.model has unknown keys {sorted(bad)}")
+            model = read_table(table, "model", where)
+            check_keys(model, MODEL_FACTORS, f"{where}.model")
             out[key] = {k: _distribution(v, f"{where}.model.{k}") for k, v in model.items()}
         elif key == "parameters":
-            params = _table(table, "parameters", where)
+            params = read_table(table, "parameters", where)
             out[key] = {k: _distribution(v, f"{where}.parameters.{k}") for k, v in params.items()}
         elif key == "seed":
             if not isinstance(value, bool):
