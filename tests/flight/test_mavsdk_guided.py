@@ -83,7 +83,11 @@ async def _guided(api_port: int, rec: Record) -> None:
             east = math.radians(now.longitude_deg - start.longitude_deg) * 6_378_137.0 * (
                 math.cos(math.radians(HOME[0])))
             north = math.radians(now.latitude_deg - start.latitude_deg) * 6_378_137.0
-            assert east > 3.0 and abs(north) < 0.5, (east, north, rec.summary())
+            # forward is east to within the 2 deg the heading was waited for: the sideways
+            # drift grows with the distance flown (the simulation may run faster than the
+            # wall clock's 3 s)
+            sideways = 0.5 + east * math.tan(math.radians(2.0))
+            assert east > 3.0 and abs(north) < sideways, (east, north, rec.summary())
             assert not [t for t in rec.texts if t.startswith("Offboard:")], rec.texts
             await offboard.stop()
             await _action("land", action.land(), rec)
