@@ -54,6 +54,9 @@ HEARTBEAT_PERIOD_USEC = 1_000_000  # and once per simulated second, inside the r
 JOIN_WAIT_S = 0.3  # before answering a first step past t = 0 without the plant's ACCEPTED
 GCS_TICK = 0.01  # s of wall time between telemetry/protocol ticks
 BEHIND_WARNING_USEC = 50_000  # say so once when this much simulated time was waiting
+# A receive that returns within this wall time found its datagram waiting (a wait for the
+# plant's next step lasts the plant's whole step, tens of microseconds at least).
+ALREADY_WAITING_S = 10e-6
 
 
 @dataclass
@@ -179,9 +182,15 @@ class Autopilot:
 
     def _receive(self, link: Link) -> list[Received] | None:
         """The plant's next datagram (or read): one blocking receive without a ground-station
-        link; with one, a ``select`` over both so its tick keeps time."""
+        link; with one, a ``select`` over both so its tick keeps time. A datagram that was
+        already waiting when we asked may have others behind it (free-run, when we fell
+        behind): those are read too, and only the newest step is flown. One that we had to
+        wait for is the only one (lockstep always, and free-run while we keep up), so a step
+        costs one receive, not a second that finds nothing."""
         if self.gcs is None and self._joining is None:
+            asked = time.monotonic()
             received = link.receive(0.2)
+            behind = time.monotonic() - asked < ALREADY_WAITING_S
         else:
             sock = link.sock  # type: ignore[attr-defined]
             readable, _, _ = select.select(
@@ -189,7 +198,8 @@ class Autopilot:
             if self.gcs and len(readable) > (sock in readable):
                 self.gcs.poll()
             received = link.receive(0) if sock in readable else None
-        while received:  # and whatever else is waiting: free-run answers only the newest
+            behind = True
+        while received and behind:  # and whatever else is waiting
             more = link.receive(0)
             if more is None:
                 break
@@ -260,7 +270,8 @@ class Autopilot:
                     oldest_new_usec = t
                 newest = imu
         if newest is not None:  # its frame is made now: a fix from a dropped step goes with it
-            self._note_backlog(newest.time_usec - (oldest_new_usec or newest.time_usec))
+            if oldest_new_usec is not None and oldest_new_usec != newest.time_usec:
+                self._note_backlog(newest.time_usec - oldest_new_usec)
             self._on_step(self.frames.frame(newest))
         elif self._pending is not None:
             self._on_step(self.frames.frame(self._pending))
@@ -327,16 +338,17 @@ class Autopilot:
         self._pending = None
         if self.config.step_delay:
             time.sleep(self.config.step_delay)
-        if self.log and result.signals is not None:
-            self.log.append((time_usec * 1e-6, *result.signals))
         assert self.link is not None
         reply = self.framer.frame(HIL_ACTUATOR_CONTROLS,
                                   encode_actuators(result.command, self._offset or 0))
-        self.cache.store(time_usec, reply)
-        now = time.monotonic()
         if (result.command.armed != self._heartbeat_armed
-                or time_usec >= self._next_heartbeat_usec):
-            reply = self._heartbeat(now) + reply  # first: the plant reads it before the answer
+                or time_usec >= self._next_heartbeat_usec):  # first: read before the answer
+            self.link.send(self._heartbeat(time.monotonic()) + reply)
             self._next_heartbeat_usec = time_usec + HEARTBEAT_PERIOD_USEC
-        self.link.send(reply)
+        else:
+            self.link.send(reply)
+        # the rest waits for nothing: done while the plant steps
         self._last_answered = time_usec
+        self.cache.store(time_usec, reply)
+        if self.log and result.signals is not None:
+            self.log.append((time_usec * 1e-6, *result.signals))

@@ -56,6 +56,11 @@ _MOCAP_TAIL = struct.pack("<21f", *_NAN_COVARIANCE)
 _CONTROLS_HEAD = struct.Struct("<QQ4f")  # time, flags, controls 1-4 ...
 _CONTROLS_TAIL = struct.Struct("<12fB")  # ... controls 5-16 (zero), mode
 _F32 = struct.Struct("<f")
+# The leading fields a decoder reads, unpacked alone when the payload holds them all (MAVLink 2
+# cuts trailing zeros; a shorter payload takes the whole-message path through ``fields``).
+_IMU_HEAD = struct.Struct("<Q13fI")  # HIL_SENSOR up to fields_updated (the id extension after)
+_ACTUATORS_MODE_AT = 80  # offset of ``mode`` (after time, flags and 16 controls)
+_TIME = struct.Struct("<Q")
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # 128, in HIL_ACTUATOR_CONTROLS.mode and base_mode
 LOCKSTEP = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 
@@ -68,8 +73,9 @@ def encode_imu(s: ImuSample, offset_usec: int = 0) -> bytes:
 
 
 def decode_imu(payload: bytes, offset_usec: int = 0) -> ImuSample:
-    (t, xa, ya, za, xg, yg, zg, xm, ym, zm, pressure, _, altitude, temperature, updated,
-     _) = fields(HIL_SENSOR, payload)
+    (t, xa, ya, za, xg, yg, zg, xm, ym, zm, pressure, _, altitude, temperature,
+     updated) = (_IMU_HEAD.unpack_from(payload) if len(payload) >= _IMU_HEAD.size
+                 else fields(HIL_SENSOR, payload)[:15])
     return ImuSample(t - offset_usec, flip((xa, ya, za)), flip((xg, yg, zg)), flip((xm, ym, zm)),
                      pressure, altitude, temperature, updated)
 
@@ -82,7 +88,8 @@ def encode_odometry(s: TruthSample, offset_usec: int = 0) -> bytes:
 
 
 def decode_odometry(payload: bytes, offset_usec: int = 0) -> TruthSample:
-    f = fields(ODOMETRY, payload)
+    f = (_ODOMETRY_HEAD.unpack_from(payload) if len(payload) >= _ODOMETRY_HEAD.size
+         else fields(ODOMETRY, payload))
     return TruthSample(f[0] - offset_usec, flip(f[1:4]), flip(f[8:11]), flip_quaternion(f[4:8]),
                        flip(f[11:14]))
 
@@ -158,9 +165,19 @@ def encode_actuators(c: ActuatorCommand, offset_usec: int = 0) -> bytes:
 
 
 def decode_actuators(payload: bytes, offset_usec: int = 0) -> ActuatorCommand:
-    f = fields(HIL_ACTUATOR_CONTROLS, payload)
-    return ActuatorCommand(f[0] - offset_usec, (f[2], f[3], f[4], f[5]), bool(f[18] & ARMED),
-                           bool(f[1] & LOCKSTEP))
+    if len(payload) >= _CONTROLS_HEAD.size:
+        t, flags, f1, f2, f3, f4 = _CONTROLS_HEAD.unpack_from(payload)
+        mode = payload[_ACTUATORS_MODE_AT] if len(payload) > _ACTUATORS_MODE_AT else 0
+    else:
+        t, flags, f1, f2, f3, f4, *_, mode = fields(HIL_ACTUATOR_CONTROLS, payload)
+    return ActuatorCommand(t - offset_usec, (f1, f2, f3, f4), bool(mode & ARMED),
+                           bool(flags & LOCKSTEP))
+
+
+def actuators_time(payload: bytes) -> int:
+    """HIL_ACTUATOR_CONTROLS' ``time_usec`` alone (which step it answers), as sent."""
+    return (_TIME.unpack_from(payload)[0] if len(payload) >= _TIME.size
+            else fields(HIL_ACTUATOR_CONTROLS, payload)[0])
 
 
 def heartbeat(system_status: int = mavlink.MAV_STATE_ACTIVE, armed: bool = False) -> bytes:

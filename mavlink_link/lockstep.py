@@ -30,6 +30,7 @@ from mavlink_link.codec import (
     HIL_STATE_QUATERNION,
     ODOMETRY,
     FrameEncoder,
+    actuators_time,
     decode_actuators,
 )
 from mavlink_link.tlog import TlogWriter
@@ -249,7 +250,7 @@ class RemoteAutopilot:
                 for m in messages:
                     if m.msg_id != HIL_ACTUATOR_CONTROLS.id:
                         self._from_peer(m)
-                    elif fields(HIL_ACTUATOR_CONTROLS, m.payload)[0] == wire_t:
+                    elif actuators_time(m.payload) == wire_t:
                         return self._flown(t_usec, m)
                     else:
                         self.stats.stale_replies += 1
@@ -337,7 +338,7 @@ class RemoteAutopilot:
                 if m.msg_id != HIL_ACTUATOR_CONTROLS.id:
                     self._from_peer(m)
                     continue
-                answer_t = fields(HIL_ACTUATOR_CONTROLS, m.payload)[0]
+                answer_t = actuators_time(m.payload)
                 if answer_t > wire_t or (newest is not None and
                                          answer_t < newest.time_usec + self.offset_usec):
                     self.stats.stale_replies += 1

@@ -28,10 +28,12 @@ from pymavlink.dialects.v20 import common as mavlink
 MAGIC_V2 = 0xFD
 MAGIC_V1 = 0xFE
 HEADER_V2 = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, id
+_AFTER_MAGIC_V2 = struct.Struct("<BBBBBBHB")  # the header without its magic byte (CRC'd)
 HEADER_V1_LEN = 6
 SIGNATURE_LEN = 13
 IFLAG_SIGNED = 0x01
 _CRC = struct.Struct("<H")
+_MAGIC_V2_BYTE = bytes((MAGIC_V2,))
 _CRC_EXTRA = {msg_id: cls.crc_extra for msg_id, cls in mavlink.mavlink_map.items()}
 _EXTRA_BYTE = {msg_id: bytes((extra,)) for msg_id, extra in _CRC_EXTRA.items()}
 
@@ -42,10 +44,12 @@ class MessageType(NamedTuple):
     id: int
     crc_extra: int
     payload: struct.Struct  # the whole payload, extensions included, in wire order
+    extra: bytes  # crc_extra as the one byte the CRC ends with
 
     @classmethod
     def of(cls, message_class: type[mavlink.MAVLink_message]) -> MessageType:
-        return cls(message_class.id, message_class.crc_extra, message_class.unpacker)
+        return cls(message_class.id, message_class.crc_extra, message_class.unpacker,
+                   bytes((message_class.crc_extra,)))
 
 
 class Received(NamedTuple):
@@ -81,11 +85,12 @@ class Framer:
     def frame(self, kind: MessageType, payload: bytes) -> bytes:
         """One message: header, ``payload`` (trailing zeros cut), CRC."""
         body = payload.rstrip(b"\0") or b"\0"
-        header = HEADER_V2.pack(MAGIC_V2, len(body), 0, 0, self.seq, self.system_id,
-                                self.component_id, kind.id & 0xFFFF, kind.id >> 16)
-        self.seq = (self.seq + 1) & 0xFF
-        crc = mcrf4xx(bytes((kind.crc_extra,)), mcrf4xx(header[1:] + body, 0xFFFF))
-        return header + body + _CRC.pack(crc)
+        seq = self.seq
+        self.seq = (seq + 1) & 0xFF
+        covered = _AFTER_MAGIC_V2.pack(len(body), 0, 0, seq, self.system_id, self.component_id,
+                                       kind.id & 0xFFFF, kind.id >> 16) + body
+        return _MAGIC_V2_BYTE + covered + _CRC.pack(mcrf4xx(kind.extra,
+                                                            mcrf4xx(covered, 0xFFFF)))
 
     def pack(self, message: mavlink.MAVLink_message) -> bytes:
         """A pymavlink message framed by this sender (same ids, next sequence number)."""
@@ -108,14 +113,14 @@ def _frame_at(data: bytes, i: int) -> tuple[Received | None, int]:
     if magic == MAGIC_V2:
         if n - i < 12:
             return None, -1
-        length, incompat = data[i + 1], data[i + 2]
+        length, incompat, _, seq, system_id, component_id, id_low, id_high = \
+            _AFTER_MAGIC_V2.unpack_from(data, i + 1)
         if incompat & ~IFLAG_SIGNED:  # unknown flag: no frame here (do not wait for its end)
             return None, i + 1
         end = i + 12 + length + (SIGNATURE_LEN if incompat & IFLAG_SIGNED else 0)
         if end > n:
             return None, -1
-        msg_id = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
-        seq, system_id, component_id, start = data[i + 4], data[i + 5], data[i + 6], i + 10
+        msg_id, start = id_low | id_high << 16, i + 10
     elif magic == MAGIC_V1:
         if n - i < 8:
             return None, -1
@@ -128,14 +133,16 @@ def _frame_at(data: bytes, i: int) -> tuple[Received | None, int]:
     else:
         return None, i + 1
     extra = _EXTRA_BYTE.get(msg_id)
+    if extra is None:
+        return None, i + 1
     crc_at = start + length
-    if extra is None or incompat & ~IFLAG_SIGNED:
+    whole = data[i:end] if i or end != n else data  # a datagram's only frame: no copy
+    crc_in_whole = crc_at - i
+    if mcrf4xx(extra, mcrf4xx(whole[1:crc_in_whole], 0xFFFF)) != \
+            whole[crc_in_whole] | whole[crc_in_whole + 1] << 8:
         return None, i + 1
-    view = memoryview(data)
-    crc = mcrf4xx(extra, mcrf4xx(view[i + 1:crc_at], 0xFFFF))
-    if crc != data[crc_at] | data[crc_at + 1] << 8:
-        return None, i + 1
-    return Received(msg_id, system_id, component_id, seq, data[start:crc_at], data[i:end]), end
+    return Received(msg_id, system_id, component_id, seq, whole[start - i:crc_in_whole],
+                    whole), end
 
 
 def parse_datagram(data: bytes) -> tuple[list[Received], bool]:

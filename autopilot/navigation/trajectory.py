@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.navigation.setpoint import Setpoint, hold
+from autopilot.navigation.spline import quintic_pieces
 from sitl.common.config import ConfigError, read_text
 
 MAX_ROWS = 1_000_000
@@ -57,16 +58,9 @@ class SampledTrajectory:
             raise ConfigError("trajectory times must be strictly increasing")
         if not np.all(np.isfinite(xyz_yaw)):
             raise ConfigError("trajectory values must be finite")
-        from scipy.interpolate import PPoly, make_interp_spline  # 0.7 s to import: only here
-
         values = np.array(xyz_yaw, dtype=float)
         values[:, 3] = np.unwrap(values[:, 3])
-        pieces = [PPoly.from_spline(make_interp_spline(t, values[:, ch], k=5)) for ch in range(4)]
-        self._breaks: list[float] = pieces[0].x.tolist()
-        # per interval, per channel: polynomial coefficients in powers of (t - break), highest first
-        self._coeffs = [
-            [piece.c[:, i].tolist() for piece in pieces] for i in range(pieces[0].c.shape[1])
-        ]
+        self._breaks, self._coeffs = quintic_pieces(np.asarray(t, dtype=float), values)
         self.start_time = float(t[0])
         self.duration = float(t[-1])
         self._first = values[0].tolist()

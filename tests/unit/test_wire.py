@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import random
+import struct
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
@@ -177,6 +178,35 @@ def test_decoders_give_the_samples_of_pymavlinks_fields() -> None:
         command = codec.decode_actuators(wire.parse_datagram(act.get_msgbuf())[0][0].payload)
         assert command == ActuatorCommand(act.time_usec, tuple(act.controls[:4]),  # type: ignore
                                           bool(act.mode & 128), bool(act.flags & 1))
+
+
+def _float32(x: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", x))[0]
+
+
+def test_decoders_read_payloads_cut_short_by_trailing_zeros() -> None:
+    """MAVLink 2 cuts a payload's trailing zero bytes, so a decoder that reads only the leading
+    fields must still read a message whose later fields (or all) are zero."""
+    rng = random.Random(17)
+    mav = mavlink.MAVLink(None)
+    for keep in range(0, 8):
+        t = rng.randrange(1 << 40) if keep else 0
+        values = [_float32(rng.uniform(-5, 5)) if i < keep else 0.0 for i in range(13)]
+        imu_msg = mavlink.MAVLink_hil_sensor_message(t, *values, 0, 0)
+        imu = codec.decode_imu(wire.parse_datagram(imu_msg.pack(mav))[0][0].payload)
+        assert imu.time_usec == t and imu.fields_updated == 0
+        assert imu.specific_force == flip(values[0:3]) and imu.temperature == values[12]
+        controls = [_float32(rng.uniform(0, 1)) if i < keep else 0.0 for i in range(4)] + [0.0] * 12
+        act_msg = mavlink.MAVLink_hil_actuator_controls_message(t, controls, 0, 0)
+        payload = wire.parse_datagram(act_msg.pack(mav))[0][0].payload
+        assert codec.actuators_time(payload) == t
+        assert codec.decode_actuators(payload) == ActuatorCommand(
+            t, tuple(controls[:4]), False, False)  # type: ignore[arg-type]
+        odo_msg = mavlink.MAVLink_odometry_message(
+            t, 0, 0, *values[0:3], [1.0, 0.0, 0.0, 0.0], *values[3:9], [0.0] * 21, [0.0] * 21,
+            0, 0, 0)
+        truth = codec.decode_odometry(wire.parse_datagram(odo_msg.pack(mav))[0][0].payload)
+        assert truth.position == flip(values[0:3]) and truth.angular_rate == flip(values[6:9])
 
 
 def _good(seq: int = 0) -> bytes:
