@@ -279,26 +279,32 @@ class FrameAssembler:
 # --- what the far side decodes, without packing ------------------------------------------------
 
 
-def _f32(x: float) -> float:
-    """x rounded to float32, as a MAVLink float field carries it."""
-    return _F32.unpack(_F32.pack(x))[0]
-
-
 def _f32v(v: Sequence[float]) -> tuple[float, ...]:
     return tuple(_F32.unpack(_F32.pack(c))[0] for c in v)
 
 
+_F32X12 = struct.Struct("<12f")
+_F32X13 = struct.Struct("<13f")
+
+
 def _received_imu(s: ImuSample) -> ImuSample:
-    # float32 fields; the flip is exact in floating point, so rounding commutes with it
-    return ImuSample(s.time_usec, _f32v(s.specific_force), _f32v(s.angular_rate),  # type: ignore
-                     _f32v(s.magnetic_field), _f32(s.pressure_hpa),  # type: ignore[arg-type]
-                     _f32(s.pressure_altitude), _f32(s.temperature), s.fields_updated)
+    # float32 fields (all twelve rounded in one pack); the flip is exact in floating point, so
+    # rounding commutes with it
+    (f1, f2, f3), (w1, w2, w3), (m1, m2, m3) = s.specific_force, s.angular_rate, s.magnetic_field
+    f1, f2, f3, w1, w2, w3, m1, m2, m3, pressure, altitude, temperature = _F32X12.unpack(
+        _F32X12.pack(f1, f2, f3, w1, w2, w3, m1, m2, m3, s.pressure_hpa, s.pressure_altitude,
+                     s.temperature))
+    return ImuSample(s.time_usec, (f1, f2, f3), (w1, w2, w3), (m1, m2, m3), pressure, altitude,
+                     temperature, s.fields_updated)
 
 
 def _received_truth(s: TruthSample) -> TruthSample:
     # ODOMETRY: float32 position, quaternion, velocity and rates; no acceleration
-    return TruthSample(s.time_usec, _f32v(s.position), _f32v(s.velocity),  # type: ignore
-                       _f32v(s.attitude), _f32v(s.angular_rate))  # type: ignore[arg-type]
+    (p1, p2, p3), (v1, v2, v3), (q0, q1, q2, q3), (w1, w2, w3) = (
+        s.position, s.velocity, s.attitude, s.angular_rate)
+    p1, p2, p3, v1, v2, v3, q0, q1, q2, q3, w1, w2, w3 = _F32X13.unpack(
+        _F32X13.pack(p1, p2, p3, v1, v2, v3, q0, q1, q2, q3, w1, w2, w3))
+    return TruthSample(s.time_usec, (p1, p2, p3), (v1, v2, v3), (q0, q1, q2, q3), (w1, w2, w3))
 
 
 def _received_gps(s: GpsSample) -> GpsSample:
@@ -327,7 +333,11 @@ def as_received(frame: SensorFrame) -> SensorFrame:
     )
 
 
+_F32X4 = struct.Struct("<4f")
+
+
 def command_as_received(c: ActuatorCommand) -> ActuatorCommand:
     """``c`` as the plant decodes it after :func:`encode_actuators` (controls are float32)."""
-    return ActuatorCommand(c.time_usec, _f32v(c.rotor_fractions), c.armed,  # type: ignore
+    f1, f2, f3, f4 = c.rotor_fractions
+    return ActuatorCommand(c.time_usec, _F32X4.unpack(_F32X4.pack(f1, f2, f3, f4)), c.armed,
                            c.lockstep)
