@@ -33,7 +33,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.linalg import expm, solve_discrete_lyapunov
 
 from sitl.common.config import ConfigError, read_toml, read_vector3
 from sitl.common.frames import Vector3, flip
@@ -89,6 +88,8 @@ class DrydenAxis:
 
     def __init__(self, sigma: float, length: float, airspeed: float, dt: float,
                  second_order: bool, rng: random.Random) -> None:
+        from scipy.linalg import expm, solve_discrete_lyapunov  # 0.1 s: only with turbulence
+
         tc = length / airspeed  # s
         if second_order:  # (1 + sqrt(3) T s) / (1 + T s)^2
             a = np.array([[0.0, 1.0], [-1.0 / tc**2, -2.0 / tc]])
