@@ -47,7 +47,8 @@ import math
 import os
 import shutil
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -165,7 +166,29 @@ class _Kernel:
         if _numba is None:
             _start_numba()
             _swap_in_dispatchers()
+            with _no_blas_check():  # numba sets up its targets at this first compile or load
+                return self.compiled()(*args)
         return self.compiled()(*args)
+
+
+@contextmanager
+def _no_blas_check() -> Iterator[None]:
+    """While numba sets up its compiler (at the first kernel it compiles or loads from the
+    cache), its ``numpy.linalg`` support checks for a BLAS by importing ``scipy.linalg``: 0.1 s
+    of a process's start-up (0.3 s on a loaded machine), a fifth of the autopilot's budget. The
+    kernels use no linear algebra, so for that moment the import is made to fail (``None`` in
+    ``sys.modules`` stops an import, as the import system documents), and numba notes that it
+    has no BLAS. The block is lifted at once: ``scipy.linalg`` imports as usual afterwards."""
+    name = "scipy.linalg.cython_blas"
+    if name in sys.modules:
+        yield
+        return
+    sys.modules[name] = None  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        if sys.modules.get(name, 0) is None:
+            del sys.modules[name]
 
 
 def _swap_in_dispatchers() -> None:
