@@ -22,7 +22,11 @@ class Battery:
     consumed_mah: float = 0.0
 
     def update(self, rotor_power_w: float, dt: float) -> None:
-        current = self.current(rotor_power_w)
+        """Drain the pack for ``dt`` [s] at ``rotor_power_w``: :meth:`current` at the present
+        :attr:`voltage`, written out (the flight stack calls this every step)."""
+        remaining = max(0.0, 1.0 - self.consumed_mah / self.capacity_mah)
+        voltage = self.cells * (3.5 + 0.7 * remaining)
+        current = 0.3 + rotor_power_w / self.efficiency / max(voltage, 1.0)
         self.consumed_mah += current * dt / 3.6
 
     def current(self, rotor_power_w: float) -> float:
@@ -45,4 +49,9 @@ def rotor_power(rotor_fraction: float, armed: bool) -> float:
     """Rough mechanical power [W] of four rotors at a mean throttle (hover ~ 30 W). The throttle
     is taken within [0, 1], as the plant clips rotor commands (a diverging controller's 1e300
     must not overflow here)."""
-    return 4 * 110.0 * min(max(rotor_fraction, 0.0), 1.0) ** 3 if armed else 0.0
+    if not armed:
+        return 0.0
+    # min(max(f, 0.0), 1.0) as the builtins decide it (a NaN goes through), called every step
+    f = 0.0 if 0.0 > rotor_fraction else rotor_fraction
+    f = 1.0 if 1.0 < f else f
+    return 4 * 110.0 * f ** 3

@@ -86,14 +86,14 @@ class FlightStack:
             speeds = (w1 / w_max, w2 / w_max, w3 / w_max, w4 / w_max)
             signals = out.signals + self.estimator.signals()
         self.state, self.time = state, t
-        self.rotor_fraction = sum(speeds) / 4
-        fractions = self.model.command_of(speeds)
+        armed = commander.armed
+        self.rotor_fraction = rotor_fraction = sum(speeds) / 4
         if self._last_step_usec >= 0:
-            power = rotor_power(self.rotor_fraction, commander.armed)
+            power = rotor_power(rotor_fraction, armed)
             self.battery.update(power, (time_usec - self._last_step_usec) * 1e-6)
         self._last_step_usec = time_usec
         self.steps += 1
-        command = ActuatorCommand(time_usec, fractions, armed=commander.armed)  # type: ignore
+        command = ActuatorCommand(time_usec, self.model.command_of(speeds), armed)  # type: ignore
         return StepResult(command, signals)
 
     def _no_estimate(self, time_usec: int) -> StepResult:

@@ -83,6 +83,11 @@ class Mode(Enum):
         return self.name.capitalize()
 
 
+# Modes whose trajectory climbs out from the ground (SPIN_UP_TIME applies), as a set: the
+# commander tests it every tick.
+CLIMB_OUT_MODES = frozenset((Mode.TAKEOFF, Mode.MISSION, Mode.OFFBOARD, Mode.RETURN))
+
+
 @dataclass
 class _Visit:
     """A target of a plan: when the plan is done with it, the mission item it flies (-1 for
@@ -223,9 +228,8 @@ class Commander:
         """Run the land detector, report takeoff and landing, and disarm once landed."""
         detector, a = self.land_detector, self._active
         following = a is not None and self.armed
-        spinning_up = a is not None and self.mode in (
-            Mode.TAKEOFF, Mode.MISSION, Mode.OFFBOARD, Mode.RETURN
-        ) and t - a.start < SPIN_UP_TIME
+        spinning_up = (a is not None and t - a.start < SPIN_UP_TIME
+                       and self.mode in CLIMB_OUT_MODES)
         landing = (a is not None and a.landing_from is not None
                    and t - a.start >= a.landing_from)
         if detector.update(t, state, spinning_up=spinning_up,
@@ -270,8 +274,10 @@ class Commander:
         breach = self._fence_breach(state.position)
         new_breach = breach is not None and not self._fence_breached
         self._fence_breached = breach is not None
-        action = GeofenceAction(self.settings.geofence_action)
-        if not new_breach or not self.armed or self.landed or action is GeofenceAction.NONE:
+        if not new_breach or not self.armed or self.landed:
+            return
+        action = GeofenceAction(self.settings.geofence_action)  # a valid GF_ACTION (settings)
+        if action is GeofenceAction.NONE:
             return
         self.events.report(Severity.CRITICAL, f"Geofence breached: {breach}")
         if action is GeofenceAction.HOLD:

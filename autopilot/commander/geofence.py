@@ -98,12 +98,16 @@ class Geofence:
                max_height: float = 0.0) -> str | None:
         """Why ``position`` is outside the fence (None: it is inside). ``max_distance`` and
         ``max_height`` are GF_MAX_HOR_DIST and GF_MAX_VER_DIST (0: no limit)."""
+        # Called every tick: each check is made only when its limit or area exists.
         p = (position[0], position[1])
-        distance = math.hypot(*p)
-        if max_distance > 0.0 and distance > max_distance:
-            return f"{distance:.0f} m from home, over GF_MAX_HOR_DIST {max_distance:g} m"
+        if max_distance > 0.0:
+            distance = math.hypot(*p)
+            if distance > max_distance:
+                return f"{distance:.0f} m from home, over GF_MAX_HOR_DIST {max_distance:g} m"
         if max_height > 0.0 and position[2] > max_height:
             return f"{position[2]:.0f} m up, over GF_MAX_VER_DIST {max_height:g} m"
+        if not self.areas:
+            return None
         inclusions = [a for a in self.areas if a.inclusion]
         if inclusions and not any(a.contains(p) for a in inclusions):
             return "outside the fence"

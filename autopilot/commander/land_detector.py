@@ -66,10 +66,13 @@ class LandDetector:
                 self.landed, self._climbing_out = False, True
                 return True
             return False
-        speed = math.sqrt(sum(v * v for v in s.velocity))
-        if s.position[2] < GROUND_HEIGHT and speed < REST_SPEED and not spinning_up:
-            self.landed, self.landed_since = True, t
-            return True
+        # The speed only matters low and not spinning up: in the air it is not computed (the
+        # conditions have no side effects, so their order does not change the answer).
+        if s.position[2] < GROUND_HEIGHT and not spinning_up:
+            speed = math.sqrt(sum(v * v for v in s.velocity))
+            if speed < REST_SPEED:
+                self.landed, self.landed_since = True, t
+                return True
         return False
 
     def _landed_state(self, setpoint: Callable[[], Setpoint] | None,
