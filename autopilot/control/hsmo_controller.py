@@ -20,12 +20,18 @@ still run, so their estimates are logged for comparison, but the baseline does n
 
 The whole tick is one kernel, :func:`hsmo_step` (compiled by numba unless ``SITL_JIT=0``,
 :mod:`sitl.common.jit`): a function of the controller's memory, the estimate, the setpoint and
-the gains, all flat tuples, returning the new memory, the rotor speeds and the logged signals.
-:class:`HsmoController` holds the memory between ticks.
+the constants (gains and vehicle model), returning the rotor speeds and the logged signals.
+:class:`HsmoController` holds the memory between ticks. The memory and the constants are flat
+``array('d')`` buffers (layouts: :data:`MEMORY_LAYOUT`, :func:`pack_constants`) that the kernel
+reads, and writes the memory back into: numba converts a buffer in one go, where nested tuples
+of floats cost it a conversion per float each tick (1.5 us of a 4 us tick, both ways), and
+CPython reads and writes the same doubles. The kernel unpacks them into the tuples the rest of
+it uses (:func:`_load_memory`, :func:`_constants`).
 """
 
 from __future__ import annotations
 
+from array import array
 from typing import Any
 
 from autopilot.control.attitude import (
@@ -49,7 +55,7 @@ from autopilot.navigation.setpoint import Setpoint
 from autopilot.settings import FlightSettings
 from sitl.common.airframe import VehicleParams, wrench_kernel
 from sitl.common.frames import Vector3, wrap_pi
-from sitl.common.jit import kernel
+from sitl.common.jit import kernel, python_version
 
 SIGNAL_NAMES = tuple((
     "xd yd zd psid vxd vyd vzd axd ayd azd a_xu a_yu a_zu phid thetad U_L_cmd "
@@ -58,7 +64,7 @@ SIGNAL_NAMES = tuple((
     "sigma1 sigma2 sigma3"
 ).split())
 
-# The controller's memory between ticks, a flat tuple:
+# The controller's memory between ticks, as the kernel unpacks it (:func:`_load_memory`):
 #   (started, observers_started, last_t, yaw_unwrapped, last_error (3),
 #    observers (6 x (z1, z2, z3): x, y, z position, then roll, pitch, yaw attitude),
 #    pending (6 x (y, u): each observer's measurement and known input from the last tick),
@@ -67,6 +73,88 @@ Memory = tuple[Any, ...]
 ZERO3: Vector3 = (0.0, 0.0, 0.0)
 FRESH: Memory = (False, False, 0.0, 0.0, ZERO3, (ZERO3,) * 6, ((0.0, 0.0),) * 6,
                  (0.0, 0.0, 0.0, 0.0))
+# ... and as it is kept, a flat buffer of doubles: where each part starts (the flags 1.0 / 0.0).
+MEMORY_LAYOUT = {"started": 0, "observers_started": 1, "last_t": 2, "yaw_unwrapped": 3,
+                 "last_error": 4, "observers": 7, "pending": 25, "last_omega": 37}
+MEMORY_SIZE = 41
+FRESH_MEMORY = array("d", [0.0] * MEMORY_SIZE)  # FRESH, flattened
+
+
+@kernel
+def _three(b: Any, i: int) -> Vector3:
+    return (b[i], b[i + 1], b[i + 2])
+
+
+@kernel
+def _four(b: Any, i: int) -> tuple[float, float, float, float]:
+    return (b[i], b[i + 1], b[i + 2], b[i + 3])
+
+
+@kernel
+def _load_memory(b: Any) -> Memory:
+    """The memory buffer (:data:`MEMORY_LAYOUT`) as the tuple :data:`FRESH` is."""
+    observers = (_three(b, 7), _three(b, 10), _three(b, 13), _three(b, 16), _three(b, 19),
+                 _three(b, 22))
+    pending = ((b[25], b[26]), (b[27], b[28]), (b[29], b[30]), (b[31], b[32]), (b[33], b[34]),
+               (b[35], b[36]))
+    return (b[0] != 0.0, b[1] != 0.0, b[2], b[3], _three(b, 4), observers, pending,
+            _four(b, 37))
+
+
+@kernel
+def _store_memory(b: Any, observers_started: bool, t: float, yaw: float, error: Vector3,
+                  observers: tuple[Observer, ...], pending: tuple[Any, ...],
+                  omega: tuple[float, float, float, float]) -> None:
+    """Write a tick's memory into the buffer (:data:`MEMORY_LAYOUT`; started after a tick)."""
+    b[0] = 1.0
+    b[1] = 1.0 if observers_started else 0.0
+    b[2] = t
+    b[3] = yaw
+    for i in range(3):
+        b[4 + i] = error[i]
+    for i in range(6):
+        z = observers[i]
+        b[7 + 3 * i] = z[0]
+        b[8 + 3 * i] = z[1]
+        b[9 + 3 * i] = z[2]
+        y, u = pending[i]
+        b[25 + 2 * i] = y
+        b[26 + 2 * i] = u
+    for i in range(4):
+        b[37 + i] = omega[i]
+
+
+def pack_constants(kernel_gains: tuple[Any, ...], model: tuple[Any, ...]) -> array:
+    """The gains (:attr:`HsmoController.kernel_gains`) and the model (mass, g, k_t, inertia,
+    the Eq. 25 mixer, the Eq. 1 rotor model) as one flat buffer, in the order :func:`_constants`
+    reads them (flags 1.0 / 0.0, the sub-step count as a float)."""
+    observer_gain, k1, k2, attitude_gains, at_measurement, applied, substeps, slew = kernel_gains
+    mass, gravity, drag, inertia, mixer, rotors = model
+    values = [v for g in observer_gain for v in g]  # 0..17
+    values += [*k1, *k2]  # 18..23
+    values += [v for g in attitude_gains for v in g]  # 24..38: c, m, n, k, phi
+    values += [1.0 if at_measurement else 0.0, 1.0 if applied else 0.0, substeps, slew]  # 39..42
+    values += [mass, gravity, drag, *inertia]  # 43..48
+    values += [*mixer[:4], *mixer[4]]  # 49..68: k_L, l k_L, b, omega_max^2, the 16 of the matrix
+    values += [*rotors[:3], *rotors[3]]  # 69..83: k_L, l k_L, b, the 12 of the geometry
+    if len(values) != 84:
+        raise ValueError(f"a mixer of 16 and a geometry of 12 values expected, got {len(values)}")
+    return array("d", [float(v) for v in values])
+
+
+@kernel
+def _constants(c: Any) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    """The constants buffer (:func:`pack_constants`) as (kernel gains, model) tuples."""
+    observer_gain = (_three(c, 0), _three(c, 3), _three(c, 6), _three(c, 9), _three(c, 12),
+                     _three(c, 15))
+    attitude_gains = (_three(c, 24), _three(c, 27), _three(c, 30), _three(c, 33), _three(c, 36))
+    gains = (observer_gain, _three(c, 18), _three(c, 21), attitude_gains, c[39] != 0.0,
+             c[40] != 0.0, int(c[41]), c[42])
+    mixer = (c[49], c[50], c[51], c[52],
+             _four(c, 53) + _four(c, 57) + _four(c, 61) + _four(c, 65))
+    rotors = (c[69], c[70], c[71], _four(c, 72) + _four(c, 76) + _four(c, 80))
+    model = (c[43], c[44], c[45], _three(c, 46), mixer, rotors)
+    return gains, model
 
 
 @kernel
@@ -128,17 +216,18 @@ def _cntsm(e: Vector3, e_dot: Vector3, f_a: Vector3, d_hat: Vector3,
 
 
 @kernel
-def hsmo_step(memory: Memory, t: float, position: Vector3, velocity: Vector3, euler: Vector3,
+def hsmo_step(memory: Any, t: float, position: Vector3, velocity: Vector3, euler: Vector3,
               rates: Vector3, sp_position: Vector3, sp_velocity: Vector3,
-              sp_acceleration: Vector3, sp_yaw: float, gains: tuple[Any, ...],
-              model: tuple[Any, ...], tilt_max: float,
-              composite: bool) -> tuple[Memory, tuple[float, float, float, float], Any]:
-    """One control tick (the module docstring) -> (memory, rotor speeds [rad/s], signals).
+              sp_acceleration: Vector3, sp_yaw: float, constants: Any, tilt_max: float,
+              composite: bool) -> tuple[tuple[float, float, float, float], Any]:
+    """One control tick (the module docstring) -> (rotor speeds [rad/s], signals); the new
+    memory is written into ``memory`` (:data:`MEMORY_LAYOUT`).
 
-    ``gains`` is :meth:`HsmoController.kernel_gains`, ``model`` (mass, g, k_t, inertia, the
-    Eq. 25 mixer, the Eq. 1 rotor model)."""
+    ``constants`` is :func:`pack_constants` of :attr:`HsmoController.kernel_gains` and the
+    model (mass, g, k_t, inertia, the Eq. 25 mixer, the Eq. 1 rotor model)."""
     (started, observers_started, last_t, yaw_unwrapped, last_error, observers, pending,
-     last_omega) = memory
+     last_omega) = _load_memory(memory)
+    gains, model = _constants(constants)
     observer_gain, k1, k2, attitude_gains, at_measurement, applied, substeps, slew = gains
     mass, gravity, drag, inertia, mixer, rotors = model
     dt = t - last_t if started else 0.0
@@ -181,15 +270,16 @@ def hsmo_step(memory: Memory, t: float, position: Vector3, velocity: Vector3, eu
     omega = allocate_kernel(mixer, lift, torque[0], torque[1], torque[2])
     if started:
         omega = _slew(omega, last_omega, slew, dt)
-    lift_applied, tx, ty, tz = wrench_kernel(omega[0], omega[1], omega[2], omega[3], rotors)
-    a_applied = thrust_acceleration(roll, pitch, yaw_wrapped, lift_applied, mass, gravity)
-    virtual_applied = virtual_torque((tx, ty, tz), roll, pitch, inertia)
-
     # Observer inputs over the coming interval (Eq. 11-13, 17-19): the virtual controls as
     # commanded (the paper: the observers then estimate the lumped disturbance, attitude-loop
     # lag included) or as the limited rotors really apply them at the measured attitude.
-    a_obs = a_applied if applied else a_ref
-    virtual_obs = virtual_applied if applied else virtual
+    if applied:
+        lift_applied, tx, ty, tz = wrench_kernel(omega[0], omega[1], omega[2], omega[3],
+                                                 rotors)
+        a_obs = thrust_acceleration(roll, pitch, yaw_wrapped, lift_applied, mass, gravity)
+        virtual_obs = virtual_torque((tx, ty, tz), roll, pitch, inertia)
+    else:
+        a_obs, virtual_obs = a_ref, virtual
     pending = (
         (velocity[0], -drag / mass * velocity[0] + a_obs[0]),
         (velocity[1], -drag / mass * velocity[1] + a_obs[1]),
@@ -198,7 +288,7 @@ def hsmo_step(memory: Memory, t: float, position: Vector3, velocity: Vector3, eu
         (e_att[1], virtual_obs[1] + f_a[1]),
         (e_att[2], virtual_obs[2] + f_a[2]),
     )
-    memory = (True, observers_started, t, yaw, e_att, observers, pending, omega)
+    _store_memory(memory, observers_started, t, yaw, e_att, observers, pending, omega)
     signals = (
         sp_position[0], sp_position[1], sp_position[2], sp_yaw, sp_velocity[0], sp_velocity[1],
         sp_velocity[2], sp_acceleration[0], sp_acceleration[1], sp_acceleration[2],
@@ -207,7 +297,7 @@ def hsmo_step(memory: Memory, t: float, position: Vector3, velocity: Vector3, eu
         e_att[0], e_att[1], e_att[2], z_roll[1], z_pitch[1], z_yaw[1],
         z_roll[2], z_pitch[2], z_yaw[2], sigma[0], sigma[1], sigma[2],
     )
-    return memory, omega, signals
+    return omega, signals
 
 
 class HsmoController:
@@ -223,7 +313,7 @@ class HsmoController:
         self.model = (vehicle.mass, vehicle.gravity, vehicle.drag_coefficient, vehicle.inertia,
                       vehicle.mixer, vehicle.rotor_model)
         self.gains = gains
-        self.memory: Memory = FRESH
+        self.memory = array("d", FRESH_MEMORY)  # FRESH, as the kernel keeps it (MEMORY_LAYOUT)
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -232,7 +322,7 @@ class HsmoController:
         zero = (0.0, 0.0, 0.0)
         rest = VehicleEstimate(0, zero, zero, (1.0, 0.0, 0.0, 0.0), zero, zero)
         self.update(0.0, rest, Setpoint(zero, zero, zero, 0.0, 0.0))
-        self.memory = FRESH
+        self.reset()
 
     @property
     def name(self) -> str:
@@ -252,20 +342,21 @@ class HsmoController:
             gains.observer_start == "measurement", gains.observer_input == "applied",
             int(gains.observer_substeps), float(gains.rotor_slew),
         )
+        self._constants = pack_constants(self.kernel_gains, self.model)
 
     @property
     def observers(self) -> tuple[Observer, ...]:
         """(z1, z2, z3) of the x, y, z position and roll, pitch, yaw attitude observers."""
-        return self.memory[5]  # type: ignore[no-any-return]
+        return python_version(_load_memory)(self.memory)[5]  # type: ignore[no-any-return]
 
     def reset(self) -> None:
         """Forget the observers' state (while idle on the ground, where the ground reaction
         would otherwise wind the disturbance estimates up)."""
-        self.memory = FRESH
+        self.memory[:] = FRESH_MEMORY
 
     def update(self, t: float, state: VehicleEstimate, sp: Setpoint) -> ControlOutput:
-        self.memory, omega, signals = hsmo_step(
+        omega, signals = hsmo_step(
             self.memory, t, state.position, state.velocity, state.euler, state.angular_rate,
-            sp.position, sp.velocity, sp.acceleration, sp.yaw, self.kernel_gains, self.model,
-            self.tilt_max, self.composite)
+            sp.position, sp.velocity, sp.acceleration, sp.yaw, self._constants, self.tilt_max,
+            self.composite)
         return ControlOutput(omega, signals)
