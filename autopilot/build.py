@@ -166,4 +166,7 @@ def build_stack(setup: AutopilotSetup, settings: FlightSettings | None = None) -
     if setup.trajectory is not None and setup.autostart:
         commander.armed = True
         commander.fly_trajectory(setup.trajectory)
+        # Sampled once now, so that loading or compiling its kernel (sitl/common/jit.py)
+        # happens before the first step, as the controller's does.
+        setup.trajectory.sample(setup.trajectory.start_time)
     return stack

@@ -13,12 +13,16 @@ from __future__ import annotations
 
 import bisect
 import math
+from array import array
+from functools import cached_property
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from autopilot.navigation.setpoint import Setpoint, hold
 from sitl.common.config import ConfigError, read_text
+from sitl.common.jit import kernel
 
 MAX_ROWS = 1_000_000
 # Bound of each column's magnitude: t [s] (a week), x, y, z [m] from home, yaw [rad] unwrapped.
@@ -99,6 +103,17 @@ class SampledTrajectory:
             self._interval = i
         return i
 
+    @cached_property
+    def _flat_coeffs(self) -> tuple[array, int]:
+        """``_coeffs`` as one flat buffer for :func:`spline_sample` (interval by interval,
+        channel by channel, highest power first) and the number of coefficients per channel."""
+        order = len(self._coeffs[0][0])
+        flat = array("d", [a for interval in self._coeffs for channel in interval
+                           for a in channel])
+        if len(flat) != len(self._coeffs) * 4 * order:
+            raise ValueError("every interval needs 4 channels of equally many coefficients")
+        return flat, order
+
     def sample(self, t: float) -> Setpoint:
         if t < self.start_time:
             p = self._first
@@ -107,20 +122,32 @@ class SampledTrajectory:
             p = self._last
             return hold((p[0], p[1], p[2]), p[3])
         i = self._find_interval(t)
-        h = t - self._breaks[i]
-        pos, vel, acc = [], [], []
-        for coeffs in self._coeffs[i]:
-            # Horner for the value and the first two derivatives at once
-            p0 = p1 = p2 = 0.0
-            for a in coeffs:
-                p2 = p2 * h + 2.0 * p1
-                p1 = p1 * h + p0
-                p0 = p0 * h + a
-            pos.append(p0)
-            vel.append(p1)
-            acc.append(p2)
-        return Setpoint(
-            (pos[0], pos[1], pos[2]), (vel[0], vel[1], vel[2]), (acc[0], acc[1], acc[2]),
-            pos[3], vel[3],
-        )
+        coeffs, order = self._flat_coeffs
+        return Setpoint._make(spline_sample(coeffs, i * 4 * order, order, t - self._breaks[i]))
+
+
+@kernel
+def spline_sample(coeffs: Any, start: int, order: int,
+                  h: float) -> tuple[Any, Any, Any, float, float]:
+    """The spline at ``h`` past its interval's break: ``order`` coefficients per channel (x, y,
+    z, yaw; highest power first) from ``coeffs[start]`` on. Horner for the value and the first
+    two derivatives at once -> (position, velocity, acceleration, yaw, yaw rate), the fields of
+    a :class:`Setpoint`."""
+    p0x = p1x = p2x = p0y = p1y = p2y = p0z = p1z = p2z = p0w = p1w = 0.0
+    for ch in range(4):
+        p0 = p1 = p2 = 0.0
+        first = start + ch * order
+        for j in range(order):
+            p2 = p2 * h + 2.0 * p1
+            p1 = p1 * h + p0
+            p0 = p0 * h + coeffs[first + j]
+        if ch == 0:
+            p0x, p1x, p2x = p0, p1, p2
+        elif ch == 1:
+            p0y, p1y, p2y = p0, p1, p2
+        elif ch == 2:
+            p0z, p1z, p2z = p0, p1, p2
+        else:
+            p0w, p1w = p0, p1
+    return (p0x, p0y, p0z), (p1x, p1y, p1z), (p2x, p2y, p2z), p0w, p1w
 

@@ -1,8 +1,9 @@
 """The per-step kernels' compiler switch: numba when it is on, plain Python when it is off.
 
-The scalar kernels of the physics and the controllers (``plant/rigid_body.py``,
-``autopilot/control/``) are written in one style that CPython runs and numba compiles unchanged:
-functions of floats and tuples of floats that return tuples, no objects, no generators. With the
+The scalar kernels of the physics, the controllers and the trajectory spline
+(``plant/rigid_body.py``, ``autopilot/control/``, ``autopilot/navigation/trajectory.py``) are
+written in one style that CPython runs and numba compiles unchanged: functions of floats, tuples
+of floats and flat ``array('d')`` buffers that return tuples, no objects, no generators. With the
 JIT (the default) each is compiled once and cached on disk (``__pycache__``, numba's
 ``cache=True``), so a process pays the compile once per source change and then only loads it.
 ``SITL_JIT=0`` in the environment runs the same source in CPython (the reference: tests run the
@@ -57,7 +58,7 @@ ENABLED = os.environ.get("SITL_JIT", "1").strip().lower() not in ("0", "false", 
 
 _PACKAGES = Path(__file__).resolve().parents[2]
 # Where kernels live (and what they call): a change to any file here recompiles every kernel.
-KERNEL_SOURCES = ("autopilot/control", "plant", "sitl/common")
+KERNEL_SOURCES = ("autopilot/control", "autopilot/navigation", "plant", "sitl/common")
 KEPT_CACHES = 3  # cache folders of earlier sources kept beside the current one (branch switches)
 
 

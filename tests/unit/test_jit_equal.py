@@ -1,8 +1,9 @@
 """The compiled kernels (numba) and the same source run by CPython (``SITL_JIT=0``) give the same
-bits (sitl/common/jit.py): the plant's physics (both vehicles, motor lag included) and the HSMO
+bits (sitl/common/jit.py): the plant's physics (both vehicles, motor lag included), the HSMO
 controller's tick (composite and traditional, every gain file's settings and the sub-steps, the
-boundary layer and the slew limit) are driven through random inputs, saturation included, once in
-a process with the JIT and once in one without, and every output is compared as hex floats."""
+boundary layer and the slew limit) and the trajectory spline are driven through random inputs,
+saturation included, once in a process with the JIT and once in one without, and every output is
+compared as hex floats."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from autopilot.control.gains import Gains, load_gains
 from autopilot.control.hsmo_controller import HsmoController
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.navigation.setpoint import Setpoint
+from autopilot.navigation.trajectory import SampledTrajectory
 from plant.build import build_plant
 from sitl.common.airframe import load_vehicle
 from sitl.common.frames import quaternion_from_euler
@@ -71,6 +73,19 @@ def _controller_trace(gains: Gains, composite: bool, rng: random.Random) -> list
     return out
 
 
+def _spline_trace(rng: random.Random) -> list[float]:
+    """The paper's spiral sampled (its kernel, ``spline_sample``) forwards as flown, then at
+    random times, before its start and past its end included."""
+    traj = SampledTrajectory.from_csv(ROOT / "missions" / "trajectories" / "zhao2020_spiral.csv")
+    times = [k * 1e-3 for k in range(0, 30_001, 7)]
+    times += [rng.uniform(-1.0, traj.duration + 1.0) for _ in range(STEPS * 5)]
+    out: list[float] = []
+    for t in times:
+        sp = traj.sample(t)
+        out.extend((*sp.position, *sp.velocity, *sp.acceleration, sp.yaw, sp.yaw_rate))
+    return out
+
+
 def trace() -> list[str]:
     """Every kernel output of the drives above, as hex floats."""
     rng = random.Random(20201103)
@@ -84,6 +99,7 @@ def trace() -> list[str]:
         for composite in (True, False):
             values += _controller_trace(gains, composite, rng)  # type: ignore[arg-type]
     values += [hypot(x, y) for x, y in _hypot_inputs(rng)]
+    values += _spline_trace(rng)
     return [float(v).hex() for v in values]
 
 

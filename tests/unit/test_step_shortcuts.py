@@ -1,0 +1,251 @@
+"""The per-step shortcuts of the flight stack give the same bits as the plain code they replace.
+
+``FlightStack.step`` runs 1000 times a simulated second, so its parts skip work whose result is
+known and keep their state in flat buffers (``autopilot.control.hsmo_controller``,
+``autopilot.navigation.trajectory``). Each shortcut is held here to the code it replaced,
+written out as it was, on random and edge-case inputs: the trajectory spline's Horner sums, the
+controller's memory and constants buffers, the geofence check, the land detector's landing test,
+the battery drain and the rotor power. The flights themselves are held to main's byte for byte
+by ``scripts/compare_logs.py``.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import struct
+
+import numpy as np
+import pytest
+
+from autopilot.battery import Battery, rotor_power
+from autopilot.commander.geofence import Area, Geofence
+from autopilot.commander.land_detector import GROUND_HEIGHT, REST_SPEED, LandDetector
+from autopilot.control.gains import load_gains
+from autopilot.control.hsmo_controller import (
+    FRESH,
+    FRESH_MEMORY,
+    MEMORY_SIZE,
+    HsmoController,
+    _constants,
+    _load_memory,
+    _store_memory,
+    pack_constants,
+)
+from autopilot.estimation.interface import VehicleEstimate
+from autopilot.navigation.setpoint import Setpoint, hold
+from autopilot.navigation.trajectory import SampledTrajectory
+from sitl.common.airframe import load_vehicle
+from sitl.common.frames import Home
+from sitl.common.jit import python_version
+from tests.paths import MISSIONS, PAPER_GAINS, QUAD_X, VEHICLE
+
+
+def bits(values: object) -> list[str]:
+    """Every float of a nest of tuples as its 64 bits (so -0.0 differs from 0.0 and NaN is
+    compared by its payload)."""
+    if isinstance(values, tuple | list):
+        return [b for v in values for b in bits(v)]
+    return [struct.pack("<d", float(values)).hex()]  # type: ignore[arg-type]
+
+
+# --- the trajectory spline --------------------------------------------------------------------
+
+
+def old_sample(traj: SampledTrajectory, t: float) -> Setpoint:
+    """SampledTrajectory.sample before its kernel: Horner over the per-channel lists."""
+    if t < traj.start_time:
+        p = traj._first
+        return hold((p[0], p[1], p[2]), p[3])
+    if t > traj.duration:
+        p = traj._last
+        return hold((p[0], p[1], p[2]), p[3])
+    b = traj._breaks
+    i = min(max(np.searchsorted(b, t, side="right") - 1, 0), len(b) - 2)
+    h = t - b[i]
+    pos, vel, acc = [], [], []
+    for coeffs in traj._coeffs[i]:
+        p0 = p1 = p2 = 0.0
+        for a in coeffs:
+            p2 = p2 * h + 2.0 * p1
+            p1 = p1 * h + p0
+            p0 = p0 * h + a
+        pos.append(p0)
+        vel.append(p1)
+        acc.append(p2)
+    return Setpoint((pos[0], pos[1], pos[2]), (vel[0], vel[1], vel[2]),
+                    (acc[0], acc[1], acc[2]), pos[3], vel[3])
+
+
+def _trajectories() -> list[SampledTrajectory]:
+    rng = random.Random(3)
+    t = np.cumsum([rng.uniform(0.01, 2.0) for _ in range(40)])
+    values = np.array([[rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(0, 30),
+                        rng.uniform(-9, 9)] for _ in t])
+    zeros = np.zeros((8, 4))
+    zeros[:, 2] = -0.0  # a channel of negative zeros: the sign of a zero must come through
+    return [SampledTrajectory.from_csv(MISSIONS / "trajectories" / "zhao2020_spiral.csv"),
+            SampledTrajectory(t, values),
+            SampledTrajectory(np.arange(8.0) + 2.5, zeros)]
+
+
+@pytest.mark.parametrize("which", [0, 1, 2])
+def test_trajectory_sample_is_the_old_horner_bit_for_bit(which: int) -> None:
+    traj = _trajectories()[which]
+    rng = random.Random(which)
+    b = traj._breaks
+    times = [b[0] - 1.0, b[0], b[-1], b[-1] + 1e-9, b[-1] + 5.0, math.nan, -math.inf, math.inf]
+    times += [x for x in b] + [math.nextafter(x, -math.inf) for x in b]
+    times += sorted(rng.uniform(b[0], b[-1]) for _ in range(3000))  # forwards, as flown
+    times += [rng.uniform(b[0] - 2.0, b[-1] + 2.0) for _ in range(3000)]  # and jumping about
+    for t in times:
+        got, want = traj.sample(t), old_sample(traj, t)
+        assert type(got) is Setpoint
+        assert bits(got) == bits(want), t
+
+
+def test_spline_kernel_is_the_same_compiled_and_in_python() -> None:
+    """The kernel's Python source (SITL_JIT=0) against itself as the flight stack calls it
+    (compiled unless SITL_JIT=0; tests/unit/test_jit_equal.py holds the two modes equal)."""
+    from autopilot.navigation.trajectory import spline_sample
+
+    traj = _trajectories()[1]
+    coeffs, order = traj._flat_coeffs
+    for i in range(len(traj._breaks) - 1):
+        for h in (0.0, 0.3, 1.7):
+            assert bits(spline_sample(coeffs, i * 4 * order, order, h)) == bits(
+                python_version(spline_sample)(coeffs, i * 4 * order, order, h))
+
+
+# --- the controller's buffers -----------------------------------------------------------------
+
+
+def test_memory_buffer_round_trip() -> None:
+    load, store = python_version(_load_memory), python_version(_store_memory)
+    assert len(FRESH_MEMORY) == MEMORY_SIZE
+    assert load(FRESH_MEMORY) == FRESH
+    rng = random.Random(5)
+    for observers_started in (False, True):
+        buf = FRESH_MEMORY[:]
+        error = tuple(rng.gauss(0, 1) for _ in range(3))
+        observers = tuple(tuple(rng.gauss(0, 1) for _ in range(3)) for _ in range(6))
+        pending = tuple((rng.gauss(0, 1), -0.0) for _ in range(6))
+        omega = tuple(rng.uniform(0, 900) for _ in range(4))
+        store(buf, observers_started, 0.25, -3.5, error, observers, pending, omega)
+        assert load(buf) == (True, observers_started, 0.25, -3.5, error, observers, pending,
+                             omega)
+        assert bits(load(buf)) == bits((1.0, float(observers_started), 0.25, -3.5, error,
+                                        observers, pending, omega))
+
+
+@pytest.mark.parametrize("vehicle", [VEHICLE, QUAD_X])
+def test_constants_buffer_round_trip(vehicle: object) -> None:
+    controller = HsmoController(load_vehicle(vehicle), load_gains(PAPER_GAINS))  # type: ignore
+    gains, model = python_version(_constants)(pack_constants(controller.kernel_gains,
+                                                             controller.model))
+    assert gains == controller.kernel_gains and model == controller.model
+    assert type(gains[6]) is int and type(gains[4]) is bool and type(gains[5]) is bool
+
+
+def test_controller_memory_is_kept_per_controller_and_reset() -> None:
+    vehicle, gains = load_vehicle(VEHICLE), load_gains(PAPER_GAINS)
+    a, b = HsmoController(vehicle, gains), HsmoController(vehicle, gains)
+    assert a.memory is not b.memory and a.memory == FRESH_MEMORY
+    zero = (0.0, 0.0, 0.0)
+    state = VehicleEstimate(0, (0.1, 0.2, 0.3), zero, (1.0, 0.0, 0.0, 0.0), zero, zero)
+    a.update(0.0, state, hold((0.0, 0.0, 1.0), 0.0))
+    a.update(0.001, state, hold((0.0, 0.0, 1.0), 0.0))
+    assert a.memory != FRESH_MEMORY and b.memory == FRESH_MEMORY
+    assert len(a.observers) == 6 and all(len(z) == 3 for z in a.observers)
+    assert a.observers == tuple(tuple(a.memory[7 + 3 * i: 10 + 3 * i]) for i in range(6))
+    a.reset()
+    assert a.memory == FRESH_MEMORY and a.observers == FRESH[5]
+
+
+# --- the commander's checks -------------------------------------------------------------------
+
+
+def old_breach(fence: Geofence, position: tuple[float, float, float], max_distance: float,
+               max_height: float) -> str | None:
+    """Geofence.breach before its shortcuts: every check made every tick."""
+    p = (position[0], position[1])
+    distance = math.hypot(*p)
+    if max_distance > 0.0 and distance > max_distance:
+        return f"{distance:.0f} m from home, over GF_MAX_HOR_DIST {max_distance:g} m"
+    if max_height > 0.0 and position[2] > max_height:
+        return f"{position[2]:.0f} m up, over GF_MAX_VER_DIST {max_height:g} m"
+    inclusions = [a for a in fence.areas if a.inclusion]
+    if inclusions and not any(a.contains(p) for a in inclusions):
+        return "outside the fence"
+    if any(a.contains(p) for a in fence.areas if not a.inclusion):
+        return "inside an exclusion area"
+    return None
+
+
+def test_geofence_breach_is_the_full_check() -> None:
+    rng = random.Random(11)
+    fences = []
+    for areas in ([], [Area(True, centre=(0.0, 0.0), radius=50.0)],
+                  [Area(False, polygon=((10.0, 10.0), (20.0, 10.0), (20.0, 20.0)))],
+                  [Area(True, centre=(5.0, 5.0), radius=30.0),
+                   Area(False, centre=(0.0, 0.0), radius=3.0)]):
+        fence = Geofence(Home())
+        fence.areas = list(areas)
+        fences.append(fence)
+    specials = [(math.nan, 0.0, 0.0), (0.0, 0.0, math.nan), (math.inf, 1.0, 1.0),
+                (1000.0, 0.0, 0.0), (0.0, 0.0, 500.0)]
+    for fence in fences:
+        for limits in ((0.0, 0.0), (1000.0, 500.0), (40.0, 10.0), (-1.0, 0.0)):
+            for position in specials + [(rng.uniform(-80, 80), rng.uniform(-80, 80),
+                                         rng.uniform(-5, 30)) for _ in range(2000)]:
+                assert fence.breach(position, *limits) == old_breach(fence, position, *limits)
+
+
+def old_detect(d: LandDetector, t: float, s: VehicleEstimate, spinning_up: bool) -> bool:
+    """LandDetector._detect before it skipped the speed in the air."""
+    if d.landed:
+        if s.position[2] > 0.15:
+            d.landed, d._climbing_out = False, True
+            return True
+        return False
+    speed = math.sqrt(sum(v * v for v in s.velocity))
+    if s.position[2] < GROUND_HEIGHT and speed < REST_SPEED and not spinning_up:
+        d.landed, d.landed_since = True, t
+        return True
+    return False
+
+
+def test_land_detection_is_the_full_check() -> None:
+    rng = random.Random(13)
+    new, old = LandDetector(), LandDetector()
+    zero = (0.0, 0.0, 0.0)
+    for k in range(20000):
+        z = rng.choice((rng.uniform(-0.1, 0.3), GROUND_HEIGHT, 0.15, math.nan, 5.0))
+        v = tuple(rng.choice((rng.gauss(0, 0.2), math.nan, 0.0)) for _ in range(3))
+        s = VehicleEstimate(k, (0.0, 0.0, z), v, (1.0, 0.0, 0.0, 0.0), zero, zero)  # type: ignore
+        spinning = rng.random() < 0.2
+        assert new._detect(k * 1e-3, s, spinning) == old_detect(old, k * 1e-3, s, spinning)
+        assert (new.landed, new.landed_since, new._climbing_out) == (
+            old.landed, old.landed_since, old._climbing_out)
+
+
+# --- the battery ------------------------------------------------------------------------------
+
+
+def test_battery_drain_and_rotor_power_are_the_old_formulas() -> None:
+    rng = random.Random(17)
+    battery, consumed = Battery(), 0.0
+    for _ in range(50000):
+        armed = rng.random() < 0.9
+        fraction = rng.choice((rng.uniform(-0.5, 1.5), math.nan, -0.0, 0.0, 1.0, math.inf))
+        power = rotor_power(fraction, armed)
+        old_power = 4 * 110.0 * min(max(fraction, 0.0), 1.0) ** 3 if armed else 0.0
+        assert bits(power) == bits(old_power)
+        if math.isnan(power):
+            continue
+        power *= rng.choice((1.0, 1e4))  # also past the capacity (remaining clipped at 0)
+        dt = rng.choice((0.001, rng.uniform(0.0, 1.0)))
+        voltage = battery.cells * (3.5 + 0.7 * max(0.0, 1.0 - consumed / battery.capacity_mah))
+        consumed += (0.3 + power / battery.efficiency / max(voltage, 1.0)) * dt / 3.6
+        battery.update(power, dt)
+        assert battery.consumed_mah == consumed
