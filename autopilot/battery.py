@@ -24,9 +24,13 @@ class Battery:
     def update(self, rotor_power_w: float, dt: float) -> None:
         """Drain the pack for ``dt`` [s] at ``rotor_power_w``: :meth:`current` at the present
         :attr:`voltage`, written out (the flight stack calls this every step)."""
-        remaining = max(0.0, 1.0 - self.consumed_mah / self.capacity_mah)
+        # max(0.0, r) and max(v, 1.0) as the builtins decide them (the first unless the second
+        # is greater), without their calls
+        remaining = 1.0 - self.consumed_mah / self.capacity_mah
+        remaining = remaining if remaining > 0.0 else 0.0
         voltage = self.cells * (3.5 + 0.7 * remaining)
-        current = 0.3 + rotor_power_w / self.efficiency / max(voltage, 1.0)
+        voltage = 1.0 if 1.0 > voltage else voltage
+        current = 0.3 + rotor_power_w / self.efficiency / voltage
         self.consumed_mah += current * dt / 3.6
 
     def current(self, rotor_power_w: float) -> float:

@@ -65,10 +65,11 @@ class FlightStack:
 
     def step(self, frame: SensorFrame) -> StepResult:
         """One control tick at the frame's time (rotors stopped while there is no estimate)."""
-        if frame.gps is not None:
-            self.gps = frame.gps
+        imu, gps = frame.imu, frame.gps
+        if gps is not None:
+            self.gps = gps
         state = self.estimator.update(frame)
-        time_usec = frame.time_usec
+        time_usec = imu.time_usec  # frame.time_usec
         if state is None:
             return self._no_estimate(time_usec)
         t = time_usec * 1e-6
@@ -80,11 +81,12 @@ class FlightStack:
             self.controller.reset()
             speeds = (IDLE_FRACTION if commander.armed else 0.0,) * 4
         else:
-            out = self.controller.update(t, state, commander.setpoint())
-            w1, w2, w3, w4 = out.rotor_speeds
+            rotor_speeds, controller_signals = self.controller.update(t, state,
+                                                                      commander.setpoint())
+            w1, w2, w3, w4 = rotor_speeds
             w_max = self.model.max_rotor_speed
             speeds = (w1 / w_max, w2 / w_max, w3 / w_max, w4 / w_max)
-            signals = out.signals + self.estimator.signals()
+            signals = controller_signals + self.estimator.signals()
         self.state, self.time = state, t
         armed = commander.armed
         self.rotor_fraction = rotor_fraction = sum(speeds) / 4
@@ -93,8 +95,12 @@ class FlightStack:
             self.battery.update(power, (time_usec - self._last_step_usec) * 1e-6)
         self._last_step_usec = time_usec
         self.steps += 1
-        command = ActuatorCommand(time_usec, self.model.command_of(speeds), armed)  # type: ignore
-        return StepResult(command, signals)
+        # ActuatorCommand(time_usec, fractions, armed) (lockstep: its default, True) and
+        # StepResult(command, signals), built as the tuples they are (a named tuple's __new__
+        # costs as much again)
+        command = tuple.__new__(ActuatorCommand,
+                                (time_usec, self.model.command_of(speeds), armed, True))
+        return tuple.__new__(StepResult, (command, signals))
 
     def _no_estimate(self, time_usec: int) -> StepResult:
         """No state to fly on: answer with the rotors stopped, and say why (once per reason)."""

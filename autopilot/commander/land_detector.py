@@ -38,6 +38,12 @@ class LandedState(IntEnum):
     LANDING = mavlink.MAV_LANDED_STATE_LANDING
 
 
+# The states as module names: the detector answers one every tick, and an enum member read
+# through its class costs three times a global's lookup.
+ON_GROUND, IN_AIR, TAKEOFF, LANDING = (LandedState.ON_GROUND, LandedState.IN_AIR,
+                                       LandedState.TAKEOFF, LandedState.LANDING)
+
+
 class LandDetector:
     """Landed or flying, and the landed state, updated once per control tick."""
 
@@ -78,11 +84,11 @@ class LandDetector:
     def _landed_state(self, setpoint: Callable[[], Setpoint] | None,
                       landing: bool) -> LandedState:
         if self.landed:
-            return LandedState.ON_GROUND
+            return ON_GROUND
         if setpoint is None:
-            return LandedState.IN_AIR
+            return IN_AIR
         climb = setpoint().velocity[2]
         if climb > CLIMB_SPEED and self._climbing_out:
-            return LandedState.TAKEOFF
+            return TAKEOFF
         self._climbing_out = False
-        return LandedState.LANDING if landing else LandedState.IN_AIR
+        return LANDING if landing else IN_AIR

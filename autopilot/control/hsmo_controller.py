@@ -32,6 +32,7 @@ it uses (:func:`_load_memory`, :func:`_constants`).
 from __future__ import annotations
 
 from array import array
+from collections.abc import Callable
 from typing import Any
 
 from autopilot.control.attitude import (
@@ -51,6 +52,7 @@ from autopilot.control.position import (
     thrust_acceleration,
 )
 from autopilot.estimation.interface import VehicleEstimate
+from autopilot.kernel_calls import entry_point
 from autopilot.navigation.setpoint import Setpoint
 from autopilot.settings import FlightSettings
 from sitl.common.airframe import VehicleParams, wrench_kernel
@@ -314,6 +316,7 @@ class HsmoController:
                       vehicle.mixer, vehicle.rotor_model)
         self.gains = gains
         self.memory = array("d", FRESH_MEMORY)  # FRESH, as the kernel keeps it (MEMORY_LAYOUT)
+        self._step: Callable[..., Any] = hsmo_step
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -322,6 +325,10 @@ class HsmoController:
         zero = (0.0, 0.0, 0.0)
         rest = VehicleEstimate(0, zero, zero, (1.0, 0.0, 0.0, 0.0), zero, zero)
         self.update(0.0, rest, Setpoint(zero, zero, zero, 0.0, 0.0))
+        # the tick's specialization for these argument types, called without type dispatch
+        self._step = entry_point(hsmo_step, self.memory, 0.0, zero, zero, zero, zero, zero,
+                                 zero, zero, 0.0, self._constants, float(self.tilt_max),
+                                 bool(self.composite))
         self.reset()
 
     @property
@@ -355,8 +362,13 @@ class HsmoController:
         self.memory[:] = FRESH_MEMORY
 
     def update(self, t: float, state: VehicleEstimate, sp: Setpoint) -> ControlOutput:
-        omega, signals = hsmo_step(
-            self.memory, t, state.position, state.velocity, state.euler, state.angular_rate,
-            sp.position, sp.velocity, sp.acceleration, sp.yaw, self._constants, self.tilt_max,
-            self.composite)
-        return ControlOutput(omega, signals)
+        # the named tuples taken apart by position (reading a field by name is a call each)
+        _, position, velocity, _, euler, rates = state
+        sp_position, sp_velocity, sp_acceleration, sp_yaw, _ = sp
+        args = (self.memory, t, position, velocity, euler, rates, sp_position, sp_velocity,
+                sp_acceleration, sp_yaw, self._constants, self.tilt_max, self.composite)
+        try:
+            out = self._step(*args)
+        except TypeError:  # arguments of other types (autopilot/kernel_calls.py): dispatch them
+            out = hsmo_step(*args)
+        return tuple.__new__(ControlOutput, out)  # ControlOutput(omega, signals)

@@ -14,12 +14,14 @@ from __future__ import annotations
 import bisect
 import math
 from array import array
+from collections.abc import Callable
 from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from autopilot.kernel_calls import entry_point
 from autopilot.navigation.setpoint import Setpoint, hold
 from sitl.common.config import ConfigError, read_text
 from sitl.common.jit import kernel
@@ -104,15 +106,18 @@ class SampledTrajectory:
         return i
 
     @cached_property
-    def _flat_coeffs(self) -> tuple[array, int]:
+    def _flat_coeffs(self) -> tuple[array, int, Callable[..., Any]]:
         """``_coeffs`` as one flat buffer for :func:`spline_sample` (interval by interval,
-        channel by channel, highest power first) and the number of coefficients per channel."""
+        channel by channel, highest power first), the number of coefficients per channel, and
+        the kernel's specialization for them, called without type dispatch
+        (:mod:`autopilot.kernel_calls`; compiled or loaded here, at the first sample)."""
         order = len(self._coeffs[0][0])
         flat = array("d", [a for interval in self._coeffs for channel in interval
                            for a in channel])
         if len(flat) != len(self._coeffs) * 4 * order:
             raise ValueError("every interval needs 4 channels of equally many coefficients")
-        return flat, order
+        spline_sample(flat, 0, order, 0.0)
+        return flat, order, entry_point(spline_sample, flat, 0, order, 0.0)
 
     def sample(self, t: float) -> Setpoint:
         if t < self.start_time:
@@ -122,8 +127,13 @@ class SampledTrajectory:
             p = self._last
             return hold((p[0], p[1], p[2]), p[3])
         i = self._find_interval(t)
-        coeffs, order = self._flat_coeffs
-        return Setpoint._make(spline_sample(coeffs, i * 4 * order, order, t - self._breaks[i]))
+        coeffs, order, spline = self._flat_coeffs
+        start, h = i * 4 * order, t - self._breaks[i]
+        try:
+            fields = spline(coeffs, start, order, h)
+        except TypeError:  # an h of another type (autopilot/kernel_calls.py): dispatch it
+            fields = spline_sample(coeffs, start, order, h)
+        return tuple.__new__(Setpoint, fields)  # Setpoint(*fields), without its __new__
 
 
 @kernel

@@ -110,7 +110,7 @@ def test_spline_kernel_is_the_same_compiled_and_in_python() -> None:
     from autopilot.navigation.trajectory import spline_sample
 
     traj = _trajectories()[1]
-    coeffs, order = traj._flat_coeffs
+    coeffs, order, _ = traj._flat_coeffs
     for i in range(len(traj._breaks) - 1):
         for h in (0.0, 0.3, 1.7):
             assert bits(spline_sample(coeffs, i * 4 * order, order, h)) == bits(
@@ -249,3 +249,48 @@ def test_battery_drain_and_rotor_power_are_the_old_formulas() -> None:
         consumed += (0.3 + power / battery.efficiency / max(voltage, 1.0)) * dt / 3.6
         battery.update(power, dt)
         assert battery.consumed_mah == consumed
+
+
+# --- the truth estimator and the flight stack's results ---------------------------------------
+
+
+def test_truth_euler_is_the_frames_conversion_bit_for_bit() -> None:
+    from autopilot.estimation.truth import euler_of
+    from sitl.common.frames import euler_from_quaternion, quaternion_from_euler
+
+    rng = random.Random(19)
+    special = (0.0, -0.0, 1.0, -1.0, 0.5, 2.0, 1e-300, math.nan, math.inf, -math.inf)
+    quaternions = [tuple(rng.choice(special) for _ in range(4)) for _ in range(5000)]
+    quaternions += [quaternion_from_euler(rng.uniform(-4, 4), rng.uniform(-1.6, 1.6),
+                                          rng.uniform(-4, 4)) for _ in range(20000)]
+    quaternions += [tuple(rng.gauss(0, 1) for _ in range(4)) for _ in range(20000)]
+    half = math.sqrt(0.5)
+    quaternions += [(half, 0.0, half, 0.0), (half, 0.0, -half, 0.0)]  # pitch +-90 deg
+    for q in quaternions:
+        assert bits(euler_of(q)) == bits(euler_from_quaternion(q)), q  # type: ignore[arg-type]
+
+
+def test_step_results_are_the_named_tuples() -> None:
+    from autopilot.build import build_stack, load_setup
+    from autopilot.control.interface import ControlOutput
+    from autopilot.flight_stack import StepResult
+    from plant.build import build_plant
+    from sitl.common.samples import ActuatorCommand
+    from sitl.common.scenario import load_scenario
+    from tests.paths import SCENARIO
+
+    scenario = load_scenario(SCENARIO)
+    plant, stack = build_plant(scenario), build_stack(load_setup(scenario, estimator="truth"))
+    for k in range(50):
+        frame = plant.sense(k)
+        result = stack.step(frame)
+        assert type(result) is StepResult and type(result.command) is ActuatorCommand
+        command = result.command
+        assert command == ActuatorCommand(frame.time_usec, command.rotor_fractions, True)
+        assert command.lockstep is True and len(result.signals or ()) == len(stack.log_columns) - 1
+        plant.apply(command)
+        plant.advance()
+    sp = stack.commander.setpoint()
+    out = stack.controller.update(stack.time + 1e-3, stack.state, sp)  # type: ignore[arg-type]
+    assert type(out) is ControlOutput and len(out.rotor_speeds) == 4
+    assert type(sp) is Setpoint
