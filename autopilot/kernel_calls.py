@@ -26,4 +26,4 @@ def entry_point(kernel: Callable[..., Any], *example: Any) -> Callable[..., Any]
     if not overloads:
         return kernel
     compiled = overloads.get(tuple(dispatcher.typeof_pyval(a) for a in example))
-    return kernel if compiled is None else compiled.entry_point  # type: ignore[no-any-return]
+    return getattr(compiled, "entry_point", None) or kernel

@@ -271,9 +271,12 @@ class Commander:
 
     def _check_fence(self, state: VehicleEstimate) -> None:
         """The geofence's breach action (GF_ACTION), once per breach, in the air."""
-        breach = self._fence_breach(state.position)
-        new_breach = breach is not None and not self._fence_breached
-        self._fence_breached = breach is not None
+        s = self.settings
+        breach = self.geofence.breach(state.position, s.max_distance, s.max_altitude)
+        if breach is None:  # inside (nearly every tick)
+            self._fence_breached = False
+            return
+        new_breach, self._fence_breached = not self._fence_breached, True
         if not new_breach or not self.armed or self.landed:
             return
         action = GeofenceAction(self.settings.geofence_action)  # a valid GF_ACTION (settings)

@@ -49,5 +49,7 @@ class TruthEstimator:
             self._status = NO_TRUTH
             return None
         self._status = TRUTH_OK
-        return VehicleEstimate(s.time_usec, s.position, s.velocity, s.attitude,
-                               euler_of(s.attitude), s.angular_rate)
+        time_usec, position, velocity, attitude, angular_rate, _ = s
+        # VehicleEstimate(...) built as the tuple it is (a named tuple's __new__ costs as much)
+        return tuple.__new__(VehicleEstimate, (time_usec, position, velocity, attitude,
+                                               euler_of(attitude), angular_rate))

@@ -126,9 +126,11 @@ class SampledTrajectory:
         if t > self.duration:
             p = self._last
             return hold((p[0], p[1], p[2]), p[3])
-        i = self._find_interval(t)
+        b, i = self._breaks, self._interval
+        if not (b[i] <= t < b[i + 1]):  # _find_interval's first test, without its call
+            i = self._find_interval(t)
         coeffs, order, spline = self._flat_coeffs
-        start, h = i * 4 * order, t - self._breaks[i]
+        start, h = i * 4 * order, t - b[i]
         try:
             fields = spline(coeffs, start, order, h)
         except TypeError:  # an h of another type (autopilot/kernel_calls.py): dispatch it

@@ -294,3 +294,17 @@ def test_step_results_are_the_named_tuples() -> None:
     out = stack.controller.update(stack.time + 1e-3, stack.state, sp)  # type: ignore[arg-type]
     assert type(out) is ControlOutput and len(out.rotor_speeds) == 4
     assert type(sp) is Setpoint
+
+
+def test_kernel_entry_points_fall_back_to_the_dispatcher() -> None:
+    """The controller's direct call takes arguments the compiled tick cannot convert (lists)
+    through numba's dispatcher, as before; the answer is the same as with tuples."""
+    vehicle, gains = load_vehicle(VEHICLE), load_gains(PAPER_GAINS)
+    a, b = HsmoController(vehicle, gains), HsmoController(vehicle, gains)
+    zero = (0.0, 0.0, 0.0)
+    state = VehicleEstimate(0, (0.1, 0.2, 0.3), zero, (1.0, 0.0, 0.0, 0.0), zero, zero)
+    listed = VehicleEstimate(0, [0.1, 0.2, 0.3], zero, (1.0, 0.0, 0.0, 0.0),  # type: ignore
+                             zero, zero)
+    for k in range(3):
+        sp = hold((0.0, 0.0, 1.0), 0.0)
+        assert bits(a.update(k * 1e-3, state, sp)) == bits(b.update(k * 1e-3, listed, sp))
