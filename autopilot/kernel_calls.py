@@ -4,11 +4,13 @@ A numba dispatcher works out the types of its arguments on every call to pick th
 specialization for them (:mod:`sitl.common.jit`); for the controller's tick that is 0.5 us of
 a 1.5 us call, for the trajectory spline's 0.2 of 0.4 us. The flight stack calls these kernels
 with arguments of the same types every tick, so it can call the specialization's entry point
-directly (:func:`entry_point`): the same compiled code, which converts the arguments as the
-dispatcher's call would and raises TypeError for an argument it cannot convert (a list where
-a tuple of floats was compiled), where the dispatcher would have compiled a new specialization.
-Callers catch that TypeError and call the dispatcher instead, so any argument works as before.
-With ``SITL_JIT=0`` the kernel is a plain function and is returned as it is.
+directly (:func:`entry_point`): the same compiled code. It converts each argument to the type
+it was compiled for (an int to a float, as the kernel's float arithmetic would) and raises
+TypeError for one it cannot convert (a list where a tuple of floats was compiled), where the
+dispatcher would have compiled a new specialization. Callers catch that TypeError and call the
+dispatcher instead, so any argument works as before. The buffers passed (``array('d')``) are
+the callers' own, always of the compiled type. With ``SITL_JIT=0`` the kernel is a plain
+function and is returned as it is.
 """
 
 from __future__ import annotations
