@@ -38,6 +38,12 @@ class LandedState(IntEnum):
     LANDING = mavlink.MAV_LANDED_STATE_LANDING
 
 
+# The states as module names: the detector answers one every tick, and an enum member read
+# through its class costs three times a global's lookup.
+ON_GROUND, IN_AIR, TAKEOFF, LANDING = (LandedState.ON_GROUND, LandedState.IN_AIR,
+                                       LandedState.TAKEOFF, LandedState.LANDING)
+
+
 class LandDetector:
     """Landed or flying, and the landed state, updated once per control tick."""
 
@@ -66,20 +72,23 @@ class LandDetector:
                 self.landed, self._climbing_out = False, True
                 return True
             return False
-        speed = math.sqrt(sum(v * v for v in s.velocity))
-        if s.position[2] < GROUND_HEIGHT and speed < REST_SPEED and not spinning_up:
-            self.landed, self.landed_since = True, t
-            return True
+        # The speed only matters low and not spinning up: in the air it is not computed (the
+        # conditions have no side effects, so their order does not change the answer).
+        if s.position[2] < GROUND_HEIGHT and not spinning_up:
+            speed = math.sqrt(sum(v * v for v in s.velocity))
+            if speed < REST_SPEED:
+                self.landed, self.landed_since = True, t
+                return True
         return False
 
     def _landed_state(self, setpoint: Callable[[], Setpoint] | None,
                       landing: bool) -> LandedState:
         if self.landed:
-            return LandedState.ON_GROUND
+            return ON_GROUND
         if setpoint is None:
-            return LandedState.IN_AIR
+            return IN_AIR
         climb = setpoint().velocity[2]
         if climb > CLIMB_SPEED and self._climbing_out:
-            return LandedState.TAKEOFF
+            return TAKEOFF
         self._climbing_out = False
-        return LandedState.LANDING if landing else LandedState.IN_AIR
+        return LANDING if landing else IN_AIR
