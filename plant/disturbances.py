@@ -23,6 +23,7 @@ from typing import Any, Protocol
 from sitl.common.airframe import VehicleParams
 from sitl.common.config import ConfigError, check_keys, read_number, read_vector3
 from sitl.common.frames import Vector3
+from sitl.common.jit import kernel
 
 ZERO: Vector3 = (0.0, 0.0, 0.0)
 
@@ -64,6 +65,18 @@ class SinusoidalDisturbance:
         return f, m  # type: ignore[return-value]
 
 
+@kernel
+def zhao2020_sec41(t: float, p: tuple[float, float, float, float, float]
+                   ) -> tuple[float, float, float, float, float, float]:
+    """Section 4.1's disturbance at t: (F_d, tau_d), 6 floats, for ``p`` =
+    (J_x, J_y, J_z, scale, phase) (:class:`Zhao2020Disturbance`). A kernel, so the plant's
+    physics step can evaluate it at the RK4 nodes without leaving compiled code."""
+    jx, jy, jz, k, phase = p
+    sf = k * (1.0 + math.sin(0.3 * math.pi * t + phase))
+    st = k * (1.0 + math.sin(0.2 * math.pi * t + phase))
+    return (-4.0 * sf, 2.4 * sf, -2.4 * sf, -jx * st, jy * st, -2 * jz * st)
+
+
 @dataclass(frozen=True)
 class Zhao2020Disturbance:
     """Section 4.1: F_d = (-4, 2.4, -2.4) [1 + sin(0.3 pi t)] N and
@@ -80,11 +93,15 @@ class Zhao2020Disturbance:
     scale: float = 1.0
     phase_rad: float = 0.0
 
+    @property
+    def parameters(self) -> tuple[float, float, float, float, float]:
+        """What :func:`zhao2020_sec41` takes."""
+        return (float(self.jx), float(self.jy), float(self.jz), float(self.scale),
+                float(self.phase_rad))
+
     def evaluate(self, t: float) -> tuple[Vector3, Vector3]:
-        k = self.scale
-        sf = k * (1.0 + math.sin(0.3 * math.pi * t + self.phase_rad))
-        st = k * (1.0 + math.sin(0.2 * math.pi * t + self.phase_rad))
-        return (-4.0 * sf, 2.4 * sf, -2.4 * sf), (-self.jx * st, self.jy * st, -2 * self.jz * st)
+        f = zhao2020_sec41(t, self.parameters)
+        return (f[0], f[1], f[2]), (f[3], f[4], f[5])
 
 
 @dataclass(frozen=True)

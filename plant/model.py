@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from math import isfinite
 from typing import Any, Protocol
 
-from plant.disturbances import Disturbance
+from plant.disturbances import Disturbance, Zhao2020Disturbance, zhao2020_sec41
 from plant.rigid_body import Body, RigidBody, RigidBodyState, State, Wrench, derivative, rk4_step
-from plant.sensors import Gps, Imu, Mocap, SensorProfile
+from plant.sensors import Gps, Imu, Mocap, SensorProfile, imu_truth
 from plant.wind import Wind
-from sitl.common.airframe import VehicleParams, wrench_kernel
+from sitl.common.airframe import ROTOR_SPEED_FRACTION, VehicleParams, wrench_kernel
 from sitl.common.frames import Home, Vector3, euler_from_quaternion
 from sitl.common.jit import kernel
 from sitl.common.samples import ActuatorCommand, SensorFrame, TruthSample
@@ -87,18 +88,46 @@ def _wrench_at(omega: Rotors, rotors: tuple[Any, ...], e: External) -> Wrench:
     return (lift, tx, ty, tz, e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8])
 
 
+# What the physics step returns: the state at t + dt, the world acceleration there, the rotor
+# speeds there, and what an exact accelerometer and magnetometer measure there (body frame).
+StepResult = tuple[State, Vector3, Rotors, Vector3, Vector3]
+
+
 @kernel
 def flight_step(s: State, dt: float, body: Body, rotors: tuple[Any, ...], command: Rotors,
                 now: Rotors, time_constant: float, e0: External, eh: External,
-                e1: External) -> tuple[State, Vector3, Rotors]:
+                e1: External) -> StepResult:
     """One physics step in the air: the motors (:func:`motor_speeds`), Eq. 1 at the RK4 nodes,
     RK4 (Eq. 2, 4) -> (the state at t + dt, the acceleration there under the wrench at t + dt,
-    the rotor speeds at t + dt)."""
+    the rotor speeds at t + dt, and the IMU's truth there, :func:`plant.sensors.imu_truth`)."""
     o0, oh, o1 = motor_speeds(command, now, dt, time_constant)
     w1 = _wrench_at(o1, rotors, e1)
     s1 = rk4_step(s, dt, body, _wrench_at(o0, rotors, e0), _wrench_at(oh, rotors, eh), w1)
     d = derivative(s1, body, w1)
-    return s1, (d[3], d[4], d[5]), o1
+    acceleration = (d[3], d[4], d[5])
+    specific_force, field = imu_truth(s1, acceleration, body[2])
+    return s1, acceleration, o1, specific_force, field
+
+
+@kernel
+def _calm(d: tuple[float, ...]) -> External:
+    """A disturbance (F_d, tau_d) in still air: the external of :func:`_wrench_at`."""
+    return (d[0], d[1], d[2], d[3], d[4], d[5], 0.0, 0.0, 0.0)
+
+
+@kernel
+def zhao2020_flight_step(s: State, t_usec: int, dt: float, body: Body, rotors: tuple[Any, ...],
+                         command: Rotors, now: Rotors, time_constant: float,
+                         disturbance: tuple[float, float, float, float, float]) -> StepResult:
+    """:func:`flight_step` from t = t_usec 1e-6 under Section 4.1's disturbance in still air
+    (the paper's experiment), the disturbance evaluated here at t, t + dt/2 and t + dt
+    (:func:`plant.disturbances.zhao2020_sec41`) instead of passed in: one call into compiled
+    code per step, the same bits as :meth:`QuadrotorPlant._externals` gives."""
+    t = t_usec * 1e-6
+    return flight_step(s, dt, body, rotors, command, now, time_constant,
+                       _calm(zhao2020_sec41(t, disturbance)),
+                       _calm(zhao2020_sec41(t + dt / 2, disturbance)),
+                       _calm(zhao2020_sec41(t + dt, disturbance)))
 
 
 class QuadrotorPlant:
@@ -132,6 +161,16 @@ class QuadrotorPlant:
         self._acceleration: Vector3 = (0.0, 0.0, 0.0)
         # the disturbances and wind over the coming step, at t, t + dt/2, t + dt (apply)
         self._external: tuple[External, External, External] | None = None
+        # (state, specific force, field): the IMU's truth in that state, from the physics step
+        self._imu_truth: tuple[State, Vector3, Vector3] | None = None
+        # Per-step constants. The paper's disturbance in still air is evaluated inside the
+        # physics step (zhao2020_flight_step) rather than in apply (None: any other, or wind).
+        self._zhao2020 = disturbance.parameters if isinstance(
+            disturbance, Zhao2020Disturbance) and wind is None else None
+        self._delay = vehicle.command_delay_steps
+        self._instant_motors = vehicle.motor_time_constant == 0.0
+        self._speed_command = vehicle.command == ROTOR_SPEED_FRACTION
+        self._omega_max = vehicle.max_rotor_speed
 
     def warm_up(self) -> None:
         """Call each physics kernel once, results discarded, so that compiling or loading it
@@ -146,6 +185,10 @@ class QuadrotorPlant:
         derivative(s, self.body.body, w)
         flight_step(s, dt, self.body.body, v.rotor_model, STOPPED, STOPPED, v.motor_time_constant,
                     e, e, e)
+        if self._zhao2020 is not None:
+            zhao2020_flight_step(s, 0, dt, self.body.body, v.rotor_model, STOPPED, STOPPED,
+                                 v.motor_time_constant, self._zhao2020)
+        imu_truth(s, self._acceleration, v.gravity)
         wrench_kernel(*STOPPED, v.rotor_model)
 
     @property
@@ -161,59 +204,85 @@ class QuadrotorPlant:
         """The sensors at step k (t = k dt): the IMU sample always, a GPS fix or a mocap pose
         when one arrives, and the truth unless the plant is told not to send it."""
         self._t_usec = t_usec = k * self.dt_usec
-        s = self.body.state
-        truth = TruthSample(t_usec, s.position, s.velocity, s.attitude, s.angular_rate,
-                            self._acceleration) if self.send_truth else None
-        gps = self.gps.step(k, t_usec, s)
-        mocap = self.mocap.step(k, t_usec, s) if self.mocap is not None else None
-        return SensorFrame(self.imu.measure(k, t_usec, s, self._acceleration), gps, truth,
-                           mocap)
+        s = self.body.s
+        x, y, z, vx, vy, vz, qw, qx, qy, qz, p, q, r = s
+        position, velocity, attitude, rate = (x, y, z), (vx, vy, vz), (qw, qx, qy, qz), (p, q, r)
+        acceleration = self._acceleration
+        truth = TruthSample(t_usec, position, velocity, attitude, rate,
+                            acceleration) if self.send_truth else None
+        gps = self.gps.fix(k, t_usec, position, velocity)
+        mocap = self.mocap.pose(k, t_usec, position, attitude) if self.mocap is not None \
+            else None
+        known = self._imu_truth  # from the physics step that made this state, if one did
+        if known is not None and known[0] is s:
+            specific_force, field = known[1], known[2]
+        else:  # the first step, on the ground, a touchdown
+            specific_force, field = imu_truth(s, acceleration, self.vehicle.gravity)
+        imu = self.imu.sample(k, t_usec, specific_force, rate, field, z)
+        return SensorFrame(imu, gps, truth, mocap)
 
     def apply(self, command: ActuatorCommand) -> None:
         """Drive the rotors by the command ``command_delay_steps`` steps old (none yet: stopped):
         each control the rotor speed it asks for in the vehicle file's command type, within
         [0, omega_max]; zero when disarmed; a non-finite command is rejected and the last one
         held. The disturbances and wind over the coming step are evaluated here, once (logging
-        and RK4 share them)."""
-        delayed = self._delayed
-        delayed.append(command)
-        if len(delayed) > self.vehicle.command_delay_steps:
-            self._drive(delayed.popleft())
-        if self.vehicle.motor_time_constant == 0.0:
+        and RK4 share them), unless the physics step evaluates them itself (the paper's)."""
+        if self._delay:
+            delayed = self._delayed
+            delayed.append(command)
+            if len(delayed) > self._delay:
+                self._drive(delayed.popleft())
+        else:
+            self._drive(command)
+        if self._instant_motors:
             self.omega = self._omega_command
-        self._external = self._externals(self._t_usec)
+        if self._zhao2020 is None:
+            self._external = self._externals(self._t_usec)
 
     def _drive(self, command: ActuatorCommand) -> None:
         if not command.armed:
             self._omega_command = STOPPED
             return
         f1, f2, f3, f4 = command.rotor_fractions
-        if not (math.isfinite(f1) and math.isfinite(f2) and math.isfinite(f3)
-                and math.isfinite(f4)):
+        if not (isfinite(f1) and isfinite(f2) and isfinite(f3) and isfinite(f4)):
             self.rejected_commands += 1
+            return
+        if self._speed_command:  # VehicleParams.commanded_speed, written out
+            w = self._omega_max
+            self._omega_command = (_unit(f1) * w, _unit(f2) * w, _unit(f3) * w, _unit(f4) * w)
             return
         speed = self.vehicle.commanded_speed
         self._omega_command = (speed(f1), speed(f2), speed(f3), speed(f4))
 
     def advance(self) -> None:
         """Integrate from the last sensed step to the next one (RK4, rotor commands held)."""
-        e0, eh, e1 = self._external or self._externals(self._t_usec)
         body, v, dt = self.body, self.vehicle, self._dt
         command, now = self._omega_command, self.omega
+        self._imu_truth = None
         if body.on_ground:
+            e0, eh, e1 = self._external or self._externals(self._t_usec)
             o0, oh, o1 = motor_speeds(command, now, dt, v.motor_time_constant)
             w0, w1 = _wrench_at(o0, v.rotor_model, e0), _wrench_at(o1, v.rotor_model, e1)
             body.step(dt, w0, _wrench_at(oh, v.rotor_model, eh), w1)
             self._acceleration = body.acceleration(w1)
         else:
-            before = body.s[3:6]
-            s1, acceleration, o1 = flight_step(body.s, dt, body.body, v.rotor_model, command,
-                                               now, v.motor_time_constant, e0, eh, e1)
+            before = body.s
+            if self._zhao2020 is not None:
+                s1, acceleration, o1, specific_force, field = zhao2020_flight_step(
+                    before, self._t_usec, dt, body.body, v.rotor_model, command, now,
+                    v.motor_time_constant, self._zhao2020)
+            else:
+                e0, eh, e1 = self._external or self._externals(self._t_usec)
+                s1, acceleration, o1, specific_force, field = flight_step(
+                    before, dt, body.body, v.rotor_model, command, now, v.motor_time_constant,
+                    e0, eh, e1)
             body.settle(s1)
             if body.on_ground:  # touched down: the step's mean acceleration, so the
-                after = body.s[3:6]  # accelerometer sees the impact the ground stopped
-                acceleration = ((after[0] - before[0]) / dt, (after[1] - before[1]) / dt,
-                                (after[2] - before[2]) / dt)
+                after = body.s  # accelerometer sees the impact the ground stopped
+                acceleration = ((after[3] - before[3]) / dt, (after[4] - before[4]) / dt,
+                                (after[5] - before[5]) / dt)
+            else:
+                self._imu_truth = (s1, specific_force, field)
             self._acceleration = acceleration
         self.omega = o1
         if self.wind is not None:
@@ -222,14 +291,13 @@ class QuadrotorPlant:
 
     def log_row(self) -> tuple[float, ...]:
         """The truth at the last sensed step, with the rotors and wrench applied over it."""
-        s = self.body.state
-        e = (self._external or self._externals(self._t_usec))[0]
+        s = self.body.s
+        t = self._t_usec * 1e-6
+        e = self._external[0] if self._external is not None else self._external_at(t)
         lift, tx, ty, tz = wrench_kernel(*self.omega, self.vehicle.rotor_model)
         wind = e[6:9] if self.wind is not None else ()
-        return (
-            self._t_usec * 1e-6, *s.position, *s.velocity, *euler_from_quaternion(s.attitude),
-            *s.angular_rate, *self.omega, lift, tx, ty, tz, *e[0:6], *wind,
-        )
+        return (t, *s[0:6], *euler_from_quaternion(s[6:10]), *s[10:13], *self.omega, lift, tx,
+                ty, tz, *e[0:6], *wind)
 
     def _external_at(self, t: float) -> External:
         force, torque = self.disturbance.evaluate(t)
@@ -241,3 +309,8 @@ class QuadrotorPlant:
         dt = self._dt
         t = t_usec * 1e-6
         return (self._external_at(t), self._external_at(t + dt / 2), self._external_at(t + dt))
+
+
+def _unit(f: float) -> float:
+    """``min(max(f, 0.0), 1.0)``, the same value (a -0.0 stays -0.0) for less."""
+    return 0.0 if f < 0.0 else (1.0 if f > 1.0 else f)

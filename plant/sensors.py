@@ -29,12 +29,14 @@ import math
 import random
 from collections import deque
 
-from plant.rigid_body import RigidBodyState
+from plant.rigid_body import RigidBodyState, State
 from sitl.common.config import ConfigError
 from sitl.common.earth import EARTH_FIELD_NWU
-from sitl.common.frames import Home, Quaternion, Vector3, rotate_inverse
+from sitl.common.frames import Home, Quaternion, Vector3
+from sitl.common.jit import kernel
 from sitl.common.samples import (
     SENSOR_ACCEL,
+    SENSOR_ALL,
     SENSOR_BARO,
     SENSOR_GYRO,
     SENSOR_MAG,
@@ -59,6 +61,32 @@ def isa_altitude(pressure_hpa: float) -> float:
 
 def isa_temperature_c(altitude_amsl: float) -> float:
     return 15.0 - 0.0065 * altitude_amsl
+
+
+@kernel
+def body_frame(q: Quaternion, v: Vector3) -> Vector3:
+    """The world vector ``v`` in the body frame of the body-to-world quaternion ``q``:
+    :func:`sitl.common.frames.rotate_inverse` operation for operation, so the same bits
+    (tests/unit/test_jit_equal.py)."""
+    w, x, y, z = q[0], -q[1], -q[2], -q[3]
+    vx, vy, vz = v
+    # t = 2 q_vec x v ; v' = v + w t + q_vec x t (q conjugated)
+    tx = 2 * (y * vz - z * vy)
+    ty = 2 * (z * vx - x * vz)
+    tz = 2 * (x * vy - y * vx)
+    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz),
+            vz + w * tz + (x * ty - y * tx))
+
+
+@kernel
+def imu_truth(s: State, acceleration: Vector3, gravity: float) -> tuple[Vector3, Vector3]:
+    """What the accelerometer and the magnetometer measure before their errors, in the state
+    ``s`` under the world ``acceleration``: the specific force R^T (a + g e_z) and the home
+    field R^T B, body FLU. The plant's physics step returns them with the state it integrates
+    (:func:`plant.model.flight_step`), so sensing costs no rotation in Python."""
+    q = (s[6], s[7], s[8], s[9])
+    return (body_frame(q, (acceleration[0], acceleration[1], acceleration[2] + gravity)),
+            body_frame(q, EARTH_FIELD_NWU))
 
 
 # --------------------------------------------------------------------------- models
@@ -125,24 +153,39 @@ class Imu:
         self.baro_sigma = p.barometer.noise_pa
         self.baro_rng = _rng(seed, "barometer")
         self._last = (ZERO, ZERO, ZERO, (0.0, 0.0, 0.0))
+        # every sensor exact and sampled every step (the ideal profile): nothing but the truth
+        self._exact = (self.every == (1, 1, 1, 1) and self.accel.exact and self.gyro.exact
+                       and self.mag.exact and self.baro.exact)
 
     def measure(self, k: int, time_usec: int, s: RigidBodyState,
                 acceleration: Vector3) -> ImuSample:
+        """The sample at step k in the state ``s`` under the world ``acceleration``."""
+        specific_force, field = imu_truth(s.as_tuple(), acceleration, self.gravity)
+        return self.sample(k, time_usec, specific_force, s.angular_rate, field, s.position[2])
+
+    def sample(self, k: int, time_usec: int, specific_force: Vector3, angular_rate: Vector3,
+               field: Vector3, z: float) -> ImuSample:
+        """The sample at step k from the truth (:func:`imu_truth`, the body rates and the
+        height z above home) with each sensor's errors, for the sensors due at k."""
+        if self._exact:
+            altitude = self.home.alt_m + z
+            return ImuSample(time_usec, specific_force, angular_rate, field,
+                             isa_pressure_hpa(altitude), altitude, isa_temperature_c(altitude),
+                             SENSOR_ALL)
         f, w, m, b = self._last
         ea, eg, em, eb = self.every
         bits = 0
         if k % ea == 0:
-            ax, ay, az = acceleration
-            f = self.accel.measure(rotate_inverse(s.attitude, (ax, ay, az + self.gravity)))
+            f = self.accel.measure(specific_force)
             bits |= SENSOR_ACCEL
         if k % eg == 0:
-            w = self.gyro.measure(s.angular_rate)
+            w = self.gyro.measure(angular_rate)
             bits |= SENSOR_GYRO
         if k % em == 0:
-            m = self.mag.measure(rotate_inverse(s.attitude, EARTH_FIELD_NWU))
+            m = self.mag.measure(field)
             bits |= SENSOR_MAG
         if k % eb == 0:
-            b = self._barometer(time_usec * 1e-6, self.home.alt_m + s.position[2])
+            b = self._barometer(time_usec * 1e-6, self.home.alt_m + z)
             bits |= SENSOR_BARO
         self._last = (f, w, m, b)
         return ImuSample(time_usec, f, w, m, b[0], b[1], b[2], bits)
@@ -163,6 +206,7 @@ class Gps:
     def __init__(self, spec: GpsSpec, home: Home, physics_rate_hz: float, dt_usec: int,
                  seed: int) -> None:
         self.spec, self.home = spec, home
+        self.enabled = spec.enabled
         self.every = _every(spec.rate_hz, physics_rate_hz, "[gps]")
         self.latency_usec = int(round(spec.latency_s * 1e6))
         self.rng = _rng(seed, "gps")
@@ -174,20 +218,25 @@ class Gps:
 
     def step(self, k: int, time_usec: int, s: RigidBodyState) -> GpsSample | None:
         """The fix that arrives at step k, if any (measured now if one is due)."""
-        spec = self.spec
-        if spec.enabled and k % self.every == 0 and not self._in_outage(time_usec * 1e-6):
-            self.queue.append((time_usec + self.latency_usec, self._measure(time_usec, s)))
-        if self.queue and self.queue[0][0] <= time_usec:
-            fix = self.queue.popleft()[1]
+        return self.fix(k, time_usec, s.position, s.velocity)
+
+    def fix(self, k: int, time_usec: int, position: Vector3,
+            velocity: Vector3) -> GpsSample | None:
+        """:meth:`step` from the true position and velocity."""
+        if self.enabled and k % self.every == 0 and not self._in_outage(time_usec * 1e-6):
+            self.queue.append((time_usec + self.latency_usec,
+                               self._measure(time_usec, position, velocity)))
+        queue = self.queue
+        if queue and queue[0][0] <= time_usec:
+            fix = queue.popleft()[1]
             return fix if fix.time_usec == time_usec else _sent_at(fix, time_usec)
         return None
 
     def _in_outage(self, t: float) -> bool:
         return any(start <= t < start + duration for start, duration in self.spec.outages)
 
-    def _measure(self, time_usec: int, s: RigidBodyState) -> GpsSample:
+    def _measure(self, time_usec: int, position: Vector3, velocity: Vector3) -> GpsSample:
         spec = self.spec
-        position, velocity = s.position, s.velocity
         if not spec.exact:
             position, velocity = self._noisy(position), self._noisy_velocity(velocity)
         lat, lon, alt = self.home.to_geodetic(position)
@@ -225,19 +274,23 @@ class Mocap:
         self.queue: deque[tuple[int, Vector3, Quaternion]] = deque()
 
     def step(self, k: int, time_usec: int, s: RigidBodyState) -> PoseSample | None:
+        return self.pose(k, time_usec, s.position, s.attitude)
+
+    def pose(self, k: int, time_usec: int, position: Vector3,
+             attitude: Quaternion) -> PoseSample | None:
+        """:meth:`step` from the true position and attitude."""
         if k % self.every == 0:
-            self.queue.append((time_usec + self.latency_usec, *self._measure(s)))
+            self.queue.append((time_usec + self.latency_usec, *self._measure(position, attitude)))
         if self.queue and self.queue[0][0] <= time_usec:
             _, position, attitude = self.queue.popleft()
             return PoseSample(time_usec, position, attitude)
         return None
 
-    def _measure(self, s: RigidBodyState) -> tuple[Vector3, Quaternion]:
+    def _measure(self, p: Vector3, attitude: Quaternion) -> tuple[Vector3, Quaternion]:
         g, sp, sa = self.rng.gauss, self.spec.position_noise_m, self.spec.attitude_noise_rad
-        p = s.position
         position = (p[0] + sp * g(0.0, 1.0), p[1] + sp * g(0.0, 1.0), p[2] + sp * g(0.0, 1.0))
-        return position, _rotated(s.attitude, (sa * g(0.0, 1.0), sa * g(0.0, 1.0),
-                                               sa * g(0.0, 1.0)))
+        return position, _rotated(attitude, (sa * g(0.0, 1.0), sa * g(0.0, 1.0),
+                                             sa * g(0.0, 1.0)))
 
 
 def _rotated(q: Quaternion, angle: Vector3) -> Quaternion:

@@ -1,5 +1,7 @@
 """The compiled kernels (numba) and the same source run by CPython (``SITL_JIT=0``) give the same
-bits (sitl/common/jit.py): the plant's physics (both vehicles, motor lag included) and the HSMO
+bits (sitl/common/jit.py): the plant's physics and its IMU truth (both vehicles, motor lag
+included; the paper's disturbance evaluated inside the physics step, and a gusty wind with
+another disturbance passed in) and the HSMO
 controller's tick (composite and traditional, every gain file's settings and the sub-steps, the
 boundary layer and the slew limit) are driven through random inputs, saturation included, once in
 a process with the JIT and once in one without, and every output is compared as hex floats."""
@@ -18,8 +20,10 @@ from autopilot.control.hsmo_controller import HsmoController
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.navigation.setpoint import Setpoint
 from plant.build import build_plant
+from plant.disturbances import Zhao2020Disturbance
+from plant.sensors import body_frame
 from sitl.common.airframe import load_vehicle
-from sitl.common.frames import quaternion_from_euler
+from sitl.common.frames import quaternion_from_euler, rotate_inverse
 from sitl.common.jit import hypot
 from sitl.common.samples import ActuatorCommand
 from sitl.common.scenario import load_scenario
@@ -31,14 +35,23 @@ GAINS = ("paper_sec41.toml", "tuned_heading.toml", "applied_inputs.toml", "beyon
 STEPS = 400
 
 
-def _plant_trace(vehicle: str, rng: random.Random) -> list[float]:
-    """The plant's log rows under random rotor commands (held for a few steps, often at the
-    limits), through the paper's disturbance."""
-    plant = build_plant(load_scenario(SCENARIO), vehicle=ROOT / "missions" / "vehicles" / vehicle)
+def _plant_trace(vehicle: str, rng: random.Random, windy: bool = False) -> list[float]:
+    """The plant's log rows and IMU samples under random rotor commands (held for a few steps,
+    often at the limits), through the paper's disturbance (``windy``: a gusty wind and a sum of
+    disturbances, which the physics step takes as arguments)."""
+    scenario = load_scenario(SCENARIO)
+    if windy:
+        scenario = replace(scenario, plant=dict(scenario.plant, disturbance={
+            "model": "sum", "terms": [{"model": "zhao2020_sec41", "scale": 0.5},
+                                      {"model": "constant", "force": [0.5, 0.0, 1.0]}]}))
+    plant = build_plant(scenario, vehicle=ROOT / "missions" / "vehicles" / vehicle,
+                        wind=ROOT / "missions" / "wind" / "gusty.toml" if windy else None)
     out: list[float] = []
     fractions = (0.0, 0.0, 0.0, 0.0)
     for k in range(STEPS):
         frame = plant.sense(k)
+        imu = frame.imu
+        out.extend((*imu.specific_force, *imu.magnetic_field, imu.pressure_hpa))
         if k % 7 == 0:
             fractions = tuple(min(1.0, max(0.0, rng.uniform(-0.2, 1.2))) for _ in range(4))
         plant.apply(ActuatorCommand(frame.time_usec, fractions, True))  # type: ignore[arg-type]
@@ -77,6 +90,7 @@ def trace() -> list[str]:
     values: list[float] = []
     for vehicle in VEHICLES:
         values += _plant_trace(vehicle, rng)
+        values += _plant_trace(vehicle, rng, windy=True)
     gain_sets = [load_gains(ROOT / "missions" / "gains" / g) for g in GAINS]
     gain_sets.append(replace(Gains(), observer_substeps=3.0, rotor_slew=2000.0,
                              observer_start="zero", phi=(0.01, 0.02, 0.001)))
@@ -103,6 +117,31 @@ def test_hypot_is_cpythons() -> None:
     for x, y in _hypot_inputs(random.Random(7)):
         got, want = hypot(x, y), math.hypot(x, y)
         assert got == want or (math.isnan(got) and math.isnan(want)), (x, y, got, want)
+
+
+def test_body_frame_is_rotate_inverse() -> None:
+    """The IMU truth kernel's rotation is :func:`rotate_inverse` bit for bit (the plant sensed
+    through rotate_inverse before its physics step returned the IMU truth)."""
+    rng = random.Random(3)
+    for _ in range(20_000):
+        q = quaternion_from_euler(rng.uniform(-4, 4), rng.uniform(-2, 2), rng.uniform(-4, 4))
+        v = (rng.gauss(0, 10), rng.gauss(0, 10), rng.gauss(0, 10))
+        assert body_frame(q, v) == rotate_inverse(q, v), (q, v)
+
+
+def test_zhao2020_kernel_is_the_section_41_formula() -> None:
+    """The disturbance kernel is the formula Zhao2020Disturbance evaluated before it had one,
+    operation for operation, at the times the physics step takes (t, t + dt/2, t + dt)."""
+    rng = random.Random(5)
+    for _ in range(2_000):
+        d = Zhao2020Disturbance(rng.uniform(0, 0.1), rng.uniform(0, 0.1), rng.uniform(0, 0.1),
+                                rng.uniform(0, 3), rng.uniform(-3, 3))
+        t_usec = rng.randrange(0, 10**9)
+        for t in (t_usec * 1e-6, t_usec * 1e-6 + 0.001 / 2, t_usec * 1e-6 + 0.001):
+            sf = d.scale * (1.0 + math.sin(0.3 * math.pi * t + d.phase_rad))
+            st = d.scale * (1.0 + math.sin(0.2 * math.pi * t + d.phase_rad))
+            assert d.evaluate(t) == ((-4.0 * sf, 2.4 * sf, -2.4 * sf),
+                                     (-d.jx * st, d.jy * st, -2 * d.jz * st))
 
 
 def _trace_in(jit: str) -> list[str]:
