@@ -130,6 +130,31 @@ def zhao2020_flight_step(s: State, t_usec: int, dt: float, body: Body, rotors: t
                        _calm(zhao2020_sec41(t + dt, disturbance)))
 
 
+@kernel
+def _euler(q: tuple[float, float, float, float]) -> Vector3:
+    """:func:`sitl.common.frames.euler_from_quaternion` operation for operation (libm's atan2
+    and asin compiled as in CPython), for the log row kernel."""
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return (roll, pitch, yaw)
+
+
+@kernel
+def zhao2020_log_row(s: State, t: float, omega: Rotors, rotors: tuple[Any, ...],
+                     disturbance: tuple[float, float, float, float, float]) -> tuple[float, ...]:
+    """:meth:`QuadrotorPlant.log_row` under Section 4.1's disturbance in still air, in one
+    call: the state (attitude as Euler angles), the rotor speeds, Eq. 1's lift and torques and
+    the disturbance at t (PLANT_COLUMNS)."""
+    lift, tx, ty, tz = wrench_kernel(omega[0], omega[1], omega[2], omega[3], rotors)
+    roll, pitch, yaw = _euler((s[6], s[7], s[8], s[9]))
+    d = zhao2020_sec41(t, disturbance)
+    return (t, s[0], s[1], s[2], s[3], s[4], s[5], roll, pitch, yaw, s[10], s[11], s[12],
+            omega[0], omega[1], omega[2], omega[3], lift, tx, ty, tz, d[0], d[1], d[2], d[3],
+            d[4], d[5])
+
+
 class QuadrotorPlant:
     """The Zhao et al. (2020) quadrotor: rigid body (Eq. 2, 4), rotors (Eq. 1) with an optional
     first-order motor lag and command delay, disturbances, wind, sensors, a ground."""
@@ -188,6 +213,7 @@ class QuadrotorPlant:
         if self._zhao2020 is not None:
             zhao2020_flight_step(s, 0, dt, self.body.body, v.rotor_model, STOPPED, STOPPED,
                                  v.motor_time_constant, self._zhao2020)
+            zhao2020_log_row(s, 0.0, STOPPED, v.rotor_model, self._zhao2020)
         imu_truth(s, self._acceleration, v.gravity)
         wrench_kernel(*STOPPED, v.rotor_model)
 
@@ -293,6 +319,8 @@ class QuadrotorPlant:
         """The truth at the last sensed step, with the rotors and wrench applied over it."""
         s = self.body.s
         t = self._t_usec * 1e-6
+        if self._zhao2020 is not None:
+            return zhao2020_log_row(s, t, self.omega, self.vehicle.rotor_model, self._zhao2020)
         e = self._external[0] if self._external is not None else self._external_at(t)
         lift, tx, ty, tz = wrench_kernel(*self.omega, self.vehicle.rotor_model)
         wind = e[6:9] if self.wind is not None else ()

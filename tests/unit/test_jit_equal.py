@@ -21,9 +21,10 @@ from autopilot.estimation.interface import VehicleEstimate
 from autopilot.navigation.setpoint import Setpoint
 from plant.build import build_plant
 from plant.disturbances import Zhao2020Disturbance
+from plant.model import _euler
 from plant.sensors import body_frame
 from sitl.common.airframe import load_vehicle
-from sitl.common.frames import quaternion_from_euler, rotate_inverse
+from sitl.common.frames import euler_from_quaternion, quaternion_from_euler, rotate_inverse
 from sitl.common.jit import hypot
 from sitl.common.samples import ActuatorCommand
 from sitl.common.scenario import load_scenario
@@ -119,6 +120,10 @@ def test_hypot_is_cpythons() -> None:
         assert got == want or (math.isnan(got) and math.isnan(want)), (x, y, got, want)
 
 
+def _bits(values: tuple[float, ...]) -> list[str]:
+    return [float(v).hex() for v in values]
+
+
 def test_body_frame_is_rotate_inverse() -> None:
     """The IMU truth kernel's rotation is :func:`rotate_inverse` bit for bit (the plant sensed
     through rotate_inverse before its physics step returned the IMU truth)."""
@@ -126,7 +131,19 @@ def test_body_frame_is_rotate_inverse() -> None:
     for _ in range(20_000):
         q = quaternion_from_euler(rng.uniform(-4, 4), rng.uniform(-2, 2), rng.uniform(-4, 4))
         v = (rng.gauss(0, 10), rng.gauss(0, 10), rng.gauss(0, 10))
-        assert body_frame(q, v) == rotate_inverse(q, v), (q, v)
+        assert _bits(body_frame(q, v)) == _bits(rotate_inverse(q, v)), (q, v)
+
+
+def test_the_log_row_euler_angles_are_euler_from_quaternion() -> None:
+    """The log row kernel's Euler angles are :func:`euler_from_quaternion` bit for bit (level,
+    upside down and at +-90 deg of pitch among them)."""
+    rng = random.Random(4)
+    special = [(1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0),
+               quaternion_from_euler(0.3, math.pi / 2, -1.0), (-1.0, 0.0, -0.0, 0.0)]
+    for i in range(20_000):
+        q = special[i] if i < len(special) else quaternion_from_euler(
+            rng.uniform(-4, 4), rng.uniform(-2, 2), rng.uniform(-4, 4))
+        assert _bits(_euler(q)) == _bits(euler_from_quaternion(q)), q
 
 
 def test_zhao2020_kernel_is_the_section_41_formula() -> None:
@@ -140,8 +157,9 @@ def test_zhao2020_kernel_is_the_section_41_formula() -> None:
         for t in (t_usec * 1e-6, t_usec * 1e-6 + 0.001 / 2, t_usec * 1e-6 + 0.001):
             sf = d.scale * (1.0 + math.sin(0.3 * math.pi * t + d.phase_rad))
             st = d.scale * (1.0 + math.sin(0.2 * math.pi * t + d.phase_rad))
-            assert d.evaluate(t) == ((-4.0 * sf, 2.4 * sf, -2.4 * sf),
-                                     (-d.jx * st, d.jy * st, -2 * d.jz * st))
+            force, torque = d.evaluate(t)
+            assert _bits(force + torque) == _bits((-4.0 * sf, 2.4 * sf, -2.4 * sf, -d.jx * st,
+                                                   d.jy * st, -2 * d.jz * st))
 
 
 def _trace_in(jit: str) -> list[str]:
