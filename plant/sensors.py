@@ -116,10 +116,11 @@ class Triad:
     def measure(self, v: Vector3) -> Vector3:
         if self.exact:
             return v
-        g, b, sigma = self.rng.gauss, self.bias, self.sigma
-        if self.walk:
-            for i in range(3):
-                b[i] += self.walk * g(0.0, 1.0)
+        g, b, sigma, walk = self.rng.gauss, self.bias, self.sigma, self.walk
+        if walk:
+            b[0] += walk * g(0.0, 1.0)
+            b[1] += walk * g(0.0, 1.0)
+            b[2] += walk * g(0.0, 1.0)
         return (v[0] + b[0] + sigma * g(0.0, 1.0), v[1] + b[1] + sigma * g(0.0, 1.0),
                 v[2] + b[2] + sigma * g(0.0, 1.0))
 
