@@ -18,7 +18,7 @@ from plant.rigid_body import Body, RigidBody, RigidBodyState, State, Wrench, der
 from plant.sensors import Gps, Imu, Mocap, SensorProfile, imu_truth
 from plant.wind import Wind
 from sitl.common.airframe import ROTOR_SPEED_FRACTION, VehicleParams, wrench_kernel
-from sitl.common.frames import Home, Vector3, euler_from_quaternion
+from sitl.common.frames import Home, Vector3, euler_from_quaternion, euler_kernel
 from sitl.common.jit import kernel
 from sitl.common.samples import ActuatorCommand, SensorFrame, TruthSample
 
@@ -131,24 +131,13 @@ def zhao2020_flight_step(s: State, t_usec: int, dt: float, body: Body, rotors: t
 
 
 @kernel
-def _euler(q: tuple[float, float, float, float]) -> Vector3:
-    """:func:`sitl.common.frames.euler_from_quaternion` operation for operation (libm's atan2
-    and asin compiled as in CPython), for the log row kernel."""
-    w, x, y, z = q
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return (roll, pitch, yaw)
-
-
-@kernel
 def zhao2020_log_row(s: State, t: float, omega: Rotors, rotors: tuple[Any, ...],
                      disturbance: tuple[float, float, float, float, float]) -> tuple[float, ...]:
     """:meth:`QuadrotorPlant.log_row` under Section 4.1's disturbance in still air, in one
     call: the state (attitude as Euler angles), the rotor speeds, Eq. 1's lift and torques and
     the disturbance at t (PLANT_COLUMNS)."""
     lift, tx, ty, tz = wrench_kernel(omega[0], omega[1], omega[2], omega[3], rotors)
-    roll, pitch, yaw = _euler((s[6], s[7], s[8], s[9]))
+    roll, pitch, yaw = euler_kernel((s[6], s[7], s[8], s[9]))
     d = zhao2020_sec41(t, disturbance)
     return (t, s[0], s[1], s[2], s[3], s[4], s[5], roll, pitch, yaw, s[10], s[11], s[12],
             omega[0], omega[1], omega[2], omega[3], lift, tx, ty, tz, d[0], d[1], d[2], d[3],

@@ -2,28 +2,13 @@
 
 from __future__ import annotations
 
-from math import asin, atan2
-
 from autopilot.estimation.interface import ALL_GOOD, EstimatorStatus, VehicleEstimate
-from sitl.common.frames import Quaternion, Vector3
+from sitl.common.frames import euler_from_quaternion
 from sitl.common.samples import SensorFrame
 
 TRUTH_OK = EstimatorStatus(True, ALL_GOOD)
 NO_TRUTH = EstimatorStatus(False, 0, "no ground truth: the simulator sends no ODOMETRY (fly "
                            "with the 'ekf' estimator on its sensors)")
-
-
-def euler_of(q: Quaternion) -> Vector3:
-    """:func:`sitl.common.frames.euler_from_quaternion`, operation for operation (run every
-    step here): the clamp of asin's argument, ``max(-1.0, min(1.0, s))``, written as the builtins
-    decide it (the first argument unless the second is smaller / greater) without their calls."""
-    w, x, y, z = q
-    roll = atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    s = 2.0 * (w * y - z * x)
-    s = s if s < 1.0 else 1.0
-    pitch = asin(s if s > -1.0 else -1.0)
-    yaw = atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return (roll, pitch, yaw)
 
 
 class TruthEstimator:
@@ -52,4 +37,4 @@ class TruthEstimator:
         time_usec, position, velocity, attitude, angular_rate, _ = s
         # VehicleEstimate(...) built as the tuple it is (a named tuple's __new__ costs as much)
         return tuple.__new__(VehicleEstimate, (time_usec, position, velocity, attitude,
-                                               euler_of(attitude), angular_rate))
+                                               euler_from_quaternion(attitude), angular_rate))

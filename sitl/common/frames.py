@@ -97,12 +97,20 @@ def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> Quaternion:
 
 
 def euler_from_quaternion(q: Sequence[float]) -> Vector3:
-    """Body-to-world unit quaternion -> ZYX Euler angles (roll, pitch, yaw)."""
+    """Body-to-world unit quaternion -> ZYX Euler angles (roll, pitch, yaw). asin's argument is
+    clamped to [-1, 1] as ``max(-1.0, min(1.0, s))`` decides it (a NaN becomes 1.0), written
+    out without the builtins' calls: the truth estimator and the plant's log run it every
+    step, and :data:`euler_kernel` compiles this very source for the kernels."""
     w, x, y, z = q
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    s = 2.0 * (w * y - z * x)
+    s = s if s < 1.0 else 1.0
+    pitch = math.asin(s if s > -1.0 else -1.0)
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return (roll, pitch, yaw)
+
+
+euler_kernel = kernel(euler_from_quaternion)  # the same, compiled, for kernels that call it
 
 
 def rotate(q: Sequence[float], v: Sequence[float]) -> Vector3:

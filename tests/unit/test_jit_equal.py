@@ -23,10 +23,14 @@ from autopilot.navigation.setpoint import Setpoint
 from autopilot.navigation.trajectory import SampledTrajectory
 from plant.build import build_plant
 from plant.disturbances import Zhao2020Disturbance
-from plant.model import _euler
 from plant.sensors import body_frame
 from sitl.common.airframe import load_vehicle
-from sitl.common.frames import euler_from_quaternion, quaternion_from_euler, rotate_inverse
+from sitl.common.frames import (
+    euler_from_quaternion,
+    euler_kernel,
+    quaternion_from_euler,
+    rotate_inverse,
+)
 from sitl.common.jit import hypot
 from sitl.common.samples import ActuatorCommand
 from sitl.common.scenario import load_scenario
@@ -159,7 +163,7 @@ def test_the_log_row_euler_angles_are_euler_from_quaternion() -> None:
     for i in range(20_000):
         q = special[i] if i < len(special) else quaternion_from_euler(
             rng.uniform(-4, 4), rng.uniform(-2, 2), rng.uniform(-4, 4))
-        assert _bits(_euler(q)) == _bits(euler_from_quaternion(q)), q
+        assert _bits(euler_kernel(q)) == _bits(euler_from_quaternion(q)), q
 
 
 def test_zhao2020_kernel_is_the_section_41_formula() -> None:

@@ -254,8 +254,16 @@ def test_battery_drain_and_rotor_power_are_the_old_formulas() -> None:
 # --- the truth estimator and the flight stack's results ---------------------------------------
 
 
-def test_truth_euler_is_the_frames_conversion_bit_for_bit() -> None:
-    from autopilot.estimation.truth import euler_of
+def _euler_with_builtins(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
+    """The Euler conversion as it was written before its clamp lost the builtins' calls."""
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return (roll, pitch, yaw)
+
+
+def test_the_euler_conversion_is_the_one_with_builtins_bit_for_bit() -> None:
     from sitl.common.frames import euler_from_quaternion, quaternion_from_euler
 
     rng = random.Random(19)
@@ -267,7 +275,7 @@ def test_truth_euler_is_the_frames_conversion_bit_for_bit() -> None:
     half = math.sqrt(0.5)
     quaternions += [(half, 0.0, half, 0.0), (half, 0.0, -half, 0.0)]  # pitch +-90 deg
     for q in quaternions:
-        assert bits(euler_of(q)) == bits(euler_from_quaternion(q)), q  # type: ignore[arg-type]
+        assert bits(euler_from_quaternion(q)) == bits(_euler_with_builtins(q)), q  # type: ignore
 
 
 def test_step_results_are_the_named_tuples() -> None:
