@@ -102,6 +102,13 @@ class FlightStack:
                                 (time_usec, self.model.command_of(speeds), armed, True))
         return tuple.__new__(StepResult, (command, signals))
 
+    def prepare(self, time_usec: int) -> None:
+        """Between two steps, work for the step at ``time_usec`` that needs no sensor data (the
+        setpoint of a trajectory file, :meth:`Commander.prepare`); the step is the same with or
+        without it, only sooner. The autopilot process calls it once it has answered a step,
+        while the plant integrates the next."""
+        self.commander.prepare(time_usec * 1e-6)
+
     def _no_estimate(self, time_usec: int) -> StepResult:
         """No state to fly on: answer with the rotors stopped, and say why (once per reason)."""
         reason = self.estimator.status.reason or "no estimate"

@@ -53,6 +53,8 @@ HEARTBEAT_PERIOD_S = 1.0  # at least this often by the wall clock (simulators re
 HEARTBEAT_PERIOD_USEC = 1_000_000  # and once per simulated second, inside the reply
 JOIN_WAIT_S = 0.3  # before answering a first step past t = 0 without the plant's ACCEPTED
 GCS_TICK = 0.01  # s of wall time between telemetry/protocol ticks
+STATUSTEXT_ID = mavlink.MAVLINK_MSG_ID_STATUSTEXT
+COMMAND_ACK_ID = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
 BEHIND_WARNING_USEC = 50_000  # say so once when this much simulated time was waiting
 # A receive that returns within this wall time found its datagram waiting (a wait for the
 # plant's next step lasts the plant's whole step, tens of microseconds at least).
@@ -243,14 +245,16 @@ class Autopilot:
         oldest_new_usec: int | None = None
         if self._offset is None:
             self._fix_clock(received)
+        frames = self.frames
         for msg in received:
-            if msg.msg_id == mavlink.MAVLINK_MSG_ID_STATUSTEXT:
+            msg_id = msg.msg_id
+            if msg_id == STATUSTEXT_ID:
                 self._plant_notice(to_pymavlink(msg))
                 continue
-            if msg.msg_id == mavlink.MAVLINK_MSG_ID_COMMAND_ACK:
+            if msg_id == COMMAND_ACK_ID:
                 self._truth_answer(to_pymavlink(msg))
                 continue
-            imu = self.frames.add(msg)
+            imu = frames.add(msg)
             if imu is None:
                 continue
             self.last_sensor_wall = time.monotonic()
@@ -272,7 +276,7 @@ class Autopilot:
         if newest is not None:  # its frame is made now: a fix from a dropped step goes with it
             if oldest_new_usec is not None and oldest_new_usec != newest.time_usec:
                 self._note_backlog(newest.time_usec - oldest_new_usec)
-            self._on_step(self.frames.frame(newest))
+            self._on_step(frames.frame(newest))
         elif self._pending is not None:
             self._on_step(self.frames.frame(self._pending))
 
@@ -330,7 +334,7 @@ class Autopilot:
             self.stack.commander.events.warning(f"Falling behind simulator by {lag_ms:.0f} ms")
 
     def _on_step(self, frame: SensorFrame) -> None:
-        time_usec = frame.time_usec
+        time_usec = frame.imu.time_usec
         result = self.stack.step(frame)
         if result is None:  # this step's state has not arrived (yet): wait, the plant re-sends
             self._pending = frame.imu
@@ -348,7 +352,9 @@ class Autopilot:
         else:
             self.link.send(reply)
         # the rest waits for nothing: done while the plant steps
-        self._last_answered = time_usec
+        previous, self._last_answered = self._last_answered, time_usec
         self.cache.store(time_usec, reply)
         if self.log and result.signals is not None:
             self.log.append((time_usec * 1e-6, *result.signals))
+        if previous >= 0:  # the next step comes as far on (in lockstep always)
+            self.stack.prepare(2 * time_usec - previous)

@@ -56,11 +56,15 @@ _MOCAP_TAIL = struct.pack("<21f", *_NAN_COVARIANCE)
 _CONTROLS_HEAD = struct.Struct("<QQ4f")  # time, flags, controls 1-4 ...
 _CONTROLS_TAIL = struct.Struct("<12fB")  # ... controls 5-16 (zero), mode
 _F32 = struct.Struct("<f")
-# The leading fields a decoder reads, unpacked alone when the payload holds them all (MAVLink 2
-# cuts trailing zeros; a shorter payload takes the whole-message path through ``fields``).
+# The leading fields a decoder reads, unpacked alone (MAVLink 2 cuts a payload's trailing zeros:
+# a payload shorter than them is padded with its zeros first).
 _IMU_HEAD = struct.Struct("<Q13fI")  # HIL_SENSOR up to fields_updated (the id extension after)
 _ACTUATORS_MODE_AT = 80  # offset of ``mode`` (after time, flags and 16 controls)
 _TIME = struct.Struct("<Q")
+# The per-step samples are built with tuple.__new__(Type, fields): a named tuple's own __new__
+# is a Python call around it, as much again (about 0.1 us a sample on this path).
+_new = tuple.__new__
+_NO_ACCELERATION = (0.0, 0.0, 0.0)  # TruthSample's default (ODOMETRY carries none)
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # 128, in HIL_ACTUATOR_CONTROLS.mode and base_mode
 LOCKSTEP = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 
@@ -73,11 +77,12 @@ def encode_imu(s: ImuSample, offset_usec: int = 0) -> bytes:
 
 
 def decode_imu(payload: bytes, offset_usec: int = 0) -> ImuSample:
+    if len(payload) < _IMU_HEAD.size:  # fields_updated's high bytes are zero and cut, mostly
+        payload = payload.ljust(_IMU_HEAD.size, b"\0")
     (t, xa, ya, za, xg, yg, zg, xm, ym, zm, pressure, _, altitude, temperature,
-     updated) = (_IMU_HEAD.unpack_from(payload) if len(payload) >= _IMU_HEAD.size
-                 else fields(HIL_SENSOR, payload)[:15])
-    return ImuSample(t - offset_usec, flip((xa, ya, za)), flip((xg, yg, zg)), flip((xm, ym, zm)),
-                     pressure, altitude, temperature, updated)
+     updated) = _IMU_HEAD.unpack_from(payload)
+    return _new(ImuSample, (t - offset_usec, flip((xa, ya, za)), flip((xg, yg, zg)),
+                            flip((xm, ym, zm)), pressure, altitude, temperature, updated))
 
 
 def encode_odometry(s: TruthSample, offset_usec: int = 0) -> bytes:
@@ -88,10 +93,11 @@ def encode_odometry(s: TruthSample, offset_usec: int = 0) -> bytes:
 
 
 def decode_odometry(payload: bytes, offset_usec: int = 0) -> TruthSample:
-    f = (_ODOMETRY_HEAD.unpack_from(payload) if len(payload) >= _ODOMETRY_HEAD.size
-         else fields(ODOMETRY, payload))
-    return TruthSample(f[0] - offset_usec, flip(f[1:4]), flip(f[8:11]), flip_quaternion(f[4:8]),
-                       flip(f[11:14]))
+    if len(payload) < _ODOMETRY_HEAD.size:
+        payload = payload.ljust(_ODOMETRY_HEAD.size, b"\0")
+    f = _ODOMETRY_HEAD.unpack_from(payload)
+    return _new(TruthSample, (f[0] - offset_usec, flip(f[1:4]), flip(f[8:11]),
+                              flip_quaternion(f[4:8]), flip(f[11:14]), _NO_ACCELERATION))
 
 
 def _clamp_int16(value: float) -> int:
@@ -165,13 +171,12 @@ def encode_actuators(c: ActuatorCommand, offset_usec: int = 0) -> bytes:
 
 
 def decode_actuators(payload: bytes, offset_usec: int = 0) -> ActuatorCommand:
-    if len(payload) >= _CONTROLS_HEAD.size:
-        t, flags, f1, f2, f3, f4 = _CONTROLS_HEAD.unpack_from(payload)
-        mode = payload[_ACTUATORS_MODE_AT] if len(payload) > _ACTUATORS_MODE_AT else 0
-    else:
-        t, flags, f1, f2, f3, f4, *_, mode = fields(HIL_ACTUATOR_CONTROLS, payload)
-    return ActuatorCommand(t - offset_usec, (f1, f2, f3, f4), bool(mode & ARMED),
-                           bool(flags & LOCKSTEP))
+    mode = payload[_ACTUATORS_MODE_AT] if len(payload) > _ACTUATORS_MODE_AT else 0
+    if len(payload) < _CONTROLS_HEAD.size:
+        payload = payload.ljust(_CONTROLS_HEAD.size, b"\0")
+    t, flags, f1, f2, f3, f4 = _CONTROLS_HEAD.unpack_from(payload)
+    return _new(ActuatorCommand, (t - offset_usec, (f1, f2, f3, f4), bool(mode & ARMED),
+                                  bool(flags & LOCKSTEP)))
 
 
 def actuators_time(payload: bytes) -> int:
@@ -273,7 +278,7 @@ class FrameAssembler:
             mocap = None
         else:
             self._mocap_delivered = mocap.time_usec
-        return SensorFrame(imu, gps, truth, mocap)
+        return _new(SensorFrame, (imu, gps, truth, mocap))
 
 
 # --- what the far side decodes, without packing ------------------------------------------------

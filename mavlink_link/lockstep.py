@@ -90,10 +90,6 @@ def _no_stop() -> None:
     return None
 
 
-def _nothing() -> None:
-    return None
-
-
 @dataclass
 class TruthStreams:
     """Which ground-truth messages go to the autopilot, and how often [us between two; None:
@@ -135,7 +131,7 @@ class RemoteAutopilot:
                  first_answer_timeout: float = 60.0, tlog: TlogWriter | None = None,
                  failsafe: tuple[float, float, float, float] | None = None,
                  failsafe_after: float = 0.5, check_stop: StopCheck = _no_stop,
-                 while_waiting: Callable[[], None] = _nothing,
+                 while_waiting: Callable[[], None] | None = None,
                  truth: TruthStreams | None = None, offset_usec: int = 0) -> None:
         self.link = link
         self.dt_usec = dt_usec
@@ -184,7 +180,7 @@ class RemoteAutopilot:
             self._from_peer(message, mid_flight=False)
 
     def exchange(self, frame: SensorFrame) -> ActuatorCommand:
-        self._now_usec = t_usec = frame.time_usec
+        self._now_usec = t_usec = frame.imu.time_usec
         if not self._greeted:  # before the first step: a restarted process never hears it
             self._greeted = True
             self._send_text(f"{ACCEPTED}: flight starts at t={t_usec * 1e-6:.3f} s",
@@ -194,7 +190,8 @@ class RemoteAutopilot:
             self.tlog.write(t_usec, frames)
         datagram = b"".join(frames)
         self.link.send(datagram)
-        self.while_waiting()
+        if self.while_waiting is not None:  # work of this process's own, in the wait
+            self.while_waiting()
         if not self.lockstep:
             command = self._free_run_wait(t_usec)
         elif not self.locked:
@@ -242,7 +239,6 @@ class RemoteAutopilot:
         """This step's answer, re-sending the step every ``resend_timeout``; after ``limit``
         seconds ``on_limit`` raises or gives the command to fly instead."""
         link, timeout = self.link, self.resend_timeout
-        wire_t = t_usec + self.offset_usec
         started = last_sent = time.monotonic()
         while True:
             messages = link.receive(timeout)
@@ -250,10 +246,14 @@ class RemoteAutopilot:
                 for m in messages:
                     if m.msg_id != HIL_ACTUATOR_CONTROLS.id:
                         self._from_peer(m)
-                    elif actuators_time(m.payload) == wire_t:
-                        return self._flown(t_usec, m)
-                    else:
-                        self.stats.stale_replies += 1
+                        continue
+                    command = decode_actuators(m.payload, self.offset_usec)
+                    if command.time_usec == t_usec:
+                        self.stats.steps += 1
+                        if self.tlog:
+                            self.tlog.write(t_usec, [m.raw])
+                        return command
+                    self.stats.stale_replies += 1
             now = time.monotonic()
             if now - last_sent >= timeout:
                 self.check_stop()
@@ -264,12 +264,6 @@ class RemoteAutopilot:
                 link.send(datagram)
                 self.stats.resends += 1
                 last_sent = now
-
-    def _flown(self, t_usec: int, message: Received) -> ActuatorCommand:
-        self.stats.steps += 1
-        if self.tlog:
-            self.tlog.write(t_usec, [message.raw])
-        return decode_actuators(message.payload, self.offset_usec)
 
     def _give_up(self, t_usec: int) -> ActuatorCommand | None:
         raise LinkTimeout(f"no HIL_ACTUATOR_CONTROLS for t={t_usec} us within "

@@ -154,13 +154,14 @@ class UdpLink(Link):
     def receive(self, timeout: float) -> list[Received] | None:
         deadline = None
         while True:
+            limit = self._timeout
+            flags = 0 if timeout == limit.current and timeout > 0 else limit.flags(timeout)
             try:
                 if self.connected:
-                    data = self.sock.recv(MAX_DATAGRAM, self._timeout.flags(timeout))
+                    data = self.sock.recv(MAX_DATAGRAM, flags)
                     address = self.peer
                 else:
-                    data, address = self.sock.recvfrom(MAX_DATAGRAM,
-                                                       self._timeout.flags(timeout))
+                    data, address = self.sock.recvfrom(MAX_DATAGRAM, flags)
             except (BlockingIOError, TimeoutError):
                 return None
             except ConnectionRefusedError:  # an earlier datagram found nobody there

@@ -34,6 +34,7 @@ SIGNATURE_LEN = 13
 IFLAG_SIGNED = 0x01
 _CRC = struct.Struct("<H")
 _MAGIC_V2_BYTE = bytes((MAGIC_V2,))
+_new = tuple.__new__
 _CRC_EXTRA = {msg_id: cls.crc_extra for msg_id, cls in mavlink.mavlink_map.items()}
 _EXTRA_BYTE = {msg_id: bytes((extra,)) for msg_id, extra in _CRC_EXTRA.items()}
 
@@ -141,8 +142,8 @@ def _frame_at(data: bytes, i: int) -> tuple[Received | None, int]:
     if mcrf4xx(extra, mcrf4xx(whole[1:crc_in_whole], 0xFFFF)) != \
             whole[crc_in_whole] | whole[crc_in_whole + 1] << 8:
         return None, i + 1
-    return Received(msg_id, system_id, component_id, seq, whole[start - i:crc_in_whole],
-                    whole), end
+    return _new(Received, (msg_id, system_id, component_id, seq,  # a named tuple's __new__
+                           whole[start - i:crc_in_whole], whole)), end  # costs as much again
 
 
 def parse_datagram(data: bytes) -> tuple[list[Received], bool]:

@@ -175,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
             give_up_after=args.give_up_after, first_answer_wait=args.first_answer_wait,
             tlog=tlog, failsafe=_descent(plant) if args.failsafe == "descend" else None,
             failsafe_after=args.failsafe_after, check_stop=stop.check,
-            while_waiting=log.format_pending if log else _nothing,
+            while_waiting=log.format_pending if log else None,
             truth=TruthStreams(allowed=plant.send_truth),
             offset_usec=epoch_offset_usec() if args.epoch_clock else 0)
         autopilot.greet(greeting)
@@ -207,16 +207,12 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _nothing() -> None:
-    return None
-
-
 def _summary(plant: QuadrotorPlant, autopilot: RemoteAutopilot, stats: SimulationStats) -> None:
     """One line on stderr: how the flight ended, its speed, and everything the link counted."""
     link = autopilot.stats
     how = "done" if stats.stopped_by is None else (
         f"stopped by signal {stats.stopped_by} at t = {plant.time_usec * 1e-6:.3f} s")
-    line = (f"plant: {how}, {stats.steps} steps in {stats.wall_time:.2f} s wall "
+    line = (f"plant: {how}, {stats.steps} steps in {stats.wall_time:.3f} s wall "
             f"({stats.real_time_factor(plant.dt_usec):.1f}x real time), "
             f"{link.resends} re-sends, {link.stale_replies} stale, "
             f"{autopilot.link.stats.bad_datagrams} bad datagrams, "

@@ -223,8 +223,9 @@ class QuadrotorPlant:
         x, y, z, vx, vy, vz, qw, qx, qy, qz, p, q, r = s
         position, velocity, attitude, rate = (x, y, z), (vx, vy, vz), (qw, qx, qy, qz), (p, q, r)
         acceleration = self._acceleration
-        truth = TruthSample(t_usec, position, velocity, attitude, rate,
-                            acceleration) if self.send_truth else None
+        # the samples built by tuple.__new__: a named tuple's own __new__ costs as much again
+        truth = tuple.__new__(TruthSample, (t_usec, position, velocity, attitude, rate,
+                                            acceleration)) if self.send_truth else None
         gps = self.gps.fix(k, t_usec, position, velocity)
         mocap = self.mocap.pose(k, t_usec, position, attitude) if self.mocap is not None \
             else None
@@ -234,7 +235,7 @@ class QuadrotorPlant:
         else:  # the first step, on the ground, a touchdown
             specific_force, field = imu_truth(s, acceleration, self.vehicle.gravity)
         imu = self.imu.sample(k, t_usec, specific_force, rate, field, z)
-        return SensorFrame(imu, gps, truth, mocap)
+        return tuple.__new__(SensorFrame, (imu, gps, truth, mocap))
 
     def apply(self, command: ActuatorCommand) -> None:
         """Drive the rotors by the command ``command_delay_steps`` steps old (none yet: stopped):

@@ -170,9 +170,9 @@ class Imu:
         height z above home) with each sensor's errors, for the sensors due at k."""
         if self._exact:
             altitude = self.home.alt_m + z
-            return ImuSample(time_usec, specific_force, angular_rate, field,
-                             isa_pressure_hpa(altitude), altitude, isa_temperature_c(altitude),
-                             SENSOR_ALL)
+            return tuple.__new__(ImuSample, (  # a named tuple's own __new__ costs as much again
+                time_usec, specific_force, angular_rate, field, isa_pressure_hpa(altitude),
+                altitude, isa_temperature_c(altitude), SENSOR_ALL))
         f, w, m, b = self._last
         ea, eg, em, eb = self.every
         bits = 0

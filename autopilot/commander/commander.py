@@ -129,6 +129,8 @@ class Commander:
         self.t = 0.0
         self._active: _Active | None = None
         self._sampled: tuple[_Active, float, Setpoint] | None = None  # setpoint() of a tick
+        # a tick's setpoint sampled before the tick (prepare): source, t, its start, setpoint
+        self._ahead: tuple[_Active, float, float, Setpoint] | None = None
         self._armed_at = 0.0
         self._flown_since_arming = False
         self._last_offboard = -math.inf
@@ -163,9 +165,24 @@ class Commander:
         a = self._active
         if a is None:
             return self._hold_here()
-        if self._sampled is None or self._sampled[0] is not a or self._sampled[1] != self.t:
-            self._sampled = (a, self.t, a.trajectory.sample(self.t - a.start))
+        t = self.t
+        if self._sampled is None or self._sampled[0] is not a or self._sampled[1] != t:
+            ahead = self._ahead
+            if ahead is not None and ahead[0] is a and ahead[1] == t and ahead[2] == a.start:
+                self._sampled = (a, t, ahead[3])
+            else:
+                self._sampled = (a, t, a.trajectory.sample(t - a.start))
         return self._sampled[2]
+
+    def prepare(self, t: float) -> None:
+        """Sample the setpoint of a coming tick at ``t`` now, between ticks (the autopilot
+        process does it while the plant steps), if the active source's ``sample`` depends on
+        its time alone (``pure``: a trajectory file's spline): :meth:`setpoint` at that tick
+        takes it when the plan is still the same source from the same start, which makes it
+        the very setpoint it would sample, and samples afresh otherwise."""
+        a = self._active
+        if a is not None and getattr(a.trajectory, "pure", False):
+            self._ahead = (a, t, a.start, a.trajectory.sample(t - a.start))
 
     # --- per tick ---------------------------------------------------------------------------
 

@@ -2,6 +2,8 @@
 
 A setpoint source (a trajectory file, a waypoint plan, a reference filter following a target)
 is anything with ``duration`` and ``sample(t) -> Setpoint``, ``t`` in seconds from its start.
+A source whose ``sample`` depends on ``t`` alone (no state that a call changes) may say so with
+``pure = True``; the commander then samples it ahead of a tick (``Commander.prepare``).
 Example, a hover at 2 m that turns slowly::
 
     class SlowTurn:
