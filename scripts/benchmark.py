@@ -28,7 +28,9 @@ Steps/s counts physics steps per wall second; the real-time factor is simulated 
 wall second. Each mode runs ``--runs`` times; the summary gives medians and ranges, the
 machine, and a Markdown table for the README::
 
-    python scripts/benchmark.py [--runs 5] [--duration 10] [--long]
+    python scripts/benchmark.py [--runs 5] [--duration 10] [--long] [--load 2]
+
+``--load N`` runs everything beside N processes spinning in pure Python: a loaded machine.
 """
 
 from __future__ import annotations
@@ -44,7 +46,8 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -342,10 +345,30 @@ def main(argv: list[str] | None = None) -> int:
                    help="also fly one hour of simulated time and print the RSS at start and end")
     p.add_argument("--skip", default="", help="comma-separated modes to leave out: "
                    "in-process, codec, scale")
+    p.add_argument("--load", type=int, default=0, metavar="N",
+                   help="a loaded machine: N busy processes spin throughout (default 0)")
     args = p.parse_args(argv)
-    if args.runs < 1 or not args.duration > 0:
-        print("benchmark: --runs must be >= 1 and --duration > 0", file=sys.stderr)
+    if args.runs < 1 or not args.duration > 0 or not 0 <= args.load <= 64:
+        print("benchmark: --runs must be >= 1, --duration > 0 and --load in 0..64",
+              file=sys.stderr)
         return 2
+    with busy_processes(args.load):
+        return _run(args)
+
+
+@contextmanager
+def busy_processes(count: int) -> Iterator[None]:
+    """``count`` processes spinning in pure Python (a loaded machine) while the block runs."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(count)]
+    try:
+        yield
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+
+
+def _run(args: argparse.Namespace) -> int:
     skip = set(filter(None, args.skip.split(",")))
     scenario = load_scenario(args.scenario)
     dt = 1.0 / scenario.physics_rate_hz
@@ -373,8 +396,9 @@ def main(argv: list[str] | None = None) -> int:
         modes.append(("In-process + link codec, no sockets", lambda: run_in_process_codec(
             scenario, args.duration)))
     print(f"benchmark: {scenario.name}, {args.duration:g} s at {scenario.physics_rate_hz:g} Hz, "
-          f"{args.runs} runs per mode; datagrams {sizes[0]} B out, {sizes[1]} B back\n"
-          f"machine: {machine()}", flush=True)
+          f"{args.runs} runs per mode; datagrams {sizes[0]} B out, {sizes[1]} B back"
+          + (f"; loaded: {args.load} busy processes" if args.load else "")
+          + f"\nmachine: {machine()}", flush=True)
     summaries = []
     for title, run in modes:
         samples = []

@@ -29,13 +29,11 @@ call their kernels once, so that loading or compiling
 them happens before the first step, not while a free-running plant's clock runs.
 
 What it costs at start-up, per process that flies (``scripts/benchmark.py``'s in-process
-section, 2-vCPU AMD EPYC, Python 3.11, numba 0.68; quiet / loaded machine): importing numba
-0.15 / 0.28 s, loading the cached kernels 0.11 / 0.20 s, so 0.56 / 1.01 s from the
-interpreter's start to the first step against 0.35 / 0.70 s with ``SITL_JIT=0``. The first-ever
-compile, once per change of the kernel sources, takes 3.2 / 6.2 s (3.9 s at load 2.5 since the
-plant's physics step, disturbance and log row are one kernel each). In exchange a step of the
-in-process loop costs 15.6 instead of 47.9 us (load 2.5; 21.9 instead of 49.4 us quiet before
-that), so the JIT pays for itself after about 7 simulated seconds at 1 kHz; it is on by
+section, 2-vCPU AMD EPYC, Python 3.11, numba 0.68; idle / loaded with ``--load 2``): importing
+numba 0.13 / 0.18 s, so 0.38 / 0.51 s from the interpreter's start to the first step against
+0.17 / 0.22 s with ``SITL_JIT=0``. The first-ever compile, once per change of the kernel
+sources, takes 5.4 s (idle). In exchange a step of the in-process loop costs 8.4 instead of
+51.4 us (idle), so the JIT pays for itself after about 5 simulated seconds at 1 kHz; it is on by
 default.
 
 The compiled kernels are cached in ``__pycache__/kernels-<hash>`` next to this file, the hash
