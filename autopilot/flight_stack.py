@@ -55,6 +55,7 @@ class FlightStack:
         self.steps = 0
         self.failsafe: str | None = None  # why the estimator failsafe fired (None: it did not)
         self._last_step_usec = -1
+        self._unsettled: tuple[tuple[float, ...], bool, int] | None = None  # answered, to settle
         self._said: str | None = None  # the last "no estimate" reason told
         commander.preflight_checks.append(self._estimator_check)
 
@@ -64,7 +65,16 @@ class FlightStack:
         return ("t", *self.controller.signal_names, *self.estimator.signal_names)
 
     def step(self, frame: SensorFrame) -> StepResult:
-        """One control tick at the frame's time (rotors stopped while there is no estimate)."""
+        """One control tick at the frame's time (rotors stopped while there is no estimate):
+        :meth:`answer`, then :meth:`settle`."""
+        result = self.answer(frame)
+        self.settle()
+        return result
+
+    def answer(self, frame: SensorFrame) -> StepResult:
+        """The part of a tick the actuator command needs. The autopilot process sends the
+        command, then calls :meth:`settle` (while the plant steps); anything else calls
+        :meth:`step`, which does both."""
         imu, gps = frame.imu, frame.gps
         if gps is not None:
             self.gps = gps
@@ -89,11 +99,7 @@ class FlightStack:
             signals = controller_signals + self.estimator.signals()
         self.state, self.time = state, t
         armed = commander.armed
-        self.rotor_fraction = rotor_fraction = sum(speeds) / 4
-        if self._last_step_usec >= 0:
-            power = rotor_power(rotor_fraction, armed)
-            self.battery.update(power, (time_usec - self._last_step_usec) * 1e-6)
-        self._last_step_usec = time_usec
+        self._unsettled = (speeds, armed, time_usec)
         self.steps += 1
         # ActuatorCommand(time_usec, fractions, armed) (lockstep: its default, True) and
         # StepResult(command, signals), built as the tuples they are (a named tuple's __new__
@@ -101,6 +107,19 @@ class FlightStack:
         command = tuple.__new__(ActuatorCommand,
                                 (time_usec, self.model.command_of(speeds), armed, True))
         return tuple.__new__(StepResult, (command, signals))
+
+    def settle(self) -> None:
+        """The rest of the tick :meth:`answer` flew, which no command waits for: the throttle
+        (telemetry) and the battery's drain over the step, before the next tick reads them."""
+        if self._unsettled is None:
+            return
+        speeds, armed, time_usec = self._unsettled
+        self._unsettled = None
+        self.rotor_fraction = rotor_fraction = sum(speeds) / 4
+        if self._last_step_usec >= 0:
+            power = rotor_power(rotor_fraction, armed)
+            self.battery.update(power, (time_usec - self._last_step_usec) * 1e-6)
+        self._last_step_usec = time_usec
 
     def prepare(self, time_usec: int) -> None:
         """Between two steps, work for the step at ``time_usec`` that needs no sensor data (the

@@ -262,9 +262,8 @@ class Autopilot:
             if not self._may_join():
                 self._joining = imu  # answered once the wait is over (see the run loop)
                 continue
-            cached = self.cache.lookup(t)
-            if cached is not None:
-                self.link.send(cached)
+            if t == self.cache.time_usec:  # a repeat: its answer again, not a second tick
+                self.link.send(self.cache.lookup(t))  # type: ignore[arg-type]
             elif t <= self._last_answered:
                 self.ignored_old += 1
             elif newest is None or t > newest.time_usec:
@@ -294,7 +293,7 @@ class Autopilot:
         with an earlier process of ours, which refuses this one as soon as it hears our BOOT
         heartbeat, so wait JOIN_WAIT_S for that before joining (a simulator of another make,
         stamping its own clock, is then flown: it re-sends the step in lockstep)."""
-        if self.steps or self._accepted or self._offset == 0:
+        if self._accepted or self.stack.steps or self._offset == 0:
             return True
         now = time.monotonic()
         if self._join_wait_from is None:
@@ -335,7 +334,7 @@ class Autopilot:
 
     def _on_step(self, frame: SensorFrame) -> None:
         time_usec = frame.imu.time_usec
-        result = self.stack.step(frame)
+        result = self.stack.answer(frame)  # settled once the answer is sent
         if result is None:  # this step's state has not arrived (yet): wait, the plant re-sends
             self._pending = frame.imu
             return
@@ -352,6 +351,7 @@ class Autopilot:
         else:
             self.link.send(reply)
         # the rest waits for nothing: done while the plant steps
+        self.stack.settle()
         previous, self._last_answered = self._last_answered, time_usec
         self.cache.store(time_usec, reply)
         if self.log and result.signals is not None:

@@ -19,7 +19,7 @@ from plant.sensors import Gps, Imu, Mocap, SensorProfile, imu_truth
 from plant.wind import Wind
 from sitl.common.airframe import ROTOR_SPEED_FRACTION, VehicleParams, wrench_kernel
 from sitl.common.frames import Home, Vector3, euler_from_quaternion, euler_kernel
-from sitl.common.jit import kernel
+from sitl.common.jit import entry_point, kernel
 from sitl.common.samples import ActuatorCommand, SensorFrame, TruthSample
 
 PLANT_COLUMNS = tuple(
@@ -181,6 +181,7 @@ class QuadrotorPlant:
         # physics step (zhao2020_flight_step) rather than in apply (None: any other, or wind).
         self._zhao2020 = disturbance.parameters if isinstance(
             disturbance, Zhao2020Disturbance) and wind is None else None
+        self._zhao2020_step = zhao2020_flight_step  # its entry point once warmed up
         self._delay = vehicle.command_delay_steps
         self._instant_motors = vehicle.motor_time_constant == 0.0
         self._speed_command = vehicle.command == ROTOR_SPEED_FRACTION
@@ -200,8 +201,10 @@ class QuadrotorPlant:
         flight_step(s, dt, self.body.body, v.rotor_model, STOPPED, STOPPED, v.motor_time_constant,
                     e, e, e)
         if self._zhao2020 is not None:
-            zhao2020_flight_step(s, 0, dt, self.body.body, v.rotor_model, STOPPED, STOPPED,
-                                 v.motor_time_constant, self._zhao2020)
+            example = (s, 0, dt, self.body.body, v.rotor_model, STOPPED, STOPPED,
+                       v.motor_time_constant, self._zhao2020)
+            zhao2020_flight_step(*example)
+            self._zhao2020_step = entry_point(zhao2020_flight_step, *example)
             zhao2020_log_row(s, 0.0, STOPPED, v.rotor_model, self._zhao2020)
         imu_truth(s, self._acceleration, v.gravity)
         wrench_kernel(*STOPPED, v.rotor_model)
@@ -263,9 +266,12 @@ class QuadrotorPlant:
         if not (isfinite(f1) and isfinite(f2) and isfinite(f3) and isfinite(f4)):
             self.rejected_commands += 1
             return
-        if self._speed_command:  # VehicleParams.commanded_speed, written out
-            w = self._omega_max
-            self._omega_command = (_unit(f1) * w, _unit(f2) * w, _unit(f3) * w, _unit(f4) * w)
+        if self._speed_command:  # VehicleParams.commanded_speed, written out: each fraction
+            w = self._omega_max  # min(max(f, 0.0), 1.0) as the builtins decide it (-0.0 stays)
+            self._omega_command = ((0.0 if f1 < 0.0 else 1.0 if f1 > 1.0 else f1) * w,
+                                   (0.0 if f2 < 0.0 else 1.0 if f2 > 1.0 else f2) * w,
+                                   (0.0 if f3 < 0.0 else 1.0 if f3 > 1.0 else f3) * w,
+                                   (0.0 if f4 < 0.0 else 1.0 if f4 > 1.0 else f4) * w)
             return
         speed = self.vehicle.commanded_speed
         self._omega_command = (speed(f1), speed(f2), speed(f3), speed(f4))
@@ -284,9 +290,12 @@ class QuadrotorPlant:
         else:
             before = body.s
             if self._zhao2020 is not None:
-                s1, acceleration, o1, specific_force, field = zhao2020_flight_step(
-                    before, self._t_usec, dt, body.body, v.rotor_model, command, now,
-                    v.motor_time_constant, self._zhao2020)
+                args = (before, self._t_usec, dt, body.body, v.rotor_model, command, now,
+                        v.motor_time_constant, self._zhao2020)
+                try:  # the compiled step without type dispatch (jit.entry_point)
+                    s1, acceleration, o1, specific_force, field = self._zhao2020_step(*args)
+                except TypeError:  # an argument of another type: the dispatcher takes it
+                    s1, acceleration, o1, specific_force, field = zhao2020_flight_step(*args)
             else:
                 e0, eh, e1 = self._external or self._externals(self._t_usec)
                 s1, acceleration, o1, specific_force, field = flight_step(
@@ -327,8 +336,3 @@ class QuadrotorPlant:
         dt = self._dt
         t = t_usec * 1e-6
         return (self._external_at(t), self._external_at(t + dt / 2), self._external_at(t + dt))
-
-
-def _unit(f: float) -> float:
-    """``min(max(f, 0.0), 1.0)``, the same value (a -0.0 stays -0.0) for less."""
-    return 0.0 if f < 0.0 else (1.0 if f > 1.0 else f)

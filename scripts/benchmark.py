@@ -16,7 +16,8 @@ controller, 1 kHz physics) through the one simulation loop, ``sitl.simulate.simu
 * **floor** - two bare Python processes trading one datagram per step of the pair's sizes
   (the step's sensor datagram one way, the actuator reply the other), blocking ``recv`` on
   both sides: what a two-process lockstep costs with no simulation at all, measured in the
-  same run.
+  same run. The floor's two processes and the pair's run one on each of two CPUs (pinned), so
+  they are compared alike; the floor with both on one CPU is printed beside it, not used.
 
 Besides: each process's start-up (spawn to ready for its first step: the plant serving its
 port, the autopilot's first HEARTBEAT at the plant), and the aggregate steps/s of 1, 2 and 4
@@ -154,16 +155,28 @@ class PairRun:
     # RSS a second after the first step, half-way and at the end [MiB]
 
 
+def two_cpus() -> tuple[int | None, int | None]:
+    """Where the two processes of a pair or of the floor run: one CPU each (the first two this
+    process may use), or anywhere on a single-CPU machine. Pinned, the floor is one number:
+    unpinned, the scheduler sometimes puts both bare processes on one CPU, where a datagram's
+    wake-up costs a third as much on this VM, and the floor's median jumps from about 72,000 to
+    150,000 steps/s from one run to the next."""
+    cpus = sorted(os.sched_getaffinity(0))
+    return (cpus[0], cpus[1]) if len(cpus) >= 2 else (None, None)
+
+
 def start_pair(scenario: Path, duration: float, extra: list[str] | None = None,
-               rss_every: float = 0.0, cpu: int | None = None) -> tuple[Watched, Watched]:
-    """The plant, then (once it serves) the autopilot, on a free port."""
+               rss_every: float = 0.0,
+               cpus: tuple[int | None, int | None] = (None, None)) -> tuple[Watched, Watched]:
+    """The plant (on ``cpus[0]``), then once it serves the autopilot (on ``cpus[1]``), on a
+    free port."""
     port = free_port()
     plant = Watched([sys.executable, "-m", "plant", str(scenario), "--port", str(port),
-                     "--duration", repr(duration), *(extra or [])], rss_every, cpu)
+                     "--duration", repr(duration), *(extra or [])], rss_every, cpus[0])
     plant.wait_for("plant: serving", 60)
     autopilot = Watched([sys.executable, "-m", "autopilot", str(scenario), "--no-gcs",
                          "--estimator", ESTIMATOR, "--plant", f"127.0.0.1:{port}",
-                         "--idle-exit", "5"], rss_every, cpu)
+                         "--idle-exit", "5"], rss_every, cpus[1])
     return plant, autopilot
 
 
@@ -183,7 +196,7 @@ def finish_pair(plant: Watched, autopilot: Watched, duration: float) -> Sample:
 def run_pair(scenario: Path, duration: float, extra: list[str] | None = None,
              rss_every: float = 0.0) -> PairRun:
     """Both processes in lockstep; the plant times its own loop."""
-    plant, autopilot = start_pair(scenario, duration, extra, rss_every)
+    plant, autopilot = start_pair(scenario, duration, extra, rss_every, two_cpus())
     plant_startup = plant.wait_for("plant: serving", 60)
     flying = plant.wait_for("plant: autopilot at", 60) + plant.spawned
     sample = finish_pair(plant, autopilot, duration)
@@ -204,7 +217,8 @@ def run_pairs(scenario: Path, duration: float, count: int) -> Sample:
     """``count`` pairs at once, pair i pinned to CPU i mod the CPUs: their steps over the
     longest wall time."""
     cpus = sorted(os.sched_getaffinity(0))
-    pairs = [start_pair(scenario, duration, cpu=cpus[i % len(cpus)]) for i in range(count)]
+    pairs = [start_pair(scenario, duration, cpus=(cpus[i % len(cpus)],) * 2)
+             for i in range(count)]
     samples = [finish_pair(plant, autopilot, duration) for plant, autopilot in pairs]
     return Sample(sum(s.steps for s in samples), max(s.wall for s in samples),
                   samples[0].dt)
@@ -273,12 +287,19 @@ def datagram_sizes(scenario: Scenario) -> tuple[int, int]:
     return sent, reply
 
 
-def run_floor(steps: int, sizes: tuple[int, int], dt: float) -> Sample:
-    """Two bare processes trading one datagram each way per step, blocking receive."""
+def run_floor(steps: int, sizes: tuple[int, int], dt: float,
+              cpus: tuple[int | None, int | None]) -> Sample:
+    """Two bare processes trading one datagram each way per step, blocking receive: this one
+    on ``cpus[0]`` and its peer on ``cpus[1]``, as the pair's plant and autopilot run."""
     import socket
 
+    mine, theirs = cpus
     peer = subprocess.Popen([sys.executable, "-c", FLOOR_PEER, str(sizes[1])],
-                            stdout=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, text=True, preexec_fn=None if theirs is None
+                            else lambda: os.sched_setaffinity(0, {theirs}))
+    allowed = os.sched_getaffinity(0)
+    if mine is not None:
+        os.sched_setaffinity(0, {mine})
     try:
         port = int(peer.stdout.readline())  # type: ignore[union-attr]
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -292,6 +313,7 @@ def run_floor(steps: int, sizes: tuple[int, int], dt: float) -> Sample:
         sock.send(b"")
         sock.close()
     finally:
+        os.sched_setaffinity(0, allowed)
         peer.wait(5)
     return Sample(steps, wall, dt)
 
@@ -384,11 +406,15 @@ def _run(args: argparse.Namespace) -> int:
 
     modes: list[tuple[str, Callable[[], Sample]]] = [
         ("Floor: two bare processes, one datagram each way per step", lambda: run_floor(
-            steps, sizes, dt)),
+            steps, sizes, dt, two_cpus())),
         ("Pair: plant + autopilot processes, UDP lockstep, 1 kHz", pair),
         ("Pair, sensors 250 Hz (physics 1 kHz, actuators held)", lambda: pair(
             ["--sensor-rate", "250"])),
     ]
+    one_cpu = two_cpus()[0]
+    if one_cpu is not None:  # for comparison: where the unpinned floor sometimes lands
+        modes.insert(1, ("Floor, both processes on one CPU (not the reference)", lambda: run_floor(
+            steps, sizes, dt, (one_cpu, one_cpu))))
     if "in-process" not in skip:
         modes.append(("In-process: plant model + flight stack", lambda: run_in_process(
             scenario, args.duration)))

@@ -52,12 +52,11 @@ from autopilot.control.position import (
     thrust_acceleration,
 )
 from autopilot.estimation.interface import VehicleEstimate
-from autopilot.kernel_calls import entry_point
 from autopilot.navigation.setpoint import Setpoint
 from autopilot.settings import FlightSettings
 from sitl.common.airframe import VehicleParams, wrench_kernel
 from sitl.common.frames import Vector3, wrap_pi
-from sitl.common.jit import kernel, python_version
+from sitl.common.jit import entry_point, kernel, python_version
 
 SIGNAL_NAMES = tuple((
     "xd yd zd psid vxd vyd vzd axd ayd azd a_xu a_yu a_zu phid thetad U_L_cmd "
@@ -369,6 +368,6 @@ class HsmoController:
                 sp_acceleration, sp_yaw, self._constants, self.tilt_max, self.composite)
         try:
             out = self._step(*args)
-        except TypeError:  # arguments of other types (autopilot/kernel_calls.py): dispatch them
+        except TypeError:  # arguments of other types (jit.entry_point): dispatch them
             out = hsmo_step(*args)
         return tuple.__new__(ControlOutput, out)  # ControlOutput(omega, signals)

@@ -215,6 +215,27 @@ def kernel(function: F) -> F:
     return _Kernel(function)  # type: ignore[return-value]
 
 
+def entry_point(kernel: Callable[..., Any], *example: Any) -> Callable[..., Any]:
+    """The compiled specialization of ``kernel`` for arguments of ``example``'s types, called
+    without type dispatch; ``kernel`` itself if it is not compiled (``SITL_JIT=0``) or has no
+    specialization for them yet (call it once with such arguments first).
+
+    A numba dispatcher works out the types of its arguments on every call to pick the compiled
+    specialization (for the controller's tick 0.5 us of a 1.5 us call, for the plant's physics
+    step 0.4 of 1.1 us); a caller that passes arguments of the same types every step can call
+    the specialization's entry point instead: the same compiled code. It converts each argument
+    to the type it was compiled for (an int to a float, as the kernel's float arithmetic would)
+    and raises TypeError for one it cannot convert (a list where a tuple of floats was
+    compiled), where the dispatcher would have compiled a new specialization. Callers catch
+    that TypeError and call the dispatcher instead, so any argument works as before."""
+    dispatcher: Any = getattr(kernel, "dispatcher", None) or kernel  # a jit._Kernel stand-in
+    overloads = getattr(dispatcher, "overloads", None)
+    if not overloads:
+        return kernel
+    compiled = overloads.get(tuple(dispatcher.typeof_pyval(a) for a in example))
+    return getattr(compiled, "entry_point", None) or kernel
+
+
 def python_version(function: Callable[..., Any]) -> Callable[..., Any]:
     """The uncompiled source of a kernel (itself when the JIT is off), for tests that hold the
     two equal."""

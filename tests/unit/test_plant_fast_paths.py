@@ -11,8 +11,7 @@ import random
 import pytest
 
 from plant.build import build_plant
-from plant.model import QuadrotorPlant, _unit
-from sitl.common.airframe import load_vehicle
+from plant.model import QuadrotorPlant
 from sitl.common.samples import ActuatorCommand
 from sitl.common.scenario import load_scenario
 from tests.paths import ROOT
@@ -56,8 +55,12 @@ def test_shortcuts_give_the_general_flight(vehicle: str, sensors: str) -> None:
 
 
 def test_the_written_out_clip_is_min_max() -> None:
-    vehicle = load_vehicle(VEHICLES / "zhao2020_table1.toml")
-    for f in (-0.0, 0.0, -1e-300, 0.5, 1.0, 1.0000000000000002, 7.0, -3.0, math.inf, -math.inf):
-        want = vehicle.commanded_speed(f)
-        got = _unit(f) * vehicle.max_rotor_speed
-        assert math.copysign(1.0, got) == math.copysign(1.0, want) and got == want, f
+    plant = build_plant(load_scenario(SCENARIO))
+    vehicle = plant.vehicle
+    for f in (-0.0, 0.0, -1e-300, 0.5, 1.0, 1.0000000000000002, 7.0, -3.0, 1e300, -1e300):
+        plant.apply(ActuatorCommand(0, (f, 0.5, f, 0.25), True))
+        want = (vehicle.commanded_speed(f), vehicle.commanded_speed(0.5),
+                vehicle.commanded_speed(f), vehicle.commanded_speed(0.25))
+        got = plant._omega_command
+        assert [math.copysign(1.0, g) for g in got] == [math.copysign(1.0, w) for w in want]
+        assert got == want, f
