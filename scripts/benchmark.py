@@ -32,6 +32,7 @@ machine, and a Markdown table for the README::
     python scripts/benchmark.py [--runs 5] [--duration 10] [--long] [--load 2]
 
 ``--load N`` runs everything beside N processes spinning in pure Python: a loaded machine.
+``--no-pin`` lets the scheduler place the floor's and the pair's processes.
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ from sitl.simulate import InProcessAutopilot, simulate
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SCENARIO = ROOT / "missions" / "scenarios" / "zhao2020_sec4.toml"
 ESTIMATOR = "truth"  # the paper's experiment as the README table flies it (the filter: see README)
+PIN = True  # --no-pin: the floor and the pair where the scheduler puts them
 DONE_LINE = re.compile(r"plant: done, (\d+) steps in ([0-9.]+) s wall")
 
 
@@ -162,7 +164,7 @@ def two_cpus() -> tuple[int | None, int | None]:
     wake-up costs a third as much on this VM, and the floor's median jumps from about 72,000 to
     150,000 steps/s from one run to the next."""
     cpus = sorted(os.sched_getaffinity(0))
-    return (cpus[0], cpus[1]) if len(cpus) >= 2 else (None, None)
+    return (cpus[0], cpus[1]) if len(cpus) >= 2 and PIN else (None, None)
 
 
 def start_pair(scenario: Path, duration: float, extra: list[str] | None = None,
@@ -369,7 +371,11 @@ def main(argv: list[str] | None = None) -> int:
                    "in-process, codec, scale")
     p.add_argument("--load", type=int, default=0, metavar="N",
                    help="a loaded machine: N busy processes spin throughout (default 0)")
+    p.add_argument("--no-pin", action="store_true", help="run the floor's and the pair's "
+                   "processes where the scheduler puts them (default: one per CPU)")
     args = p.parse_args(argv)
+    global PIN
+    PIN = not args.no_pin
     if args.runs < 1 or not args.duration > 0 or not 0 <= args.load <= 64:
         print("benchmark: --runs must be >= 1, --duration > 0 and --load in 0..64",
               file=sys.stderr)
@@ -412,7 +418,7 @@ def _run(args: argparse.Namespace) -> int:
             ["--sensor-rate", "250"])),
     ]
     one_cpu = two_cpus()[0]
-    if one_cpu is not None:  # for comparison: where the unpinned floor sometimes lands
+    if one_cpu is not None:  # for comparison: where an unpinned floor sometimes lands
         modes.insert(1, ("Floor, both processes on one CPU (not the reference)", lambda: run_floor(
             steps, sizes, dt, (one_cpu, one_cpu))))
     if "in-process" not in skip:
@@ -424,6 +430,7 @@ def _run(args: argparse.Namespace) -> int:
     print(f"benchmark: {scenario.name}, {args.duration:g} s at {scenario.physics_rate_hz:g} Hz, "
           f"{args.runs} runs per mode; datagrams {sizes[0]} B out, {sizes[1]} B back"
           + (f"; loaded: {args.load} busy processes" if args.load else "")
+          + ("; not pinned" if args.no_pin else "; floor and pair pinned one process per CPU")
           + f"\nmachine: {machine()}", flush=True)
     summaries = []
     for title, run in modes:
