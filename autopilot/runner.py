@@ -153,7 +153,7 @@ class Autopilot:
                     self._on_step(self.frames.frame(joining))
                     continue
                 try:
-                    received = self._receive(link)
+                    received = self._receive(link, now)
                 except LinkClosed as exc:
                     self.stop(1, f"error: the plant closed the link: {exc}")
                     break
@@ -182,15 +182,15 @@ class Autopilot:
                   file=sys.stderr, flush=True)
         return self.link
 
-    def _receive(self, link: Link) -> list[Received] | None:
+    def _receive(self, link: Link, asked: float) -> list[Received] | None:
         """The plant's next datagram (or read): one blocking receive without a ground-station
         link; with one, a ``select`` over both so its tick keeps time. A datagram that was
         already waiting when we asked may have others behind it (free-run, when we fell
         behind): those are read too, and only the newest step is flown. One that we had to
         wait for is the only one (lockstep always, and free-run while we keep up), so a step
-        costs one receive, not a second that finds nothing."""
+        costs one receive, not a second that finds nothing. ``asked``: the wall time of the
+        run loop's turn that asks."""
         if self.gcs is None and self._joining is None:
-            asked = time.monotonic()
             received = link.receive(0.2)
             behind = time.monotonic() - asked < ALREADY_WAITING_S
         else:
@@ -262,8 +262,9 @@ class Autopilot:
             if not self._may_join():
                 self._joining = imu  # answered once the wait is over (see the run loop)
                 continue
-            if t == self.cache.time_usec:  # a repeat: its answer again, not a second tick
-                self.link.send(self.cache.lookup(t))  # type: ignore[arg-type]
+            cached = self.cache.lookup(t)
+            if cached is not None:  # a repeat: its answer again, not a second tick
+                self.link.send(cached)
             elif t <= self._last_answered:
                 self.ignored_old += 1
             elif newest is None or t > newest.time_usec:

@@ -154,8 +154,7 @@ class UdpLink(Link):
     def receive(self, timeout: float) -> list[Received] | None:
         deadline = None
         while True:
-            limit = self._timeout
-            flags = 0 if timeout == limit.current and timeout > 0 else limit.flags(timeout)
+            flags = self._timeout.flags(timeout)
             try:
                 if self.connected:
                     data = self.sock.recv(MAX_DATAGRAM, flags)

@@ -27,8 +27,9 @@ from pymavlink.dialects.v20 import common as mavlink
 
 MAGIC_V2 = 0xFD
 MAGIC_V1 = 0xFE
-HEADER_V2 = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, id
-_AFTER_MAGIC_V2 = struct.Struct("<BBBBBBHB")  # the header without its magic byte (CRC'd)
+# MAVLink 2's header after its magic byte (what the CRC covers with the payload): len, incompat,
+# compat, seq, sys, comp, id (24 bits, as 16 + 8)
+_AFTER_MAGIC_V2 = struct.Struct("<BBBBBBHB")
 HEADER_V1_LEN = 6
 SIGNATURE_LEN = 13
 IFLAG_SIGNED = 0x01
@@ -50,7 +51,7 @@ class MessageType(NamedTuple):
     @classmethod
     def of(cls, message_class: type[mavlink.MAVLink_message]) -> MessageType:
         return cls(message_class.id, message_class.crc_extra, message_class.unpacker,
-                   bytes((message_class.crc_extra,)))
+                   _EXTRA_BYTE[message_class.id])
 
 
 class Received(NamedTuple):

@@ -32,7 +32,7 @@ from collections import deque
 from plant.rigid_body import RigidBodyState, State
 from sitl.common.config import ConfigError
 from sitl.common.earth import EARTH_FIELD_NWU
-from sitl.common.frames import Home, Quaternion, Vector3
+from sitl.common.frames import Home, Quaternion, Vector3, rotate_inverse_kernel
 from sitl.common.jit import kernel
 from sitl.common.samples import (
     SENSOR_ACCEL,
@@ -64,29 +64,15 @@ def isa_temperature_c(altitude_amsl: float) -> float:
 
 
 @kernel
-def body_frame(q: Quaternion, v: Vector3) -> Vector3:
-    """The world vector ``v`` in the body frame of the body-to-world quaternion ``q``:
-    :func:`sitl.common.frames.rotate_inverse` operation for operation, so the same bits
-    (tests/unit/test_jit_equal.py)."""
-    w, x, y, z = q[0], -q[1], -q[2], -q[3]
-    vx, vy, vz = v
-    # t = 2 q_vec x v ; v' = v + w t + q_vec x t (q conjugated)
-    tx = 2 * (y * vz - z * vy)
-    ty = 2 * (z * vx - x * vz)
-    tz = 2 * (x * vy - y * vx)
-    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz),
-            vz + w * tz + (x * ty - y * tx))
-
-
-@kernel
 def imu_truth(s: State, acceleration: Vector3, gravity: float) -> tuple[Vector3, Vector3]:
     """What the accelerometer and the magnetometer measure before their errors, in the state
     ``s`` under the world ``acceleration``: the specific force R^T (a + g e_z) and the home
     field R^T B, body FLU. The plant's physics step returns them with the state it integrates
     (:func:`plant.model.flight_step`), so sensing costs no rotation in Python."""
     q = (s[6], s[7], s[8], s[9])
-    return (body_frame(q, (acceleration[0], acceleration[1], acceleration[2] + gravity)),
-            body_frame(q, EARTH_FIELD_NWU))
+    return (rotate_inverse_kernel(q, (acceleration[0], acceleration[1],
+                                      acceleration[2] + gravity)),
+            rotate_inverse_kernel(q, EARTH_FIELD_NWU))
 
 
 # --------------------------------------------------------------------------- models

@@ -288,8 +288,7 @@ class Commander:
 
     def _check_fence(self, state: VehicleEstimate) -> None:
         """The geofence's breach action (GF_ACTION), once per breach, in the air."""
-        s = self.settings
-        breach = self.geofence.breach(state.position, s.max_distance, s.max_altitude)
+        breach = self._fence_breach(state.position)
         if breach is None:  # inside (nearly every tick)
             self._fence_breached = False
             return

@@ -22,11 +22,11 @@ The whole tick is one kernel, :func:`hsmo_step` (compiled by numba unless ``SITL
 :mod:`sitl.common.jit`): a function of the controller's memory, the estimate, the setpoint and
 the constants (gains and vehicle model), returning the rotor speeds and the logged signals.
 :class:`HsmoController` holds the memory between ticks. The memory and the constants are flat
-``array('d')`` buffers (layouts: :data:`MEMORY_LAYOUT`, :func:`pack_constants`) that the kernel
-reads, and writes the memory back into: numba converts a buffer in one go, where nested tuples
-of floats cost it a conversion per float each tick (1.5 us of a 4 us tick, both ways), and
-CPython reads and writes the same doubles. The kernel unpacks them into the tuples the rest of
-it uses (:func:`_load_memory`, :func:`_constants`).
+``array('d')`` buffers (layouts: the memory's offsets, :data:`OBSERVERS` and the others, and
+:func:`pack_constants`) that the kernel reads, and writes the memory back into: numba converts
+a buffer in one go, where nested tuples of floats cost it a conversion per float each tick (1.5
+us of a 4 us tick, both ways), and CPython reads and writes the same doubles. The kernel
+unpacks them into the tuples the rest of it uses (:func:`_load_memory`, :func:`_constants`).
 """
 
 from __future__ import annotations
@@ -74,10 +74,14 @@ Memory = tuple[Any, ...]
 ZERO3: Vector3 = (0.0, 0.0, 0.0)
 FRESH: Memory = (False, False, 0.0, 0.0, ZERO3, (ZERO3,) * 6, ((0.0, 0.0),) * 6,
                  (0.0, 0.0, 0.0, 0.0))
-# ... and as it is kept, a flat buffer of doubles: where each part starts (the flags 1.0 / 0.0).
-MEMORY_LAYOUT = {"started": 0, "observers_started": 1, "last_t": 2, "yaw_unwrapped": 3,
-                 "last_error": 4, "observers": 7, "pending": 25, "last_omega": 37}
-MEMORY_SIZE = 41
+# ... and as it is kept, a flat buffer of doubles: where each part starts (the flags 1.0 / 0.0),
+# the one statement of the layout that the kernels below read and write by.
+STARTED, OBSERVERS_STARTED, LAST_T, YAW_UNWRAPPED = 0, 1, 2, 3
+LAST_ERROR = 4  # 3 values
+OBSERVERS = LAST_ERROR + 3  # 6 x (z1, z2, z3)
+PENDING = OBSERVERS + 18  # 6 x (y, u)
+LAST_OMEGA = PENDING + 12  # 4 values
+MEMORY_SIZE = LAST_OMEGA + 4
 FRESH_MEMORY = array("d", [0.0] * MEMORY_SIZE)  # FRESH, flattened
 
 
@@ -93,36 +97,37 @@ def _four(b: Any, i: int) -> tuple[float, float, float, float]:
 
 @kernel
 def _load_memory(b: Any) -> Memory:
-    """The memory buffer (:data:`MEMORY_LAYOUT`) as the tuple :data:`FRESH` is."""
-    observers = (_three(b, 7), _three(b, 10), _three(b, 13), _three(b, 16), _three(b, 19),
-                 _three(b, 22))
-    pending = ((b[25], b[26]), (b[27], b[28]), (b[29], b[30]), (b[31], b[32]), (b[33], b[34]),
-               (b[35], b[36]))
-    return (b[0] != 0.0, b[1] != 0.0, b[2], b[3], _three(b, 4), observers, pending,
-            _four(b, 37))
+    """The memory buffer (the layout above) as the tuple :data:`FRESH` is."""
+    o, p = OBSERVERS, PENDING
+    observers = (_three(b, o), _three(b, o + 3), _three(b, o + 6), _three(b, o + 9),
+                 _three(b, o + 12), _three(b, o + 15))
+    pending = ((b[p], b[p + 1]), (b[p + 2], b[p + 3]), (b[p + 4], b[p + 5]),
+               (b[p + 6], b[p + 7]), (b[p + 8], b[p + 9]), (b[p + 10], b[p + 11]))
+    return (b[STARTED] != 0.0, b[OBSERVERS_STARTED] != 0.0, b[LAST_T], b[YAW_UNWRAPPED],
+            _three(b, LAST_ERROR), observers, pending, _four(b, LAST_OMEGA))
 
 
 @kernel
 def _store_memory(b: Any, observers_started: bool, t: float, yaw: float, error: Vector3,
                   observers: tuple[Observer, ...], pending: tuple[Any, ...],
                   omega: tuple[float, float, float, float]) -> None:
-    """Write a tick's memory into the buffer (:data:`MEMORY_LAYOUT`; started after a tick)."""
-    b[0] = 1.0
-    b[1] = 1.0 if observers_started else 0.0
-    b[2] = t
-    b[3] = yaw
+    """Write a tick's memory into the buffer (the layout above; started after a tick)."""
+    b[STARTED] = 1.0
+    b[OBSERVERS_STARTED] = 1.0 if observers_started else 0.0
+    b[LAST_T] = t
+    b[YAW_UNWRAPPED] = yaw
     for i in range(3):
-        b[4 + i] = error[i]
+        b[LAST_ERROR + i] = error[i]
     for i in range(6):
         z = observers[i]
-        b[7 + 3 * i] = z[0]
-        b[8 + 3 * i] = z[1]
-        b[9 + 3 * i] = z[2]
+        b[OBSERVERS + 3 * i] = z[0]
+        b[OBSERVERS + 3 * i + 1] = z[1]
+        b[OBSERVERS + 3 * i + 2] = z[2]
         y, u = pending[i]
-        b[25 + 2 * i] = y
-        b[26 + 2 * i] = u
+        b[PENDING + 2 * i] = y
+        b[PENDING + 2 * i + 1] = u
     for i in range(4):
-        b[37 + i] = omega[i]
+        b[LAST_OMEGA + i] = omega[i]
 
 
 def pack_constants(kernel_gains: tuple[Any, ...], model: tuple[Any, ...]) -> array:
@@ -222,7 +227,7 @@ def hsmo_step(memory: Any, t: float, position: Vector3, velocity: Vector3, euler
               sp_acceleration: Vector3, sp_yaw: float, constants: Any, tilt_max: float,
               composite: bool) -> tuple[tuple[float, float, float, float], Any]:
     """One control tick (the module docstring) -> (rotor speeds [rad/s], signals); the new
-    memory is written into ``memory`` (:data:`MEMORY_LAYOUT`).
+    memory is written into ``memory`` (its offsets: :data:`OBSERVERS` and the others).
 
     ``constants`` is :func:`pack_constants` of :attr:`HsmoController.kernel_gains` and the
     model (mass, g, k_t, inertia, the Eq. 25 mixer, the Eq. 1 rotor model)."""
@@ -314,7 +319,7 @@ class HsmoController:
         self.model = (vehicle.mass, vehicle.gravity, vehicle.drag_coefficient, vehicle.inertia,
                       vehicle.mixer, vehicle.rotor_model)
         self.gains = gains
-        self.memory = array("d", FRESH_MEMORY)  # FRESH, as the kernel keeps it (MEMORY_LAYOUT)
+        self.memory = array("d", FRESH_MEMORY)  # FRESH, as the kernel keeps it
         self._step: Callable[..., Any] = hsmo_step
         self._warm_up()
 

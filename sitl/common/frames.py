@@ -134,6 +134,21 @@ def rotate_inverse(q: Sequence[float], v: Sequence[float]) -> Vector3:
 
 
 @kernel
+def rotate_inverse_kernel(q: Quaternion, v: Vector3) -> Vector3:
+    """:func:`rotate_inverse` for kernels (the plant's IMU inside its physics step): the same
+    operations in the same order, written out because a kernel cannot call the Python
+    :func:`rotate`; tests/unit/test_jit_equal.py holds the two to the same bits."""
+    w, x, y, z = q[0], -q[1], -q[2], -q[3]
+    vx, vy, vz = v
+    # t = 2 q_vec x v ; v' = v + w t + q_vec x t (q conjugated)
+    tx = 2 * (y * vz - z * vy)
+    ty = 2 * (z * vx - x * vz)
+    tz = 2 * (x * vy - y * vx)
+    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz),
+            vz + w * tz + (x * ty - y * tx))
+
+
+@kernel
 def wrap_pi(angle: float) -> float:
     """Wrap an angle to (-pi, pi]. (Python's float ``%`` is C's ``fmod`` plus 2 pi when that
     is negative; numba's ``%`` is the same, so the compiled controllers wrap alike.)"""

@@ -23,13 +23,13 @@ from autopilot.navigation.setpoint import Setpoint
 from autopilot.navigation.trajectory import SampledTrajectory
 from plant.build import build_plant
 from plant.disturbances import Zhao2020Disturbance
-from plant.sensors import body_frame
 from sitl.common.airframe import load_vehicle
 from sitl.common.frames import (
     euler_from_quaternion,
     euler_kernel,
     quaternion_from_euler,
     rotate_inverse,
+    rotate_inverse_kernel,
 )
 from sitl.common.jit import hypot
 from sitl.common.samples import ActuatorCommand
@@ -144,14 +144,14 @@ def _bits(values: tuple[float, ...]) -> list[str]:
     return [float(v).hex() for v in values]
 
 
-def test_body_frame_is_rotate_inverse() -> None:
+def test_the_kernel_rotate_inverse_is_rotate_inverse() -> None:
     """The IMU truth kernel's rotation is :func:`rotate_inverse` bit for bit (the plant sensed
     through rotate_inverse before its physics step returned the IMU truth)."""
     rng = random.Random(3)
     for _ in range(20_000):
         q = quaternion_from_euler(rng.uniform(-4, 4), rng.uniform(-2, 2), rng.uniform(-4, 4))
         v = (rng.gauss(0, 10), rng.gauss(0, 10), rng.gauss(0, 10))
-        assert _bits(body_frame(q, v)) == _bits(rotate_inverse(q, v)), (q, v)
+        assert _bits(rotate_inverse_kernel(q, v)) == _bits(rotate_inverse(q, v)), (q, v)
 
 
 def test_the_log_row_euler_angles_are_euler_from_quaternion() -> None:
