@@ -16,7 +16,7 @@ from typing import Any
 
 from autopilot.commander.commander import Commander
 from autopilot.control.gains import family_of, load_gains
-from autopilot.control.interface import Controller
+from autopilot.control.interface import Controller, attitude_refusal
 from autopilot.control.registry import (
     DEFAULT_KIND,
     Kind,
@@ -216,6 +216,7 @@ def build_stack(setup: AutopilotSetup, settings: FlightSettings | None = None, *
     flown = setup.trajectory if setup.autostart else None
     stack = FlightStack(setup.model, controller, estimator, commander, trajectory=flown)
     commander.preflight_checks.append(stack.estimator_check)
+    commander.attitude_refusal = attitude_refusal(controller)
     if flown is not None:
         commander.armed = True
         commander.fly_trajectory(flown)

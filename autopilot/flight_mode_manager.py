@@ -8,7 +8,11 @@ since trajectories run in their own time. :meth:`FlightModeManager.setpoint` sam
 per tick (the land detector and the controller both read it), :meth:`FlightModeManager.prepare`
 samples a coming tick's setpoint ahead when the source depends on its time alone, and the
 offboard target follower (``autopilot.navigation.reference``) lives here too: a stream of
-SET_POSITION_TARGET_LOCAL_NED moves its target, and it is the task while in Offboard.
+SET_POSITION_TARGET_LOCAL_NED moves its target, and it is the task while in Offboard. So does
+the offboard attitude reference (``autopilot.navigation.attitude_target``): a stream of
+SET_ATTITUDE_TARGET sets it, and while it is set, Offboard flies it instead of a task (the
+controller's attitude entry, the position loop bypassed). The latest kind of offboard setpoint
+is the one flown, as PX4's offboard_control_mode is the latest either kind published.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 from autopilot.estimation.interface import VehicleEstimate
+from autopilot.navigation.attitude_target import AttitudeReference, AttitudeTarget
 from autopilot.navigation.reference import TargetFollower
 from autopilot.navigation.smoothing import Limits
 from sitl_common.quaternions import Vector3
@@ -43,6 +48,7 @@ class FlightModeManager:
         self.state: VehicleEstimate | None = None  # the last tick's estimate
         self.offboard: TargetFollower | None = None  # the offboard target follower
         self.last_offboard = -math.inf  # s, when the last offboard setpoint came
+        self.attitude: AttitudeReference | None = None  # the offboard attitude reference
         self._sampled: tuple[FlightTask, float, Setpoint] | None = None  # setpoint() of a tick
         # a tick's setpoint sampled before the tick (prepare): task, t, its start, setpoint
         self._ahead: tuple[FlightTask, float, float, Setpoint] | None = None
@@ -125,6 +131,7 @@ class FlightModeManager:
         start. With a position, a velocity is the target's own (feed-forward); without, the
         target."""
         self.last_offboard = self.t
+        self.attitude = None  # a position target takes over from an attitude one
         f = self.offboard
         if f is None or not flying:
             f = self.offboard = TargetFollower(self.start(landed), limits)
@@ -141,3 +148,16 @@ class FlightModeManager:
         if old is not None:
             self.offboard.follow_as(old)
         self.run(self.offboard)
+
+    def attitude_target(self, target: AttitudeTarget, *, flying: bool) -> None:
+        """A new offboard attitude target; ``flying``: in Offboard now, so it is flown from
+        this tick instead of the task (the position follower starts afresh if positions come
+        again)."""
+        self.last_offboard = self.t
+        if self.attitude is None:
+            self.attitude = AttitudeReference(target)
+        else:
+            self.attitude.retarget(target)
+        self.offboard = None
+        if flying:
+            self.stop()

@@ -116,8 +116,13 @@ class FlightStack:
             self.controller.reset()
             speeds = (IDLE_FRACTION if commander.armed else 0.0,) * 4
         else:
-            rotor_speeds, controller_signals = self.controller.update(
-                t, state, commander.setpoints.setpoint())
+            attitude = commander.attitude_setpoint()  # offboard attitude: no position loop
+            if attitude is None:
+                rotor_speeds, controller_signals = self.controller.update(
+                    t, state, commander.setpoints.setpoint())
+            else:
+                rotor_speeds, controller_signals = self.controller.update_attitude(
+                    t, state, attitude)
             w1, w2, w3, w4 = rotor_speeds
             w_max = self.model.max_rotor_speed
             speeds = (w1 / w_max, w2 / w_max, w3 / w_max, w4 / w_max)

@@ -126,6 +126,12 @@ class VehicleParams:
         """T_max = k_L omega_max^2 [N] (Eq. 1 at full speed)."""
         return self.lift_coefficient * self.max_rotor_speed ** 2
 
+    @property
+    def max_thrust(self) -> float:
+        """All rotors at full speed [N]: what a normalised collective thrust of 1 means (PX4's
+        thrust setpoints, SET_ATTITUDE_TARGET's ``thrust``, are fractions of it)."""
+        return len(self.rotors) * self.max_thrust_per_rotor
+
     @cached_property
     def geometry(self) -> tuple[float, ...]:
         """Eq. 1's coefficients per rotor, (roll, pitch, yaw) x 4 flattened: y_i / l, -x_i / l

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from typing import NamedTuple, Protocol
 
-from sitl_common.quaternions import Vector3
+from sitl_common.quaternions import Quaternion, Vector3
 
 
 class Setpoint(NamedTuple):
@@ -29,6 +29,17 @@ class Setpoint(NamedTuple):
     acceleration: Vector3  # m/s^2
     yaw: float  # rad, paper frame (counter-clockwise from north)
     yaw_rate: float  # rad/s
+
+
+class AttitudeSetpoint(NamedTuple):
+    """What an attitude loop tracks with the position loop bypassed: PX4's
+    vehicle_attitude_setpoint (offboard SET_ATTITUDE_TARGET; a Stabilized stick mode may make
+    one too). A controller flies it through ``update_attitude``
+    (:class:`autopilot.control.interface.Controller`)."""
+
+    attitude: Quaternion  # (w, x, y, z), body FLU -> world NWU: the attitude to hold now
+    body_rates: Vector3  # rad/s, body FLU: the attitude's own rate (feed-forward; 0 if fixed)
+    thrust: float  # collective thrust along body +z, 0..1 of the vehicle's max_thrust (PX4's)
 
 
 class Trajectory(Protocol):

@@ -52,6 +52,7 @@ from autopilot.estimation.interface import VehicleEstimate
 from autopilot.flight_mode_manager import FlightModeManager
 from autopilot.mission.items import MissionItem
 from autopilot.mission.store import FENCE, MISSION, MissionStore
+from autopilot.navigation.attitude_target import AttitudeTarget
 from autopilot.navigation.navigator import Navigator
 from autopilot.navigation.orbit import (
     DEFAULT_SPEED,
@@ -63,7 +64,7 @@ from autopilot.navigation.orbit import (
 from autopilot.settings import FlightSettings
 from sitl_common.frames import Home
 from sitl_common.quaternions import Vector3
-from sitl_common.setpoints import Setpoint, Trajectory
+from sitl_common.setpoints import AttitudeSetpoint, Setpoint, Trajectory
 
 __all__ = ["AttitudeFailure", "Commander", "Mode"]
 
@@ -123,6 +124,10 @@ class Commander:
         # More pre-arm checks (the flight stack adds the estimator's health): each returns
         # None or why arming is refused.
         self.preflight_checks: list[Callable[[], str | None]] = []
+        # Why the controller cannot fly attitude setpoints (None: it can); the flight stack's
+        # builder sets it (autopilot.control.interface.attitude_refusal).
+        self.attitude_refusal: str | None = None
+        self._attitude_refused_at = -math.inf  # s, when an attitude target was last refused
 
     # --- queries -------------------------------------------------------------------------
 
@@ -157,10 +162,24 @@ class Commander:
         and its torque demands stop single rotors, tipping the vehicle (issue 20)."""
         if not self.armed or not self.landed:
             return not self.armed
+        reference = self.setpoints.attitude
+        if reference is not None and self.mode is Mode.OFFBOARD:
+            return reference.target.thrust <= 0.0  # zero thrust spins idle, as in PX4
         return (self.setpoints.task is None
                 or self.mode in (Mode.HOLD, Mode.POSITION, Mode.LAND)
                 or (self._flown_since_arming
                     and self.setpoints.setpoint().position[2] < TAKEOFF_HEIGHT))
+
+    def attitude_setpoint(self) -> AttitudeSetpoint | None:
+        """The attitude setpoint the controller flies this tick, the position loop bypassed
+        (Offboard on a SET_ATTITUDE_TARGET stream); None: the position loop flies
+        ``setpoints.setpoint()``."""
+        reference = self.setpoints.attitude
+        if reference is None or self.mode is not Mode.OFFBOARD:
+            return None
+        state = self.state
+        assert state is not None  # a tick has run
+        return reference.setpoint(self.t, state.attitude)
 
     def outcome(self) -> dict[str, object]:
         """The autopilot's part of ``sitl_common.outcome``: the first attitude failure."""
@@ -359,8 +378,10 @@ class Commander:
         return None
 
     def set_mode(self, mode: Mode) -> str | None:
-        if (mode is Mode.OFFBOARD
-                and self.t - self.setpoints.last_offboard > self._settings.offboard_timeout):
+        timeout = self._settings.offboard_timeout
+        if mode is Mode.OFFBOARD and self.t - self.setpoints.last_offboard > timeout:
+            if self.t - self._attitude_refused_at <= timeout:
+                return f"attitude setpoints refused: {self.attitude_refusal}"
             return "no offboard setpoints (stream SET_POSITION_TARGET_LOCAL_NED first)"
         if mode is Mode.MISSION:
             reason = self.navigator.mission_problem()
@@ -469,6 +490,16 @@ class Commander:
                                          flying=self.mode is Mode.OFFBOARD, landed=self.landed,
                                          limits=self._settings.limits)
 
+    def offboard_attitude(self, target: AttitudeTarget) -> str | None:
+        """A SET_ATTITUDE_TARGET (already in the paper frame) for the setpoint layer's
+        attitude reference; refused when the controller has no attitude entry. It counts as an
+        offboard setpoint for the stream's rules (COM_OF_LOSS_T) as a position target does."""
+        if self.attitude_refusal is not None:
+            self._attitude_refused_at = self.t
+            return self.attitude_refusal
+        self.setpoints.attitude_target(target, flying=self.mode is Mode.OFFBOARD)
+        return None
+
     def fly_trajectory(self, trajectory: Trajectory) -> None:
         """Fly an externally supplied trajectory (scenarios) from the first step this
         commander sees: t = 0 with our plant, or wherever another simulator's clock starts
@@ -524,5 +555,8 @@ class Commander:
         elif mode is Mode.MISSION:
             if not nav.start_mission(start, self.landed):
                 self._enter(Mode.HOLD)
+        elif mode is Mode.OFFBOARD and self.setpoints.attitude is not None:
+            self.setpoints.attitude.restart()  # the streamed attitude target, flown from here
+            self.setpoints.stop()
         elif mode is Mode.OFFBOARD:  # the streamed target, followed from here
             self.setpoints.follow_offboard(start, self._settings.limits)

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Protocol
 
 from autopilot.commander.land_detector import LandedState
 from autopilot.estimation.interface import VehicleEstimate
+from autopilot.navigation.attitude_target import AttitudeTarget
 from autopilot.navigation.orbit import OrbitShape, YawBehaviour
 from autopilot.settings import FlightSettings
 from sitl_common.quaternions import Vector3
@@ -137,3 +138,5 @@ class CommandPort(Protocol):
 
     def offboard_setpoint(self, position: Vector3 | None, velocity: Vector3 | None,
                           yaw: float | None) -> None: ...
+
+    def offboard_attitude(self, target: AttitudeTarget) -> str | None: ...

@@ -58,8 +58,14 @@ from autopilot.control.position import (
 from autopilot.estimation.interface import VehicleEstimate
 from sitl_common.airframe import VehicleParams, wrench_kernel
 from sitl_common.jit import CompiledStep, clear_record, kernel, new_record
-from sitl_common.quaternions import Quaternion, Vector3, quaternion_from_euler, wrap_pi
-from sitl_common.setpoints import Setpoint
+from sitl_common.quaternions import (
+    Quaternion,
+    Vector3,
+    euler_from_quaternion,
+    quaternion_from_euler,
+    wrap_pi,
+)
+from sitl_common.setpoints import AttitudeSetpoint, Setpoint
 
 SIGNAL_NAMES = tuple((
     "xd yd zd psid vxd vyd vzd axd ayd azd a_xu a_yu a_zu phid thetad U_L_cmd "
@@ -218,7 +224,8 @@ def _remember(memory: Any, t: float, yaw: float, e_att: Vector3, velocity: Vecto
 def hsmo_step(memories: Any, t: float, position: Vector3, velocity: Vector3, euler: Vector3,
               rates: Vector3, sp_position: Vector3, sp_velocity: Vector3,
               sp_acceleration: Vector3, sp_yaw: float, constants: Any, tilt_max: float,
-              composite: bool, period: float) -> tuple[tuple[float, float, float, float], Any]:
+              composite: bool, period: float, attitude_mode: bool, attitude_d: Vector3,
+              lift_d: float) -> tuple[tuple[float, float, float, float], Any]:
     """One control tick (the module docstring) -> (rotor speeds [rad/s], signals); the new
     memory is written into ``memories``, a :data:`MEMORY` record (as an array of one,
     :func:`sitl_common.jit.new_record`).
@@ -229,7 +236,12 @@ def hsmo_step(memories: Any, t: float, position: Vector3, velocity: Vector3, eul
     longer than 1.5 periods (a gap) is caught up by the observers in pieces of about the period
     (:func:`autopilot.control.hsmo.observer_catch_up`); the slew limit allows one period's
     change; the traditional baseline's backward difference is the mean rate over the interval,
-    whatever its length (a difference, not an integrator: bounded by the rates flown)."""
+    whatever its length (a difference, not an integrator: bounded by the rates flown).
+
+    ``attitude_mode`` (``update_attitude``): the position loop is bypassed; the attitude loop
+    flies ``attitude_d`` (phi_d, theta_d, psi_d) with lift ``lift_d`` [N] instead of Eq. 7's,
+    and the position observers are fed the acceleration that attitude and lift give (Eq. 5),
+    so their estimates are current when a position setpoint takes over again."""
     memory, c = memories[0], constants[0]
     mass, gravity, drag = c.mass, c.gravity, c.drag
     inertia = (c.jx, c.jy, c.jz)
@@ -249,17 +261,23 @@ def hsmo_step(memories: Any, t: float, position: Vector3, velocity: Vector3, eul
 
     # Position loop: Eq. 21 with the HSMO estimates F_hat = m z2 (Eq. 11-13).
     z = memory.observers
-    e_p = (position[0] - sp_position[0], position[1] - sp_position[1],
-           position[2] - sp_position[2])
-    e_v = (velocity[0] - sp_velocity[0], velocity[1] - sp_velocity[1],
-           velocity[2] - sp_velocity[2])
     f_hat = (mass * z[0][1], mass * z[1][1], mass * z[2][1])
-    f_used = f_hat if composite else ZERO3
-    a_u = cndi_acceleration(e_p, e_v, velocity, sp_acceleration, f_used, c.k_p1, c.k_p2, mass,
-                            drag)
-    # Eq. 7 within the tilt limit: attitude reference and lift (with the measured heading).
-    a_ref = limit_tilt(a_u, gravity, tilt_max)
-    roll_d, pitch_d, lift = attitude_reference(a_ref, yaw_wrapped, mass, gravity)
+    if attitude_mode:  # an attitude setpoint: its attitude and lift, and what they give (Eq. 5)
+        roll_d, pitch_d, sp_yaw = attitude_d
+        lift = lift_d
+        a_u = thrust_acceleration(roll_d, pitch_d, yaw_wrapped, lift, mass, gravity)
+        a_ref = a_u
+    else:
+        e_p = (position[0] - sp_position[0], position[1] - sp_position[1],
+               position[2] - sp_position[2])
+        e_v = (velocity[0] - sp_velocity[0], velocity[1] - sp_velocity[1],
+               velocity[2] - sp_velocity[2])
+        f_used = f_hat if composite else ZERO3
+        a_u = cndi_acceleration(e_p, e_v, velocity, sp_acceleration, f_used, c.k_p1, c.k_p2,
+                                mass, drag)
+        # Eq. 7 within the tilt limit: attitude reference and lift (with the measured heading).
+        a_ref = limit_tilt(a_u, gravity, tilt_max)
+        roll_d, pitch_d, lift = attitude_reference(a_ref, yaw_wrapped, mass, gravity)
 
     # Attitude loop: errors, HSMO estimates (Eq. 17-19), CNTSM (Eq. 22-23), Eq. 24. The yaw
     # error is taken the short way round when the setpoint's yaw and the unwrapped measured one
@@ -350,7 +368,7 @@ class HsmoController:
         zero = (0.0, 0.0, 0.0)
         self._step.warm_up(self.memory, 0.0, zero, zero, zero, zero, zero, zero, zero, 0.0,
                            self.constants, float(self.tilt_max), bool(self.composite),
-                           float(self.period))
+                           float(self.period), False, zero, 0.0)
         self.reset()
 
     @property
@@ -404,6 +422,25 @@ class HsmoController:
         sp_position, sp_velocity, sp_acceleration, sp_yaw, _ = sp
         out: ControlOutput = self._step(
             self.memory, t, position, velocity, euler, rates, sp_position, sp_velocity,
-            sp_acceleration, sp_yaw, self.constants, self.tilt_max, self.composite, self.period)
+            sp_acceleration, sp_yaw, self.constants, self.tilt_max, self.composite, self.period,
+            False, ZERO3, 0.0)
+        self._signals = out[1]
+        return out
+
+    def update_attitude(self, t: float, state: VehicleEstimate,
+                        sp: AttitudeSetpoint) -> ControlOutput:
+        """One tick flying an attitude setpoint (the interface's ``update_attitude``): the
+        attitude loop (Eq. 16-25) tracks its attitude as ZYX Euler angles, with lift its thrust
+        fraction of the vehicle's maximum; the position loop is bypassed and the logged
+        position setpoint is the vehicle's own position and velocity. The body rates are not
+        fed forward: the attitude HSMOs (Eq. 17-19) estimate the error's rate, the reference's
+        motion included. The Euler angles are singular at +-90 deg of pitch, as Eq. 16 is."""
+        _, position, velocity, _, euler, rates = state
+        attitude_d = euler_from_quaternion(sp.attitude)
+        lift = min(max(sp.thrust, 0.0), 1.0) * self.vehicle.max_thrust
+        out: ControlOutput = self._step(
+            self.memory, t, position, velocity, euler, rates, position, velocity, ZERO3,
+            attitude_d[2], self.constants, self.tilt_max, self.composite, self.period,
+            True, attitude_d, lift)
         self._signals = out[1]
         return out

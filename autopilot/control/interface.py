@@ -51,6 +51,15 @@ selected by name (:mod:`autopilot.control.registry`), any other by ``module:Clas
             lift = self.gains.scale * self.vehicle.mass * self.vehicle.gravity
             return ControlOutput(allocate(self.vehicle, lift, 0.0, 0.0, 0.0), (lift,))
 
+An attitude setpoint (:class:`sitl_common.setpoints.AttitudeSetpoint`: offboard
+SET_ATTITUDE_TARGET) is flown through ``update_attitude(t, state, setpoint)``, the position loop
+bypassed: the attitude loop tracks the setpoint's attitude (with its body rates as
+feed-forward) and the collective thrust is the setpoint's fraction of ``vehicle.max_thrust``;
+``attitude_reference()`` is then that attitude, tilted as the setpoint asks (PX4 holds no tilt
+limit on offboard attitude either). It is optional: attitude offboard is refused (DENIED, with
+the reason) for a controller without it. Both kinds of tick may follow each other (offboard
+attitude, then Hold); the controller's state carries over.
+
 ``examples/se3_controller.py`` is a worked one (README, "Your own controller").
 """
 
@@ -61,7 +70,7 @@ from typing import Any, NamedTuple, Protocol
 
 from autopilot.estimation.interface import VehicleEstimate
 from sitl_common.quaternions import Quaternion
-from sitl_common.setpoints import Setpoint
+from sitl_common.setpoints import AttitudeSetpoint, Setpoint
 
 Rotors = tuple[float, float, float, float]
 # the tilt limit a controller keeps until the flight stack's builder sets the envelope's: the
@@ -139,7 +148,22 @@ class Controller(Protocol):
         docstring): called once, before the first tick, and leaves the controller fresh."""
         ...
 
+    def update_attitude(self, t: float, state: VehicleEstimate,
+                        setpoint: AttitudeSetpoint) -> ControlOutput:
+        """One tick flying an attitude setpoint, the position loop bypassed (optional; see
+        the module docstring); the same outputs' contract as ``update``."""
+        ...
+
 
 # What a controller class from outside must have (autopilot.control.registry checks them).
 CONTROLLER_MEMBERS = ("update", "reset", "set_gains", "signal_names", "gains_type",
                       "param_prefix")
+ATTITUDE_ENTRY = "update_attitude"  # the optional member that flies an AttitudeSetpoint
+
+
+def attitude_refusal(controller: object) -> str | None:
+    """Why ``controller`` cannot fly attitude setpoints (None: it can)."""
+    if callable(getattr(controller, ATTITUDE_ENTRY, None)):
+        return None
+    name = getattr(controller, "name", type(controller).__name__)
+    return f"controller '{name}' has no attitude-setpoint entry ({ATTITUDE_ENTRY})"

@@ -74,11 +74,12 @@ from sitl_common.airframe import VehicleParams, rotor_wrench
 from sitl_common.quaternions import (
     Quaternion,
     Vector3,
+    euler_from_quaternion,
     quaternion_from_euler,
     rotate,
     rotate_inverse,
 )
-from sitl_common.setpoints import Setpoint
+from sitl_common.setpoints import AttitudeSetpoint, Setpoint
 
 # Logged per tick. Names shared with the HSMO controller mean the same thing, so the report
 # overlays them: the setpoint (xd ... azd), the acceleration setpoint a_u (PX4's acc_sp: the
@@ -185,7 +186,7 @@ class PidController:
         self.vehicle = vehicle
         self.tilt_max = tilt_max  # rad, MPC_TILTMAX_AIR
         self.period = 0.0  # s, the nominal tick period (the flight stack's; 0: not known)
-        self.max_lift = 4.0 * vehicle.lift_coefficient * vehicle.max_rotor_speed ** 2
+        self.max_lift = vehicle.max_thrust
         self.gains = gains  # may be changed between ticks; integrators and filters are kept
         self.reset()
 
@@ -222,13 +223,44 @@ class PidController:
         vel_sp, acc_sp, body_z, lift = self._position_loop(state, sp, dt, step)
         roll_d, pitch_d = attitude_setpoint(body_z, sp.yaw)
         self._reference = (roll_d, pitch_d, sp.yaw)
-        rate_sp = self._attitude_loop(state, roll_d, pitch_d, sp)
+        q_d = quaternion_from_euler(roll_d, pitch_d, sp.yaw)
+        yaw_rate_ff = rotate_inverse(state.attitude, (0.0, 0.0, sp.yaw_rate))
+        rate_sp = self._attitude_loop(state, q_d, yaw_rate_ff)
         torque = self._rate_loop(state, rate_sp, dt, step)
         omega = allocate(self.vehicle, lift, *torque)
         self._note_saturation(torque, omega)
         signals = (
             *sp.position, sp.yaw, *sp.velocity, *sp.acceleration, *vel_sp, *acc_sp, roll_d,
             pitch_d, lift, *rate_sp, *torque, *omega, *self.vel_int, *self.rate_int,
+        )
+        return ControlOutput(omega, signals)
+
+    def update_attitude(self, t: float, state: VehicleEstimate,
+                        sp: AttitudeSetpoint) -> ControlOutput:
+        """Steps 4-6 on an attitude setpoint, as PX4's mc_att_control and mc_rate_control fly
+        an offboard vehicle_attitude_setpoint: the position loop bypassed (its integrator kept,
+        its derivative filter fed), the lift the setpoint's thrust fraction of the vehicle's
+        maximum, the setpoint's body rates the rate loop's feed-forward. The logged position
+        setpoint is the vehicle's own position and velocity, a_u what the lift gives along the
+        measured thrust axis."""
+        dt = 0.0 if self._last_t is None else t - self._last_t
+        self._last_t = t
+        period = self.period
+        step = period if dt > 1.5 * period > 0.0 else dt  # the step bound (module docstring)
+        self.vel_dot.update(state.velocity, dt, self.gains.vel_deriv_cutoff, step)
+        roll_d, pitch_d, yaw_d = euler_from_quaternion(sp.attitude)
+        self._reference = (roll_d, pitch_d, yaw_d)
+        rate_sp = self._attitude_loop(state, sp.attitude, sp.body_rates)
+        torque = self._rate_loop(state, rate_sp, dt, step)
+        lift = min(max(sp.thrust, 0.0), 1.0) * self.max_lift
+        omega = allocate(self.vehicle, lift, *torque)
+        self._note_saturation(torque, omega)
+        v = self.vehicle
+        ax, ay, az = rotate(state.attitude, (0.0, 0.0, lift / v.mass))
+        signals = (
+            *state.position, yaw_d, *state.velocity, *ZERO, *state.velocity, ax, ay,
+            az - v.gravity, roll_d, pitch_d, lift, *rate_sp, *torque, *omega, *self.vel_int,
+            *self.rate_int,
         )
         return ControlOutput(omega, signals)
 
@@ -280,21 +312,20 @@ class PidController:
 
     # ------------------------------------------------------------------ mc_att_control
 
-    def _attitude_loop(self, state: VehicleEstimate, roll_d: float, pitch_d: float,
-                       sp: Setpoint) -> Vector3:
-        """Step 4: body rate setpoint [rad/s]."""
+    def _attitude_loop(self, state: VehicleEstimate, q_d: Quaternion,
+                       rate_ff: Vector3) -> Vector3:
+        """Step 4: body rate setpoint [rad/s] towards attitude ``q_d``, with the body-rate
+        feed-forward ``rate_ff`` (the setpoint's yaw rate, or an attitude setpoint's rates)."""
         g = self.gains
-        q_d = quaternion_from_euler(roll_d, pitch_d, sp.yaw)
         e = attitude_error(state.attitude, q_d, g.yaw_weight)
         # PX4 divides the yaw gain by the weight, so MC_YAW_P is the small-error heading gain
         # (a zero weight leaves no heading error to scale).
         yaw_gain = g.yaw_p / g.yaw_weight if g.yaw_weight > 1e-4 else g.yaw_p
         gain = (g.roll_p, g.pitch_p, yaw_gain)
-        yaw_rate_ff = rotate_inverse(state.attitude, (0.0, 0.0, sp.yaw_rate))
         limit = (g.roll_rate_max, g.pitch_rate_max, g.yaw_rate_max)
         return tuple(  # type: ignore[return-value]
             max(-lim, min(lim, k * ei + ff))
-            for k, ei, ff, lim in zip(gain, e, yaw_rate_ff, limit, strict=True))
+            for k, ei, ff, lim in zip(gain, e, rate_ff, limit, strict=True))
 
     # ------------------------------------------------------------------ mc_rate_control
 

@@ -30,7 +30,7 @@ from autopilot.commander.interface import CommandPort, Mode
 from autopilot.gcs.calibration import GyroCalibration
 from autopilot.gcs.checks import GlobalTarget, global_target, inside_limits, number
 from autopilot.gcs.link import Outbox, Peer
-from autopilot.gcs.offboard import offboard_setpoint
+from autopilot.gcs.offboard import attitude_target, offboard_setpoint
 from autopilot.gcs.telemetry import Telemetry, autopilot_version, software_hash
 from autopilot.navigation.orbit import YawBehaviour
 from sitl_common.frames import Home, yaw_from_ned
@@ -125,6 +125,21 @@ class CommandHandler:
             self._refuse_offboard(setpoint, now)
             return
         self.port.offboard_setpoint(setpoint.position, setpoint.velocity, setpoint.yaw)
+
+    def handle_attitude_target(self, msg: M.MAVLink_message, peer: Peer, now: float) -> None:
+        """SET_ATTITUDE_TARGET (``autopilot.gcs.offboard.attitude_target``), with the same
+        rules as a position target: a refused one is dropped and said at most once a second
+        per reason; so is a note (a clamped thrust)."""
+        if self.status.estimate is None:
+            self._refuse_offboard("Offboard: no vehicle state yet", now)
+            return
+        target, note = attitude_target(msg)
+        if target is not None:
+            reason = self.port.offboard_attitude(target)
+            if reason is not None:
+                note = f"Offboard: {reason}"
+        if note is not None:
+            self._refuse_offboard(note, now)
 
     def _refuse_offboard(self, reason: str, now: float) -> None:
         if now - self._last_refusal.get(reason, -math.inf) < REFUSAL_REPEAT:
