@@ -28,7 +28,7 @@ from sitl_common.airframe import VehicleParams
 from sitl_common.config import ConfigError
 from sitl_common.quaternions import Quaternion, quaternion_from_euler, wrap_pi
 from sitl_common.samples import ImuSample, SensorFrame, TruthSample
-from sitl_common.setpoints import Setpoint
+from sitl_common.setpoints import AttitudeSetpoint, Setpoint
 from tests.paths import ROOT
 
 HERE = "tests.unit.test_conformance"
@@ -228,7 +228,23 @@ def test_a_factory_that_raises_is_a_problem_not_a_crash() -> None:
 
     problems = check_controller(broken, checks=("names",))
     assert [str(p) for p in problems] == ["names: RuntimeError: no gains"]
-    assert set(CHECKS) == {"names", "outputs", "rotor limits", "tilt limit", "reset"}
+    assert set(CHECKS) == {"names", "outputs", "rotor limits", "tilt limit", "reset",
+                           "attitude entry"}
+
+
+class AttitudePd(PdController):
+    """The PD controller with an attitude entry that flies level whatever it is asked."""
+
+    def update_attitude(self, t: float, state: VehicleEstimate,
+                        sp: AttitudeSetpoint) -> ControlOutput:
+        level = Setpoint(state.position, state.velocity, (0.0, 0.0, 0.0), 0.0, 0.0)
+        return self.update(t, state, level)
+
+
+def test_the_attitude_entry_is_checked_when_a_controller_has_one() -> None:
+    assert check_controller(PdController, checks=("attitude entry",)) == []  # none: nothing
+    problems = check_controller(AttitudePd, checks=("attitude entry",))
+    assert len(problems) == 1 and "the setpoint's" in problems[0].message, problems
 
 
 def test_module_class_strings_load_with_importlib_or_say_why(
@@ -249,7 +265,8 @@ def test_module_class_strings_load_with_importlib_or_say_why(
 def test_the_command_line_prints_the_problems_and_exits_by_them(
         capsys: pytest.CaptureFixture[str]) -> None:
     assert main([f"{HERE}:PdController"]) == 0
-    assert "conforms (names, outputs, rotor limits, tilt limit, reset)" in capsys.readouterr().out
+    assert ("conforms (names, outputs, rotor limits, tilt limit, reset, attitude entry)"
+            in capsys.readouterr().out)
     assert main([f"{HERE}:PdController", f"{HERE}:Unclipped"]) == 1
     out = capsys.readouterr().out
     assert f"{HERE}:Unclipped: breaks the Controller contract\n  rotor limits: '" in out

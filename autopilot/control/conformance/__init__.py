@@ -26,7 +26,11 @@ after construction as the flight stack sets them:
 * ``tilt limit``: ``attitude_reference()`` a finite unit quaternion, level before the first
   tick, and tilted at most ``tilt_max`` after every tick;
 * ``reset``: after ticks that leave state behind, ``reset()``, then the same ticks as a fresh
-  controller with the same settings gets: the same outputs and attitude references, exactly.
+  controller with the same settings gets: the same outputs and attitude references, exactly;
+* ``attitude entry``: a controller with the optional ``update_attitude`` answers every state of
+  the grid and every attitude setpoint of :data:`ATTITUDE_SETPOINTS` (the same ticks) with valid
+  outputs within the rotor limits, and ``attitude_reference()`` is then the setpoint's attitude
+  (any tilt). One without it has nothing to check here: attitude offboard is refused for it.
 """
 
 from __future__ import annotations
@@ -37,13 +41,13 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
-from autopilot.control.interface import Controller, ControlOutput
+from autopilot.control.interface import ATTITUDE_ENTRY, Controller, ControlOutput
 from autopilot.estimation.interface import VehicleEstimate
 from sitl_common.airframe import VehicleParams, load_vehicle
 from sitl_common.config import ConfigError
 from sitl_common.missions import shipped
 from sitl_common.quaternions import quaternion_from_euler
-from sitl_common.setpoints import Setpoint
+from sitl_common.setpoints import AttitudeSetpoint, Setpoint
 
 Factory = Callable[[VehicleParams], Controller]
 DEFAULT_VEHICLE = "zhao2020_table1"
@@ -117,6 +121,15 @@ SETPOINTS = {
                               90 * DEG, 0.0),
     "30 m below": Setpoint((0.0, 0.0, -28.0), (0.0, 0.0, -3.0), (0.0, 0.0, -2.0), 0.0, 0.0),
     "40 m above": Setpoint((0.0, 0.0, 42.0), (0.0, 0.0, 3.0), (0.0, 0.0, 2.0), 45 * DEG, -1.0),
+}
+
+
+ATTITUDE_SETPOINTS = {
+    "level at the hover thrust": AttitudeSetpoint((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.2),
+    "rolled 30 deg, yaw -179 deg, full thrust": AttitudeSetpoint(
+        quaternion_from_euler(30 * DEG, 0.0, -179 * DEG), (0.0, 0.0, 0.0), 1.0),
+    "pitched 50 deg and turning, no thrust": AttitudeSetpoint(
+        quaternion_from_euler(0.0, 50 * DEG, 90 * DEG), (0.5, 0.0, 1.0), 0.0),
 }
 
 
@@ -295,6 +308,47 @@ def check_reset(run: Run) -> list[str]:
     return []
 
 
+def check_attitude_entry(run: Run) -> list[str]:
+    """``update_attitude`` (when the controller has it) on every state and attitude setpoint,
+    at each of :data:`SETTINGS`, over the ticks of :data:`OFFSETS`."""
+    probe = run.factory(run.vehicle)
+    if not callable(getattr(probe, ATTITUDE_ENTRY, None)):
+        return []
+    n_signals, w_max = len(probe.signal_names), run.vehicle.max_rotor_speed
+
+    def problem(out: object, q: object, sp: AttitudeSetpoint) -> str | None:
+        wrong = _output_problem(out, n_signals)
+        if wrong is not None:
+            return wrong.replace("update ", f"{ATTITUDE_ENTRY} ", 1)
+        assert isinstance(out, ControlOutput)
+        for i, w in enumerate(out.rotor_speeds):
+            if not 0.0 <= w <= w_max:
+                return f"rotor speed {i + 1} = {w:.6g} rad/s, outside [0, {w_max:.6g}]"
+        if tilt_deg(q) is None:
+            return f"attitude_reference() is {q!r}, not a finite unit quaternion"
+        assert isinstance(q, tuple)
+        if abs(sum(a * b for a, b in zip(q, sp.attitude, strict=True))) < 1.0 - UNIT_TOLERANCE:
+            return f"attitude_reference() is {q!r}, the setpoint's {sp.attitude!r}"
+        return None
+
+    def ticks() -> Iterator[tuple[str, str | None]]:
+        for tilt_deg_max, period in SETTINGS:
+            for s, state in STATES.items():
+                for label, sp in ATTITUDE_SETPOINTS.items():
+                    c = fresh(run.factory, run.vehicle, tilt_deg_max, period)
+                    for k, dt in enumerate(OFFSETS):
+                        where = (f"'{s} / {label}' tick {k} (tilt_max {tilt_deg_max:.0f} deg, "
+                                 f"period {period} s)")
+                        try:
+                            out: object = c.update_attitude(3.0 + dt, state, sp)
+                            q: object = c.attitude_reference()
+                        except Exception as e:  # reported, not propagated
+                            out, q = e, None
+                        yield where, problem(out, q, sp)
+
+    return first_problem(ticks())
+
+
 def _fly_all(controller: Controller, start: float) -> Iterator[Record]:
     """Every episode, one after another (1 s apart), on one controller; the last of
     :func:`episodes` first, far from its setpoint, so what a reset kept shows at once."""
@@ -347,6 +401,7 @@ CHECKS: dict[str, Callable[[Run], list[str]]] = {
     "rotor limits": check_rotor_limits,
     "tilt limit": check_tilt_limit,
     "reset": check_reset,
+    "attitude entry": check_attitude_entry,
 }
 
 
