@@ -22,6 +22,7 @@ up in pieces of about the period, or clamped to it).
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import NamedTuple
 
@@ -33,7 +34,8 @@ from autopilot.control.registry import apply_gains
 from autopilot.estimation.interface import Estimator, VehicleEstimate
 from autopilot.settings import FlightSettings
 from sitl_common.airframe import VehicleParams
-from sitl_common.frames import flip
+from sitl_common.frames import flip, flip_euler
+from sitl_common.quaternions import Quaternion, quaternion_from_euler, rotate
 from sitl_common.samples import ActuatorCommand, GpsSample, ImuSample, SensorFrame
 from sitl_common.setpoints import Trajectory
 
@@ -76,6 +78,7 @@ class FlightStack:
         self._period_usec = 1 << 60  # the same in us (not known: longer than any interval)
         self._last_frame_usec = 1 << 62  # the last frame's time (none yet: after any frame's)
         self._gyro_offset = _gyro_offset_flu(commander.settings)  # CAL_GYRO0_*OFF (None: 0)
+        self._board = _board_rotation(commander.settings)  # SENS_BOARD_*_OFF (None: 0)
 
     @property
     def log_columns(self) -> tuple[str, ...]:
@@ -93,6 +96,8 @@ class FlightStack:
         """The part of a tick the actuator command needs. The autopilot process sends the
         command, then calls :meth:`settle` (while the plant steps); anything else calls
         :meth:`step`, which does both."""
+        if self._board is not None:  # a level calibration's board rotation (issue 20)
+            frame = _levelled(frame, self._board)
         if self._gyro_offset is not None:  # a gyro calibration's offsets (issue 20)
             frame = _calibrated(frame, self._gyro_offset)
         imu, gps = frame.imu, frame.gps
@@ -214,6 +219,7 @@ class FlightStack:
         self.controller.period = self.period
         self.commander.settings = settings
         self._gyro_offset = _gyro_offset_flu(settings)
+        self._board = _board_rotation(settings)
 
 
 def _gyro_offset_flu(settings: FlightSettings) -> tuple[float, float, float] | None:
@@ -231,3 +237,24 @@ def _calibrated(frame: SensorFrame, offset: tuple[float, float, float]) -> Senso
     rate = (p - offset[0], q - offset[1], r - offset[2])
     return frame._replace(imu=imu._replace(angular_rate=rate))
 
+
+
+def _board_rotation(settings: FlightSettings) -> Quaternion | None:
+    """SENS_BOARD_X_OFF / _Y_OFF (the IMU's roll and pitch in the body, FRD degrees, as PX4
+    stores them) as the rotation IMU -> body in this stack's FLU; None when both are 0, so an
+    uncalibrated vehicle's samples pass untouched."""
+    x, y = settings.board_offset
+    if x == y == 0.0:
+        return None
+    roll, pitch, _ = flip_euler(math.radians(x), math.radians(y), 0.0)  # FRD -> FLU
+    return quaternion_from_euler(roll, pitch, 0.0)
+
+
+def _levelled(frame: SensorFrame, board: Quaternion) -> SensorFrame:
+    """The frame with its IMU sample's rates and specific force turned from the IMU's axes
+    into the body's (PX4's sensors module applies SENS_BOARD_*_OFF so, before the estimator and
+    the gyro offsets). The gyro offsets are then body-frame offsets (PX4's are the sensor's;
+    the same while the board offsets are 0)."""
+    imu = frame.imu
+    return frame._replace(imu=imu._replace(angular_rate=rotate(board, imu.angular_rate),
+                                           specific_force=rotate(board, imu.specific_force)))

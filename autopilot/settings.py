@@ -119,6 +119,12 @@ class FlightSettings:
         min=-1.0, max=1.0, unit="rad/s",
         doc=("Gyro X offset (FRD) [rad/s]", "Gyro Y offset (FRD) [rad/s]",
              "Gyro Z offset (FRD) [rad/s]"))
+    # The level-horizon calibration (issue 20), appended: MAV_CMD_PREFLIGHT_CALIBRATION
+    # param5 = 2's board offsets, the IMU's roll and pitch in the body (FRD, deg, as PX4 stores
+    # them), taken out of every IMU sample before the estimator.
+    board_offset: tuple[float, float] = param(
+        (0.0, 0.0), "SENS_BOARD_X_OFF", "SENS_BOARD_Y_OFF", min=-45.0, max=45.0, unit="deg",
+        doc=("Board rotation X (roll) offset [deg]", "Board rotation Y (pitch) offset [deg]"))
 
     def __post_init__(self) -> None:
         check_declared(self)

@@ -12,6 +12,16 @@ as PX4 stores them), parameters the flight stack subtracts from every gyro sampl
 estimator sees it (``FlightStack`` ``_calibrated``). The samples it averages already have the
 old offsets taken off, so the new offsets are the old plus the mean. A calibration is refused
 armed or in the air (PX4's commander refuses while armed).
+
+The level-horizon calibration (param5 = 2, PX4's do_level_calibration, "[cal] calibration
+started: 2 level") averages the accelerometer over ``LEVEL_SECONDS`` at rest: the gravity
+direction it reads is the IMU's tilt in the body when the vehicle stands level (PX4 averages
+its estimator's attitude, which levels on the same accelerometer). That roll and pitch become
+SENS_BOARD_X_OFF / _Y_OFF (FRD degrees, as PX4 stores them), which the flight stack turns every
+IMU sample by before the estimator (``FlightStack`` ``_levelled``); the samples it averages are
+already turned by the old offsets, so the new rotation is the measured tilt after the old one.
+It fails on motion (as the gyro's) or a tilt over PX4's 0.8 rad, saying why ("[cal] motion
+during calibration", "[cal] excess roll angle") and then "[cal] calibration failed: level".
 """
 
 from __future__ import annotations
@@ -23,6 +33,9 @@ from pymavlink.dialects.v20 import common as M
 
 from autopilot.commander.interface import VehicleStatus
 from autopilot.commander.land_detector import LandedState
+from autopilot.control.quaternion import multiply
+from sitl_common.frames import flip_euler
+from sitl_common.quaternions import euler_from_quaternion, quaternion_from_euler
 from sitl_common.samples import ImuSample
 
 GYRO_SECONDS = 2.0  # s of samples averaged
@@ -30,6 +43,9 @@ MOTION_RATE = 0.2  # rad/s: a sample turning faster is motion
 MOTION_ACCEL = 1.5  # m/s^2: a specific force this far from g is motion
 G = 9.80665
 OFFSET_NAMES = ("CAL_GYRO0_XOFF", "CAL_GYRO0_YOFF", "CAL_GYRO0_ZOFF")
+LEVEL_SECONDS = 0.5  # s of samples averaged (PX4's calibration_duration)
+LEVEL_MAX_TILT = 0.8  # rad: a larger roll or pitch fails (PX4's "excess roll angle")
+BOARD_NAMES = ("SENS_BOARD_X_OFF", "SENS_BOARD_Y_OFF")
 PROTOCOL = 2  # the "2" of "[cal] calibration started: 2 gyro" (QGC's calibration protocol)
 
 
@@ -119,3 +135,90 @@ def _moving(s: ImuSample) -> bool:
     fx, fy, fz = s.specific_force
     return (math.sqrt(p * p + q * q + r * r) > MOTION_RATE
             or abs(math.sqrt(fx * fx + fy * fy + fz * fz) - G) > MOTION_ACCEL)
+
+
+class LevelCalibration:
+    """One level-horizon calibration at a time, fed the IMU samples of each link tick (the
+    module docstring)."""
+
+    def __init__(self, status: VehicleStatus,
+                 store: Callable[[tuple[float, float]], str | None],
+                 say: Callable[[int, str], None],
+                 collect: Callable[[bool], None]) -> None:
+        """As :class:`GyroCalibration`'s; ``store`` sets SENS_BOARD_X_OFF / _Y_OFF."""
+        self._status, self._store = status, store
+        self._say, self._collect = say, collect
+        self.running = False
+        self._sum = [0.0, 0.0, 0.0]
+        self._start_usec = -1
+        self._progress = 0
+
+    def start(self) -> tuple[int, str]:
+        """The COMMAND_ACK result and the STATUSTEXT that follows it."""
+        if self.running:
+            return M.MAV_RESULT_TEMPORARILY_REJECTED, "[cal] calibration refused: already running"
+        status = self._status
+        if status.armed or status.landed_state is not LandedState.ON_GROUND:
+            return (M.MAV_RESULT_TEMPORARILY_REJECTED,
+                    "[cal] calibration refused: vehicle is armed or in the air")
+        self.running, self._sum, self._start_usec, self._progress = True, [0.0, 0.0, 0.0], -1, 0
+        self._collect(True)
+        return M.MAV_RESULT_ACCEPTED, f"[cal] calibration started: {PROTOCOL} level"
+
+    def feed(self, samples: list[ImuSample]) -> None:
+        """Add the samples of one link tick; finish when ``LEVEL_SECONDS`` are in."""
+        if not self.running:
+            return
+        status = self._status
+        if status.armed or status.landed_state is not LandedState.ON_GROUND:
+            self._fail("vehicle armed or in the air")
+            return
+        for s in samples:
+            if self._start_usec < 0:
+                self._start_usec = s.time_usec
+            if _moving(s):
+                self._fail("motion during calibration")
+                return
+            for i in range(3):
+                self._sum[i] += s.specific_force[i]
+            elapsed = (s.time_usec - self._start_usec) * 1e-6
+            if elapsed >= LEVEL_SECONDS:
+                self._finish()
+                return
+            percent = int(elapsed / LEVEL_SECONDS * 5) * 20  # every 20 %, as PX4 reports
+            if percent > self._progress:
+                self._progress = percent
+                self._say(M.MAV_SEVERITY_INFO, f"[cal] progress <{percent}>")
+
+    def _finish(self) -> None:
+        """The mean gravity direction's roll and pitch (body FLU, Zhao et al. Eq. 2-3's ZYX
+        angles: f = g (-sin theta, sin phi cos theta, cos phi cos theta) at rest), after the
+        old board rotation, stored as the new one in FRD degrees."""
+        fx, fy, fz = self._sum
+        roll, pitch = math.atan2(fy, fz), math.atan2(-fx, math.hypot(fy, fz))
+        if abs(roll) > LEVEL_MAX_TILT or abs(pitch) > LEVEL_MAX_TILT:
+            self._fail("excess roll angle" if abs(roll) > LEVEL_MAX_TILT
+                       else "excess pitch angle")
+            return
+        old_x, old_y = self._status.settings.board_offset
+        old_roll, old_pitch, _ = flip_euler(math.radians(old_x), math.radians(old_y), 0.0)
+        new = multiply(quaternion_from_euler(roll, pitch, 0.0),  # the old rotation, then this
+                       quaternion_from_euler(old_roll, old_pitch, 0.0))
+        new_roll, new_pitch, _ = flip_euler(*euler_from_quaternion(new))  # FLU -> FRD
+        reason = self._store((math.degrees(new_roll), math.degrees(new_pitch)))
+        if reason is not None:
+            self._fail(reason)
+            return
+        self._say(M.MAV_SEVERITY_INFO, "[cal] progress <100>")
+        self._stop()
+        self._say(M.MAV_SEVERITY_INFO, "[cal] calibration done: level")
+
+    def _fail(self, why: str) -> None:
+        self._stop()
+        self._say(M.MAV_SEVERITY_CRITICAL, f"[cal] {why}")
+        self._say(M.MAV_SEVERITY_CRITICAL, "[cal] calibration failed: level")
+
+    def _stop(self) -> None:
+        self.running = False
+        self._collect(False)
+

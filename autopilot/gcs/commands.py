@@ -27,7 +27,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as M
 
 from autopilot.commander.interface import CommandPort, Mode
-from autopilot.gcs.calibration import GyroCalibration
+from autopilot.gcs.calibration import GyroCalibration, LevelCalibration
 from autopilot.gcs.checks import GlobalTarget, global_target, inside_limits, number
 from autopilot.gcs.link import Outbox, Peer
 from autopilot.gcs.offboard import attitude_target, offboard_setpoint
@@ -62,6 +62,7 @@ class CommandHandler:
         self.param_storage = param_storage
         self.capabilities = 0
         self.calibration: GyroCalibration | None = None  # the server's (None: none offered)
+        self.level_calibration: LevelCalibration | None = None  # the server's, likewise
         software_hash()  # found once now (a git call), not while a request waits
         self._last_refusal: dict[str, float] = {}  # offboard refusal text -> when it was said
         self._after_ack: list[tuple[Peer, M.MAVLink_message]] = []  # replies that follow the ACK
@@ -327,15 +328,21 @@ class CommandHandler:
         return M.MAV_RESULT_FAILED, reason
 
     def _calibrate(self, msg: M.MAVLink_message, peer: Peer, is_int: bool) -> tuple[int, str]:
-        """MAV_CMD_PREFLIGHT_CALIBRATION: param1 = 1 alone runs the gyro calibration
-        (``autopilot.gcs.calibration``); the accelerometer (6 orientations), level horizon,
-        magnetometer and the rest need a vehicle someone turns over: UNSUPPORTED."""
+        """MAV_CMD_PREFLIGHT_CALIBRATION: param1 = 1 alone runs the gyro calibration, param5 =
+        2 alone the level horizon (PX4's board-offset calibration; ``autopilot.gcs.
+        calibration``), one at a time; the accelerometer (6 orientations), magnetometer and the
+        rest need a vehicle someone turns over: UNSUPPORTED."""
         values = [whole(v) for v in (msg.param1, msg.param2, msg.param3, msg.param4,
                                      msg.param5, msg.param6, msg.param7)]
-        if self.calibration is None or values != [1, 0, 0, 0, 0, 0, 0]:
-            return M.MAV_RESULT_UNSUPPORTED, ("[cal] only the gyro calibration (param1 = 1) is "
-                                              "simulated")
-        return self.calibration.start()
+        gyro, level = self.calibration, self.level_calibration
+        chosen = (gyro if values == [1, 0, 0, 0, 0, 0, 0] else
+                  level if values == [0, 0, 0, 0, 2, 0, 0] else None)
+        if chosen is None:
+            return M.MAV_RESULT_UNSUPPORTED, ("[cal] only gyro (param1 = 1) and level (param5 = "
+                                              "2) calibrations are simulated")
+        if any(c is not None and c is not chosen and c.running for c in (gyro, level)):
+            return M.MAV_RESULT_TEMPORARILY_REJECTED, "[cal] calibration refused: one is running"
+        return chosen.start()
 
     def _send_version(self, peer: Peer) -> None:
         self._after_ack.append((peer, autopilot_version(self.capabilities)))

@@ -19,7 +19,12 @@ from pymavlink.dialects.v20 import common as M
 
 from autopilot.commander.events import Severity
 from autopilot.commander.interface import CommandPort, Mode
-from autopilot.gcs.calibration import OFFSET_NAMES, GyroCalibration
+from autopilot.gcs.calibration import (
+    BOARD_NAMES,
+    OFFSET_NAMES,
+    GyroCalibration,
+    LevelCalibration,
+)
 from autopilot.gcs.commands import CommandHandler
 from autopilot.gcs.ftp import FtpServer
 from autopilot.gcs.link import GcsLink, Peer, addressed_to_us
@@ -75,6 +80,9 @@ class GcsServer:
         self.calibration = GyroCalibration(view.status, self._store_gyro_offsets, self._say,
                                            self.telemetry.imu.set_calibrating)
         self.commands.calibration = self.calibration
+        self.level_calibration = LevelCalibration(view.status, self._store_board_offsets,
+                                                  self._say, self.telemetry.imu.set_calibrating)
+        self.commands.level_calibration = self.level_calibration
         self._start_ns = time.monotonic_ns()
         self.errors = 0  # exceptions caught in poll and tick
         self._reported_at = -ERROR_REPORT_INTERVAL
@@ -153,6 +161,16 @@ class GcsServer:
                 self.params.announce(name)
         return reason
 
+    def _store_board_offsets(self, offsets: tuple[float, float]) -> str | None:
+        """A level calibration's result as SENS_BOARD_X_OFF / _Y_OFF, announced as the gyro
+        offsets are; None, or why the table refused them."""
+        reason: str | None = self.params.table.set_many(dict(zip(BOARD_NAMES, offsets,
+                                                                 strict=True)))
+        if reason is None:
+            for name in BOARD_NAMES:
+                self.params.announce(name)
+        return reason
+
     def _setup_signing(self, msg: M.MAVLink_message) -> None:
         """SETUP_SIGNING as PX4 handles it (``autopilot.gcs.signing``); MAVLink has no
         acknowledgement for it, so the outcome is a STATUSTEXT."""
@@ -193,6 +211,7 @@ class GcsServer:
         for msg in self.telemetry.due(now):
             self.link.broadcast(msg)
         self.calibration.feed(self.telemetry.imu_samples)
+        self.level_calibration.feed(self.telemetry.imu_samples)
         self.missions.in_mission_mode = self.view.status.mode is Mode.MISSION
         for event in self.view.events.drain():
             self.link.statustext(MAV_SEVERITY[event.severity], event.text)

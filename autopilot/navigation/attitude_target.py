@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from autopilot.control.quaternion import multiply
 from sitl_common.quaternions import Quaternion, Vector3
 from sitl_common.setpoints import AttitudeSetpoint
 
@@ -30,14 +31,6 @@ class AttitudeTarget(NamedTuple):
     attitude: Quaternion | None  # body FLU -> world NWU, unit; None: fly the body rates
     body_rates: Vector3  # rad/s, body FLU (with an attitude: unused)
     thrust: float  # collective, 0..1 of the vehicle's max thrust
-
-
-def _multiply(a: Quaternion, b: Quaternion) -> Quaternion:
-    """The Hamilton product a b (b, then a)."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
 
 
 def _rotation(v: Vector3, scale: float) -> Quaternion:
@@ -59,14 +52,14 @@ def within_lead(reference: Quaternion, vehicle: Quaternion, lead: float) -> Quat
     """``reference``, or if it is more than ``lead`` rad of rotation from ``vehicle``, the
     attitude that far from ``vehicle`` towards it (the same axis of the error)."""
     vw, vx, vy, vz = vehicle
-    error = _multiply((vw, -vx, -vy, -vz), reference)  # vehicle -> reference, body axes
+    error = multiply((vw, -vx, -vy, -vz), reference)  # vehicle -> reference, body axes
     if error[0] < 0.0:
         error = (-error[0], -error[1], -error[2], -error[3])
     angle = 2.0 * math.acos(min(1.0, error[0]))
     if angle <= lead:
         return reference
     axis = (error[1], error[2], error[3])
-    return _normalised(_multiply(vehicle, _rotation(axis, lead / math.sqrt(
+    return _normalised(multiply(vehicle, _rotation(axis, lead / math.sqrt(
         axis[0] ** 2 + axis[1] ** 2 + axis[2] ** 2))))
 
 
@@ -102,7 +95,7 @@ class AttitudeReference:
             sp = AttitudeSetpoint(target.attitude, ZERO3, target.thrust)
         else:
             q = attitude if self._q is None else _normalised(
-                _multiply(self._q, _rotation(target.body_rates, max(0.0, t - self._t))))
+                multiply(self._q, _rotation(target.body_rates, max(0.0, t - self._t))))
             self._q = q = within_lead(q, attitude, MAX_LEAD)
             sp = AttitudeSetpoint(q, target.body_rates, target.thrust)
         self._t, self._last = t, sp

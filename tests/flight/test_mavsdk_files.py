@@ -125,3 +125,26 @@ def test_mavsdk_uploads_the_ground_stations_own_plan_files(pair: LivePair, plan:
 
     sent, received = _run(pair, body)
     assert sent > 0 and received == sent
+
+
+def test_level_calibration_reports_as_px4_and_finds_the_same_level_from_any_offsets(
+        pair: LivePair) -> None:
+    """MAVSDK's calibrate_level_horizon (MAV_CMD_PREFLIGHT_CALIBRATION param5 = 2): PX4's
+    "[cal] ..." progress to success, and SENS_BOARD_X_OFF / _Y_OFF then hold the IMU's level;
+    started from a wrong 4 deg roll offset, a second calibration finds the same level again."""
+    async def body(system: Any) -> tuple[Any, ...]:
+        calibration, param = CalibrationAsync(system), ParamAsync(system)
+        offsets = []
+        for wrong in (None, 4.0):
+            if wrong is not None:
+                await param.set_param_float("SENS_BOARD_X_OFF", wrong)
+                await asyncio.sleep(0.5)
+            progress = [data async for _, data in calibration.calibrate_level_horizon()]
+            assert progress, "no progress reported"
+            offsets.append([await param.get_param_float(f"SENS_BOARD_{axis}_OFF")
+                            for axis in "XY"])
+        return tuple(offsets)
+
+    first, second = _run(pair, body)
+    assert all(abs(v) < 5.0 for v in first), first  # the sensors' level: their turn-on biases
+    assert all(abs(a - b) < 0.1 for a, b in zip(first, second, strict=True)), (first, second)

@@ -43,6 +43,8 @@ SETTINGS_ORDER = [
     "FD_FAIL_R", "FD_FAIL_P", "FD_FAIL_R_TTRI", "FD_FAIL_P_TTRI", "CBRK_FLIGHTTERM",
     # the gyro calibration's offsets (issue 20), appended
     "CAL_GYRO0_XOFF", "CAL_GYRO0_YOFF", "CAL_GYRO0_ZOFF",
+    # the level-horizon calibration's board offsets (issue 20), appended
+    "SENS_BOARD_X_OFF", "SENS_BOARD_Y_OFF",
 ]
 CONSTANTS = ["SYS_AUTOSTART", "MAV_TYPE", "COM_RC_IN_MODE"]
 
