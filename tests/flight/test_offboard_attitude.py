@@ -18,7 +18,7 @@ from sitl_common.airframe import load_vehicle
 from tests.flight.live_pair import live_pair, wait_ready_to_arm
 from tests.flight.test_gcs_protocols import command, recv
 from tests.load import HANG_S
-from tests.paths import MISSIONS
+from tests.paths import MISSIONS, ROOT
 
 RATES_ONLY = M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE  # 128: roll, pitch, yaw rates + thrust
 YAW_RATE = 0.5  # rad/s, FRD (clockwise seen from above)
@@ -103,3 +103,27 @@ def _fly_rates_and_lose_the_stream(gcs: mavutil.mavfile) -> None:
     assert held is not None, "the vehicle kept turning after the stream was lost"
     still = recv(gcs, "LOCAL_POSITION_NED", 20, lambda m: abs(m.vz) < 0.2)
     assert still is not None and still.z < -3.0, still
+
+
+def test_a_controller_without_the_attitude_entry_is_denied_offboard(tmp_path: Path) -> None:
+    """A plug-in controller with no ``update_attitude`` (the worked SE(3) example): attitude
+    targets are refused with the reason and Offboard start is DENIED saying it, not a crash;
+    the vehicle flies on."""
+    se3 = f"{ROOT / 'examples' / 'se3_controller.py'}:Se3Controller"
+    with live_pair(tmp_path, extra_autopilot=["--controller", se3]) as pair:
+        gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{pair.gcs_port}",
+                                         source_system=255, source_component=190)
+        try:
+            assert gcs.wait_heartbeat(timeout=HANG_S), "no HEARTBEAT from the vehicle"
+            wait_ready_to_arm(gcs, HANG_S)
+            with streaming(gcs, 0b111, [1.0, 0.0, 0.0, 0.0], (0.0, 0.0, 0.0), 0.3):
+                said = recv(gcs, "STATUSTEXT", 10, lambda m: "update_attitude" in m.text
+                            or "attitude-setpoint" in m.text)
+                assert said is not None, "the refusal was not said"
+                ack = command(gcs, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                              OFFBOARD, 0)
+                assert ack.result == M.MAV_RESULT_DENIED
+            assert _main_mode(gcs) != OFFBOARD
+            assert recv(gcs, "HEARTBEAT", 5) is not None  # still answering
+        finally:
+            gcs.close()
