@@ -4,6 +4,8 @@
 actuator command and the controller's and estimator's named signals. Inside: the estimator turns
 the samples into a state, the commander advances modes and picks the setpoint, the controller
 computes rotor speeds (or the stack idles the rotors on the ground), and the battery is drained.
+In Offboard on an attitude stream the commander's attitude setpoint goes to the controller's
+attitude entry instead (``update_attitude``: the position loop bypassed).
 
 Every step is answered. Without an estimate (the filter not aligned yet, or no ground truth for
 the truth estimator) the rotors are stopped and the reason is said once, on stderr and as an
@@ -236,7 +238,6 @@ def _calibrated(frame: SensorFrame, offset: tuple[float, float, float]) -> Senso
     p, q, r = imu.angular_rate
     rate = (p - offset[0], q - offset[1], r - offset[2])
     return frame._replace(imu=imu._replace(angular_rate=rate))
-
 
 
 def _board_rotation(settings: FlightSettings) -> Quaternion | None:
