@@ -216,6 +216,10 @@ def build_stack(setup: AutopilotSetup, settings: FlightSettings | None = None, *
     flown = setup.trajectory if setup.autostart else None
     stack = FlightStack(setup.model, controller, estimator, commander, trajectory=flown)
     commander.preflight_checks.append(stack.estimator_check)
+    model = setup.model  # what the Stabilized throttle maps to (autopilot.navigation.manual)
+    commander.setpoints.hover_thrust = model.mass * model.gravity / (
+        4 * model.max_thrust_per_rotor)
+    commander.setpoints.gravity = model.gravity
     if flown is not None:
         commander.armed = True
         commander.fly_trajectory(flown)

@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass
 
 from autopilot.estimation.interface import VehicleEstimate
+from autopilot.navigation.manual import Sticks
 from autopilot.navigation.reference import TargetFollower
 from autopilot.navigation.smoothing import Limits
 from sitl_common.quaternions import Vector3
@@ -46,6 +47,12 @@ class FlightModeManager:
         self._sampled: tuple[FlightTask, float, Setpoint] | None = None  # setpoint() of a tick
         # a tick's setpoint sampled before the tick (prepare): task, t, its start, setpoint
         self._ahead: tuple[FlightTask, float, float, Setpoint] | None = None
+        # manual control (autopilot.navigation.manual): the last sticks and when they came,
+        # and what the Stabilized throttle maps to (the builder sets them from the model)
+        self.sticks: Sticks | None = None
+        self.last_sticks = -math.inf  # s
+        self.hover_thrust = 0.5  # share of the maximum thrust that carries the weight
+        self.gravity = 9.81  # m/s^2
 
     def update(self, t: float, state: VehicleEstimate) -> None:
         """A new tick at ``t``; a task waiting for its first tick starts now."""
@@ -141,3 +148,9 @@ class FlightModeManager:
         if old is not None:
             self.offboard.follow_as(old)
         self.run(self.offboard)
+
+    # --- manual control ---------------------------------------------------------------------
+
+    def manual_input(self, sticks: Sticks) -> None:
+        """A MANUAL_CONTROL's sticks, for the manual task (and the commander's loss check)."""
+        self.sticks, self.last_sticks = sticks, self.t

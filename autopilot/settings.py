@@ -119,6 +119,53 @@ class FlightSettings:
         min=-1.0, max=1.0, unit="rad/s",
         doc=("Gyro X offset (FRD) [rad/s]", "Gyro Y offset (FRD) [rad/s]",
              "Gyro Z offset (FRD) [rad/s]"))
+    # Manual control (issue 20), appended: PX4's stick mapping of Position, Altitude and
+    # Stabilized modes (autopilot.navigation.manual) and its manual-control-loss failsafe
+    # (autopilot.commander.commander), with PX4's names, ranges and defaults.
+    manual_speed: float = param(10.0, "MPC_VEL_MANUAL", min=3.0, max=20.0, unit="m/s",
+                                doc="Horizontal speed at full stick in Position mode [m/s]")
+    # rad/s in the field, deg/s on the wire
+    manual_yaw_rate: float = param(
+        math.radians(150.0), "MPC_MAN_Y_MAX", min=0.0, max=400.0, unit="deg/s",
+        to_wire=math.degrees, from_wire=math.radians,
+        doc="Yaw rate at full stick in Stabilized, Altitude and Position mode [deg/s]")
+    manual_yaw_tau: float = param(0.08, "MPC_MAN_Y_TAU", min=0.0, max=5.0, unit="s",
+                                  doc="Time constant of the yaw stick's filter (0: none; not "
+                                  "in Stabilized) [s]")
+    stick_deadzone: float = param(0.1, "MPC_HOLD_DZ", min=0.0, max=1.0,
+                                  doc="Stick deadzone in Position and Altitude mode (not the "
+                                  "tilt and throttle of Stabilized)")
+    xy_expo: float = param(0.6, "MPC_XY_MAN_EXPO", min=0.0, max=1.0,
+                           doc="Horizontal stick expo in Position mode (0 linear, 1 cubic)")
+    z_expo: float = param(0.6, "MPC_Z_MAN_EXPO", min=0.0, max=1.0,
+                          doc="Throttle stick expo in Position and Altitude mode (0 linear, "
+                          "1 cubic)")
+    yaw_expo: float = param(0.6, "MPC_YAW_EXPO", min=0.0, max=1.0,
+                            doc="Yaw stick expo in Position and Altitude mode (0 linear, "
+                            "1 cubic)")
+    # rad in the field, deg on the wire
+    manual_tilt_max: float = param(
+        math.radians(35.0), "MPC_MAN_TILT_MAX", min=1.0, max=70.0, unit="deg",
+        to_wire=math.degrees, from_wire=math.radians,
+        doc="Tilt at full stick in Stabilized and Altitude mode [deg]")
+    manual_thrust_min: float = param(0.08, "MPC_MANTHR_MIN", min=0.0, max=1.0, unit="norm",
+                                     doc="Collective thrust at the lowest throttle stick in "
+                                     "Stabilized mode (share of the maximum)")
+    rc_loss_timeout: float = param(0.5, "COM_RC_LOSS_T", min=0.0, max=35.0, unit="s",
+                                   doc="Time without MANUAL_CONTROL before manual control "
+                                   "counts as lost [s]")
+    rc_loss_action: int = param(
+        2, "NAV_RCL_ACT", min=1, max=6, integer=True,
+        doc="Manual control loss action: 1 hold, 2 return, 3 land, 5 terminate (rotors "
+        "off), 6 disarm (lockdown); 4 (not a PX4 value) none")
+    rc_in_mode: int = param(
+        3, "COM_RC_IN_MODE", min=0, max=4, integer=True,
+        doc="Manual control input: 0 RC only (MANUAL_CONTROL ignored: no RC here), 1 joystick "
+        "only, 2 RC and joystick with fallback, 3 RC or joystick keep first, 4 none")
+    rc_loss_exceptions: int = param(
+        0, "COM_RCL_EXCEPT", min=0, max=7, integer=True,
+        doc="Modes where manual control loss is ignored (bits): 0 Mission, 1 auto modes "
+        "(Hold, Takeoff, Land, Return, Orbit), 2 Offboard")
 
     def __post_init__(self) -> None:
         check_declared(self)

@@ -46,12 +46,13 @@ from typing import NamedTuple
 from autopilot.commander.events import EventQueue, Severity
 from autopilot.commander.failure_detector import FailureDetector
 from autopilot.commander.geofence import Geofence, GeofenceAction
-from autopilot.commander.interface import Mode, VehicleStatus
+from autopilot.commander.interface import MANUAL_MODES, Mode, VehicleStatus
 from autopilot.commander.land_detector import TAKEOFF_HEIGHT, LandDetector, LandedState
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.flight_mode_manager import FlightModeManager
 from autopilot.mission.items import MissionItem
 from autopilot.mission.store import FENCE, MISSION, MissionStore
+from autopilot.navigation.manual import ManualKind, ManualTask, Sticks, wants_takeoff
 from autopilot.navigation.navigator import Navigator
 from autopilot.navigation.orbit import (
     DEFAULT_SPEED,
@@ -82,6 +83,15 @@ ARMED_START_MODES = (Mode.MISSION, Mode.TAKEOFF, Mode.RETURN)
 # the ORBIT_YAW_BEHAVIOURs flown (RC_CONTROLLED needs sticks, which this vehicle has none of)
 ORBIT_YAWS = frozenset((YawBehaviour.FRONT_TO_CENTRE, YawBehaviour.INITIAL_HEADING,
                         YawBehaviour.UNCONTROLLED, YawBehaviour.FRONT_TANGENT))
+# what each manual mode's sticks fly (autopilot.navigation.manual)
+MANUAL_KINDS = {Mode.POSITION: ManualKind.POSITION, Mode.ALTITUDE: ManualKind.ALTITUDE,
+                Mode.STABILIZED: ManualKind.STABILIZED}
+# COM_RCL_EXCEPT's bits: the modes in which a manual control loss is ignored (PX4 1.15)
+RC_LOSS_EXCEPTIONS = ((1, frozenset((Mode.MISSION,))),
+                      (2, frozenset((Mode.HOLD, Mode.TAKEOFF, Mode.LAND, Mode.RETURN,
+                                     Mode.ORBIT))),
+                      (4, frozenset((Mode.OFFBOARD,))))
+COM_RC_IN_MODE_NONE = 4  # COM_RC_IN_MODE "stick input disabled": no manual control failsafe
 
 
 class AttitudeFailure(NamedTuple):
@@ -120,6 +130,9 @@ class Commander:
         self._armed_at = 0.0
         self._flown_since_arming = False
         self._fence_breached = False
+        self._sticks_since_arming = False  # manual control seen since arming (PX4 ignores a
+        # loss of manual control that was never there while armed)
+        self._sticks_lost = False  # the manual control loss failsafe has acted
         # More pre-arm checks (the flight stack adds the estimator's health): each returns
         # None or why arming is refused.
         self.preflight_checks: list[Callable[[], str | None]] = []
@@ -157,8 +170,10 @@ class Commander:
         and its torque demands stop single rotors, tipping the vehicle (issue 20)."""
         if not self.armed or not self.landed:
             return not self.armed
+        if self.mode in MANUAL_MODES:  # until the throttle stick asks to climb out
+            return not (self.sticks_present and wants_takeoff(self.setpoints.sticks))
         return (self.setpoints.task is None
-                or self.mode in (Mode.HOLD, Mode.POSITION, Mode.LAND)
+                or self.mode in (Mode.HOLD, Mode.LAND)
                 or (self._flown_since_arming
                     and self.setpoints.setpoint().position[2] < TAKEOFF_HEIGHT))
 
@@ -167,6 +182,11 @@ class Commander:
         f = self.attitude_failure
         return {"attitude_failure_at_s": f.t if f else None,
                 "attitude_failure": f.axes if f else None, "response": f.response if f else None}
+
+    @property
+    def sticks_present(self) -> bool:
+        """MANUAL_CONTROL came within COM_RC_LOSS_T (PX4's manual control signal)."""
+        return self.t - self.setpoints.last_sticks <= self._settings.rc_loss_timeout
 
     @property
     def landed(self) -> bool:
@@ -192,9 +212,47 @@ class Commander:
                 and t - setpoints.last_offboard > self._settings.offboard_timeout):
             self.events.warning("Offboard setpoints lost: holding position")
             self._enter(Mode.HOLD)
+        self._check_manual_control(t)
         self._check_attitude(t, state)
         self._detect_landing(t, state)
         self._check_fence(state)
+
+    def _check_manual_control(self, t: float) -> None:
+        """PX4's manual control loss failsafe (Failsafe::checkStateAndMode): sticks seen since
+        arming that stop for COM_RC_LOSS_T, in the air, in a mode COM_RCL_EXCEPT does not
+        except, enact NAV_RCL_ACT once; sticks that come back end it (the mode stays until
+        the user changes it, as PX4's OnModeChangeOrDisarm)."""
+        s = self._settings
+        if self.sticks_present:
+            self._sticks_since_arming = True
+            if self._sticks_lost:
+                self._sticks_lost = False
+                self.events.info("Manual control regained")
+            return
+        if (self._sticks_lost or not self._sticks_since_arming or not self.armed
+                or self.landed or s.rc_in_mode == COM_RC_IN_MODE_NONE
+                or any(s.rc_loss_exceptions & bit and self.mode in modes
+                       for bit, modes in RC_LOSS_EXCEPTIONS)):
+            return
+        self._sticks_lost = True
+        self._manual_control_lost(s.rc_loss_action)
+
+    def _manual_control_lost(self, action: int) -> None:
+        """NAV_RCL_ACT: 1 Hold, 2 Return, 3 Land, 5 terminate, 6 disarm (lockdown); 4, not a
+        PX4 value, only warns (PX4's default branch takes no action)."""
+        modes = {1: Mode.HOLD, 2: Mode.RETURN, 3: Mode.LAND}
+        if action in modes:
+            self.events.report(Severity.CRITICAL,
+                               f"Manual control lost: {modes[action].label} (NAV_RCL_ACT)")
+            self._enter(modes[action])
+        elif action in (5, 6):
+            self.events.report(Severity.EMERGENCY, "Manual control lost: "
+                               + ("flight termination: rotors off" if action == 5
+                                  else "lockdown: disarmed"))
+            self.armed = False
+            self.setpoints.stop()
+        else:
+            self.events.warning("Manual control lost")
 
     def _check_attitude(self, t: float, state: VehicleEstimate) -> None:
         """Run the failure detector while armed (PX4 runs it while attitude control is on);
@@ -275,9 +333,13 @@ class Commander:
         flown = self._flown_since_arming
         delay = self.settings.auto_disarm_delay if flown else self.settings.preflight_disarm_delay
         since = max(self.land_detector.landed_since, self._armed_at)
-        if (self.armed and t - since > delay and self.setpoints.finished()
-                and (self.mode in (Mode.LAND, Mode.RETURN, Mode.MISSION, Mode.HOLD)
-                     or self.setpoints.task is None)):
+        if self.mode in MANUAL_MODES:  # the sticks leave it on the ground (idle)
+            done = self.idle
+        else:
+            done = self.setpoints.finished() and (
+                self.mode in (Mode.LAND, Mode.RETURN, Mode.MISSION, Mode.HOLD)
+                or self.setpoints.task is None)
+        if self.armed and t - since > delay and done:
             self.armed = False
             crashed = self.land_detector.crashed
             self.events.info("Disarmed (crashed)" if crashed else
@@ -328,6 +390,8 @@ class Commander:
             return "not landed"
         if abs(state.euler[0]) > 0.35 or abs(state.euler[1]) > 0.35:
             return "vehicle tilted more than 20 deg"
+        if self.mode in MANUAL_MODES and not self.sticks_present:
+            return f"no manual control for {self.mode.label} mode (send MANUAL_CONTROL)"
         breach = self._fence_breach(state.position)
         if breach is not None and self._settings.geofence_action != GeofenceAction.NONE:
             return f"geofence: {breach}"
@@ -342,8 +406,11 @@ class Commander:
         self.armed = True
         self._armed_at = self.t
         self._flown_since_arming = False
+        self._sticks_since_arming, self._sticks_lost = self.sticks_present, False
         self.setpoints.stop()
         self.events.info("Armed")
+        if self.mode in MANUAL_MODES:
+            self._enter(self.mode)  # the sticks fly from the ground
         if self.mode in ARMED_START_MODES and (
                 self.mode is not Mode.MISSION or self.mission.items()):
             self._enter(self.mode)  # a mode chosen while disarmed starts once armed, as in PX4
@@ -362,6 +429,8 @@ class Commander:
         if (mode is Mode.OFFBOARD
                 and self.t - self.setpoints.last_offboard > self._settings.offboard_timeout):
             return "no offboard setpoints (stream SET_POSITION_TARGET_LOCAL_NED first)"
+        if mode in MANUAL_MODES and not self.sticks_present:
+            return "no manual control input (send MANUAL_CONTROL first)"
         if mode is Mode.MISSION:
             reason = self.navigator.mission_problem()
             if reason is not None:
@@ -469,6 +538,11 @@ class Commander:
                                          flying=self.mode is Mode.OFFBOARD, landed=self.landed,
                                          limits=self._settings.limits)
 
+    def manual_control(self, sticks: Sticks) -> None:
+        """A MANUAL_CONTROL's sticks (already normalised and clamped), for the manual modes
+        and the manual control loss check."""
+        self.setpoints.manual_input(sticks)
+
     def fly_trajectory(self, trajectory: Trajectory) -> None:
         """Fly an externally supplied trajectory (scenarios) from the first step this
         commander sees: t = 0 with our plant, or wherever another simulator's clock starts
@@ -504,7 +578,7 @@ class Commander:
         self.mode = mode
         if changed:
             self.events.info(f"Mode {mode.label}")
-        if self.landed and mode in (Mode.HOLD, Mode.POSITION):
+        if self.landed and mode is Mode.HOLD:
             self.setpoints.stop()
             return
         self._activate(mode, self.setpoints.start(self.landed), altitude)
@@ -513,7 +587,10 @@ class Commander:
         """What flies ``mode`` from ``start``: a navigator mode (PX4's navigator switches its
         mode on the commander's nav_state), or the offboard follower of the setpoint layer."""
         nav = self.navigator
-        if mode in (Mode.HOLD, Mode.POSITION):
+        if mode in MANUAL_MODES:  # the sticks (autopilot.navigation.manual)
+            self.setpoints.run(ManualTask(MANUAL_KINDS[mode], start, self.setpoints,
+                                          lambda: self._settings))
+        elif mode is Mode.HOLD:
             nav.loiter(start)
         elif mode is Mode.TAKEOFF:
             nav.takeoff(altitude, start)

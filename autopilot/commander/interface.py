@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Protocol
 
 from autopilot.commander.land_detector import LandedState
 from autopilot.estimation.interface import VehicleEstimate
+from autopilot.navigation.manual import Sticks
 from autopilot.navigation.orbit import OrbitShape, YawBehaviour
 from autopilot.settings import FlightSettings
 from sitl_common.quaternions import Vector3
@@ -35,6 +36,8 @@ class Mode(Enum):
     RETURN = (4, 5)
     LAND = (4, 6)
     OFFBOARD = (6, 0)
+    ALTITUDE = (2, 0)  # PX4's ALTCTL (issue 20: manual control)
+    STABILIZED = (7, 0)  # PX4's STABILIZED
 
     @property
     def custom_mode(self) -> int:
@@ -53,6 +56,11 @@ class Mode(Enum):
     @property
     def label(self) -> str:
         return self.name.capitalize()
+
+
+# The modes flown by the sticks (autopilot.navigation.manual): PX4 needs manual control to enter
+# them, and MAV_MODE_FLAG_MANUAL_INPUT_ENABLED is set in them.
+MANUAL_MODES = frozenset((Mode.POSITION, Mode.ALTITUDE, Mode.STABILIZED))
 
 
 class VehicleStatus:
@@ -137,3 +145,5 @@ class CommandPort(Protocol):
 
     def offboard_setpoint(self, position: Vector3 | None, velocity: Vector3 | None,
                           yaw: float | None) -> None: ...
+
+    def manual_control(self, sticks: Sticks) -> None: ...

@@ -17,6 +17,13 @@ NaN: unchanged), param2 tangential speed in m/s (NaN: unchanged), param3 ORBIT_Y
 DO_REPOSITION, param7 its altitude AMSL whatever the frame (PX4 reads it so, and MAVSDK sends
 an AMSL altitude in COMMAND_INT's default GLOBAL_RELATIVE_ALT frame); NaN: unchanged, and for a
 first orbit the vehicle's own position. In the air only.
+
+MANUAL_CONTROL follows PX4's mavlink receiver: x (pitch, forward +), y (roll, right +) and r
+(yaw, clockwise +) over 1000, z (throttle) over 1000 in [0, 1] as MAVSDK sends it; a target
+other than 0 or this system is ignored. Values beyond the range (the int16 fields reach
++-32767; MAVLink's INT16_MAX "axis unused" among them) are clamped to it, as PX4's stick code
+constrains them. With COM_RC_IN_MODE 0 (RC only: there is no RC here) or 4 (no stick input)
+MANUAL_CONTROL is ignored, said once a second.
 """
 
 from __future__ import annotations
@@ -27,11 +34,13 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as M
 
 from autopilot.commander.interface import CommandPort, Mode
+from autopilot.gcs import link
 from autopilot.gcs.calibration import GyroCalibration
 from autopilot.gcs.checks import GlobalTarget, global_target, inside_limits, number
 from autopilot.gcs.link import Outbox, Peer
 from autopilot.gcs.offboard import offboard_setpoint
 from autopilot.gcs.telemetry import Telemetry, autopilot_version, software_hash
+from autopilot.navigation.manual import Sticks
 from autopilot.navigation.orbit import YawBehaviour
 from sitl_common.frames import Home, yaw_from_ned
 from sitl_common.quaternions import Vector3
@@ -39,6 +48,17 @@ from sitl_common.quaternions import Vector3
 FORCE_MAGIC = 21196  # param2 of ARM_DISARM that forces it, as in PX4
 REFUSAL_REPEAT = 1.0  # s between two STATUSTEXTs giving the same offboard refusal
 BELOW_HOME_TOLERANCE_M = 0.5  # a takeoff target further below home is refused, not "default"
+
+
+STICKS_IGNORED = (0, 4)  # COM_RC_IN_MODE values in which MANUAL_CONTROL is not used
+
+
+def manual_sticks(msg: M.MAVLink_message) -> Sticks:
+    """A MANUAL_CONTROL's axes as PX4 reads them (module docstring), clamped to range."""
+    def axis(value: int) -> float:
+        return min(max(value, -1000), 1000) / 1000.0
+
+    return Sticks(axis(msg.x), axis(msg.y), min(max(msg.z, 0), 1000) / 1000.0, axis(msg.r))
 
 
 def whole(value: float, default: int = 0) -> int:
@@ -126,6 +146,17 @@ class CommandHandler:
             return
         self.port.offboard_setpoint(setpoint.position, setpoint.velocity, setpoint.yaw)
 
+    def handle_manual_control(self, msg: M.MAVLink_message, peer: Peer, now: float) -> None:
+        """MANUAL_CONTROL (module docstring) -> the command port's ``manual_control``."""
+        if msg.target not in (0, link.SYSTEM_ID):
+            return
+        mode = self.status.settings.rc_in_mode
+        if mode in STICKS_IGNORED:
+            self._refuse_offboard(f"MANUAL_CONTROL ignored: COM_RC_IN_MODE is {mode} "
+                                  "(1, 2 or 3 take a joystick over MAVLink)", now)
+            return
+        self.port.manual_control(manual_sticks(msg))
+
     def _refuse_offboard(self, reason: str, now: float) -> None:
         if now - self._last_refusal.get(reason, -math.inf) < REFUSAL_REPEAT:
             return
@@ -156,7 +187,7 @@ class CommandHandler:
     def _mode(self, main: int, sub: int) -> tuple[int, str]:
         mode = Mode.from_custom(main, sub)
         if mode is None:
-            return M.MAV_RESULT_DENIED, f"Mode {main}.{sub} not available (no RC in this SITL)"
+            return M.MAV_RESULT_DENIED, f"Mode {main}.{sub} not available"
         reason = self.port.set_mode(mode)
         return self._result(None if reason is None else f"{mode.label} denied: {reason}")
 

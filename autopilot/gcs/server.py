@@ -121,6 +121,8 @@ class GcsServer:
             self.commands.handle_set_mode(msg, peer)
         elif msg_id == M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED:
             self.commands.handle_offboard(msg, peer, now)
+        elif msg_id == M.MAVLINK_MSG_ID_MANUAL_CONTROL:
+            self.commands.handle_manual_control(msg, peer, now)
         elif msg_id == M.MAVLINK_MSG_ID_SETUP_SIGNING:
             self._setup_signing(msg)
         elif msg_id in PARAM_MESSAGES:

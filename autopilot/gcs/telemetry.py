@@ -27,7 +27,7 @@ from pymavlink.dialects.v20 import common as M
 
 from autopilot.battery import Battery, rotor_power
 from autopilot.commander.events import EventQueue
-from autopilot.commander.interface import Mode, VehicleStatus
+from autopilot.commander.interface import MANUAL_MODES, Mode, VehicleStatus
 from autopilot.commander.land_detector import LandedState
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.flight_stack import FlightStack
@@ -106,7 +106,9 @@ def heartbeat(v: VehicleView) -> M.MAVLink_message:
     base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
     if c.mode is Mode.ORBIT:  # PX4: guided, not auto
         base |= M.MAV_MODE_FLAG_GUIDED_ENABLED
-    elif c.mode is not Mode.POSITION:
+    elif c.mode in MANUAL_MODES:
+        base |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+    else:
         base |= M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_AUTO_ENABLED
     if c.armed:
         base |= M.MAV_MODE_FLAG_SAFETY_ARMED

@@ -16,6 +16,7 @@ from autopilot.build import build_stack, load_setup
 from autopilot.commander.land_detector import LandedState
 from autopilot.gcs.params.table import ParameterTable
 from autopilot.mission.items import MissionItem
+from autopilot.navigation.manual import Sticks
 from plant.build import build_plant
 from sitl.simulate import InProcessAutopilot, Simulation
 from sitl_common.quaternions import Vector3
@@ -57,6 +58,7 @@ class Flight:
         self.landed_states: list[LandedState] = []
         self.path: list[Vector3] = []
         self.steps = 0
+        self.sticks: Sticks | None = None  # sent as MANUAL_CONTROL every step (None: none)
         self.step()  # the commander has a vehicle state from here on
 
     @property
@@ -73,6 +75,8 @@ class Flight:
         assert reason is None, reason
 
     def step(self) -> None:
+        if self.sticks is not None:
+            self.commander.manual_control(self.sticks)
         self.sim.step()
         self.steps += 1
         c, s = self.commander, self.stack.state

@@ -14,6 +14,7 @@ from collections.abc import Callable
 import pytest
 
 from autopilot.commander.commander import Commander, Mode
+from autopilot.navigation.manual import CENTRED
 from tests.sim.inprocess import Flight, takeoff, waypoint
 
 CRUISE = 5.0  # m/s, FlightSettings' MPC_XY_CRUISE
@@ -24,6 +25,7 @@ LEG = [takeoff(0, 10.0), waypoint(1, (80.0, 0.0, 10.0)), waypoint(2, (80.0, 60.0
 def cruising() -> Flight:
     """A flight on the 80 m leg north at 10 m, at cruise speed."""
     f = Flight()
+    f.sticks = CENTRED  # a joystick at rest all along (Position needs one; nothing else reads it)
     c = f.commander
     c.mission.replace(LEG)
     assert c.arm() is None and c.set_mode(Mode.MISSION) is None
@@ -41,7 +43,7 @@ def at_rest(f: Flight) -> bool:
 COMMANDS: dict[str, Callable[[Commander], str | None]] = {
     "pause": lambda c: c.reposition(None, None),  # what QGC's pause asks for
     "hold": lambda c: c.set_mode(Mode.HOLD),
-    "position": lambda c: c.set_mode(Mode.POSITION),
+    "position": lambda c: c.set_mode(Mode.POSITION),  # centred sticks (cruising() sends them)
     "goto": lambda c: c.reposition((0.0, 40.0, 10.0), None),  # back and to the side
     "return": lambda c: c.return_to_launch(),
     "land": lambda c: c.land(),

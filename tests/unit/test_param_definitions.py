@@ -43,8 +43,12 @@ SETTINGS_ORDER = [
     "FD_FAIL_R", "FD_FAIL_P", "FD_FAIL_R_TTRI", "FD_FAIL_P_TTRI", "CBRK_FLIGHTTERM",
     # the gyro calibration's offsets (issue 20), appended
     "CAL_GYRO0_XOFF", "CAL_GYRO0_YOFF", "CAL_GYRO0_ZOFF",
+    # manual control (issue 20), appended; COM_RC_IN_MODE was a read-only constant before
+    "MPC_VEL_MANUAL", "MPC_MAN_Y_MAX", "MPC_MAN_Y_TAU", "MPC_HOLD_DZ", "MPC_XY_MAN_EXPO",
+    "MPC_Z_MAN_EXPO", "MPC_YAW_EXPO", "MPC_MAN_TILT_MAX", "MPC_MANTHR_MIN", "COM_RC_LOSS_T",
+    "NAV_RCL_ACT", "COM_RC_IN_MODE", "COM_RCL_EXCEPT",
 ]
-CONSTANTS = ["SYS_AUTOSTART", "MAV_TYPE", "COM_RC_IN_MODE"]
+CONSTANTS = ["SYS_AUTOSTART", "MAV_TYPE"]
 
 
 def _declared_names(cls: type) -> list[tuple[str, str, int, ParamSpec]]:

@@ -201,8 +201,6 @@ CONSTANTS = (
               "QGroundControl's airframe setup reads it"),
     _constant("MAV_TYPE", mavlink.MAV_TYPE_QUADROTOR, "MAV_TYPE of this vehicle "
               "(2: quadrotor), as in its HEARTBEAT"),
-    _constant("COM_RC_IN_MODE", 4, "Stick input source (4: none; there is no RC input, "
-              "control comes from missions, commands and offboard setpoints)"),
 )
 
 
