@@ -124,10 +124,9 @@ class FlightSettings:
     # (autopilot.commander.commander), with PX4's names, ranges and defaults.
     manual_speed: float = param(10.0, "MPC_VEL_MANUAL", min=3.0, max=20.0, unit="m/s",
                                 doc="Horizontal speed at full stick in Position mode [m/s]")
-    # rad/s in the field, deg/s on the wire
+    # deg/s in the field too (its range starts at 0, which a radian field would blur)
     manual_yaw_rate: float = param(
-        math.radians(150.0), "MPC_MAN_Y_MAX", min=0.0, max=400.0, unit="deg/s",
-        to_wire=math.degrees, from_wire=math.radians,
+        150.0, "MPC_MAN_Y_MAX", min=0.0, max=400.0, unit="deg/s",
         doc="Yaw rate at full stick in Stabilized, Altitude and Position mode [deg/s]")
     manual_yaw_tau: float = param(0.08, "MPC_MAN_Y_TAU", min=0.0, max=5.0, unit="s",
                                   doc="Time constant of the yaw stick's filter (0: none; not "
@@ -150,7 +149,7 @@ class FlightSettings:
         doc="Tilt at full stick in Stabilized and Altitude mode [deg]")
     manual_thrust_min: float = param(0.08, "MPC_MANTHR_MIN", min=0.0, max=1.0, unit="norm",
                                      doc="Collective thrust at the lowest throttle stick in "
-                                     "Stabilized mode (share of the maximum)")
+                                     "Stabilized mode, a share of the maximum [norm]")
     rc_loss_timeout: float = param(0.5, "COM_RC_LOSS_T", min=0.0, max=35.0, unit="s",
                                    doc="Time without MANUAL_CONTROL before manual control "
                                    "counts as lost [s]")

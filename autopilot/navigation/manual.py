@@ -172,7 +172,8 @@ class ManualTask:
     def _yaw_from_stick(self, sticks: Sticks, s: FlightSettings, dt: float) -> float:
         """The yaw rate asked for (paper frame: counter-clockwise +), filtered (MPC_MAN_Y_TAU),
         and the yaw setpoint advanced by it."""
-        target = -expo_deadzone(sticks.yaw, s.yaw_expo, s.stick_deadzone) * s.manual_yaw_rate
+        target = (-expo_deadzone(sticks.yaw, s.yaw_expo, s.stick_deadzone)
+                  * math.radians(s.manual_yaw_rate))
         tau = s.manual_yaw_tau
         self._yaw_rate += (target - self._yaw_rate) * (dt / (tau + dt) if tau + dt > 0 else 1.0)
         self._yaw += self._yaw_rate * dt
@@ -244,7 +245,7 @@ class ManualTask:
         fx, fy = (x / n, y / n) if n > 0 else (0.0, 0.0)
         horizontal = lift * math.sin(tilt)
         ax, ay, _ = heading_frd_to_world((fx * horizontal, fy * horizontal, 0.0), self._yaw)
-        self._yaw_rate = -_clamp(sticks.yaw, -1.0, 1.0) * s.manual_yaw_rate
+        self._yaw_rate = -_clamp(sticks.yaw, -1.0, 1.0) * math.radians(s.manual_yaw_rate)
         self._yaw += self._yaw_rate * dt
         self._position, self._velocity = state.position, state.velocity
         return Setpoint(state.position, state.velocity,
