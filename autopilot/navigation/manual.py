@@ -15,8 +15,11 @@ setpoint layer with that tick's estimate (``FlightModeManager.state``) and stick
 * Position (PX4's FlightTaskManualPosition, MPC_POS_MODE 0 "direct velocity"): the sticks ask
   for a horizontal velocity up to MPC_VEL_MANUAL and a climb or descent up to MPC_Z_VEL_MAX_UP /
   _DN; the velocity setpoint moves towards it within MPC_ACC_HOR, MPC_ACC_UP_MAX / _DOWN_MAX
-  (its change is the acceleration feed-forward) and the position setpoint integrates it, so
-  centred sticks brake and then hold the position (and height) where the setpoint came to rest.
+  and the position setpoint integrates it, so centred sticks brake and then hold the position
+  (and height) where the setpoint came to rest. There is no acceleration feed-forward, as in
+  PX4's task (its acceleration setpoint is NaN): with it, sticks flicked between full
+  deflections every 0.1 s (MAVSDK's ``manual_control.py`` example) step the attitude
+  reference by the feed-forward's jumps and flipped the HSMO-flown vehicle within a minute.
   The position setpoint is kept within ``LEASH`` of the vehicle, so a vehicle that cannot keep
   up never flies back to a far setpoint once the sticks are centred.
 * Altitude (PX4's FlightTaskManualAltitude with StickTiltXY): vertical as in Position; the
@@ -46,7 +49,6 @@ from typing import NamedTuple, Protocol
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.settings import FlightSettings
 from sitl_common.frames import heading_frd_to_world
-from sitl_common.quaternions import Vector3
 from sitl_common.setpoints import Setpoint
 
 LEASH = 2.0  # m: the most the position setpoint of Position mode may lead the vehicle by
@@ -162,10 +164,10 @@ class ManualTask:
         if self.kind is ManualKind.STABILIZED:
             return self._stabilized(state, sticks, s, dt)
         yaw_rate = self._yaw_from_stick(sticks, s, dt)
-        acceleration_z = self._vertical(state, sticks, s, dt)
+        self._vertical(state, sticks, s, dt)
         if self.kind is ManualKind.POSITION:
-            return self._position_mode(state, sticks, s, dt, acceleration_z, yaw_rate)
-        return self._altitude_mode(state, sticks, s, acceleration_z, yaw_rate)
+            return self._position_mode(state, sticks, s, dt, yaw_rate)
+        return self._altitude_mode(state, sticks, s, yaw_rate)
 
     # --- the parts ---------------------------------------------------------------------------
 
@@ -180,9 +182,9 @@ class ManualTask:
         return self._yaw_rate
 
     def _vertical(self, state: VehicleEstimate, sticks: Sticks, s: FlightSettings,
-                  dt: float) -> float:
+                  dt: float) -> None:
         """Position and Altitude: the climb rate the throttle asks for, reached within
-        MPC_ACC_UP_MAX / _DOWN_MAX; the height setpoint integrates it. Its acceleration."""
+        MPC_ACC_UP_MAX / _DOWN_MAX; the height setpoint integrates it."""
         c = expo_deadzone(2.0 * sticks.throttle - 1.0, s.z_expo, s.stick_deadzone)
         wanted = c * (s.climb_speed if c > 0 else s.descent_speed)
         vz = self._velocity[2]
@@ -191,10 +193,9 @@ class ManualTask:
         z = _clamp(z, state.position[2] - LEASH, state.position[2] + LEASH)
         self._position = (self._position[0], self._position[1], z)
         self._velocity = (self._velocity[0], self._velocity[1], new)
-        return (new - vz) / dt if dt > 0 else 0.0
 
     def _position_mode(self, state: VehicleEstimate, sticks: Sticks, s: FlightSettings,
-                       dt: float, acceleration_z: float, yaw_rate: float) -> Setpoint:
+                       dt: float, yaw_rate: float) -> Setpoint:
         """Horizontal velocity from the sticks (MPC_VEL_MANUAL), reached within MPC_ACC_HOR;
         the position setpoint integrates it, kept within LEASH of the vehicle."""
         x, y = unit_limited(expo_deadzone(sticks.pitch, s.xy_expo, s.stick_deadzone),
@@ -215,12 +216,10 @@ class ManualTask:
         if lead > LEASH:
             px, py = state.position[0] + ox * LEASH / lead, state.position[1] + oy * LEASH / lead
         self._position, self._velocity = (px, py, pz), (nx, ny, vz)
-        acceleration: Vector3 = ((dx / dt, dy / dt, acceleration_z) if dt > 0
-                                 else (0.0, 0.0, acceleration_z))
-        return Setpoint(self._position, self._velocity, acceleration, self._yaw, yaw_rate)
+        return Setpoint(self._position, self._velocity, (0.0, 0.0, 0.0), self._yaw, yaw_rate)
 
     def _altitude_mode(self, state: VehicleEstimate, sticks: Sticks, s: FlightSettings,
-                       acceleration_z: float, yaw_rate: float) -> Setpoint:
+                       yaw_rate: float) -> Setpoint:
         """Horizontal acceleration from the raw sticks (g tan(MPC_MAN_TILT_MAX) at full
         stick); the horizontal position and velocity the vehicle's own."""
         x, y = unit_limited(sticks.pitch, sticks.roll)
@@ -229,8 +228,7 @@ class ManualTask:
         p, v = state.position, state.velocity
         self._position = (p[0], p[1], self._position[2])
         self._velocity = (v[0], v[1], self._velocity[2])
-        return Setpoint(self._position, self._velocity, (ax, ay, acceleration_z), self._yaw,
-                        yaw_rate)
+        return Setpoint(self._position, self._velocity, (ax, ay, 0.0), self._yaw, yaw_rate)
 
     def _stabilized(self, state: VehicleEstimate, sticks: Sticks, s: FlightSettings,
                     dt: float) -> Setpoint:

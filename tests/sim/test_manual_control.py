@@ -7,6 +7,7 @@ COM_RC_LOSS_T (simulated time: the loop is deterministic)."""
 from __future__ import annotations
 
 import math
+import random
 
 import pytest
 
@@ -205,3 +206,24 @@ def test_on_the_ground_the_throttle_takes_off_and_a_low_one_lands_and_disarms() 
     f.sticks = Sticks(0.0, 0.0, 0.0, 0.0)
     assert f.run(30, until=lambda: not c.armed)  # lands, then COM_DISARM_LAND
     assert f.texts("Disarmed") == ["Disarmed (landed)"]
+
+
+# MAVSDK-Python's manual_control.py example: one of these [roll, pitch, throttle, yaw] every
+# 0.1 s, at random, in Position mode
+EXAMPLE_INPUTS = [(0, 0, 0.5, 0), (-1, 0, 0.5, 0), (1, 0, 0.5, 0), (0, -1, 0.5, 0),
+                  (0, 1, 0.5, 0), (0, 0, 0.5, -1), (0, 0, 0.5, 1), (0, 0, 1, 0), (0, 0, 0, 0)]
+
+
+def test_the_mavsdk_examples_random_sticks_never_flip_the_vehicle() -> None:
+    """With an acceleration feed-forward from the stick's velocity ramp (PX4 has none) four
+    seeds out of four flipped the vehicle within 65 s; without, it stays inside the tilt
+    limit."""
+    f = airborne()
+    f.max_tilt = 0.0
+    rng = random.Random(6)  # the seed with the largest tilt of eight tried (31 deg)
+    for _ in range(300):  # 30 s
+        roll, pitch, throttle, yaw_stick = EXAMPLE_INPUTS[rng.randrange(len(EXAMPLE_INPUTS))]
+        f.sticks = Sticks(float(pitch), float(roll), float(throttle), float(yaw_stick))
+        f.run(0.1)
+    assert f.commander.armed and f.commander.mode is Mode.POSITION
+    assert f.max_tilt < f.commander.settings.tilt_max, math.degrees(f.max_tilt)
