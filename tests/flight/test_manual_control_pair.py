@@ -2,7 +2,7 @@
 fly`` flies for a joystick: sticks aimed at another system are ignored, Position mode takes off
 on the throttle and flies north on a forward stick, HEARTBEAT shows Altitude mode with
 MAV_MODE_FLAG_MANUAL_INPUT_ENABLED, and when the stick stream stops the vehicle returns
-(NAV_RCL_ACT 2) after COM_RC_LOSS_T, said in a STATUSTEXT."""
+(NAV_RCL_ACT 2) after COM_RC_LOSS_T (set to 2 s), said in a STATUSTEXT."""
 
 from __future__ import annotations
 
@@ -23,6 +23,7 @@ from tests.load import HANG_S
 CUSTOM = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 POSCTL, ALTCTL = 3, 2  # PX4 main modes
 RTL = (4 << 16) | (5 << 24)  # AUTO.RTL
+LOSS_T = 2.0  # s, COM_RC_LOSS_T in this test
 
 
 @contextmanager
@@ -57,6 +58,11 @@ def test_joystick_flies_position_mode_and_its_loss_returns(tmp_path: Path) -> No
         conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{pair.gcs_port}",
                                           source_system=255, source_component=190)
         assert conn.wait_heartbeat(timeout=HANG_S), "no HEARTBEAT from the vehicle"
+        # 2 s of COM_RC_LOSS_T (PX4: 0.5): this test's own joystick thread may stall on a
+        # loaded machine while the pair flies on
+        conn.mav.param_set_send(1, 1, b"COM_RC_LOSS_T", LOSS_T, M.MAV_PARAM_TYPE_REAL32)
+        assert recv(conn, "PARAM_VALUE", 5, lambda m: m.param_id == "COM_RC_LOSS_T"
+                    and m.param_value == LOSS_T) is not None
         sticks = [0, 0, 500, 0]
         with joystick(conn, sticks, target=42):  # another system's joystick
             time.sleep(0.5)
@@ -87,9 +93,9 @@ def test_joystick_flies_position_mode_and_its_loss_returns(tmp_path: Path) -> No
         lost = recv(conn, "STATUSTEXT", 20, lambda m: "Manual control lost" in m.text)
         assert lost is not None and "Return" in lost.text
         waited = time.monotonic() - stopped
-        # COM_RC_LOSS_T 0.5 s of simulated time, which paced at 1x never runs ahead of the
-        # wall clock (a loaded machine only makes it later)
-        assert waited > 0.45, waited
+        # COM_RC_LOSS_T of simulated time, which paced at 1x never runs ahead of the wall
+        # clock (a loaded machine only makes it later)
+        assert waited > LOSS_T - 0.1, waited
         assert recv(conn, "HEARTBEAT", 5, lambda m: m.get_srcComponent() == 1
                     and m.custom_mode == RTL) is not None
         conn.close()

@@ -18,6 +18,7 @@ mavsdk = pytest.importorskip("mavsdk", reason="mavsdk is in the test extra")
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.manual_control import ManualControlAsync  # noqa: E402
+from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync  # noqa: E402
 
 from tests.flight.test_mavsdk import (  # noqa: E402
@@ -61,6 +62,9 @@ async def _manual(api_port: int, rec: Record) -> None:
         try:
             await _first(telemetry.subscribe_health(), lambda h: h.is_global_position_ok
                          and h.is_home_position_ok, 20.0, "global position ok", rec)
+            # 2 s of COM_RC_LOSS_T (PX4: 0.5), so a stall of this process on a loaded machine
+            # is no loss of the joystick
+            await ParamAsync(system).set_param_float("COM_RC_LOSS_T", 2.0)
             await action.set_takeoff_altitude(ALTITUDE)
             await _action("arm", action.arm(), rec)
             await _action("takeoff", action.takeoff(), rec)
