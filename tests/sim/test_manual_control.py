@@ -10,10 +10,12 @@ import math
 import random
 
 import pytest
+from pymavlink.dialects.v20 import common as M
 
 from autopilot.commander.commander import Mode
 from autopilot.navigation.manual import CENTRED, Sticks
 from tests.sim.inprocess import Flight
+from tests.sim.test_gcs_commands import Station, texts
 
 ALTITUDE = 10.0  # m, where each test starts flying
 FORWARD = Sticks(1.0, 0.0, 0.5, 0.0)
@@ -227,3 +229,28 @@ def test_the_mavsdk_examples_random_sticks_never_flip_the_vehicle() -> None:
         f.run(0.1)
     assert f.commander.armed and f.commander.mode is Mode.POSITION
     assert f.max_tilt < f.commander.settings.tilt_max, math.degrees(f.max_tilt)
+
+
+@pytest.mark.io
+def test_com_rc_in_mode_decides_whether_manual_control_is_taken() -> None:
+    """Through the ground-station door (a real socket): COM_RC_IN_MODE 0 (RC only) and 4 (no
+    sticks) ignore MANUAL_CONTROL and say so; 3 (PX4's default) takes it, clamped."""
+    f = Flight()
+    station = Station(f)
+    try:
+        for mode, taken in ((0, False), (4, False), (3, True)):
+            f.set_params(COM_RC_IN_MODE=mode)
+            f.commander.setpoints.sticks = None
+            msg = M.MAVLink_manual_control_message(0, 2000, -300, 700, 0, 0)
+            station.handler.handle_manual_control(station.wire(msg), station.peer,
+                                                  float(mode))
+            said = texts(station.replies())
+            if taken:
+                assert f.commander.setpoints.sticks == Sticks(1.0, -0.3, 0.7, 0.0)
+                assert not said
+            else:
+                assert f.commander.setpoints.sticks is None
+                assert said == [f"MANUAL_CONTROL ignored: COM_RC_IN_MODE is {mode} (1, 2 or "
+                                "3 take a joystick over MAVLink)"]
+    finally:
+        station.close()
