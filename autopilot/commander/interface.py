@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Protocol
 from autopilot.commander.land_detector import LandedState
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.navigation.attitude_target import AttitudeTarget
+from autopilot.navigation.manual import Sticks
 from autopilot.navigation.orbit import OrbitShape, YawBehaviour
 from autopilot.settings import FlightSettings
 from sitl_common.quaternions import Vector3
@@ -36,6 +37,8 @@ class Mode(Enum):
     RETURN = (4, 5)
     LAND = (4, 6)
     OFFBOARD = (6, 0)
+    ALTITUDE = (2, 0)  # PX4's ALTCTL (issue 20: manual control)
+    STABILIZED = (7, 0)  # PX4's STABILIZED
 
     @property
     def custom_mode(self) -> int:
@@ -54,6 +57,11 @@ class Mode(Enum):
     @property
     def label(self) -> str:
         return self.name.capitalize()
+
+
+# The modes flown by the sticks (autopilot.navigation.manual): PX4 needs manual control to enter
+# them, and MAV_MODE_FLAG_MANUAL_INPUT_ENABLED is set in them.
+MANUAL_MODES = frozenset((Mode.POSITION, Mode.ALTITUDE, Mode.STABILIZED))
 
 
 class VehicleStatus:
@@ -140,3 +148,4 @@ class CommandPort(Protocol):
                           yaw: float | None) -> None: ...
 
     def offboard_attitude(self, target: AttitudeTarget) -> str | None: ...
+    def manual_control(self, sticks: Sticks) -> None: ...
