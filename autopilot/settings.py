@@ -119,6 +119,32 @@ class FlightSettings:
         min=-1.0, max=1.0, unit="rad/s",
         doc=("Gyro X offset (FRD) [rad/s]", "Gyro Y offset (FRD) [rad/s]",
              "Gyro Z offset (FRD) [rad/s]"))
+    # Follow Me (issue 20), appended: PX4 1.13+'s FLW_TGT_* parameters with PX4's defaults
+    # and ranges (autopilot.navigation.follow); PX4 gives FLW_TGT_HT and FLW_TGT_DST no
+    # maximum: here RTL's altitude range and PX4's 100 m follow-distance ceiling.
+    follow_height: float = param(8.0, "FLW_TGT_HT", min=8.0, max=ALT_MAX, unit="m",
+                                 doc="Follow Me: height above home (FLW_TGT_ALT_M 2: above the "
+                                 "target) [m]")
+    follow_distance: float = param(8.0, "FLW_TGT_DST", min=1.0, max=100.0, unit="m",
+                                   doc="Follow Me: horizontal distance from the target [m]")
+    # rad in the field, deg on the wire
+    follow_angle: float = param(
+        math.pi, "FLW_TGT_FA", min=-180.0, max=180.0, unit="deg", to_wire=math.degrees,
+        from_wire=math.radians,
+        doc="Follow Me: angle from the target's course, clockwise (0 in front, 90 right, "
+        "180 behind) [deg]")
+    follow_responsiveness: float = param(
+        0.1, "FLW_TGT_RS", min=0.0, max=1.0,
+        doc="Follow Me: target filter; lower follows the target's positions more closely "
+        "and filters less noise (used within [0.1, 1])")
+    follow_altitude_mode: int = param(
+        0, "FLW_TGT_ALT_M", min=0, max=2, integer=True,
+        doc="Follow Me height: 0 above home, 1 above the terrain (flat: as 0), 2 above the "
+        "target's altitude")
+    follow_max_speed: float = param(
+        5.0, "FLW_TGT_MAX_VEL", min=0.0, max=20.0, unit="m/s",
+        doc="Follow Me: fastest tangential speed round the target when the angle or course "
+        "changes [m/s]")
 
     def __post_init__(self) -> None:
         check_declared(self)

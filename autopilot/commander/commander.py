@@ -3,7 +3,8 @@
 
 Modes are PX4's (so ground stations show and set them with PX4's custom-mode encoding):
 Hold (AUTO.LOITER), Mission (AUTO.MISSION), Return (AUTO.RTL), Land (AUTO.LAND), Takeoff
-(AUTO.TAKEOFF), Offboard and Position (POSCTL; with no sticks it holds position). A scenario's
+(AUTO.TAKEOFF), Offboard, Position (POSCTL; with no sticks it holds position), Orbit
+(POSCTL.ORBIT) and Follow Me (AUTO.FOLLOW_TARGET, in the air only). A scenario's
 trajectory file is flown as an externally supplied trajectory and shown as Offboard.
 
 As in PX4 the work is split three ways. The commander decides: it arms and disarms (pre-arm
@@ -359,6 +360,8 @@ class Commander:
         return None
 
     def set_mode(self, mode: Mode) -> str | None:
+        if mode is Mode.FOLLOW and (not self.armed or self.landed):
+            return "not flying (take off first)"
         if (mode is Mode.OFFBOARD
                 and self.t - self.setpoints.last_offboard > self._settings.offboard_timeout):
             return "no offboard setpoints (stream SET_POSITION_TARGET_LOCAL_NED first)"
@@ -469,6 +472,12 @@ class Commander:
                                          flying=self.mode is Mode.OFFBOARD, landed=self.landed,
                                          limits=self._settings.limits)
 
+    def follow_target(self, position: Vector3, velocity: Vector3 | None) -> None:
+        """A FOLLOW_TARGET (paper frame, checked at the door; velocity None: not given) for
+        Follow Me's target estimate, filtered with FLW_TGT_RS."""
+        self.navigator.follow_target.measure(self.t, position, velocity,
+                                             self._settings.follow_responsiveness)
+
     def fly_trajectory(self, trajectory: Trajectory) -> None:
         """Fly an externally supplied trajectory (scenarios) from the first step this
         commander sees: t = 0 with our plant, or wherever another simulator's clock starts
@@ -526,3 +535,5 @@ class Commander:
                 self._enter(Mode.HOLD)
         elif mode is Mode.OFFBOARD:  # the streamed target, followed from here
             self.setpoints.follow_offboard(start, self._settings.limits)
+        elif mode is Mode.FOLLOW:  # Follow Me: the FOLLOW_TARGET target
+            nav.follow(start)

@@ -35,6 +35,7 @@ class Mode(Enum):
     RETURN = (4, 5)
     LAND = (4, 6)
     OFFBOARD = (6, 0)
+    FOLLOW = (4, 8)  # PX4's NAVIGATION_STATE_AUTO_FOLLOW_TARGET: AUTO / FOLLOW_TARGET (Follow Me)
 
     @property
     def custom_mode(self) -> int:
@@ -137,3 +138,5 @@ class CommandPort(Protocol):
 
     def offboard_setpoint(self, position: Vector3 | None, velocity: Vector3 | None,
                           yaw: float | None) -> None: ...
+
+    def follow_target(self, position: Vector3, velocity: Vector3 | None) -> None: ...

@@ -17,6 +17,13 @@ NaN: unchanged), param2 tangential speed in m/s (NaN: unchanged), param3 ORBIT_Y
 DO_REPOSITION, param7 its altitude AMSL whatever the frame (PX4 reads it so, and MAVSDK sends
 an AMSL altitude in COMMAND_INT's default GLOBAL_RELATIVE_ALT frame); NaN: unchanged, and for a
 first orbit the vehicle's own position. In the air only.
+
+FOLLOW_TARGET (Follow Me's target, ``autopilot.navigation.follow``) is read as PX4's receiver
+reads it: lat/lon in degE7, alt AMSL, vel NED. est_capabilities must have the POS bit (else the
+message is dropped); the velocity is used when the VEL bit is set, or when it is not zero
+(MAVSDK sends a known velocity without the bit; MAVLink's "(0, 0, 0) for unknown"). A position
+off the globe or beyond GF_MAX_HOR_DIST, an altitude or velocity that is not finite, is dropped
+with a STATUSTEXT (at most once a second per reason); the target then stays where it was.
 """
 
 from __future__ import annotations
@@ -28,17 +35,26 @@ from pymavlink.dialects.v20 import common as M
 
 from autopilot.commander.interface import CommandPort, Mode
 from autopilot.gcs.calibration import GyroCalibration
-from autopilot.gcs.checks import GlobalTarget, global_target, inside_limits, number
+from autopilot.gcs.checks import (
+    WORLD_HEIGHT,
+    GlobalTarget,
+    coordinates,
+    distance_limit,
+    global_target,
+    inside_limits,
+    number,
+)
 from autopilot.gcs.link import Outbox, Peer
 from autopilot.gcs.offboard import offboard_setpoint
 from autopilot.gcs.telemetry import Telemetry, autopilot_version, software_hash
 from autopilot.navigation.orbit import YawBehaviour
-from sitl_common.frames import Home, yaw_from_ned
+from sitl_common.frames import Home, flip, yaw_from_ned
 from sitl_common.quaternions import Vector3
 
 FORCE_MAGIC = 21196  # param2 of ARM_DISARM that forces it, as in PX4
 REFUSAL_REPEAT = 1.0  # s between two STATUSTEXTs giving the same offboard refusal
 BELOW_HOME_TOLERANCE_M = 0.5  # a takeoff target further below home is refused, not "default"
+FOLLOW_POS, FOLLOW_VEL = 1 << 0, 1 << 1  # FOLLOW_TARGET est_capabilities bits
 
 
 def whole(value: float, default: int = 0) -> int:
@@ -125,6 +141,30 @@ class CommandHandler:
             self._refuse_offboard(setpoint, now)
             return
         self.port.offboard_setpoint(setpoint.position, setpoint.velocity, setpoint.yaw)
+
+    def handle_follow_target(self, msg: M.MAVLink_message, now: float) -> None:
+        """FOLLOW_TARGET (module docstring), checked at the door, to the command port."""
+        if not msg.est_capabilities & FOLLOW_POS:
+            self._refuse_offboard("Follow target: no position (est_capabilities POS bit)", now)
+            return
+        lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
+        reason = coordinates(lat, lon) or number(msg.alt, "altitude")
+        if reason is None and abs(msg.alt - self.home.alt_m) > WORLD_HEIGHT:
+            reason = f"altitude {msg.alt:.0f} m is outside the simulated world"
+        velocity: Vector3 | None = None
+        if reason is None and (msg.est_capabilities & FOLLOW_VEL or any(msg.vel)):
+            velocity = flip(msg.vel)
+            reason = None if all(math.isfinite(v) for v in velocity) else (
+                f"velocity {tuple(msg.vel)} is not finite")
+        position: Vector3 = (0.0, 0.0, 0.0)
+        if reason is None:
+            x, y, z = self.home.to_local(lat, lon, msg.alt)
+            position = (float(x), float(y), float(z))
+            reason = distance_limit(position, self.status.settings)
+        if reason is not None:
+            self._refuse_offboard(f"Follow target: {reason}", now)
+            return
+        self.port.follow_target(position, velocity)
 
     def _refuse_offboard(self, reason: str, now: float) -> None:
         if now - self._last_refusal.get(reason, -math.inf) < REFUSAL_REPEAT:

@@ -132,6 +132,8 @@ class GcsServer:
                 self.ftp.handle(msg, peer, now)
             else:
                 self._refuse_ftp(msg, peer)
+        elif msg_id == M.MAVLINK_MSG_ID_FOLLOW_TARGET:
+            self.commands.handle_follow_target(msg, now)
         elif msg_id == M.MAVLINK_MSG_ID_TIMESYNC:
             if msg.tc1 == 0:
                 self.link.reply(peer, M.MAVLink_timesync_message(

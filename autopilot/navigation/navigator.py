@@ -17,9 +17,11 @@ mission protocol. When a plan ends, :meth:`Navigator.update` says which mode com
 navigator publishes mode_completed, and the commander switches).
 
 Orbit (MAV_CMD_DO_ORBIT) is one: :meth:`Navigator.orbit` flies an
-``autopilot.navigation.orbit.OrbitTrajectory``. Modes to come (follow, FOLLOW_TARGET) go here:
-a method that plans its targets, or any ``Trajectory``, from ``start`` and runs it with
-:meth:`Navigator.fly`, and a ``Mode`` the commander activates it for (``Commander._activate``).
+``autopilot.navigation.orbit.OrbitTrajectory``. Follow Me is another: :meth:`Navigator.follow`
+flies an ``autopilot.navigation.follow.FollowTrajectory`` after the target that FOLLOW_TARGET
+messages update (``Navigator.follow_target``). Modes to come go here: a method that plans its
+targets, or any ``Trajectory``, from ``start`` and runs it with :meth:`Navigator.fly`, and a
+``Mode`` the commander activates it for (``Commander._activate``).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from autopilot.flight_mode_manager import FlightModeManager, FlightTask
 from autopilot.mission.items import validate_mission
 from autopilot.mission.store import RALLY, MissionStore
 from autopilot.mission.targets import flight_order
+from autopilot.navigation.follow import FollowTrajectory, TargetEstimate
 from autopilot.navigation.orbit import OrbitShape, OrbitTrajectory
 from autopilot.navigation.planner import WaypointTrajectory, plan_trajectory
 from autopilot.navigation.targets import Action, Land, NavTarget, Return, Takeoff, Waypoint
@@ -76,6 +79,7 @@ class Navigator:
         self.setpoints = setpoints
         self.mission = MissionStore()  # shared with the mission protocol (autopilot.gcs)
         self._plan: _Plan | None = None
+        self.follow_target = TargetEstimate()  # FOLLOW_TARGET's target (Follow Me)
 
     # --- per tick ---------------------------------------------------------------------------
 
@@ -157,6 +161,13 @@ class Navigator:
             return None
         trajectory = task.trajectory
         return trajectory.shape if isinstance(trajectory, OrbitTrajectory) else None
+
+    def follow(self, start: Setpoint) -> None:
+        """Follow the FOLLOW_TARGET target until another mode comes (Follow Me): a fresh
+        target estimate, as PX4 starts its target estimator with the flight task."""
+        self.follow_target = TargetEstimate()
+        self.fly(FollowTrajectory(self.follow_target, start, self.setpoints.t,
+                                  lambda: self.settings, self.events))
 
     def start_mission(self, start: Setpoint, landed: bool) -> bool:
         """The mission from its current item; False (said as an error) if it cannot be

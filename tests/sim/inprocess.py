@@ -16,6 +16,7 @@ from autopilot.build import build_stack, load_setup
 from autopilot.commander.land_detector import LandedState
 from autopilot.gcs.params.table import ParameterTable
 from autopilot.mission.items import MissionItem
+from autopilot.settings import FlightSettings
 from plant.build import build_plant
 from sitl.simulate import InProcessAutopilot, Simulation
 from sitl_common.quaternions import Vector3
@@ -49,15 +50,18 @@ class Flight:
         self.sim = Simulation(self.plant, InProcessAutopilot(self.stack))
         self.commander = self.stack.commander
         self.params = ParameterTable(self.setup.gains, self.commander.settings)
-        self.params.on_change.append(
-            lambda gains, settings, composite: self.stack.configure(gains, settings,
-                                                                    composite=composite))
+        # a bound method, not a lambda: a deep copy of the flight (the tests' fixtures) then
+        # configures the copy's stack, not the original's
+        self.params.on_change.append(self._configure)
         self.max_tilt = 0.0
         self.track_error = 0.0
         self.landed_states: list[LandedState] = []
         self.path: list[Vector3] = []
         self.steps = 0
         self.step()  # the commander has a vehicle state from here on
+
+    def _configure(self, gains: object, settings: FlightSettings, composite: bool) -> None:
+        self.stack.configure(gains, settings, composite=composite)
 
     @property
     def position(self) -> Vector3:
