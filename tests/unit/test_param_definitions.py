@@ -43,6 +43,8 @@ SETTINGS_ORDER = [
     "FD_FAIL_R", "FD_FAIL_P", "FD_FAIL_R_TTRI", "FD_FAIL_P_TTRI", "CBRK_FLIGHTTERM",
     # the gyro calibration's offsets (issue 20), appended
     "CAL_GYRO0_XOFF", "CAL_GYRO0_YOFF", "CAL_GYRO0_ZOFF",
+    # Follow Me (issue 20), appended
+    "FLW_TGT_HT", "FLW_TGT_DST", "FLW_TGT_FA", "FLW_TGT_RS", "FLW_TGT_ALT_M", "FLW_TGT_MAX_VEL",
 ]
 CONSTANTS = ["SYS_AUTOSTART", "MAV_TYPE", "COM_RC_IN_MODE"]
 
