@@ -201,3 +201,14 @@ def test_the_estimate_filters_with_flw_tgt_rs() -> None:
         errors.append(abs(e.at(20.0)[0] - 60.0))
         assert e.velocity[0] == pytest.approx(3.0, abs=0.05)
     assert errors[0] < 0.01 and errors[1] < 0.5
+
+
+def test_a_geofence_breach_ends_follow_me(station: Station, flying: Flight) -> None:
+    """In front of a target walking north (FLW_TGT_FA 0) the vehicle crosses GF_MAX_HOR_DIST
+    before the target does: GF_ACTION 2 (hold) ends Follow Me, as any breach ends a mode."""
+    flying.set_params(FLW_TGT_FA=0.0, GF_MAX_HOR_DIST=30.0)
+    c = flying.commander
+    assert c.set_mode(Mode.FOLLOW) is None
+    walk(station, (0.0, 0.0, 0.0), (2.0, 0.0, 0.0), 20.0)
+    assert c.mode is Mode.HOLD and flying.texts("Geofence breached")
+    assert math.hypot(*flying.position[:2]) < 30.0 + 5.0
