@@ -22,10 +22,12 @@ the ground below its MINIMUM_SAFETY_ALTITUDE). As PX4, the vehicle first reaches
 height and moves horizontally only within ``ALT_ACCEPTANCE`` of it. The yaw faces the target
 once more than ``MIN_YAW_DISTANCE`` away from it.
 
-The envelope: the point beside the target (with the target's velocity as its own) is the moving
-target of the offboard follower (``autopilot.navigation.reference.TargetFollower``), re-aimed
-every ``AIM_PERIOD``, so every setpoint keeps MPC_XY_VEL_MAX, MPC_ACC_HOR, MPC_JERK_AUTO and the
-vertical limits, and the yaw MPC_YAWRAUTO_MAX. PX4 instead hands the raw point and the target's
+The envelope: the point beside the target (with the target's velocity as its own, up to
+``FEED_FORWARD_SHARE`` of the speed limits) is the moving target of the offboard follower
+(``autopilot.navigation.reference.TargetFollower``), looked at every ``AIM_PERIOD`` and re-aimed
+when it has moved off the follower's plan by ``AIM_TOLERANCE``, so every setpoint keeps
+MPC_XY_VEL_MAX, MPC_ACC_HOR, MPC_JERK_AUTO and the vertical limits, and the yaw
+MPC_YAWRAUTO_MAX. PX4 instead hands the raw point and the target's
 velocity to its position controller after a second-order filter (1 rad/s) on the target.
 """
 
