@@ -39,6 +39,7 @@ class Mode(Enum):
     OFFBOARD = (6, 0)
     ALTITUDE = (2, 0)  # PX4's ALTCTL (issue 20: manual control)
     STABILIZED = (7, 0)  # PX4's STABILIZED
+    FOLLOW = (4, 8)  # PX4's NAVIGATION_STATE_AUTO_FOLLOW_TARGET: AUTO / FOLLOW_TARGET (Follow Me)
 
     @property
     def custom_mode(self) -> int:
@@ -149,3 +150,4 @@ class CommandPort(Protocol):
 
     def offboard_attitude(self, target: AttitudeTarget) -> str | None: ...
     def manual_control(self, sticks: Sticks) -> None: ...
+    def follow_target(self, position: Vector3, velocity: Vector3 | None) -> None: ...
