@@ -3,13 +3,15 @@
 
 Modes are PX4's (so ground stations show and set them with PX4's custom-mode encoding):
 Hold (AUTO.LOITER), Mission (AUTO.MISSION), Return (AUTO.RTL), Land (AUTO.LAND), Takeoff
-(AUTO.TAKEOFF), Offboard and Position (POSCTL; with no sticks it holds position). A scenario's
-trajectory file is flown as an externally supplied trajectory and shown as Offboard.
+(AUTO.TAKEOFF), Offboard, Orbit, and the stick modes Position (POSCTL), Altitude (ALTCTL) and
+Stabilized (STABILIZED), which MANUAL_CONTROL flies (``autopilot.navigation.manual``) and which
+need it to be entered or armed in, as PX4's. A scenario's trajectory file is flown as an
+externally supplied trajectory and shown as Offboard.
 
 As in PX4 the work is split three ways. The commander decides: it arms and disarms (pre-arm
 checks, auto-disarm after landing), runs the failsafes (attitude failure, geofence, offboard
-loss, landing off the plan) and arbitrates the mode, taking the ground station's commands
-(:class:`~autopilot.commander.interface.CommandPort`) and showing its state
+loss, manual control loss, landing off the plan) and arbitrates the mode, taking the ground
+station's commands (:class:`~autopilot.commander.interface.CommandPort`) and showing its state
 (:class:`~autopilot.commander.interface.VehicleStatus`). The navigator
 (``autopilot.navigation.navigator``) plans what each automatic mode flies and follows the
 mission's progress. The setpoint layer (``autopilot.flight_mode_manager``) holds the running
@@ -80,7 +82,7 @@ CBRK_FLIGHTTERM_KEY = 121212
 CLIMB_OUT_MODES = frozenset((Mode.TAKEOFF, Mode.MISSION, Mode.OFFBOARD, Mode.RETURN))
 # Modes a ground station may choose while disarmed: they start once armed, as in PX4.
 ARMED_START_MODES = (Mode.MISSION, Mode.TAKEOFF, Mode.RETURN)
-# the ORBIT_YAW_BEHAVIOURs flown (RC_CONTROLLED needs sticks, which this vehicle has none of)
+# the ORBIT_YAW_BEHAVIOURs flown (RC_CONTROLLED, the sticks turning the yaw, is not)
 ORBIT_YAWS = frozenset((YawBehaviour.FRONT_TO_CENTRE, YawBehaviour.INITIAL_HEADING,
                         YawBehaviour.UNCONTROLLED, YawBehaviour.FRONT_TANGENT))
 # what each manual mode's sticks fly (autopilot.navigation.manual)

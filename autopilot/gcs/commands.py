@@ -13,7 +13,7 @@ COMMAND_LONG is AMSL.
 
 DO_ORBIT follows PX4's FlightTaskOrbit: param1 radius in m (> 0 clockwise seen from above;
 NaN: unchanged), param2 tangential speed in m/s (NaN: unchanged), param3 ORBIT_YAW_BEHAVIOUR
-(NaN: unchanged; RC_CONTROLLED is refused: no sticks here), param5/6 the centre as for
+(NaN: unchanged; RC_CONTROLLED, the sticks turning the yaw, is refused), param5/6 the centre as for
 DO_REPOSITION, param7 its altitude AMSL whatever the frame (PX4 reads it so, and MAVSDK sends
 an AMSL altitude in COMMAND_INT's default GLOBAL_RELATIVE_ALT frame); NaN: unchanged, and for a
 first orbit the vehicle's own position. In the air only.

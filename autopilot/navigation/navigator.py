@@ -125,7 +125,7 @@ class Navigator:
     # --- the modes (each plans from ``start``, where the setpoint layer starts a plan) -------
 
     def loiter(self, start: Setpoint) -> None:
-        """Hold (and Position without sticks): brake to rest and stay."""
+        """Hold: brake to rest and stay."""
         self.fly(self._plan_through([], start))
 
     def takeoff(self, altitude: float | None, start: Setpoint) -> None:
