@@ -122,6 +122,13 @@ CLAIMS: tuple[Claim, ...] = (
        controllers=("traditional",)),
 )
 BY_KEY = {c.key: c for c in CLAIMS}
+# Claims read by the margin search (scripts/gain_family.py, missions/sweeps/margin.toml), kept
+# out of CLAIMS so the committed sweeps' rows stay what they are: the rotor-rate claim in every
+# 2 s window after the take-off transient (sitl.report.metrics.rotor_rate_after_transient).
+MARGIN_CLAIMS: tuple[Claim, ...] = (
+    _c("rotor_rate_after_transient", "rotor rate, every 2 s window from 3 s, at the control rate",
+       _at("rotor_rate_after_transient", "control_rate"), 500.0, "rad/s^2"),
+)
 
 
 @dataclass(frozen=True)

@@ -169,6 +169,35 @@ def rotor_accelerations(ts: Timeseries, window: tuple[float, float] = ROTOR_RATE
     return {"control_rate": fine, "plotted_100hz": plotted}
 
 
+TRANSIENT_END_S = 3.0  # the take-off transient is over: every axis settled (2.8 s), F_hat converged
+ROTOR_RATE_WINDOW_WIDTH_S = 2.0  # Fig. 7's zoom is 2 s wide
+
+
+def rotor_rate_after_transient(ts: Timeseries, start: float = TRANSIENT_END_S,
+                               width: float = ROTOR_RATE_WINDOW_WIDTH_S) -> dict[str, Any]:
+    """The rotor-rate claim read in every ``width`` window from ``start`` to the end of the run
+    (3-5 s, 5-7 s, ...), not only Fig. 7's 4-6 s: the largest control-rate and 100 Hz
+    figures of :func:`rotor_accelerations` over all windows, and where the worst window starts.
+    The take-off transient ends at 3 s: the slowest axis settles at 2.8 s and the disturbance
+    estimates are judged from 3 s; before that the vehicle climbs 2 m, and its rotors' rates
+    belong to the take-off, not to the tracking the paper's claim is about."""
+    t = np.asarray(ts.get("t", np.empty(0)), dtype=float)
+    end = float(t[-1]) if t.size else start
+    worst: dict[str, Any] = {"control_rate": None, "plotted_100hz": None, "worst_window_s": None}
+    lo = start
+    while lo < end:
+        rates = rotor_accelerations(ts, (lo, min(lo + width, end)))
+        fine = rates["control_rate"]
+        if fine is not None and (worst["control_rate"] is None or fine > worst["control_rate"]):
+            worst["control_rate"], worst["worst_window_s"] = fine, lo
+        coarse = rates["plotted_100hz"]
+        if coarse is not None and (worst["plotted_100hz"] is None
+                                   or coarse > worst["plotted_100hz"]):
+            worst["plotted_100hz"] = coarse
+        lo += width
+    return worst
+
+
 def compute_metrics(
     ts: Timeseries,
     t_steady: float = 20.0,
