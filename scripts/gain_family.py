@@ -279,56 +279,65 @@ def _worst(rows: Sequence[dict[str, Any]]) -> dict[str, float | None]:
     return out
 
 
+CURVE_PANELS = (  # (claim on the y axis, its label)
+    ("rotor_rate_after_transient", "rotor rate, worst 2 s window from 3 s, / 500 rad/s^2"),
+    ("max_rotor", "max rotor speed / 4000 r/min"),
+)
+
+
 def plot_curve(rows: Mapping[str, dict[str, Any]], path: Path) -> Path:
-    """The trade-off: peak |e_x| against the rotor rate after the take-off transient (both as
-    fractions of the paper's bound), a line per family (worst run of each candidate), every
-    other run of the search as a dot (observers fed the applied inputs apart: they miss the
-    steady-state claims), the margin set's committed runs as stars, the 10 %-margin corner
-    shaded."""
+    """The trade-offs: peak |e_x| against the rotor rate after the take-off transient, and
+    against the max rotor speed (each as a fraction of the paper's bound), a line per family
+    (worst run of each candidate), every other run of the search as a dot (observers fed the
+    applied inputs apart: they miss the steady-state claims), the margin set's committed runs
+    as stars, the 10 %-margin corner shaded."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    def xy(rs: Sequence[dict[str, Any]]) -> tuple[list[float], list[float]]:
-        pts = [(w["max_ex"], w["rotor_rate_after_transient"]) for r in rs if not r["error"]
-               for w in [_worst([r])]]
+    def xy(rs: Sequence[dict[str, Any]], key: str) -> tuple[list[float], list[float]]:
+        pts = [(w["max_ex"], w[key]) for r in rs if not r["error"] for w in [_worst([r])]]
         good = [(x, y) for x, y in pts if x is not None and y is not None]
         return [x for x, _ in good], [y for _, y in good]
 
-    fig, ax = plt.subplots(figsize=(10, 5.5))
-    ax.fill_between([0, MARGIN], 0, MARGIN, color="tab:green", alpha=0.15,
-                    label="both within 10 % of the bound")
     commanded = [r for r in rows.values() if not r["variant"].startswith(APPLIED)]
     applied = [r for r in rows.values() if r["variant"].startswith(APPLIED)]
-    ax.plot(*xy(commanded), ".", color="0.55", ms=4, label="a run of a candidate")
-    ax.plot(*xy(applied), "x", color="0.55", ms=4,
-            label="a run, observers fed the applied inputs\n(steady-state claims missed)")
-    for (family, points), marker, below in zip(family_points(rows).items(), "os", (False, True),
-                                               strict=False):
-        if not points:
-            continue
-        ax.plot([p["max_ex"] for p in points], [p["rotor_rate_after_transient"] for p in points],
-                marker + "-", label=f"family {family}\n(worst of its runs)")
-        for p in points:
-            ax.annotate(p["label"], (p["max_ex"], p["rotor_rate_after_transient"]),
-                        textcoords="offset points", xytext=(4, -11 if below else 5), fontsize=7)
-    if (MISSIONS / "sweeps" / "results" / "margin" / "results.jsonl").exists():
-        plan, margin_rows = committed("margin")
-        ax.plot(*xy(margin_rows), "*", color="tab:red", ms=7,
-                label=f"margin.toml, its {plan.runs} runs")
-    ax.axvline(MARGIN, ls=":", color="k", lw=1)
-    ax.axhline(MARGIN, ls=":", color="k", lw=1)
-    ax.axvline(1.0, ls="--", color="k", lw=1)
-    ax.axhline(1.0, ls="--", color="k", lw=1)
-    ax.set_xlim(0.75, 1.2)
-    ax.set_ylim(0.5, 2.4)
-    ax.set_xlabel("max |e_x| / 0.6 m   (dashed: the paper's bound, dotted: 10 % margin)")
-    ax.set_ylabel("rotor rate, worst 2 s window from 3 s, / 500 rad/s^2")
-    ax.set_title("Composite controller, ideal loop: peak x error against rotor rate",
-                 fontsize=10)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    margin_file = MISSIONS / "sweeps" / "results" / "margin" / "results.jsonl"
+    margin_rows = committed("margin")[1] if margin_file.exists() else []
+    fig, axes = plt.subplots(1, 2, figsize=(14, 5.8))
+    for ax, (key, label) in zip(axes, CURVE_PANELS, strict=True):
+        ax.fill_between([0, MARGIN], 0, MARGIN, color="tab:green", alpha=0.15,
+                        label="both within 10 % of the bound")
+        ax.plot(*xy(commanded, key), ".", color="0.55", ms=4, label="a run of a candidate")
+        ax.plot(*xy(applied, key), "x", color="0.55", ms=4,
+                label="a run, observers fed the applied inputs\n(steady-state claims missed)")
+        for (family, points), marker, below in zip(family_points(rows).items(), "os",
+                                                   (False, True), strict=False):
+            if not points:
+                continue
+            ax.plot([p["max_ex"] for p in points], [p[key] for p in points], marker + "-",
+                    label=f"family {family}\n(worst of its runs)")
+            for p in points:
+                ax.annotate(p["label"], (p["max_ex"], p[key]), textcoords="offset points",
+                            xytext=(4, -11) if below else (-4, 5),
+                            ha="left" if below else "right", fontsize=7)
+        if margin_rows:
+            ax.plot(*xy(margin_rows, key), "*", color="tab:red", ms=7,
+                    label=f"margin.toml, its {len(margin_rows)} runs")
+        for level, style in ((MARGIN, ":"), (1.0, "--")):
+            ax.axvline(level, ls=style, color="k", lw=1)
+            ax.axhline(level, ls=style, color="k", lw=1)
+        ax.set_xlim(0.75, 1.2)
+        ax.set_ylim(*((0.5, 2.4) if key == "rotor_rate_after_transient" else (0.87, 0.95)))
+        ax.set_xlabel("max |e_x| / 0.6 m   (dashed: the paper's bound, dotted: 10 % margin)")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[1].axhline(rotor_floor()[0] / claims.BY_KEY["max_rotor"].bound, color="tab:purple",
+                    lw=1, label="the floor: the spiral flown exactly")
+    axes[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle("Composite controller, ideal loop: the peak x error against the rotor rate "
+                 "after the take-off and against the max rotor speed", fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -390,13 +399,17 @@ def _cell(c: claims.Claim, rows: Sequence[dict[str, Any]]) -> str:
             f"{_share([margin_met(c, r['metrics']) for r in ok])}")
 
 
-def every(rows: Sequence[dict[str, Any]], with_margin: bool) -> float:
-    """The share of runs meeting every claim (with 10 % margin); a failed run meets none."""
+def every(rows: Sequence[dict[str, Any]], with_margin: bool,
+          judged: Sequence[claims.Claim] | None = None) -> float:
+    """The share of runs meeting every claim of ``judged`` (all of them by default; with 10 %
+    margin); a failed run meets none."""
+    judged = all_claims() if judged is None else judged
+
     def meets(r: dict[str, Any]) -> bool:
         if r["error"]:
             return False
         return all((margin_met(c, r["metrics"]) if with_margin else c.met(r["metrics"]))
-                   is not False for c in all_claims())
+                   is not False for c in judged)
     return sum(meets(r) for r in rows) / max(len(rows), 1)
 
 
@@ -427,13 +440,14 @@ def family_table() -> str:
     points = family_points(cached())
     titles = [claims.BY_KEY[k].title if k in claims.BY_KEY else
               claims.MARGIN_CLAIMS[0].title for k in FAMILY_CLAIMS]
+    titles = [t.replace("|", "\\|") for t in titles]
     lines = ["| family | candidate | runs | " + " | ".join(titles) + " |",
              "|---|---|---|" + "---|" * len(FAMILY_CLAIMS)]
     for family, members in points.items():
         for p in members:
             cells = ["-" if p[k] is None else f"{p[k]:.3f}" for k in FAMILY_CLAIMS]
             lines.append(f"| {family} | {p['label']} | {p['runs']} | " + " | ".join(cells) + " |")
-    return "\n".join(lines).replace("|e_x|", "\\|e_x\\|")
+    return "\n".join(lines)
 
 
 def floor_line() -> str:
@@ -446,15 +460,38 @@ def floor_line() -> str:
             f"{bound:.0f}, 10 % margin {MARGIN * bound:.0f}).")
 
 
+def uncertain_line() -> str:
+    """The margin set under model error beside the uncertain-dynamics sweep's composite
+    columns (the same draws), judged on the Section 4.2 claims those rows carry."""
+    section = [c for c in claims.CLAIMS if c.applies("composite")]
+    _, mine = committed("margin_uncertain")
+    plan, theirs = committed("uncertain_dynamics")
+    cells = [f"margin {every(mine, False, section):.0%}"]
+    for v in plan.variants:
+        if v.controller == "composite":
+            rows = [r for r in theirs if r["variant"] == v.label]
+            cells.append(f"{v.label} {every(rows, False, section):.0%}")
+    return (f"Under model error, the share of the {plan.runs} runs meeting every Section 4.2 "
+            f"claim (`sitl.claims.CLAIMS`, the rows `{plan.name}` carries; same draws): "
+            + ", ".join(cells) + ".")
+
+
 def docs_block() -> str:
-    return (f"{DOCS_BEGIN}\n{floor_line()}\n\nThe margin sweeps (median [5th, 95th "
-            f"percentile], the share of runs meeting the claim, and meeting it with 10 % "
-            f"margin):\n\n{claims_table()}\n\nThe search's families (the worst run of each "
-            f"candidate, as a fraction of the bound; below 0.9 is within the margin):\n\n"
-            f"{family_table()}\n\nOne unperturbed flight each (seed 0), the margin set on the "
-            f"paper's ideal loop and on the EKF with `typical` sensors in light wind "
-            f"(`missions/wind/dryden_light.toml`), beside the beyond-the-paper set on the "
-            f"same:\n\n{sensors_table()}\n{DOCS_END}")
+    parts = [
+        floor_line(),
+        "The margin sweeps (median [5th, 95th percentile], the share of runs meeting the claim, "
+        "and meeting it with 10 % margin):",
+        claims_table(),
+        uncertain_line(),
+        "The search's families (the worst run of each candidate, as a fraction of the bound; "
+        "below 0.9 is within the margin):",
+        family_table(),
+        "One unperturbed flight each (seed 0): the margin set on the paper's ideal loop and on "
+        "the EKF with `typical` sensors in light wind (`missions/wind/dryden_light.toml`), "
+        "beside the beyond-the-paper set on the same:",
+        sensors_table(),
+    ]
+    return f"{DOCS_BEGIN}\n" + "\n\n".join(parts) + f"\n{DOCS_END}"
 
 
 def shortfalls(rows: Sequence[dict[str, Any]]) -> list[str]:
@@ -528,11 +565,22 @@ def sensors_table() -> str:
         cells = []
         for r in rows:
             v = None if r["error"] else c.value(r["metrics"])
-            mark = "" if v is None else (" (with margin)" if margin_met(c, r["metrics"])
-                                         else " (met)" if c.met(r["metrics"]) else " (missed)")
+            if v is None:
+                cells.append("never (missed)" if c.never_means_missed and not r["error"]
+                             else "-")
+                continue
+            mark = (" (with margin)" if margin_met(c, r["metrics"])
+                    else " (met)" if c.met(r["metrics"]) else " (missed)")
             cells.append(f"{claims.fmt(v, c.scale)}{mark}")
         title = c.title.replace("|", "\\|")
         lines.append(f"| {title} | {c.bound_text} | " + " | ".join(cells) + " |")
+    est = []
+    for r in rows:
+        e = (r["metrics"].get("estimation_error") or {}).get("position_m")
+        est.append("- (truth)" if e is None else
+                   " / ".join(claims.fmt(e["max"][a]) for a in "xyz"))
+    lines.append("| the estimator's position error, max x / y / z [m] | | " + " | ".join(est)
+                 + " |")
     return "\n".join(lines)
 
 
