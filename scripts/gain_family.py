@@ -392,7 +392,7 @@ def _cell(c: claims.Claim, rows: Sequence[dict[str, Any]]) -> str:
     ok = [r for r in rows if not r["error"]]
     d = sweeps.distribution([c.value(r["metrics"]) for r in ok])
     if d["median"] is None:
-        return "-"
+        return "never, met 0%" if c.never_means_missed and ok else "-"
     spread = (f"{claims.fmt(d['median'], c.scale)} [{claims.fmt(d['p5'], c.scale)}, "
               f"{claims.fmt(d['p95'], c.scale)}]")
     return (f"{spread}, met {_share([c.met(r['metrics']) for r in ok])}, with margin "
@@ -510,21 +510,40 @@ def shortfalls(rows: Sequence[dict[str, Any]]) -> list[str]:
 
 
 def readme_block() -> str:
+    section = [c for c in claims.CLAIMS if c.applies("composite")]
     plan, rows = committed("margin")
     _, doubled = committed("margin_doubled")
     _, uncertain = committed("margin_uncertain")
+    _, table = committed("paper_table")
+    _, their_uncertain = committed("uncertain_dynamics")
+    beyond = [r for r in table if r["variant"] == "beyond the paper"]
+    beyond_uncertain = [r for r in their_uncertain
+                        if r["variant"] == "composite, beyond the paper"]
+    peaks = "; ".join(f"{label.removesuffix(', disturbance x2')} " + " / ".join(
+        claims.fmt(sweeps.distribution([claims.BY_KEY[k].value(r["metrics"]) for r in doubled
+                                        if r["variant"] == label])["median"])
+        for k in ("max_ex", "max_ey")) for label in dict.fromkeys(r["variant"] for r in doubled))
     doubled = [r for r in doubled if r["variant"] == "margin, disturbance x2"]
     short = shortfalls(rows)
-    verdict = ("meets every claim with 10 % margin" if not short else
-               "no gain set tried meets every claim with 10 % margin; short of it: "
-               + "; ".join(short))
+    with_margin = [c for c in section if every(rows, True, [c]) >= 0.95]
+    verdict = ("every claim with 10 % margin" if not short else
+               "no gain set tried meets every claim with 10 % margin (the trade-off curve "
+               "there); short of it: " + "; ".join(short))
     return (f"{README_BEGIN}\n**The margin search** (`scripts/gain_family.py`, "
-            f"[docs/claims.md](docs/claims.md#a-variant-with-margin)): its best set "
-            f"(`missions/gains/margin.toml`) meets every claim in "
-            f"{every(rows, False):.0%} of {plan.runs} runs and every claim with 10 % margin in "
-            f"{every(rows, True):.0%}; {verdict}. Under model error every claim in "
-            f"{every(uncertain, False):.0%} of {len(uncertain)} runs; with the disturbance "
-            f"doubled in {every(doubled, False):.0%} of {len(doubled)}.\n{README_END}")
+            f"[docs/claims.md](docs/claims.md#a-variant-with-margin)): its best set, "
+            f"`missions/gains/margin.toml`, meets every Section 4.2 claim in "
+            f"{every(rows, False, section):.0%} of {plan.runs} runs (beyond the paper: "
+            f"{every(beyond, False, section):.0%}), {len(with_margin)} of {len(section)} of "
+            f"them with 10 % margin in 95 % of the runs or more; with the rotor rate judged in "
+            f"every 2 s window after the take-off (from 3 s) as well, every claim in "
+            f"{every(rows, False):.0%} and every claim with margin in {every(rows, True):.0%}. "
+            f"So {verdict}. Under model error every Section 4.2 claim in "
+            f"{every(uncertain, False, section):.0%} of {len(uncertain)} runs (beyond the "
+            f"paper: {every(beyond_uncertain, False, section):.0%}); with the disturbance "
+            f"doubled in {every(doubled, False, section):.0%} of {len(doubled)}: no set can, the "
+            f"rotor speed the doubled disturbance needs is above the bound; the peaks |e_x| / "
+            f"|e_y| [m] there (medians): {peaks}.\n"
+            f"{README_END}")
 
 
 def write_between(path: Path, begin: str, end: str, block: str) -> None:
