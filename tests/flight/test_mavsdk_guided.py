@@ -81,18 +81,24 @@ async def _guided(api_port: int, rec: Record) -> None:
             await offboard.set_velocity_body(forward)
             await offboard.start()
             start = rec.position
-            t0 = time.monotonic()
-            while time.monotonic() - t0 < 3.0:  # MAVSDK re-sends the setpoint at 20 Hz
+
+            def flown() -> tuple[float, float]:
+                """East and north of the offboard start [m]."""
+                now = rec.position
+                east = math.radians(now.longitude_deg - start.longitude_deg) * 6_378_137.0 * (
+                    math.cos(math.radians(HOME[0])))
+                return east, math.radians(now.latitude_deg - start.latitude_deg) * 6_378_137.0
+
+            # fly until 3 m east, whatever the wall clock (a loaded machine runs the paced
+            # pair below real time); MAVSDK re-sends the setpoint at 20 Hz
+            deadline = time.monotonic() + 30.0
+            while flown()[0] < 3.0 and time.monotonic() < deadline:
                 await offboard.set_velocity_body(forward)
                 await asyncio.sleep(0.05)
-            now = rec.position
+            east, north = flown()
             assert rec.modes[-1] == FlightMode.OFFBOARD, rec.summary()
-            east = math.radians(now.longitude_deg - start.longitude_deg) * 6_378_137.0 * (
-                math.cos(math.radians(HOME[0])))
-            north = math.radians(now.latitude_deg - start.latitude_deg) * 6_378_137.0
             # forward is east to within the 2 deg the heading was waited for: the sideways
-            # drift grows with the distance flown (the simulation may run faster than the
-            # wall clock's 3 s)
+            # drift grows with the distance flown
             sideways = 0.5 + east * math.tan(math.radians(2.0))
             assert east > 3.0 and abs(north) < sideways, (east, north, rec.summary())
             assert not [t for t in rec.texts if t.startswith("Offboard:")], rec.texts
