@@ -29,11 +29,12 @@ from autopilot.control.registry import (
 from autopilot.estimation.ekf import EkfParams
 from autopilot.estimation.interface import Estimator
 from autopilot.estimation.registry import DEFAULT_ESTIMATOR, check_estimator, make_estimator
+from autopilot.failure_injection import FailureInjector, Fault, load_faults
 from autopilot.flight_stack import FlightStack
 from autopilot.navigation.trajectory import load_trajectory
 from autopilot.plugins import is_spec
 from autopilot.settings import FlightSettings, settings_from_params
-from sitl_common.airframe import VehicleParams, load_vehicle
+from sitl_common.airframe import THRUST_FRACTION, VehicleParams, load_vehicle
 from sitl_common.config import ConfigError, check_keys, referred_by
 from sitl_common.frames import Home
 from sitl_common.scenario import Scenario
@@ -56,11 +57,12 @@ class AutopilotSetup:
     settings: FlightSettings = FlightSettings()  # the scenario's [autopilot.params] applied
     estimator: str = DEFAULT_ESTIMATOR
     ekf: EkfParams = field(default_factory=EkfParams)
+    faults: tuple[Fault, ...] = ()  # [[autopilot.faults]]: failures flown at their time
 
 
 # Keys of a scenario's [autopilot] table; a misspelt one is an error, not a default flown.
 AUTOPILOT_KEYS = {"trajectory", "gains", "controller", "compare", "autostart", "model",
-                  "params", "estimator"}
+                  "params", "estimator", "faults"}
 
 
 def ekf_params_for(profile: SensorProfile) -> EkfParams:
@@ -145,6 +147,7 @@ def load_setup(scenario: Scenario, *, controller: str | type | None = None,
         settings=settings_from_params(params, f"{scenario.path}: [autopilot.params]"),
         estimator=name,
         ekf=ekf_params_for(scenario_profile(scenario, sensors)),
+        faults=load_faults(cfg.get("faults", []), f"{where} faults"),
     )
 
 
@@ -216,6 +219,8 @@ def build_stack(setup: AutopilotSetup, settings: FlightSettings | None = None, *
     flown = setup.trajectory if setup.autostart else None
     stack = FlightStack(setup.model, controller, estimator, commander, trajectory=flown)
     commander.preflight_checks.append(stack.estimator_check)
+    if setup.faults:
+        stack.faults = FailureInjector(setup.model.command == THRUST_FRACTION, setup.faults)
     if flown is not None:
         commander.armed = True
         commander.fly_trajectory(flown)

@@ -31,8 +31,9 @@ from autopilot.commander.events import Severity
 from autopilot.control.interface import Controller
 from autopilot.control.registry import apply_gains
 from autopilot.estimation.interface import Estimator, VehicleEstimate
+from autopilot.failure_injection import FailureInjector, Fault
 from autopilot.settings import FlightSettings
-from sitl_common.airframe import VehicleParams
+from sitl_common.airframe import THRUST_FRACTION, VehicleParams
 from sitl_common.frames import flip
 from sitl_common.samples import ActuatorCommand, GpsSample, ImuSample, SensorFrame
 from sitl_common.setpoints import Trajectory
@@ -76,6 +77,8 @@ class FlightStack:
         self._period_usec = 1 << 60  # the same in us (not known: longer than any interval)
         self._last_frame_usec = 1 << 62  # the last frame's time (none yet: after any frame's)
         self._gyro_offset = _gyro_offset_flu(commander.settings)  # CAL_GYRO0_*OFF (None: 0)
+        # the simulator module's failure injection (issue 20): sensors in, motors out
+        self.faults = FailureInjector(model.command == THRUST_FRACTION)
 
     @property
     def log_columns(self) -> tuple[str, ...]:
@@ -93,6 +96,8 @@ class FlightStack:
         """The part of a tick the actuator command needs. The autopilot process sends the
         command, then calls :meth:`settle` (while the plant steps); anything else calls
         :meth:`step`, which does both."""
+        if frame.imu.time_usec >= self.faults.due_usec:  # a failure in force or due
+            frame = self._failed(frame)
         if self._gyro_offset is not None:  # a gyro calibration's offsets (issue 20)
             frame = _calibrated(frame, self._gyro_offset)
         imu, gps = frame.imu, frame.gps
@@ -129,9 +134,26 @@ class FlightStack:
         # ActuatorCommand(time_usec, fractions, armed) (lockstep: its default, True) and
         # StepResult(command, signals), built as the tuples they are (a named tuple's __new__
         # costs as much again)
-        command = tuple.__new__(ActuatorCommand,
-                                (time_usec, self.model.command_of(speeds), armed, True))
+        controls = self.model.command_of(speeds)
+        if self.faults.motor_failed:
+            controls = self.faults.actuated(controls)
+        command = tuple.__new__(ActuatorCommand, (time_usec, controls, armed, True))
         return tuple.__new__(StepResult, (command, signals))
+
+    def inject(self, fault: Fault) -> None:
+        """Put a failure in force from the next step (a checked MAV_CMD_INJECT_FAILURE or a
+        scheduled one), said as an event."""
+        self.faults.inject(fault)
+        self.commander.events.warning(f"Failure injected: {fault.describe()}")
+
+    def _failed(self, frame: SensorFrame) -> SensorFrame:
+        """The frame as the failed sensors deliver it, after the scheduled failures due by
+        now are put in force (:mod:`autopilot.failure_injection`)."""
+        faults = self.faults
+        if faults.schedule:
+            for fault in faults.run_schedule(frame.imu.time_usec):
+                self.commander.events.warning(f"Failure injected: {fault.describe()}")
+        return faults.sensed(frame) if faults.sensors_failed else frame
 
     def _learn_period(self, interval_usec: int) -> None:
         """A shorter frame interval than any before: the nominal period, for the controller."""

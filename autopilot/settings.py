@@ -119,6 +119,11 @@ class FlightSettings:
         min=-1.0, max=1.0, unit="rad/s",
         doc=("Gyro X offset (FRD) [rad/s]", "Gyro Y offset (FRD) [rad/s]",
              "Gyro Z offset (FRD) [rad/s]"))
+    # Failure injection (issue 20), appended: MAV_CMD_INJECT_FAILURE is DENIED while 0, as in
+    # PX4 (autopilot.failure_injection); a scenario's [[autopilot.faults]] fly whatever it is.
+    failure_injection: int = param(
+        0, "SYS_FAILURE_EN", min=0, max=1, integer=True,
+        doc="Enable failure injection (MAV_CMD_INJECT_FAILURE): 0 disabled, 1 enabled")
 
     def __post_init__(self) -> None:
         check_declared(self)

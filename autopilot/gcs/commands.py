@@ -27,6 +27,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as M
 
 from autopilot.commander.interface import CommandPort, Mode
+from autopilot.failure_injection import LINK, OK, Fault, problem
 from autopilot.gcs.calibration import GyroCalibration
 from autopilot.gcs.checks import GlobalTarget, global_target, inside_limits, number
 from autopilot.gcs.link import Outbox, Peer
@@ -62,6 +63,7 @@ class CommandHandler:
         self.param_storage = param_storage
         self.capabilities = 0
         self.calibration: GyroCalibration | None = None  # the server's (None: none offered)
+        self.unmute: Callable[[], None] | None = None  # the link back at once (its ACK heard)
         software_hash()  # found once now (a git call), not while a request waits
         self._last_refusal: dict[str, float] = {}  # offboard refusal text -> when it was said
         self._after_ack: list[tuple[Peer, M.MAVLink_message]] = []  # replies that follow the ACK
@@ -82,6 +84,7 @@ class CommandHandler:
             M.MAV_CMD_DO_SET_MISSION_CURRENT: self._set_current,
             M.MAV_CMD_PREFLIGHT_STORAGE: self._storage,
             M.MAV_CMD_PREFLIGHT_CALIBRATION: self._calibrate,
+            M.MAV_CMD_INJECT_FAILURE: self._inject_failure,
         }
 
     # --- dispatch ----------------------------------------------------------------------------
@@ -324,3 +327,21 @@ class CommandHandler:
 
     def _send_version(self, peer: Peer) -> None:
         self._after_ack.append((peer, autopilot_version(self.capabilities)))
+
+    def _inject_failure(self, msg: M.MAVLink_message, peer: Peer, is_int: bool
+                        ) -> tuple[int, str]:
+        """MAV_CMD_INJECT_FAILURE (param1 FAILURE_UNIT, param2 FAILURE_TYPE, param3 instance, 0
+        all; param4 the value of a ``wrong`` motor or GPS, NaN or 0 its default:
+        ``autopilot.failure_injection``): DENIED while SYS_FAILURE_EN is 0, as PX4's commander
+        answers; UNSUPPORTED for what is not simulated; else in force from the next step."""
+        if not self.status.settings.failure_injection:
+            return M.MAV_RESULT_DENIED, "Failure injection disabled (SYS_FAILURE_EN 0)"
+        value = math.nan if not math.isfinite(msg.param4) or msg.param4 == 0 else msg.param4
+        fault = Fault(0.0, whole(msg.param1, -1), whole(msg.param2, -1), whole(msg.param3), value)
+        reason = problem(fault.unit, fault.type, fault.instance, fault.value)
+        if reason is not None:
+            return M.MAV_RESULT_UNSUPPORTED, f"Failure injection: {reason}"
+        self.telemetry.view.stack.inject(fault)
+        if fault.unit == LINK and fault.type == OK and self.unmute is not None:
+            self.unmute()  # muted from the next tick on; back now, so this ACK is heard
+        return M.MAV_RESULT_ACCEPTED, ""

@@ -162,6 +162,7 @@ class GcsLink:
         # the ground-station tlog (autopilot.gcs.tlog): every frame of the RECORDED channel,
         # closed with the link
         self.log: FrameLog | None = None
+        self.muted = False  # a mavlink_signal ``off`` failure: nothing is sent, all is heard
         for c in channels:
             c.sock = _bind(self.settings.bind_host, c.port)
             if c.default_peer is not None:
@@ -293,7 +294,9 @@ class GcsLink:
               destination: _Destination, record: bool = True) -> None:
         """Pack ``msg`` with the destination's sequence number and send it (and log it, if
         ``record`` and ``c`` is the recorded channel); a value that cannot be packed skips the
-        message, a socket error loses the datagram."""
+        message, a socket error loses the datagram; nothing goes out while :attr:`muted`."""
+        if self.muted:
+            return
         if not fit(msg):
             self.stats.unsendable += 1
             return

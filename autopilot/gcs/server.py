@@ -75,6 +75,7 @@ class GcsServer:
         self.calibration = GyroCalibration(view.status, self._store_gyro_offsets, self._say,
                                            self.telemetry.imu.set_calibrating)
         self.commands.calibration = self.calibration
+        self.commands.unmute = self._unmute
         self._start_ns = time.monotonic_ns()
         self.errors = 0  # exceptions caught in poll and tick
         self._reported_at = -ERROR_REPORT_INTERVAL
@@ -186,7 +187,11 @@ class GcsServer:
         except Exception as exc:  # telemetry must not stop the vehicle either
             self._failed("in the periodic tick", exc, now)
 
+    def _unmute(self) -> None:
+        self.link.muted = False
+
     def _tick(self, now: float) -> None:
+        self.link.muted = self.view.stack.faults.link_off  # from the tick after the ACK
         self.link.expire(now)
         for msg in self.telemetry.due(now):
             self.link.broadcast(msg)

@@ -30,6 +30,7 @@ from autopilot.commander.events import EventQueue
 from autopilot.commander.interface import Mode, VehicleStatus
 from autopilot.commander.land_detector import LandedState
 from autopilot.estimation.interface import VehicleEstimate
+from autopilot.failure_injection import BATTERY_WRONG_REMAINING, OFF, WRONG
 from autopilot.flight_stack import FlightStack
 from autopilot.gcs.imu_stream import BUILDERS as IMU_BUILDERS
 from autopilot.gcs.imu_stream import IMU_MESSAGES, ImuStream
@@ -67,7 +68,18 @@ class VehicleView:
 
     @property
     def battery(self) -> Battery:
-        return self.stack.battery
+        """The pack as reported: with a ``wrong`` battery failure injected, one with
+        BATTERY_WRONG_REMAINING left (``autopilot.failure_injection``)."""
+        b = self.stack.battery
+        if self.stack.faults.battery == WRONG:
+            return Battery(b.cells, b.capacity_mah, b.efficiency,
+                           b.capacity_mah * (1.0 - BATTERY_WRONG_REMAINING))
+        return b
+
+    @property
+    def battery_off(self) -> bool:
+        """A battery ``off`` failure: nothing is reported of the pack."""
+        return bool(self.stack.faults.battery == OFF)
 
     @property
     def state(self) -> VehicleEstimate | None:
@@ -138,9 +150,11 @@ def sys_status(v: VehicleView) -> M.MAVLink_message:
     if v.gps is None:
         healthy &= ~M.MAV_SYS_STATUS_SENSOR_GPS
     b = v.battery
+    voltage, current, remaining = ((65535, -1, -1) if v.battery_off else
+                                   (b.voltage * 1000, b.current(_rotor_power(v)) * 100,
+                                    b.remaining * 100))
     return M.MAVLink_sys_status_message(
-        present, present, healthy, 200, b.voltage * 1000, b.current(_rotor_power(v)) * 100,
-        b.remaining * 100, 0, 0, 0, 0, 0, 0,
+        present, present, healthy, 200, voltage, current, remaining, 0, 0, 0, 0, 0, 0,
     )
 
 
@@ -240,7 +254,9 @@ def vfr_hud(v: VehicleView) -> M.MAVLink_message | None:
                                      v.home.alt_m + s.position[2], s.velocity[2])
 
 
-def battery_status(v: VehicleView) -> M.MAVLink_message:
+def battery_status(v: VehicleView) -> M.MAVLink_message | None:
+    if v.battery_off:
+        return None  # a battery ``off`` failure: not sent
     b = v.battery
     cells = [b.cell_voltage * 1000] * b.cells + [65535] * (10 - b.cells)
     return M.MAVLink_battery_status_message(

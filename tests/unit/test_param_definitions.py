@@ -43,6 +43,8 @@ SETTINGS_ORDER = [
     "FD_FAIL_R", "FD_FAIL_P", "FD_FAIL_R_TTRI", "FD_FAIL_P_TTRI", "CBRK_FLIGHTTERM",
     # the gyro calibration's offsets (issue 20), appended
     "CAL_GYRO0_XOFF", "CAL_GYRO0_YOFF", "CAL_GYRO0_ZOFF",
+    # failure injection (issue 20), appended
+    "SYS_FAILURE_EN",
 ]
 CONSTANTS = ["SYS_AUTOSTART", "MAV_TYPE", "COM_RC_IN_MODE"]
 
