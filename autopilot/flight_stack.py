@@ -31,7 +31,7 @@ from autopilot.commander.events import Severity
 from autopilot.control.interface import Controller
 from autopilot.control.registry import apply_gains
 from autopilot.estimation.interface import Estimator, VehicleEstimate
-from autopilot.failure_injection import FailureInjector, Fault
+from autopilot.failure_injection import OFF, FailureInjector, Fault
 from autopilot.settings import FlightSettings
 from sitl_common.airframe import THRUST_FRACTION, VehicleParams
 from sitl_common.frames import flip
@@ -153,7 +153,11 @@ class FlightStack:
         if faults.schedule:
             for fault in faults.run_schedule(frame.imu.time_usec):
                 self.commander.events.warning(f"Failure injected: {fault.describe()}")
-        return faults.sensed(frame) if faults.sensors_failed else frame
+        if not faults.sensors_failed:
+            return frame
+        if faults.gps == OFF:
+            self.gps = None  # no receiver: no fix reported (GPS_RAW_INT stops, as in PX4)
+        return faults.sensed(frame)
 
     def _learn_period(self, interval_usec: int) -> None:
         """A shorter frame interval than any before: the nominal period, for the controller."""
