@@ -61,22 +61,34 @@ def fly(case: str, controller: str, seed: int) -> dict[str, Any]:
                        seed=seed)
         ts = merge_logs(folder / "plant.csv", folder / "autopilot.csv",
                         folder / "timeseries.csv")
-        crashed_at = read_outcomes(folder).get("crashed_at_s")
+        outcome = read_outcomes(folder)
     e = position_errors(ts)
     ex, ey, ez = (np.asarray(e[a], dtype=float) for a in ("x", "y", "z"))
+    crash = str(outcome.get("crash") or "")
     return {"t": np.asarray(ts["t"], dtype=float), "error": np.sqrt(ex**2 + ey**2 + ez**2),
-            "crashed_at": crashed_at}
+            "crashed_at": outcome.get("crashed_at_s"),
+            "crash": "flipped" if crash.startswith("flipped") else "hit the ground"}
 
 
 def summary(flights: list[dict[str, Any]]) -> dict[str, str]:
-    """The table's cells for one case and controller, over its seeds."""
-    after = [f["error"][f["t"] >= FAULT_T_S] for f in flights]
-    peaks = [float(np.max(a)) if a.size else math.nan for a in after]
-    crashes = sorted(f["crashed_at"] for f in flights if f["crashed_at"] is not None)
+    """The table's cells for one case and controller, over its seeds: the largest error from
+    the failure to the crash (what the plant flew after a crash says nothing of the law), the
+    crashes (how: flipped over in the air, or hit the ground too fast or tilted) and the final
+    error of the flights that did not crash."""
+    peaks = []
+    for f in flights:
+        end = math.inf if f["crashed_at"] is None else f["crashed_at"]
+        window = f["error"][(f["t"] >= FAULT_T_S) & (f["t"] <= end)]
+        peaks.append(float(np.max(window)) if window.size else math.nan)
+    crashed_flights = [f for f in flights if f["crashed_at"] is not None]
+    crashes = sorted(f["crashed_at"] for f in crashed_flights)
     finals = [float(f["error"][-1]) for f in flights if f["crashed_at"] is None]
     crashed = f"{len(crashes)} of {len(flights)}"
     if crashes:
-        crashed += f", at {_spread([c - FAULT_T_S for c in crashes], 's')} after it"
+        kinds = sorted({f["crash"] for f in crashed_flights})
+        how = ", ".join(f"{sum(f['crash'] == k for f in crashed_flights)} {k}" for k in kinds)
+        crashed += (f" ({how}), at {_spread([c - FAULT_T_S for c in crashes], 's')} after "
+                    "it")
     return {"peak": _spread(peaks, "m"), "crashed": crashed,
             "final": _spread(finals, "m") if finals else "-"}
 
@@ -94,8 +106,8 @@ def table(results: dict[str, dict[str, list[dict[str, Any]]]], seeds: int) -> st
              f"failure at t = {FAULT_T_S:g} s, {seeds} seeds each (median [min, max]); "
              "`nice -n 10 .venv/bin/python scripts/fault_report.py --write README.md`.",
              "",
-             "| failure | controller | max position error after it | crashed (time after "
-             "it) | final error (flights that did not crash) |",
+             "| failure | controller | max position error from it to a crash | crashed (time "
+             "after it) | final error (flights that did not crash) |",
              "|---|---|---|---|---|"]
     for case, by_controller in results.items():
         for controller, flights in by_controller.items():
@@ -116,15 +128,19 @@ def figure(results: dict[str, dict[str, list[dict[str, Any]]]], path: Path) -> N
     colours = {"composite": "tab:blue", "traditional": "tab:orange", "pid": "tab:green"}
     for ax, case in zip(axes, cases, strict=True):
         for controller, flights in results[case].items():
-            for i, f in enumerate(flights):
-                ax.plot(f["t"], f["error"], color=colours[controller], lw=0.8, alpha=0.7,
-                        label=controller if i == 0 else None)
+            for i, f in enumerate(flights):  # up to the crash, marked x
+                keep = f["t"] <= (math.inf if f["crashed_at"] is None else f["crashed_at"])
+                ax.plot(f["t"][keep], f["error"][keep], color=colours[controller], lw=0.8,
+                        alpha=0.7, label=controller if i == 0 else None)
+                if f["crashed_at"] is not None and keep.any():
+                    ax.plot(f["t"][keep][-1], f["error"][keep][-1], "x",
+                            color=colours[controller], ms=6)
         ax.axvline(FAULT_T_S, color="k", ls=":", lw=0.8)
         ax.set_yscale("log")
         ax.set_ylim(1e-3, 1e2)
         ax.set_title(case)
         ax.set_xlabel("t [s]")
-    axes[0].set_ylabel("|position error| [m]")
+    axes[0].set_ylabel("|position error| [m] (x: crashed)")
     axes[0].legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
