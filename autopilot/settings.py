@@ -197,6 +197,11 @@ class FlightSettings:
         5.0, "FLW_TGT_MAX_VEL", min=0.0, max=20.0, unit="m/s",
         doc="Follow Me: fastest tangential speed round the target when the angle or course "
         "changes [m/s]")
+    # Failure injection (issue 20), appended: MAV_CMD_INJECT_FAILURE is DENIED while 0, as in
+    # PX4 (autopilot.failure_injection); a scenario's [[autopilot.faults]] fly whatever it is.
+    failure_injection: int = param(
+        0, "SYS_FAILURE_EN", min=0, max=1, integer=True,
+        doc="Enable failure injection (MAV_CMD_INJECT_FAILURE): 0 disabled, 1 enabled")
 
     def __post_init__(self) -> None:
         check_declared(self)

@@ -8,6 +8,7 @@ already know, and works the same for any other gains dataclass declared with ``p
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -51,6 +52,8 @@ SETTINGS_ORDER = [
     "NAV_RCL_ACT", "COM_RC_IN_MODE", "COM_RCL_EXCEPT",
     # Follow Me (issue 20), appended
     "FLW_TGT_HT", "FLW_TGT_DST", "FLW_TGT_FA", "FLW_TGT_RS", "FLW_TGT_ALT_M", "FLW_TGT_MAX_VEL",
+    # failure injection (issue 20), appended
+    "SYS_FAILURE_EN",
 ]
 CONSTANTS = ["SYS_AUTOSTART", "MAV_TYPE"]
 
@@ -179,3 +182,12 @@ def test_hsmo_table_with_loaded_gains_reads_them() -> None:
     assert [table.get(f"HSMO_LAO_{a}") for a in "RPY"] == [100.0, 200.0, 300.0]
     assert table.get("HSMO_OBS_IN") == 1
     assert table.get("MPC_YAWRAUTO_MAX") == pytest.approx(90.0)
+
+
+def test_the_ground_station_doc_counts_the_table() -> None:
+    """docs/ground-station.md says how many parameters a ground station lists: the table's
+    length, not a number typed by hand (four engineers appended parameters at once)."""
+    text = (Path(__file__).parents[2] / "docs" / "ground-station.md").read_text()
+    count = re.search(r"the flight settings \((\d+) with the HSMO gains\)", text)
+    assert count is not None
+    assert int(count.group(1)) == len(definitions_for(Gains))
