@@ -30,6 +30,7 @@ from sitl import __version__
 from sitl_common.config import ConfigError, check_port, cli_number
 from sitl_common.errors import guarded
 from sitl_common.heap import freeze_start_up
+from sitl_common.jit import announce_compiling
 from sitl_common.missions import argument
 from sitl_common.outcome import AUTOPILOT_OUTCOME, write_outcome
 from sitl_common.scenario import load_scenario
@@ -246,4 +247,5 @@ def _say_stats(gcs: GcsServer) -> None:
 
 
 if __name__ == "__main__":
+    announce_compiling("autopilot")  # a first run's compile is said, not waited out in silence
     exit_now(main())  # logs closed: no teardown to wait for (stopping.py)

@@ -37,6 +37,7 @@ from sitl import __version__
 from sitl_common.config import ConfigError, cli_number, cli_port
 from sitl_common.errors import guarded
 from sitl_common.heap import freeze_start_up
+from sitl_common.jit import announce_compiling
 from sitl_common.logs import LIVE_LOG_RATE_HZ, CsvLog
 from sitl_common.missions import argument
 from sitl_common.outcome import PLANT_OUTCOME, write_outcome
@@ -351,4 +352,5 @@ def _summary(plant: QuadrotorPlant, autopilot: RemoteAutopilot, stats: Simulatio
 
 
 if __name__ == "__main__":
+    announce_compiling("plant")  # a first run's compile is said, not waited out in silence
     exit_now(main())  # logs closed: no teardown to wait for (stopping.py)

@@ -392,7 +392,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--long", action="store_true",
                    help="also fly one hour of simulated time and print the RSS at start and end")
     p.add_argument("--skip", default="", help="comma-separated modes to leave out: "
-                   "in-process, codec, scale")
+                   "in-process, codec, scale, floor")
     p.add_argument("--load", type=int, default=0, metavar="N",
                    help="a loaded machine: N busy processes spin throughout (default 0)")
     p.add_argument("--no-pin", action="store_true", help="run the floor's and the pair's "
@@ -478,6 +478,8 @@ def _run(args: argparse.Namespace) -> int:
     print(f"\n{scenario.name}, {args.duration:g} s simulated per run, median of {args.runs}; "
           f"{machine()}.")
     in_process_section(scenario.path, args.runs, args.duration)
+    if "floor" not in skip:
+        floor_section(scenario.path, args.runs, args.duration)
     return 0
 
 
@@ -554,6 +556,60 @@ def in_process_section(scenario: Path, runs: int, duration: float) -> None:
     print(f"first-ever compile (empty kernel cache): building plant, stack and loop takes "
           f"{fresh['built'] - fresh['imported']:.2f} s, process start to first step "
           f"{fresh['to_first_step']:.2f} s", flush=True)
+
+
+# --- the compiled floor: the flight's kernels back to back, and the in-process loop beside it -
+
+FLOOR_PROBE = """
+import json, sys, time
+from autopilot.build import build_stack, load_setup
+from plant.build import build_plant
+from sitl.floor import fly_floor
+from sitl.simulate import InProcessAutopilot, simulate
+from sitl_common.scenario import load_scenario
+scenario, duration, runs = load_scenario(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
+
+def loop(wire_rounding):
+    plant = build_plant(scenario)
+    stack = build_stack(load_setup(scenario, estimator="truth"))
+    stats = simulate(plant, InProcessAutopilot(stack, wire_rounding=wire_rounding), duration)
+    return (stats.wall_time - stats.first_step_wall) / max(stats.steps - 1, 1)
+
+fly_floor(scenario, 0.01)  # the driver compiled or loaded
+loop(False)
+rows = []
+for _ in range(runs):  # interleaved, so that a change of the machine's load touches all alike
+    steps, wall, _ = fly_floor(scenario, duration)
+    rows.append({"floor": wall / steps, "loop": loop(False), "wire": loop(True)})
+print(json.dumps(rows))
+"""
+
+
+def floor_section(scenario: Path, runs: int, duration: float) -> None:
+    """The compiled floor (:mod:`sitl.floor`: the flight's kernels, the setpoint's spline, the
+    Euler angles, the controller's tick, the rotor speeds and the physics step, called back to
+    back by one compiled loop, no Python between them) and the in-process loop beside it in one
+    process, interleaved, ``runs`` times: the in-process loop as the benchmark's in-process
+    mode flies it (no wire rounding, no logs) and as ``sitl run --in-process`` does (rounded as
+    the link rounds, no logs); the share of the floor each reaches (issue 24's target: 0.5)."""
+    import json
+
+    done = subprocess.run([sys.executable, "-c", FLOOR_PROBE, str(scenario), repr(duration),
+                           str(runs)], cwd=ROOT, capture_output=True, text=True, check=True)
+    rows: list[dict[str, float]] = json.loads(done.stdout.strip().splitlines()[-1])
+    floor = statistics.median(r["floor"] for r in rows)
+    dt = 1.0 / load_scenario(scenario).physics_rate_hz
+    print(f"\ncompiled floor: {scenario.name}, {duration:g} s simulated per run, median of {runs}"
+          f", one process, interleaved\nmachine: {machine()}\n"
+          "| loop | us/step (median) | range | real time (median) | of floor |\n"
+          "|---|---:|---:|---:|---:|", flush=True)
+    for key, title in (("floor", "compiled floor: the flight's kernels back to back"),
+                       ("loop", "in-process loop (truth estimator, no logs)"),
+                       ("wire", "in-process loop, wire rounding (`sitl run --in-process`)")):
+        values = [r[key] for r in rows]
+        med = statistics.median(values)
+        print(f"| {title} | {med * 1e6:.2f} | {min(values) * 1e6:.2f}-{max(values) * 1e6:.2f} | "
+              f"{dt / med:.0f}x | {floor / med:.0%} |", flush=True)
 
 
 if __name__ == "__main__":

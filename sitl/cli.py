@@ -55,6 +55,7 @@ from sitl_common.config import (
     shown,
 )
 from sitl_common.errors import guarded
+from sitl_common.jit import announce_compiling
 from sitl_common.logs import LIVE_LOG_RATE_HZ
 from sitl_common.missions import SHIPPED, argument
 from sitl_common.outcome import clear_outcomes, crash_summary, read_outcomes
@@ -761,6 +762,7 @@ def entry() -> NoReturn:
     """The ``sitl`` command: :func:`main`, then an exit without the interpreter's teardown
     (matplotlib and numba loaded: 1.3-1.5 s on a busy machine after the children had ended;
     ``sitl_common.stopping.exit_now``)."""
+    announce_compiling("sitl")  # a first run's compile is said, not waited out in silence
     exit_now(main())
 
 

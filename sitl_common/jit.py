@@ -107,6 +107,28 @@ def square(x: float) -> float:
 
 
 _numba: Any = None  # the numba module, once a kernel has been called (with the JIT on)
+# The first-ever compile (an empty kernel cache: a new install, or a changed kernel source) takes
+# about this long on the 2-core VM of docs/speed.md (5 s idle, 11 s loaded; scripts/benchmark.py
+# prints it): what the note before it promises.
+FIRST_COMPILE_S = 10
+_program: str | None = None  # who says the first compile is coming (announce_compiling)
+
+
+def announce_compiling(program: str) -> None:
+    """Have ``program`` (``sitl``, ``plant``, ``autopilot``: the commands a user runs) say on
+    stderr, before it compiles, that its first kernel call will compile them (an empty kernel
+    cache), so that a first run's wait is not silent. A library caller stays quiet."""
+    global _program
+    _program = program
+
+
+def _say_if_compiling(cache: Path) -> None:
+    """The note of :func:`announce_compiling`, when the kernel cache holds no compiled kernel
+    (numba's index files, ``*.nbi``) yet."""
+    if _program is None or next(cache.rglob("*.nbi"), None) is not None:
+        return
+    print(f"{_program}: compiling flight kernels, about {FIRST_COMPILE_S} s, once (cached in "
+          f"{cache})", file=sys.stderr, flush=True)
 
 
 def _start_numba() -> Any:
@@ -120,7 +142,9 @@ def _start_numba() -> Any:
     from llvmlite import ir
     from numba.extending import intrinsic, overload
 
-    numba.config.CACHE_DIR = str(_cache_dir())  # type: ignore[attr-defined]
+    cache = _cache_dir()
+    numba.config.CACHE_DIR = str(cache)  # type: ignore[attr-defined]
+    _say_if_compiling(cache)
 
     @intrinsic
     def _libm_pow(typingctx: Any, x: Any, y: Any) -> tuple[Any, Callable[..., Any]]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -14,6 +15,7 @@ pytestmark = pytest.mark.io  # each check in a fresh interpreter
 
 SCRIPT = """
 import sys
+from pathlib import Path
 from sitl_common.jit import hypot
 hypot(3.0, 4.0)  # the first kernel call: numba starts and sets up its targets
 assert "scipy.linalg" not in sys.modules, "numba's BLAS check imported scipy.linalg"
@@ -30,3 +32,32 @@ def test_the_first_kernel_call_imports_no_scipy_and_scipy_still_imports() -> Non
                             env={**os.environ, "SITL_JIT": "1"}, timeout=300)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "ok"
+
+
+ANNOUNCED = """
+from sitl_common import jit
+jit.announce_compiling("plant")
+print(jit.hypot(3.0, 4.0))
+"""
+
+
+@pytest.mark.skipif(not jit.ENABLED, reason="the JIT is off (SITL_JIT=0)")
+def test_the_first_compile_is_said_before_it_and_a_cached_start_says_nothing(
+        tmp_path: Path) -> None:
+    """An empty kernel cache: the command says it compiles, on stderr, before its first kernel
+    runs; the next start finds the kernels cached and is quiet. A library caller that announced
+    nothing is quiet either way."""
+    env = {**os.environ, "SITL_JIT": "1", "NUMBA_CACHE_DIR": str(tmp_path)}
+
+    def run(script: str) -> subprocess.CompletedProcess[str]:
+        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                              env=env, timeout=300)
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.strip() == "5.0"
+        return done
+
+    first = run(ANNOUNCED)
+    assert f"plant: compiling flight kernels, about {jit.FIRST_COMPILE_S} s, once" in first.stderr
+    assert "compiling" not in run(ANNOUNCED).stderr  # cached now
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "another")
+    assert "compiling" not in run(ANNOUNCED.replace('jit.announce_compiling("plant")', "")).stderr
