@@ -231,7 +231,6 @@ def main(argv: list[str] | None = None) -> int:
     server: SimulatorServer | None = None
     try:
         run = check_inputs(args)
-        run.plant.warm_up()  # kernels loaded before the autopilot is heard (sitl_common/jit.py)
         server = _bind(args)
         logs = _open_logs(args, run, 1)
         if args.ready_fd is not None:
@@ -247,6 +246,9 @@ def main(argv: list[str] | None = None) -> int:
               "(--log-rate 0 keeps every step)", file=sys.stderr, flush=True)
     assert server is not None
     print(f"plant: serving {server.description}", file=sys.stderr, flush=True)
+    # the kernels loaded (sitl_common/jit.py) once the port is served, before the autopilot is
+    # heard: while the autopilot starts (it is spawned when the plant serves), on the other CPU
+    run.plant.warm_up()
     flight, rejoin = 1, None
     try:
         while True:

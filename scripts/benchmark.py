@@ -42,6 +42,8 @@ a loaded machine.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import math
 import os
 import platform
@@ -56,6 +58,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
+from typing import TextIO
 
 from autopilot.build import build_stack, load_setup
 from autopilot.flight_stack import FlightStack
@@ -169,6 +172,7 @@ class PairRun:
     # its warm-up, which the plant's first step waits for) [s]
     rss_mib: tuple[tuple[float, float, float], tuple[float, float, float]]  # plant, autopilot:
     # RSS a second after the first step, half-way and at the end [MiB]
+    to_first_step: float = math.nan  # the plant's spawn to the first step answered [s]
 
 
 def two_cpus() -> tuple[int | None, int | None]:
@@ -197,6 +201,14 @@ def start_pair(scenario: Path, duration: float, extra: list[str] | None = None,
     return plant, autopilot
 
 
+def bare_start() -> float:
+    """Wall seconds from spawn to exit of ``python -c "import numpy, pymavlink"``: what any
+    MAVLink process in Python pays before its own work (the yardstick of the pair's start-up)."""
+    started = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import numpy, pymavlink"], cwd=ROOT, check=True)
+    return time.perf_counter() - started
+
+
 def first_answer_wait(plant: Watched) -> float:
     """How long the plant's first step waited for the autopilot's first answer [s]."""
     match = DONE_LINE.search(plant.text())
@@ -223,8 +235,10 @@ def run_pair(scenario: Path, duration: float, extra: list[str] | None = None,
     plant_startup = plant.wait_for("plant: serving", 60)
     flying = plant.wait_for("plant: autopilot at", 60) + plant.spawned
     sample = finish_pair(plant, autopilot, duration)
-    return PairRun(sample, plant_startup, flying - autopilot.spawned + first_answer_wait(plant),
-                   (_rss_over_flight(plant, flying), _rss_over_flight(autopilot, flying)))
+    answered = flying + first_answer_wait(plant)
+    return PairRun(sample, plant_startup, answered - autopilot.spawned,
+                   (_rss_over_flight(plant, flying), _rss_over_flight(autopilot, flying)),
+                   answered - plant.spawned)
 
 
 def _rss_over_flight(process: Watched, flying: float) -> tuple[float, float, float]:
@@ -397,6 +411,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="a loaded machine: N busy processes spin throughout (default 0)")
     p.add_argument("--no-pin", action="store_true", help="run the floor's and the pair's "
                    "processes where the scheduler puts them (default: one per CPU)")
+    p.add_argument("--write", action="store_true", help=f"also write the output to "
+                   f"{LATEST.relative_to(ROOT)} and into {SPEED_DOC.relative_to(ROOT)}'s "
+                   "benchmark block (what tests/unit/test_speed_tables.py holds the docs to)")
     args = p.parse_args(argv)
     global PIN
     PIN = not args.no_pin
@@ -404,8 +421,63 @@ def main(argv: list[str] | None = None) -> int:
         print("benchmark: --runs must be >= 1, --duration > 0 and --load in 0..64",
               file=sys.stderr)
         return 2
-    with spinning(args.load):
-        return _run(args)
+    if not args.write:
+        with spinning(args.load):
+            return _run(args)
+    tee = Tee(sys.stdout)
+    with spinning(args.load), contextlib.redirect_stdout(tee):
+        print("command: python scripts/benchmark.py "
+              + " ".join(argv if argv is not None else sys.argv[1:]))
+        code = _run(args)
+    write_output(tee.text())
+    return code
+
+
+# --- the committed output: docs/benchmark/latest.txt and docs/speed.md's block --------------
+
+LATEST = ROOT / "docs" / "benchmark" / "latest.txt"
+SPEED_DOC = ROOT / "docs" / "speed.md"
+BEGIN, END = "<!-- benchmark: begin -->", "<!-- benchmark: end -->"
+
+
+class Tee(io.StringIO):
+    """Standard output that is also kept (``--write``)."""
+
+    def __init__(self, out: TextIO) -> None:
+        super().__init__()
+        self.out = out
+
+    def write(self, text: str) -> int:
+        self.out.write(text)
+        return super().write(text)
+
+    def flush(self) -> None:
+        self.out.flush()
+
+    def text(self) -> str:
+        return self.getvalue()
+
+
+def speed_block(output: str) -> str:
+    """docs/speed.md's benchmark block for a run's output: the output as it was printed."""
+    return f"{BEGIN}\n\n```text\n{output.rstrip()}\n```\n\n{END}"
+
+
+def documented_block(doc: Path = SPEED_DOC) -> str:
+    """The benchmark block as docs/speed.md has it."""
+    text = doc.read_text()
+    return text[text.index(BEGIN):text.index(END) + len(END)]
+
+
+def write_output(output: str) -> None:
+    """The run's output into LATEST, and into docs/speed.md's block, as printed."""
+    LATEST.parent.mkdir(parents=True, exist_ok=True)
+    LATEST.write_text(output)
+    text = SPEED_DOC.read_text()
+    start, end = text.index(BEGIN), text.index(END) + len(END)
+    SPEED_DOC.write_text(text[:start] + speed_block(output) + text[end:])
+    print(f"benchmark: wrote {LATEST.relative_to(ROOT)} and {SPEED_DOC.relative_to(ROOT)}'s "
+          "block", file=sys.stderr)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -462,6 +534,13 @@ def _run(args: argparse.Namespace) -> int:
           f"{len(pair_runs)}): plant "
           f"{_median([r.plant_startup for r in pair_runs]):.2f} s, autopilot "
           f"{_median([r.autopilot_startup for r in pair_runs]):.2f} s")
+    bare = _median([bare_start() for _ in range(args.runs)])
+    print(f"start-up against a bare `python -c \"import numpy, pymavlink\"` (spawn to exit, "
+          f"median of {args.runs}: {bare:.2f} s): plant "
+          f"{_median([r.plant_startup for r in pair_runs]) / bare:.1f}x, autopilot "
+          f"{_median([r.autopilot_startup for r in pair_runs]) / bare:.1f}x (issue 24: within 3x); "
+          f"the plant's spawn to the first step answered "
+          f"{_median([r.to_first_step for r in pair_runs]):.2f} s")
     if "scale" not in skip:
         print("\n| pairs at once | aggregate steps/s | per pair |\n|---:|---:|---:|")
         for count in (1, 2, 4):
@@ -565,22 +644,28 @@ import json, sys, time
 from autopilot.build import build_stack, load_setup
 from plant.build import build_plant
 from sitl.floor import fly_floor
-from sitl.simulate import InProcessAutopilot, simulate
+from sitl.simulate import InProcessAutopilot, Simulation
 from sitl_common.scenario import load_scenario
 scenario, duration, runs = load_scenario(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
 
 def loop(wire_rounding):
     plant = build_plant(scenario)
     stack = build_stack(load_setup(scenario, estimator="truth"))
-    stats = simulate(plant, InProcessAutopilot(stack, wire_rounding=wire_rounding), duration)
-    return (stats.wall_time - stats.first_step_wall) / max(stats.steps - 1, 1)
+    sim = Simulation(plant, InProcessAutopilot(stack, wire_rounding=wire_rounding))
+    sim.step()  # the first step: the loop's start-up (SimulationStats.first_step_wall)
+    started = time.process_time()
+    sim.run(duration)
+    return (time.process_time() - started) / (sim.k - 1)
+
+def floor():
+    steps, cpu, _ = fly_floor(scenario, duration, warm=False)
+    return cpu / steps
 
 fly_floor(scenario, 0.01)  # the driver compiled or loaded
 loop(False)
 rows = []
 for _ in range(runs):  # interleaved, so that a change of the machine's load touches all alike
-    steps, wall, _ = fly_floor(scenario, duration)
-    rows.append({"floor": wall / steps, "loop": loop(False), "wire": loop(True)})
+    rows.append({"floor": floor(), "loop": loop(False), "wire": loop(True)})
 print(json.dumps(rows))
 """
 
@@ -589,9 +674,12 @@ def floor_section(scenario: Path, runs: int, duration: float) -> None:
     """The compiled floor (:mod:`sitl.floor`: the flight's kernels, the setpoint's spline, the
     Euler angles, the controller's tick, the rotor speeds and the physics step, called back to
     back by one compiled loop, no Python between them) and the in-process loop beside it in one
-    process, interleaved, ``runs`` times: the in-process loop as the benchmark's in-process
-    mode flies it (no wire rounding, no logs) and as ``sitl run --in-process`` does (rounded as
-    the link rounds, no logs); the share of the floor each reaches (issue 24's target: 0.5)."""
+    process, interleaved, ``runs`` times, each as CPU seconds per step (the process's own CPU
+    time, so that on a loaded machine a run preempted more often than another is not charged
+    for it; the steps alone, not the building of plant and stack): the in-process loop as the
+    benchmark's in-process mode flies it (no wire rounding, no logs) and as ``sitl run
+    --in-process`` does (rounded as the link rounds, no logs); the share of the floor each
+    reaches (issue 24's target: 0.5)."""
     import json
 
     done = subprocess.run([sys.executable, "-c", FLOOR_PROBE, str(scenario), repr(duration),
@@ -600,8 +688,8 @@ def floor_section(scenario: Path, runs: int, duration: float) -> None:
     floor = statistics.median(r["floor"] for r in rows)
     dt = 1.0 / load_scenario(scenario).physics_rate_hz
     print(f"\ncompiled floor: {scenario.name}, {duration:g} s simulated per run, median of {runs}"
-          f", one process, interleaved\nmachine: {machine()}\n"
-          "| loop | us/step (median) | range | real time (median) | of floor |\n"
+          f", one process, interleaved, CPU time per step\nmachine: {machine()}\n"
+          "| loop | CPU us/step (median) | range | simulated s per CPU s | of floor |\n"
           "|---|---:|---:|---:|---:|", flush=True)
     for key, title in (("floor", "compiled floor: the flight's kernels back to back"),
                        ("loop", "in-process loop (truth estimator, no logs)"),
@@ -609,7 +697,7 @@ def floor_section(scenario: Path, runs: int, duration: float) -> None:
         values = [r[key] for r in rows]
         med = statistics.median(values)
         print(f"| {title} | {med * 1e6:.2f} | {min(values) * 1e6:.2f}-{max(values) * 1e6:.2f} | "
-              f"{dt / med:.0f}x | {floor / med:.0%} |", flush=True)
+              f"{dt / med:.0f} | {floor / med:.0%} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -104,11 +104,14 @@ def floor_arguments(plant: QuadrotorPlant, controller: HsmoController,
             order, np.asarray(trajectory._first), np.asarray(trajectory._last))
 
 
-def fly_floor(scenario: Scenario, duration: float) -> tuple[int, float, tuple[float, ...]]:
+def fly_floor(scenario: Scenario, duration: float,
+              warm: bool = True) -> tuple[int, float, tuple[float, ...]]:
     """The floor of ``scenario`` over ``duration`` simulated seconds (the truth estimator, the
     scenario's controller, which must be the HSMO controller, and its trajectory file, without
-    wind): (steps, wall seconds of the compiled loop alone, the final state). The driver is
-    compiled (or loaded) by a first short call, not timed."""
+    wind): (steps, CPU seconds of the compiled loop alone (this process's: a loaded machine's
+    preemptions not counted), the final state). The driver is
+    compiled (or loaded) by a first short call, not timed (``warm``: False when it is known to
+    be, by an earlier call)."""
     plant = build_plant(scenario)
     if plant.wind is not None:
         raise ValueError("the floor flies without wind")
@@ -119,8 +122,9 @@ def fly_floor(scenario: Scenario, duration: float) -> tuple[int, float, tuple[fl
         raise ValueError("the floor flies the HSMO controller on a trajectory file")
     steps = int(round(duration * 1e6 / plant.dt_usec)) + 1
     arguments = floor_arguments(plant, controller, trajectory)
-    floor_loop(1, plant.dt_usec, *arguments)  # compiled or loaded here
-    controller.reset()
-    started = time.perf_counter()
+    if warm:
+        floor_loop(1, plant.dt_usec, *arguments)  # compiled or loaded here
+        controller.reset()
+    started = time.process_time()
     final = floor_loop(steps, plant.dt_usec, *arguments)
-    return steps, time.perf_counter() - started, tuple(final)
+    return steps, time.process_time() - started, tuple(final)

@@ -18,11 +18,11 @@ def test_the_floor_flies_the_in_process_loops_flight() -> None:
     position is the loop's within a millimetre (the loop's first ground step and its period
     learning differ; nothing else), and both moved metres from the start."""
     scenario = load_scenario(SCENARIO)
-    steps, wall, final = fly_floor(scenario, 2.0)
+    steps, cpu, final = fly_floor(scenario, 2.0)
     plant = build_plant(scenario)
     stack = build_stack(load_setup(scenario, estimator="truth"))
     stats = simulate(plant, InProcessAutopilot(stack, wire_rounding=False), 2.0)
-    assert steps == stats.steps == 2001 and wall > 0.0
+    assert steps == stats.steps == 2001 and cpu > 0.0
     flown = plant.body.s
     assert math.dist(final[:3], flown[:3]) < 1e-3, (final[:3], flown[:3])
     assert math.dist(flown[:3], (0.0, 1.0, 0.0)) > 1.0  # it flew: the comparison means something
