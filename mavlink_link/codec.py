@@ -318,8 +318,10 @@ def _received_imu(s: ImuSample) -> ImuSample:
     f1, f2, f3, w1, w2, w3, m1, m2, m3, pressure, altitude, temperature = _F32X12.unpack(
         _F32X12.pack(f1, f2, f3, w1, w2, w3, m1, m2, m3, s.pressure_hpa, s.pressure_altitude,
                      s.temperature))
-    return ImuSample(s.time_usec, (f1, f2, f3), (w1, w2, w3), (m1, m2, m3), pressure, altitude,
-                     temperature, s.fields_updated)
+    # built by tuple.__new__ (here and below, every step): a named tuple's own __new__ costs as
+    # much again
+    return tuple.__new__(ImuSample, (s.time_usec, (f1, f2, f3), (w1, w2, w3), (m1, m2, m3),
+                                     pressure, altitude, temperature, s.fields_updated))
 
 
 def _received_truth(s: TruthSample) -> TruthSample:
@@ -328,7 +330,8 @@ def _received_truth(s: TruthSample) -> TruthSample:
         s.position, s.velocity, s.attitude, s.angular_rate)
     p1, p2, p3, v1, v2, v3, q0, q1, q2, q3, w1, w2, w3 = _F32X13.unpack(
         _F32X13.pack(p1, p2, p3, v1, v2, v3, q0, q1, q2, q3, w1, w2, w3))
-    return TruthSample(s.time_usec, (p1, p2, p3), (v1, v2, v3), (q0, q1, q2, q3), (w1, w2, w3))
+    return tuple.__new__(TruthSample, (s.time_usec, (p1, p2, p3), (v1, v2, v3), (q0, q1, q2, q3),
+                                       (w1, w2, w3), (0.0, 0.0, 0.0)))  # acceleration: default
 
 
 def _received_gps(s: GpsSample) -> GpsSample:
@@ -349,12 +352,13 @@ def _received_mocap(s: PoseSample) -> PoseSample:
 
 def as_received(frame: SensorFrame) -> SensorFrame:
     """``frame`` as the autopilot decodes it after :class:`FrameEncoder` (bit for bit)."""
-    return SensorFrame(
-        _received_imu(frame.imu),
-        None if frame.gps is None else _received_gps(frame.gps),
-        None if frame.truth is None else _received_truth(frame.truth),
-        None if frame.mocap is None else _received_mocap(frame.mocap),
-    )
+    imu, gps, truth, mocap = frame
+    return tuple.__new__(SensorFrame, (
+        _received_imu(imu),
+        None if gps is None else _received_gps(gps),
+        None if truth is None else _received_truth(truth),
+        None if mocap is None else _received_mocap(mocap),
+    ))
 
 
 _F32X4 = struct.Struct("<4f")
@@ -362,6 +366,6 @@ _F32X4 = struct.Struct("<4f")
 
 def command_as_received(c: ActuatorCommand) -> ActuatorCommand:
     """``c`` as the plant decodes it after :func:`encode_actuators` (controls are float32)."""
-    f1, f2, f3, f4 = c.rotor_fractions
-    return ActuatorCommand(c.time_usec, _F32X4.unpack(_F32X4.pack(f1, f2, f3, f4)), c.armed,
-                           c.lockstep)
+    time_usec, (f1, f2, f3, f4), armed, lockstep = c
+    return tuple.__new__(ActuatorCommand, (time_usec, _F32X4.unpack(_F32X4.pack(f1, f2, f3, f4)),
+                                           armed, lockstep))

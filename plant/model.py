@@ -13,13 +13,15 @@ from collections import deque
 from math import isfinite
 from typing import Any, Protocol
 
+import numpy as np
+
 from plant.disturbances import Disturbance, disturbance_at
 from plant.rigid_body import Body, RigidBody, RigidBodyState, State, Wrench, derivative, rk4_step
 from plant.sensors import Gps, Imu, Mocap, imu_truth
 from plant.wind import Wind
 from sitl_common.airframe import THRUST_FRACTION, VehicleParams, commanded_speeds, wrench_kernel
 from sitl_common.frames import Home
-from sitl_common.jit import CompiledStep, kernel
+from sitl_common.jit import CompiledStep, kernel, new_record
 from sitl_common.quaternions import Vector3, euler_kernel
 from sitl_common.samples import ActuatorCommand, SensorFrame, TruthSample
 from sitl_common.sensor_profile import SensorProfile
@@ -116,19 +118,55 @@ def _external(d: tuple[float, ...], wind: Vector3) -> External:
     return (d[0], d[1], d[2], d[3], d[4], d[5], wind[0], wind[1], wind[2])
 
 
+# The physics step's constants, one named record (sitl_common.jit.new_record): the vehicle's
+# numbers as the kernels take them (plant.rigid_body.body_model, VehicleParams.rotor_model) and
+# the motor's time constant. Passed as one pointer, not rebuilt from tuples at every call.
+CONSTANTS = np.dtype([
+    ("body", np.float64, 6),  # m, k_t, g, J_x, J_y, J_z (Body)
+    ("k_lift", np.float64), ("arm_lift", np.float64), ("yaw_drag", np.float64),  # Eq. 1
+    ("geometry", np.float64, 12),  # VehicleParams.geometry
+    ("time_constant", np.float64),  # the motor's [s] (0: the command itself)
+], align=True)
+
+
+def physics_constants(vehicle: VehicleParams, body: Body) -> Any:
+    """The :data:`CONSTANTS` record of a vehicle (``body``: its :func:`body_model`)."""
+    constants = new_record(CONSTANTS)
+    c = constants[0]
+    c.body = [float(x) for x in body]
+    k_lift, arm_lift, yaw_drag, geometry = vehicle.rotor_model
+    c.k_lift, c.arm_lift, c.yaw_drag = float(k_lift), float(arm_lift), float(yaw_drag)
+    c.geometry = [float(x) for x in geometry]
+    c.time_constant = float(vehicle.motor_time_constant)
+    return constants
+
+
+@kernel
+def _unpacked(constants: Any) -> tuple[Body, tuple[Any, ...], float]:
+    """The :data:`CONSTANTS` record as the tuples the kernels take: (body, rotors, the motor's
+    time constant)."""
+    c = constants[0]
+    b, g = c.body, c.geometry
+    return ((b[0], b[1], b[2], b[3], b[4], b[5]),
+            (c.k_lift, c.arm_lift, c.yaw_drag, (g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7],
+                                                g[8], g[9], g[10], g[11])),
+            c.time_constant)
+
+
 # What the physics step returns: the state at t + dt, the world acceleration there, the rotor
 # speeds there, and what an exact accelerometer and magnetometer measure there (body frame).
 StepResult = tuple[State, Vector3, Rotors, Vector3, Vector3]
 
 
 @kernel
-def flight_step(s: State, t_usec: int, dt: float, body: Body, rotors: tuple[Any, ...],
-                command: Rotors, now: Rotors, time_constant: float, terms: Any, summed: bool,
-                winds: Winds) -> StepResult:
+def flight_step(s: State, t_usec: int, dt: float, constants: Any, command: Rotors, now: Rotors,
+                terms: Any, summed: bool, winds: Winds) -> StepResult:
     """One physics step in the air from t = t_usec 1e-6: the motors (:func:`motor_speeds`), the
     disturbance and wind (:func:`externals`) and Eq. 1 at the RK4 nodes, RK4 (Eq. 2, 4) ->
     (the state at t + dt, the acceleration there under the wrench at t + dt, the rotor speeds
-    at t + dt, and the IMU's truth there, :func:`plant.sensors.imu_truth`)."""
+    at t + dt, and the IMU's truth there, :func:`plant.sensors.imu_truth`). ``constants``: the
+    vehicle's :data:`CONSTANTS` record."""
+    body, rotors, time_constant = _unpacked(constants)
     e0, eh, e1 = externals(t_usec, dt, terms, summed, winds)
     o0, oh, o1 = motor_speeds(command, now, dt, time_constant)
     w1 = _wrench_at(o1, rotors, e1)
@@ -188,6 +226,7 @@ class QuadrotorPlant:
         # Per-step constants: the disturbance's compiled form, the compiled steps.
         self._terms, self._summed = disturbance.terms, disturbance.summed
         self._flight_step = CompiledStep(flight_step)
+        self._constants = physics_constants(vehicle, self.body.body)
         self._log_row = CompiledStep(log_row_kernel)
         self._delay = vehicle.command_delay_steps
         self._instant_motors = vehicle.motor_time_constant == 0.0
@@ -208,8 +247,8 @@ class QuadrotorPlant:
         w = _wrench_at(o0, v.rotor_model, e)
         rk4_step(s, dt, self.body.body, w, w, w)
         derivative(s, self.body.body, w)
-        self._flight_step.warm_up(s, 0, dt, self.body.body, v.rotor_model, STOPPED, STOPPED,
-                                  v.motor_time_constant, terms, summed, STILL)
+        self._flight_step.warm_up(s, 0, dt, self._constants, STOPPED, STOPPED, terms, summed,
+                                  STILL)
         self._log_row.warm_up(s, 0.0, STOPPED, v.rotor_model, terms, summed)
         self._commanded_speeds.warm_up(STOPPED, self._omega_max, self._thrust_command)
         imu_truth(s, self._acceleration, v.gravity)
@@ -291,8 +330,8 @@ class QuadrotorPlant:
         else:
             before = body.s
             s1, acceleration, o1, specific_force, field = self._flight_step.exact(
-                before, t_usec, dt, body.body, v.rotor_model, command, now,
-                v.motor_time_constant, self._terms, self._summed, winds)
+                before, t_usec, dt, self._constants, command, now, self._terms, self._summed,
+                winds)
             body.settle(s1)
             if self.crash is None and (body.on_ground or s1[7] * s1[7] + s1[8] * s1[8] > 0.5):
                 self._crashed(s1, body.on_ground)

@@ -56,13 +56,14 @@ def _setpoint(t: float, breaks: Any, coeffs: Any, order: int, first: Any,
 
 
 @kernel
-def floor_loop(steps: int, dt_usec: int, s: Any, body: Any, rotors: Any, time_constant: float,
-               terms: Any, summed: bool, winds: Any, omega_max: float, thrust: bool,
+def floor_loop(steps: int, dt_usec: int, s: Any, physics: Any, terms: Any, summed: bool,
+               winds: Any, omega_max: float, thrust: bool,
                memory: Any, constants: Any, tilt_max: float, composite: bool,
                breaks: Any, coeffs: Any, order: int, first: Any, last: Any) -> Any:
     """``steps`` physics steps of the flight's kernels back to back (the module docstring) from
     the state ``s`` -> the state after them. ``memory`` (the controller's, written in place)
-    and ``constants`` are :class:`HsmoController`'s records."""
+    and ``constants`` are :class:`HsmoController`'s records, ``physics`` the plant's
+    (:data:`plant.model.CONSTANTS`)."""
     dt = dt_usec * 1e-6
     now = (0.0, 0.0, 0.0, 0.0)
     for k in range(steps):
@@ -82,7 +83,7 @@ def floor_loop(steps: int, dt_usec: int, s: Any, body: Any, rotors: Any, time_co
             f1, f2, f3, f4 = square(f1), square(f2), square(f3), square(f4)
         command = commanded_speeds((f1, f2, f3, f4), omega_max, thrust)
         s1, _acceleration, o1, _force, _field = flight_step(
-            s, t_usec, dt, body, rotors, command, now, time_constant, terms, summed, winds)
+            s, t_usec, dt, physics, command, now, terms, summed, winds)
         if s1[2] < 0.0:  # the ground: touched down and at rest (RigidBody.settle)
             s1 = (s1[0], s1[1], 0.0, 0.0, 0.0, 0.0, s1[6], s1[7], s1[8], s1[9], 0.0, 0.0, 0.0)
         s = s1
@@ -96,8 +97,8 @@ def floor_arguments(plant: QuadrotorPlant, controller: HsmoController,
     and trajectory (the trajectory's coefficients as the flat buffer its sample uses)."""
     v = plant.vehicle
     flat, order, _ = trajectory._flat_coeffs
-    return (plant.body.s, plant.body.body, v.rotor_model, v.motor_time_constant,
-            plant.disturbance.terms, plant.disturbance.summed, ((0.0, 0.0, 0.0),) * 3,
+    return (plant.body.s, plant._constants, plant.disturbance.terms, plant.disturbance.summed,
+            ((0.0, 0.0, 0.0),) * 3,
             v.max_rotor_speed, v.command == THRUST_FRACTION, controller.memory,
             controller.constants, float(controller.tilt_max), bool(controller.composite),
             np.asarray(trajectory._breaks, dtype=np.float64), np.frombuffer(flat),
