@@ -670,6 +670,67 @@ print(json.dumps(rows))
 """
 
 
+BREAKDOWN_PROBE = """
+import json, sys, time, timeit
+from autopilot.build import build_stack, load_setup
+from mavlink_link.codec import as_received, command_as_received
+from plant.build import build_plant
+from sitl.simulate import InProcessAutopilot, Simulation
+from sitl_common.scenario import load_scenario
+scenario = load_scenario(sys.argv[1])
+plant = build_plant(scenario)
+stack = build_stack(load_setup(scenario, estimator="truth"))
+sim = Simulation(plant, InProcessAutopilot(stack, wire_rounding=False))
+sim.run(3.0)  # in the air, on the spiral
+frame, command, t = plant.sense(sim.k), sim.last_command, sim.k * plant.dt_usec * 1e-6
+frame = frame._replace(gps=None)  # a step without a GPS fix (99 in 100 at 10 Hz)
+state = stack.estimator.update(frame)
+commander, controller = stack.commander, stack.controller
+setpoint = commander.setpoints.setpoint()
+s0 = plant.body.s
+
+def advance():
+    plant.body.s = s0
+    plant.advance()
+
+def settle():
+    stack._unsettled = ((0.5,) * 4, True, 1000)
+    stack.settle()
+
+parts = {
+    "plant: sense (IMU, GPS, truth samples)": lambda: plant.sense(sim.k),
+    "plant: apply (rotor speeds, a kernel)": lambda: plant.apply(command),
+    "plant: advance (the physics step, a kernel)": advance,
+    "wire rounding of frame and command": lambda: (as_received(frame),
+                                                   command_as_received(command)),
+    "estimator: truth (Euler angles)": lambda: stack.estimator.update(frame),
+    "commander: update (navigator, detectors, fence)": lambda: commander.update(t, state),
+    "trajectory: sample (the spline, a kernel)": lambda: stack.trajectory.sample(t),
+    "controller: update (the HSMO tick, a kernel)": lambda: controller.update(t, state,
+                                                                            setpoint),
+    "flight stack: settle (throttle, battery)": settle,
+}
+print(json.dumps({name: min(timeit.repeat(part, time.process_time, number=20000,
+                                           repeat=5)) / 20000
+                  for name, part in parts.items()}))
+"""
+
+
+def breakdown(scenario: Path) -> None:
+    """Where a step of the in-process loop goes: each part of it called alone, 20,000 times on
+    one step's data in the air without a GPS fix (the best of 5), in CPU us per call. An
+    approximation (hot caches, one state), for finding the glue's cost."""
+    import json
+
+    done = subprocess.run([sys.executable, "-c", BREAKDOWN_PROBE, str(scenario)], cwd=ROOT,
+                          capture_output=True, text=True, check=True)
+    parts: dict[str, float] = json.loads(done.stdout.strip().splitlines()[-1])
+    print("| part of an in-process step (alone, best of 5) | CPU us/call |\n|---|---:|")
+    for name, seconds in parts.items():
+        print(f"| {name} | {seconds * 1e6:.2f} |")
+    print(f"| sum | {sum(parts.values()) * 1e6:.2f} |", flush=True)
+
+
 def floor_section(scenario: Path, runs: int, duration: float) -> None:
     """The compiled floor (:mod:`sitl.floor`: the flight's kernels, the setpoint's spline, the
     Euler angles, the controller's tick, the rotor speeds and the physics step, called back to
@@ -698,6 +759,8 @@ def floor_section(scenario: Path, runs: int, duration: float) -> None:
         med = statistics.median(values)
         print(f"| {title} | {med * 1e6:.2f} | {min(values) * 1e6:.2f}-{max(values) * 1e6:.2f} | "
               f"{dt / med:.0f} | {floor / med:.0%} |", flush=True)
+    print()
+    breakdown(scenario)
 
 
 if __name__ == "__main__":
