@@ -710,7 +710,7 @@ parts = {
                                                                             setpoint),
     "flight stack: settle (throttle, battery)": settle,
 }
-print(json.dumps({name: min(timeit.repeat(part, time.process_time, number=20000,
+print(json.dumps({name: min(timeit.repeat(part, timer=time.process_time, number=20000,
                                            repeat=5)) / 20000
                   for name, part in parts.items()}))
 """
