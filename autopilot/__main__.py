@@ -6,6 +6,11 @@ autopilot (:func:`autopilot.wiring.build_autopilot`), run it and report how it w
 
 from __future__ import annotations
 
+# ruff: noqa: E402 - the collector is paused before the imports (sitl_common/heap.py)
+from sitl_common.heap import pause_collection
+
+pause_collection()  # start-up without the collector, until freeze_start_up before the first step
+
 import argparse
 import os
 import socket

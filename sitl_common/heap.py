@@ -6,6 +6,14 @@ middle of a hover, 63 physics steps that the autopilot could not answer. The obj
 start-up live as long as the process, so :func:`freeze_start_up` moves them out of the
 collector's reach once, before the first step; later collections walk only what the flight
 made (cycles are still collected).
+
+Before that, during start-up, the collector is off (:func:`pause_collection`, the first thing
+the plant and the autopilot process do): what start-up makes (modules, numba's compiler, the
+kernels loaded from the cache) is kept for good, so collecting while it is made only walks it
+again and again: on the 2-core machine beside other work (load average 18), importing, building
+and flying the first step of the paper experiment in one process took 5.0 s with the collector
+and 3.9 s without (medians of 5). Only cyclic garbage waits for
+:func:`freeze_start_up`: reference counting frees the rest as always.
 """
 
 from __future__ import annotations
@@ -13,8 +21,16 @@ from __future__ import annotations
 import gc
 
 
+def pause_collection() -> None:
+    """The collector off for start-up (the module docstring), until :func:`freeze_start_up`."""
+    gc.disable()
+
+
 def freeze_start_up() -> None:
-    """Collect what start-up left over, then freeze the rest (``gc.freeze``): called once, by
-    the plant and the autopilot process, just before their first step."""
+    """Collect what start-up left over, then freeze the rest (``gc.freeze``) and collect again
+    from then on (after :func:`pause_collection`): called once, by the plant and the autopilot
+    process, just before their first step."""
     gc.collect()
     gc.freeze()
+    gc.enable()
+
