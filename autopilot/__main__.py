@@ -9,7 +9,8 @@ from __future__ import annotations
 # ruff: noqa: E402 - the collector is paused before the imports (sitl_common/heap.py)
 from sitl_common.heap import pause_collection
 
-pause_collection()  # start-up without the collector, until freeze_start_up before the first step
+if __name__ == "__main__":  # run as the program (python -m), not imported (the tests import it)
+    pause_collection()  # start-up without the collector, until freeze_start_up (first step)
 
 import argparse
 import os
