@@ -6,6 +6,12 @@ autopilot (:func:`autopilot.wiring.build_autopilot`), run it and report how it w
 
 from __future__ import annotations
 
+# ruff: noqa: E402 - the collector is paused before the imports (sitl_common/heap.py)
+from sitl_common.heap import pause_collection
+
+if __name__ == "__main__":  # run as the program (python -m), not imported (the tests import it)
+    pause_collection()  # start-up without the collector, until freeze_start_up (first step)
+
 import argparse
 import os
 import socket
@@ -30,6 +36,7 @@ from sitl import __version__
 from sitl_common.config import ConfigError, check_port, cli_number
 from sitl_common.errors import guarded
 from sitl_common.heap import freeze_start_up
+from sitl_common.jit import announce_compiling
 from sitl_common.missions import argument
 from sitl_common.outcome import AUTOPILOT_OUTCOME, write_outcome
 from sitl_common.scenario import load_scenario
@@ -246,4 +253,5 @@ def _say_stats(gcs: GcsServer) -> None:
 
 
 if __name__ == "__main__":
+    announce_compiling("autopilot")  # a first run's compile is said, not waited out in silence
     exit_now(main())  # logs closed: no teardown to wait for (stopping.py)

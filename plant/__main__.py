@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+# ruff: noqa: E402 - the collector is paused before the imports (sitl_common/heap.py)
+from sitl_common.heap import pause_collection
+
+if __name__ == "__main__":  # run as the program (python -m), not imported (the tests import it)
+    pause_collection()  # start-up without the collector, until freeze_start_up (first step)
+
 import argparse
 import math
 import os
@@ -37,6 +43,7 @@ from sitl import __version__
 from sitl_common.config import ConfigError, cli_number, cli_port
 from sitl_common.errors import guarded
 from sitl_common.heap import freeze_start_up
+from sitl_common.jit import announce_compiling
 from sitl_common.logs import LIVE_LOG_RATE_HZ, CsvLog
 from sitl_common.missions import argument
 from sitl_common.outcome import PLANT_OUTCOME, write_outcome
@@ -230,7 +237,6 @@ def main(argv: list[str] | None = None) -> int:
     server: SimulatorServer | None = None
     try:
         run = check_inputs(args)
-        run.plant.warm_up()  # kernels loaded before the autopilot is heard (sitl_common/jit.py)
         server = _bind(args)
         logs = _open_logs(args, run, 1)
         if args.ready_fd is not None:
@@ -246,6 +252,9 @@ def main(argv: list[str] | None = None) -> int:
               "(--log-rate 0 keeps every step)", file=sys.stderr, flush=True)
     assert server is not None
     print(f"plant: serving {server.description}", file=sys.stderr, flush=True)
+    # the kernels loaded (sitl_common/jit.py) once the port is served, before the autopilot is
+    # heard: while the autopilot starts (it is spawned when the plant serves), on the other CPU
+    run.plant.warm_up()
     flight, rejoin = 1, None
     try:
         while True:
@@ -351,4 +360,5 @@ def _summary(plant: QuadrotorPlant, autopilot: RemoteAutopilot, stats: Simulatio
 
 
 if __name__ == "__main__":
+    announce_compiling("plant")  # a first run's compile is said, not waited out in silence
     exit_now(main())  # logs closed: no teardown to wait for (stopping.py)

@@ -42,6 +42,8 @@ a loaded machine.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import math
 import os
 import platform
@@ -56,6 +58,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
+from typing import TextIO
 
 from autopilot.build import build_stack, load_setup
 from autopilot.flight_stack import FlightStack
@@ -169,6 +172,7 @@ class PairRun:
     # its warm-up, which the plant's first step waits for) [s]
     rss_mib: tuple[tuple[float, float, float], tuple[float, float, float]]  # plant, autopilot:
     # RSS a second after the first step, half-way and at the end [MiB]
+    to_first_step: float = math.nan  # the plant's spawn to the first step answered [s]
 
 
 def two_cpus() -> tuple[int | None, int | None]:
@@ -197,6 +201,14 @@ def start_pair(scenario: Path, duration: float, extra: list[str] | None = None,
     return plant, autopilot
 
 
+def bare_start() -> float:
+    """Wall seconds from spawn to exit of ``python -c "import numpy, pymavlink"``: what any
+    MAVLink process in Python pays before its own work (the yardstick of the pair's start-up)."""
+    started = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import numpy, pymavlink"], cwd=ROOT, check=True)
+    return time.perf_counter() - started
+
+
 def first_answer_wait(plant: Watched) -> float:
     """How long the plant's first step waited for the autopilot's first answer [s]."""
     match = DONE_LINE.search(plant.text())
@@ -223,8 +235,10 @@ def run_pair(scenario: Path, duration: float, extra: list[str] | None = None,
     plant_startup = plant.wait_for("plant: serving", 60)
     flying = plant.wait_for("plant: autopilot at", 60) + plant.spawned
     sample = finish_pair(plant, autopilot, duration)
-    return PairRun(sample, plant_startup, flying - autopilot.spawned + first_answer_wait(plant),
-                   (_rss_over_flight(plant, flying), _rss_over_flight(autopilot, flying)))
+    answered = flying + first_answer_wait(plant)
+    return PairRun(sample, plant_startup, answered - autopilot.spawned,
+                   (_rss_over_flight(plant, flying), _rss_over_flight(autopilot, flying)),
+                   answered - plant.spawned)
 
 
 def _rss_over_flight(process: Watched, flying: float) -> tuple[float, float, float]:
@@ -392,11 +406,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--long", action="store_true",
                    help="also fly one hour of simulated time and print the RSS at start and end")
     p.add_argument("--skip", default="", help="comma-separated modes to leave out: "
-                   "in-process, codec, scale")
+                   "in-process, codec, scale, floor")
     p.add_argument("--load", type=int, default=0, metavar="N",
                    help="a loaded machine: N busy processes spin throughout (default 0)")
     p.add_argument("--no-pin", action="store_true", help="run the floor's and the pair's "
                    "processes where the scheduler puts them (default: one per CPU)")
+    p.add_argument("--write", action="store_true", help=f"also write the output to "
+                   f"{LATEST.relative_to(ROOT)} and into {SPEED_DOC.relative_to(ROOT)}'s "
+                   "benchmark block (what tests/unit/test_speed_tables.py holds the docs to)")
     args = p.parse_args(argv)
     global PIN
     PIN = not args.no_pin
@@ -404,8 +421,63 @@ def main(argv: list[str] | None = None) -> int:
         print("benchmark: --runs must be >= 1, --duration > 0 and --load in 0..64",
               file=sys.stderr)
         return 2
-    with spinning(args.load):
-        return _run(args)
+    if not args.write:
+        with spinning(args.load):
+            return _run(args)
+    tee = Tee(sys.stdout)
+    with spinning(args.load), contextlib.redirect_stdout(tee):
+        print("command: python scripts/benchmark.py "
+              + " ".join(argv if argv is not None else sys.argv[1:]))
+        code = _run(args)
+    write_output(tee.text())
+    return code
+
+
+# --- the committed output: docs/benchmark/latest.txt and docs/speed.md's block --------------
+
+LATEST = ROOT / "docs" / "benchmark" / "latest.txt"
+SPEED_DOC = ROOT / "docs" / "speed.md"
+BEGIN, END = "<!-- benchmark: begin -->", "<!-- benchmark: end -->"
+
+
+class Tee(io.StringIO):
+    """Standard output that is also kept (``--write``)."""
+
+    def __init__(self, out: TextIO) -> None:
+        super().__init__()
+        self.out = out
+
+    def write(self, text: str) -> int:
+        self.out.write(text)
+        return super().write(text)
+
+    def flush(self) -> None:
+        self.out.flush()
+
+    def text(self) -> str:
+        return self.getvalue()
+
+
+def speed_block(output: str) -> str:
+    """docs/speed.md's benchmark block for a run's output: the output as it was printed."""
+    return f"{BEGIN}\n\n```text\n{output.rstrip()}\n```\n\n{END}"
+
+
+def documented_block(doc: Path = SPEED_DOC) -> str:
+    """The benchmark block as docs/speed.md has it."""
+    text = doc.read_text()
+    return text[text.index(BEGIN):text.index(END) + len(END)]
+
+
+def write_output(output: str) -> None:
+    """The run's output into LATEST, and into docs/speed.md's block, as printed."""
+    LATEST.parent.mkdir(parents=True, exist_ok=True)
+    LATEST.write_text(output)
+    text = SPEED_DOC.read_text()
+    start, end = text.index(BEGIN), text.index(END) + len(END)
+    SPEED_DOC.write_text(text[:start] + speed_block(output) + text[end:])
+    print(f"benchmark: wrote {LATEST.relative_to(ROOT)} and {SPEED_DOC.relative_to(ROOT)}'s "
+          "block", file=sys.stderr)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -462,6 +534,13 @@ def _run(args: argparse.Namespace) -> int:
           f"{len(pair_runs)}): plant "
           f"{_median([r.plant_startup for r in pair_runs]):.2f} s, autopilot "
           f"{_median([r.autopilot_startup for r in pair_runs]):.2f} s")
+    bare = _median([bare_start() for _ in range(args.runs)])
+    print(f"start-up against a bare `python -c \"import numpy, pymavlink\"` (spawn to exit, "
+          f"median of {args.runs}: {bare:.2f} s): plant "
+          f"{_median([r.plant_startup for r in pair_runs]) / bare:.1f}x, autopilot "
+          f"{_median([r.autopilot_startup for r in pair_runs]) / bare:.1f}x (issue 24: within 3x); "
+          f"the plant's spawn to the first step answered "
+          f"{_median([r.to_first_step for r in pair_runs]):.2f} s")
     if "scale" not in skip:
         print("\n| pairs at once | aggregate steps/s | per pair |\n|---:|---:|---:|")
         for count in (1, 2, 4):
@@ -478,6 +557,8 @@ def _run(args: argparse.Namespace) -> int:
     print(f"\n{scenario.name}, {args.duration:g} s simulated per run, median of {args.runs}; "
           f"{machine()}.")
     in_process_section(scenario.path, args.runs, args.duration)
+    if "floor" not in skip:
+        floor_section(scenario.path, args.runs, args.duration)
     return 0
 
 
@@ -554,6 +635,132 @@ def in_process_section(scenario: Path, runs: int, duration: float) -> None:
     print(f"first-ever compile (empty kernel cache): building plant, stack and loop takes "
           f"{fresh['built'] - fresh['imported']:.2f} s, process start to first step "
           f"{fresh['to_first_step']:.2f} s", flush=True)
+
+
+# --- the compiled floor: the flight's kernels back to back, and the in-process loop beside it -
+
+FLOOR_PROBE = """
+import json, sys, time
+from autopilot.build import build_stack, load_setup
+from plant.build import build_plant
+from sitl.floor import fly_floor
+from sitl.simulate import InProcessAutopilot, Simulation
+from sitl_common.scenario import load_scenario
+scenario, duration, runs = load_scenario(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
+
+def loop(wire_rounding):
+    plant = build_plant(scenario)
+    stack = build_stack(load_setup(scenario, estimator="truth"))
+    sim = Simulation(plant, InProcessAutopilot(stack, wire_rounding=wire_rounding))
+    sim.step()  # the first step: the loop's start-up (SimulationStats.first_step_wall)
+    started = time.process_time()
+    sim.run(duration)
+    return (time.process_time() - started) / (sim.k - 1)
+
+def floor():
+    steps, cpu, _ = fly_floor(scenario, duration, warm=False)
+    return cpu / steps
+
+fly_floor(scenario, 0.01)  # the driver compiled or loaded
+loop(False)
+rows = []
+for _ in range(runs):  # interleaved, so that a change of the machine's load touches all alike
+    rows.append({"floor": floor(), "loop": loop(False), "wire": loop(True)})
+print(json.dumps(rows))
+"""
+
+
+BREAKDOWN_PROBE = """
+import json, sys, time, timeit
+from autopilot.build import build_stack, load_setup
+from mavlink_link.codec import as_received, command_as_received
+from plant.build import build_plant
+from sitl.simulate import InProcessAutopilot, Simulation
+from sitl_common.scenario import load_scenario
+scenario = load_scenario(sys.argv[1])
+plant = build_plant(scenario)
+stack = build_stack(load_setup(scenario, estimator="truth"))
+sim = Simulation(plant, InProcessAutopilot(stack, wire_rounding=False))
+sim.run(3.0)  # in the air, on the spiral
+frame, command, t = plant.sense(sim.k), sim.last_command, sim.k * plant.dt_usec * 1e-6
+frame = frame._replace(gps=None)  # a step without a GPS fix (99 in 100 at 10 Hz)
+state = stack.estimator.update(frame)
+commander, controller = stack.commander, stack.controller
+setpoint = commander.setpoints.setpoint()
+s0 = plant.body.s
+
+def advance():
+    plant.body.s = s0
+    plant.advance()
+
+def settle():
+    stack._unsettled = ((0.5,) * 4, True, 1000)
+    stack.settle()
+
+parts = {
+    "plant: sense (IMU, GPS, truth samples)": lambda: plant.sense(sim.k),
+    "plant: apply (rotor speeds, a kernel)": lambda: plant.apply(command),
+    "plant: advance (the physics step, a kernel)": advance,
+    "wire rounding of frame and command": lambda: (as_received(frame),
+                                                   command_as_received(command)),
+    "estimator: truth (Euler angles)": lambda: stack.estimator.update(frame),
+    "commander: update (navigator, detectors, fence)": lambda: commander.update(t, state),
+    "trajectory: sample (the spline, a kernel)": lambda: stack.trajectory.sample(t),
+    "controller: update (the HSMO tick, a kernel)": lambda: controller.update(t, state,
+                                                                            setpoint),
+    "flight stack: settle (throttle, battery)": settle,
+}
+print(json.dumps({name: min(timeit.repeat(part, timer=time.process_time, number=20000,
+                                           repeat=5)) / 20000
+                  for name, part in parts.items()}))
+"""
+
+
+def breakdown(scenario: Path) -> None:
+    """Where a step of the in-process loop goes: each part of it called alone, 20,000 times on
+    one step's data in the air without a GPS fix (the best of 5), in CPU us per call. An
+    approximation (hot caches, one state), for finding the glue's cost."""
+    import json
+
+    done = subprocess.run([sys.executable, "-c", BREAKDOWN_PROBE, str(scenario)], cwd=ROOT,
+                          capture_output=True, text=True, check=True)
+    parts: dict[str, float] = json.loads(done.stdout.strip().splitlines()[-1])
+    print("| part of an in-process step (alone, best of 5) | CPU us/call |\n|---|---:|")
+    for name, seconds in parts.items():
+        print(f"| {name} | {seconds * 1e6:.2f} |")
+    print(f"| sum | {sum(parts.values()) * 1e6:.2f} |", flush=True)
+
+
+def floor_section(scenario: Path, runs: int, duration: float) -> None:
+    """The compiled floor (:mod:`sitl.floor`: the flight's kernels, the setpoint's spline, the
+    Euler angles, the controller's tick, the rotor speeds and the physics step, called back to
+    back by one compiled loop, no Python between them) and the in-process loop beside it in one
+    process, interleaved, ``runs`` times, each as CPU seconds per step (the process's own CPU
+    time, so that on a loaded machine a run preempted more often than another is not charged
+    for it; the steps alone, not the building of plant and stack): the in-process loop as the
+    benchmark's in-process mode flies it (no wire rounding, no logs) and as ``sitl run
+    --in-process`` does (rounded as the link rounds, no logs); the share of the floor each
+    reaches (issue 24's target: 0.5)."""
+    import json
+
+    done = subprocess.run([sys.executable, "-c", FLOOR_PROBE, str(scenario), repr(duration),
+                           str(runs)], cwd=ROOT, capture_output=True, text=True, check=True)
+    rows: list[dict[str, float]] = json.loads(done.stdout.strip().splitlines()[-1])
+    floor = statistics.median(r["floor"] for r in rows)
+    dt = 1.0 / load_scenario(scenario).physics_rate_hz
+    print(f"\ncompiled floor: {scenario.name}, {duration:g} s simulated per run, median of {runs}"
+          f", one process, interleaved, CPU time per step\nmachine: {machine()}\n"
+          "| loop | CPU us/step (median) | range | simulated s per CPU s | of floor |\n"
+          "|---|---:|---:|---:|---:|", flush=True)
+    for key, title in (("floor", "compiled floor: the flight's kernels back to back"),
+                       ("loop", "in-process loop (truth estimator, no logs)"),
+                       ("wire", "in-process loop, wire rounding (`sitl run --in-process`)")):
+        values = [r[key] for r in rows]
+        med = statistics.median(values)
+        print(f"| {title} | {med * 1e6:.2f} | {min(values) * 1e6:.2f}-{max(values) * 1e6:.2f} | "
+              f"{dt / med:.0f} | {floor / med:.0%} |", flush=True)
+    print()
+    breakdown(scenario)
 
 
 if __name__ == "__main__":
