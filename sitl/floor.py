@@ -76,7 +76,7 @@ def floor_loop(steps: int, dt_usec: int, s: Any, physics: Any, terms: Any, summe
         rates = (s[10], s[11], s[12])
         omega, _signals = hsmo_step(memory, t, position, velocity, euler, rates, sp_p, sp_v,
                                     sp_a, sp_yaw, constants, tilt_max, composite,
-                                    dt if k > 0 else 0.0)
+                                    dt if k > 0 else 0.0, False, (0.0, 0.0, 0.0), 0.0)
         f1, f2, f3, f4 = (omega[0] / omega_max, omega[1] / omega_max, omega[2] / omega_max,
                           omega[3] / omega_max)
         if thrust:
