@@ -593,6 +593,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from sitl import sweep as sweeps
 
     plan = sweeps.load_sweep(args.sweep_file)
+    if args.family is not None:
+        plan = sweeps.with_family(plan, args.family)
     if args.runs is not None:
         if not 1 <= args.runs <= sweeps.MAX_RUNS:
             raise ConfigError(f"--runs must be in [1, {sweeps.MAX_RUNS}], got {args.runs}")
@@ -604,7 +606,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             import distributed  # noqa: F401
         except ImportError as exc:
             raise ConfigError("--cluster needs Dask: pip install 'hsmo-sitl[cluster]'") from exc
-    out = output_folder(args.out or plan.results or Path("runs") / "sweeps" / plan.name, "--out")
+    default = Path("runs") / "sweeps" / plan.name
+    if plan.headline is not None:  # a family's flight: its own folder beside the headline's
+        default = default / plan.family
+    out = output_folder(args.out or plan.results or default, "--out")
     if not args.fresh:
         sweeps.start_from_committed(plan, out)  # an installed package's shipped sweep
     if args.fresh and (out / "results.jsonl").exists():
@@ -717,6 +722,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "results.jsonl is kept beside as results-<time>.jsonl, not deleted")
     sw.add_argument("--markdown", action="store_true", help="print only the claims table "
                     "(Markdown; docs/claims.md's table is this) and draw no plots")
+    sw.add_argument("--family", help="fly the file's [families.NAME] perturbation family "
+                    "instead of [perturb] (into <results>/NAME/)")
     sw.set_defaults(func=cmd_sweep)
     rep = sub.add_parser("report", help="recompute metrics and plots of a run folder")
     rep.add_argument("run_dir", type=Path)

@@ -23,6 +23,7 @@ A sweep file (TOML; paths relative to the file)::
     results = "results/chaos"   # optional: the sweep's folder (default runs/sweeps/<name>;
                                 # a shipped sweep of an installed package: the default)
     plot_against = ["model.mass"]  # optional: scatter plots of each claim against a draw
+    family = "micrometre"     # optional: the name of [perturb]'s perturbation family
 
     [[variant]]               # what is compared; each is flown `runs` times
     label = "paper gains"
@@ -52,6 +53,14 @@ A sweep file (TOML; paths relative to the file)::
     parameters = { NTSM_K_Y = { uniform = [1.0, 10.0] } }  # single gains, by MAVLink name
     seed = true               # a seed of its own per run (sensor noise and turbulence)
 
+    [families.nanometre]      # optional: other perturbation families (as [perturb]), each the
+    initial_position_m = { uniform = [-6e-9, 6e-9] }  # same variants flown with its draws:
+                              # sitl sweep FILE --family nanometre, into <results>/nanometre/
+
+A verdict can depend on the perturbation (a nanometre offset parts a chaotic loop into a few
+discrete outcomes, a micrometre one spreads it out), so a sweep can name several families; the
+summary of [perturb]'s family shows every flown family's met shares beside its own.
+
 Results: ``results.jsonl`` (one line per finished run, appended as it finishes, so a killed
 sweep loses no finished run and resumes where it stopped), ``results.csv`` (the tidy table: one
 row per run, its draws and its metrics), ``summary.md`` / ``summary.json`` (the distributions
@@ -60,6 +69,7 @@ and the claims) and a box-and-strip plot per claim.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -158,6 +168,9 @@ class Sweep:
     # an installed package's shipped sweep: its committed results (read-only), the start of a
     # new sweep folder (start_from_committed); None in a checkout, where they are ``results``
     committed: Path | None = None
+    family: str = "perturb"  # the name of ``perturb``'s perturbation family
+    families: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # the others
+    headline: str | None = None  # a family's flight of a sweep: the headline family's name
 
 
 def _distribution(value: object, where: str) -> Distribution:
@@ -274,9 +287,9 @@ def load_sweep(path: str | Path) -> Sweep:
     labels = [v.label for v in variants]
     if len(set(labels)) != len(labels):
         raise ConfigError(f"{path}: variant labels must be unique, got {labels}")
-    check_keys(data, {"sweep", "variant", "perturb", "comparison"}, str(path))
+    check_keys(data, {"sweep", "variant", "perturb", "comparison", "families"}, str(path))
     check_keys(head, {"name", "scenario", "runs", "seed", "duration_s", "results",
-                      "plot_against", "estimator", "sensors"}, where)
+                      "plot_against", "estimator", "sensors", "family"}, where)
     defaults = {key: head[key] for key in ("estimator", "sensors") if key in head}
     for key, value in defaults.items():
         if not isinstance(value, str) or not value:
@@ -293,12 +306,62 @@ def load_sweep(path: str | Path) -> Sweep:
     if not isinstance(against, list) or not all(isinstance(a, str) for a in against):
         raise ConfigError(f"{where} plot_against must be a list of draw names")
     perturb = _perturbations(read_table(data, "perturb", str(path)), f"{path}: [perturb]")
+    family, families = _families(head, data, str(path))
     folder, committed = _results_folder(path, results)
     return Sweep(path, str(head.get("name", path.stem)),
                  _path(head.get("scenario"), base, f"{where} scenario"), runs, seed,
                  None if duration is None else float(duration), variants, perturb,
                  _comparisons(data.get("comparison"), labels, str(path)),
-                 folder, tuple(against), committed)
+                 folder, tuple(against), committed, family, families)
+
+
+def _families(head: Mapping[str, Any], data: Mapping[str, Any], where: str
+              ) -> tuple[str, dict[str, dict[str, Any]]]:
+    """[sweep] family (the name of [perturb]'s family) and the [families.NAME] tables."""
+    family = head.get("family", "perturb")
+    if not isinstance(family, str) or not family.isidentifier():
+        raise ConfigError(f"{where}: [sweep] family must be a name (letters, digits, _), "
+                          f"got {family!r}")
+    tables = read_table(data, "families", where)
+    families = {}
+    for name, table in tables.items():
+        w = f"{where}: [families.{name}]"
+        if not name.isidentifier() or name == family:
+            raise ConfigError(f"{w}: a family needs a name (letters, digits, _) other than "
+                              f"[sweep] family {family!r}")
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"{w} must be a table")
+        families[name] = _perturbations(table, w)
+    return family, families
+
+
+def with_family(sweep: Sweep, name: str) -> Sweep:
+    """``sweep`` flown under its perturbation family ``name``: the same variants and seed with
+    that family's draws, its results in ``<results>/<name>/``. Raises ConfigError naming the
+    families it has."""
+    if name == sweep.family:
+        return sweep
+    if name not in sweep.families:
+        known = ", ".join([sweep.family, *sweep.families])
+        raise ConfigError(f"{sweep.path}: no perturbation family {name!r} (it has: {known})")
+
+    def sub(folder: Path | None) -> Path | None:
+        return None if folder is None else folder / name
+
+    return replace(sweep, perturb=sweep.families[name], family=name, families={},
+                   headline=sweep.family, results=sub(sweep.results),
+                   committed=sub(sweep.committed))
+
+
+def describe(perturb: Mapping[str, Any]) -> str:
+    """A family's draws in words, e.g. ``initial_position_m uniform [-1e-06, 1e-06]``."""
+    def one(name: str, spec: object) -> str:
+        if isinstance(spec, Distribution):
+            return f"{name} {spec.kind} [{', '.join(f'{a:g}' for a in spec.args)}]"
+        if isinstance(spec, Mapping):
+            return ", ".join(one(f"{name}.{k}", v) for k, v in spec.items())
+        return f"{name} {spec}"
+    return "; ".join(one(k, v) for k, v in perturb.items()) or "none"
 
 
 def _results_folder(path: Path, results: str | None) -> tuple[Path | None, Path | None]:
@@ -655,20 +718,93 @@ def markdown(summary: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def csv_text(rows: Iterable[Mapping[str, Any]]) -> str:
+    """results.csv's text: the tidy table of ``rows``, floats as repr (exact)."""
+    columns, table = tidy(rows)
+    lines = [",".join(columns)]
+    lines += [",".join("" if v is None else (f"{v!r}" if isinstance(v, float)
+                                             else str(v).replace(",", ";")) for v in r)
+              for r in table]
+    return "\n".join(lines) + "\n"
+
+
+def sha256(text: str) -> str:
+    """The content hash summary.json carries of results.csv (hex SHA-256 of its UTF-8 bytes)."""
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def full_summary(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """summary.json: :func:`summarize`, the perturbation family, the content hash of
+    results.csv (so an edited row shows: ``tests/unit/test_committed_summaries.py``) and, for
+    the headline family, every flown family's met shares beside its own."""
+    summary = summarize(sweep, rows)
+    summary["family"] = {"name": sweep.family, "perturb": describe(sweep.perturb)}
+    summary["results_csv_sha256"] = sha256(csv_text(rows))
+    if sweep.headline is None and sweep.families:
+        summary["families"] = family_shares(sweep, summary)
+    return summary
+
+
+def family_shares(sweep: Sweep, summary: Mapping[str, Any]) -> dict[str, Any]:
+    """Per family (the headline's first, then each flown one in file order): its draws and,
+    per variant and claim, the met share and the median [p5, p95]. A family not flown to the
+    end is left out (``sitl sweep FILE --family NAME`` flies it)."""
+    out: dict[str, Any] = {}
+    for name in (sweep.family, *sweep.families):
+        family = with_family(sweep, name)
+        if name == sweep.family:
+            s: Mapping[str, Any] = summary
+        else:
+            try:
+                s = summarize(family, committed_rows(family))
+            except ConfigError:
+                continue
+        out[name] = {"perturb": describe(family.perturb), "variants": {
+            label: {key: {k: c[k] for k in ("fraction_met", "median", "p5", "p95")}
+                    for key, c in v["claims"].items()}
+            for label, v in s["variants"].items()}}
+    return out
+
+
+def family_markdown(summary: Mapping[str, Any]) -> str:
+    """The met shares under each perturbation family side by side: one row per claim, one
+    column per variant, each cell the families' shares in the order of the header."""
+    families = summary.get("families") or {}
+    if not families:
+        return ""
+    names = list(families)
+    labels = list(summary["variants"])
+    lines = [f"Met shares, {' / '.join(names)}: "
+             + "; ".join(f"{n}: {f['perturb']}" for n, f in families.items()), "",
+             "| claim | bound | " + " | ".join(labels) + " |",
+             "|---|---|" + "---|" * len(labels)]
+
+    def share(name: str, label: str, key: str) -> str:
+        c = families[name]["variants"].get(label, {}).get(key)
+        return "-" if c is None or c["fraction_met"] is None else f"{c['fraction_met']:.0%}"
+
+    for claim in claims.CLAIMS:
+        cells = [" / ".join(share(n, label, claim.key) for n in names) for label in labels]
+        if all(set(c.split(" / ")) == {"-"} for c in cells):
+            continue
+        title = claim.title.replace("|", "\\|")
+        lines.append(f"| {title} | {claim.bound_text} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def write_outputs(sweep: Sweep, out_dir: Path, rows: list[dict[str, Any]],
                   plots: bool = True) -> dict[str, Any]:
-    """results.csv, summary.json, summary.md and the plots."""
-    columns, table = tidy(rows)
-    with (out_dir / "results.csv").open("w") as f:
-        f.write(",".join(columns) + "\n")
-        for r in table:
-            f.write(",".join("" if v is None else (f"{v!r}" if isinstance(v, float)
-                                                   else str(v).replace(",", ";"))
-                             for v in r) + "\n")
-    summary = summarize(sweep, rows)
+    """results.csv, summary.json (with results.csv's hash), summary.md and the plots (a
+    family's flight other than the headline's draws no plots: its shares are in the
+    headline's summary)."""
+    text = csv_text(rows)
+    (out_dir / "results.csv").write_text(text)
+    summary = full_summary(sweep, rows)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    (out_dir / "summary.md").write_text(markdown(summary) + "\n")
-    if plots:
+    shares = family_markdown(summary)
+    (out_dir / "summary.md").write_text(markdown(summary) + "\n"
+                                        + (f"\n{shares}\n" if shares else ""))
+    if plots and sweep.headline is None:
         plot_claims(sweep, rows, out_dir)
         for draw_name in sweep.plot_against:
             plot_against(sweep, rows, out_dir, draw_name)

@@ -24,3 +24,21 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         for folder, mark in MARKED.items():
             if folder in parents:
                 item.add_marker(mark)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Choose the committed-row sample's seed once, in the main process (workers inherit it)."""
+    import os
+
+    from tests.recheck import SEED_ENV, recheck_seed
+
+    if not hasattr(config, "workerinput"):
+        os.environ[SEED_ENV] = str(recheck_seed())
+
+
+def pytest_report_header() -> str:
+    import os
+
+    from tests.recheck import SEED_ENV
+
+    return f"committed-row sample: {SEED_ENV}={os.environ.get(SEED_ENV)} (set it to fly it again)"
