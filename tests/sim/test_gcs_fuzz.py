@@ -7,7 +7,7 @@ COMMAND_ACK, and nothing invalid is accepted (an independent oracle below says w
 
 CI runs ``HSMO_FUZZ_EXAMPLES`` examples per handler (default 100); run many more on demand:
 
-    HSMO_FUZZ_EXAMPLES=20000 .venv/bin/python -m pytest tests/unit/test_gcs_fuzz.py
+    HSMO_FUZZ_EXAMPLES=20000 .venv/bin/python -m pytest tests/sim/test_gcs_fuzz.py
 """
 
 from __future__ import annotations
