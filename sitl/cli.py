@@ -546,7 +546,7 @@ def cmd_report(args: argparse.Namespace) -> int:
                         flight / "timeseries.csv", t_end)
         runs[flight.name] = ts
         metrics[flight.name] = (compute_metrics(ts) | flown.get(flight.name, {})
-                                | {"t_end_s": t_end})
+                                | {"t_end_s": t_end} | _said_outcome(flight, flight.name))
     if not runs:
         raise ConfigError(f"{args.run_dir}: no flight folders with plant.csv")
     write_report(args.run_dir, runs, metrics)

@@ -812,8 +812,11 @@ def write_outputs(sweep: Sweep, out_dir: Path, rows: list[dict[str, Any]],
 
 
 def plot_claims(sweep: Sweep, rows: list[dict[str, Any]], out_dir: Path) -> list[Path]:
-    """A box-and-strip plot per claim: each variant's runs as dots over its box, the bound as
-    a dashed line."""
+    """A box-and-strip plot per claim: each variant's runs as dots over its box (the median
+    its line), the bound as a dashed line, and the runs whose figure never came (a settling
+    time that never comes) as red crosses on a band labelled "never". Variants decades apart
+    (the baseline's metres, the millimetre bound) get a panel each on a linear axis, so every
+    spread shows, instead of one log axis that flattens them."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -822,33 +825,98 @@ def plot_claims(sweep: Sweep, rows: list[dict[str, Any]], out_dir: Path) -> list
     paths = []
     for claim in claims.CLAIMS:
         variants = [v for v in sweep.variants if claim.applies(v.controller)]
-        data = [[x * claim.scale for r in rows if r["variant"] == v.label and not r.get("error")
-                 if (x := claim.value(r["metrics"])) is not None and math.isfinite(x)]
+        mine = [[r for r in rows if r["variant"] == v.label and not r.get("error")]
                 for v in variants]
-        if not any(data):
+        data = [[x * claim.scale for r in runs
+                 if (x := claim.value(r["metrics"])) is not None and math.isfinite(x)]
+                for runs in mine]
+        never = [sum(1 for r in runs if claim.value(r["metrics"]) is None)
+                 if claim.never_means_missed else 0 for runs in mine]
+        if not any(data) and not any(never):
             continue
-        fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(variants), 5.0))
-        ax.boxplot([d if d else [math.nan] for d in data], showfliers=False)
-        rng = np.random.default_rng(0)
-        for i, d in enumerate(data, start=1):
-            ax.plot(i + rng.uniform(-0.15, 0.15, len(d)), d, "o", ms=3, alpha=0.5)
-        ax.axhline(claim.bound * claim.scale, ls="--", color="k", lw=1, label="paper's bound")
         positive = [x for d in data for x in d if x > 0]
-        if positive and len(positive) == sum(map(len, data)) and max(positive) > 100 * min(
-                positive + [claim.bound * claim.scale]):
-            ax.set_yscale("log")  # variants decades apart (the baseline's metres, the mm bound)
-        ax.set_xticks(range(1, len(variants) + 1), [v.label for v in variants], fontsize=8,
-                      rotation=15)
-        ax.set_ylabel(f"{claim.title} [{claim.unit}]")
-        ax.set_title(f"{sweep.name}: {claim.title} ({sweep.runs} runs each)", fontsize=9)
-        ax.legend(fontsize=8)
-        ax.grid(True, alpha=0.3)
+        apart = bool(positive) and len(positive) == sum(map(len, data)) and max(positive) > (
+            100 * min(positive + [claim.bound * claim.scale]))
+        title = f"{sweep.name}: {claim.title} ({sweep.runs} runs each)"
+        if apart:
+            fig = _claim_panels(plt, claim, variants, data, never, title)
+        else:
+            fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(variants), 5.0))
+            _claim_axis(ax, claim, data, never, [v.label for v in variants])
+            ax.set_title(title, fontsize=9)
+            fig.tight_layout()
         path = out_dir / f"claim_{claim.key}.png"
-        fig.tight_layout()
         fig.savefig(path, dpi=110)
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def _claim_axis(ax: Any, claim: claims.Claim, data: list[list[float]], never: list[int],
+                labels: list[str]) -> None:
+    """Boxes, every run as a dot, the bound, and the runs that never reached the figure."""
+    rng = np.random.default_rng(0)
+    positions = range(1, len(data) + 1)
+    ax.boxplot([d if d else [math.nan] for d in data], positions=list(positions),
+               showfliers=False, widths=0.5)
+    for i, d in zip(positions, data, strict=True):
+        ax.plot(i + rng.uniform(-0.15, 0.15, len(d)), d, "o", ms=3, alpha=0.5)
+    bound = claim.bound * claim.scale
+    ax.axhline(bound, ls="--", color="k", lw=1, label="paper's bound")
+    if any(never):
+        finite = [x for d in data for x in d] + [bound]
+        lo, hi = min(finite + [0.0]), max(finite)
+        level = hi + 0.15 * (hi - lo or 1.0)
+        ax.axhspan(hi + 0.08 * (hi - lo or 1.0), level + 0.07 * (hi - lo or 1.0), color="r",
+                   alpha=0.08, label="never (no such time in the run)")
+        for i, n in zip(positions, never, strict=True):
+            if n:
+                ax.plot(i + rng.uniform(-0.15, 0.15, n), [level] * n, "x", color="r", ms=5)
+                ax.annotate(f"never: {n} of {n + len(data[i - 1])}", (i, level),
+                            textcoords="offset points", xytext=(0, 7), ha="center",
+                            fontsize=7, color="r")
+        ax.set_ylim(lo - 0.05 * (hi - lo or 1.0), level + 0.12 * (hi - lo or 1.0))
+        ticks = [t for t in ax.get_yticks()
+                 if lo - 0.05 * (hi - lo or 1.0) <= t < hi + 0.05 * (hi - lo or 1.0)]
+        ax.set_yticks([*ticks, level], [f"{t:g}" for t in ticks] + ["never"])
+    ax.set_xticks(list(positions), labels, fontsize=8, rotation=15)
+    ax.set_ylabel(f"{claim.title} [{claim.unit}]")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+
+
+def _claim_panels(plt: Any, claim: claims.Claim, variants: list[Variant],
+                  data: list[list[float]], never: list[int], title: str) -> Any:
+    """One panel per variant, each on its own linear axis with its median [5th, 95th] in its
+    title; the bound is drawn where it falls inside a panel's range, else named."""
+    cols = min(len(variants), 6)
+    rows_n = -(-len(variants) // cols)
+    fig, axes = plt.subplots(rows_n, cols, figsize=(max(2.6 * cols, 10.0), 3.6 * rows_n + 0.8),
+                             squeeze=False, layout="constrained")
+    bound = claim.bound * claim.scale
+    for ax, v, d, n in zip(axes.flat, variants, data, never, strict=False):
+        _claim_axis(ax, claim, [d], [n], [v.label])
+        ax.set_ylabel("")
+        ax.get_legend().remove()
+        lo, hi = (min(d), max(d)) if d else (bound, bound)
+        span = hi - lo or abs(hi) * 0.01 or 1.0
+        if not any([n]):
+            ax.set_ylim(lo - 0.3 * span, hi + 0.3 * span)
+        if d and not lo - 0.3 * span <= bound <= hi + 0.3 * span:
+            side = "below" if bound < lo else "above"
+            ax.text(0.5, 0.02, f"bound {claims.fmt(bound, 1.0)} {claim.unit}: {side}",
+                    transform=ax.transAxes, ha="center", fontsize=7)
+        med = f"{float(np.median(d)):.4g} [{float(np.percentile(d, 5)):.4g}, " \
+              f"{float(np.percentile(d, 95)):.4g}]" if d else "no value"
+        ax.set_title(f"{v.label}\n{med}", fontsize=7)
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4), useOffset=False)
+        ax.tick_params(axis="x", labelbottom=False)
+    for ax in list(axes.flat)[len(variants):]:
+        ax.set_visible(False)
+    fig.suptitle(f"{title}\n{claim.title} [{claim.unit}], each panel its own linear scale\n"
+                 f"(median [5th, 95th percentile]; dashed: the paper's bound "
+                 f"{claim.bound_text})", fontsize=9)
+    return fig
 
 
 def plot_against(sweep: Sweep, rows: list[dict[str, Any]], out_dir: Path,

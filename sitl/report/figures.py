@@ -96,6 +96,20 @@ def _dress(fig: Figure, axes: Sequence[Axes], title: str) -> Figure:
     return fig
 
 
+def _dress_shared(fig: Figure, axes: Sequence[Axes], title: str) -> Figure:
+    """A grid on every panel and one legend for the figure, below it (the panels share their
+    runs; long notes such as "crashed at ..." do not squeeze a panel). The figure must use
+    the constrained layout."""
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    handles, labels = axes[0].get_legend_handles_labels() if axes else ([], [])
+    if handles:
+        fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 3),
+                   fontsize=8)
+    fig.suptitle(title)
+    return fig
+
+
 def _thinned(ts: Timeseries) -> Timeseries:
     """Every k-th sample, at most PLOT_MAX_POINTS per curve: a figure has a few thousand pixels
     across, and a long run drawn whole costs gigabytes. Metrics use every sample."""
@@ -112,6 +126,38 @@ def _first_with(runs: dict[str, Timeseries], *names: str) -> Timeseries | None:
         if all(column(ts, n) is not None for n in names):
             return ts
     return None
+
+
+def ended_early(runs: Mapping[str, Timeseries], info: Mapping[str, RunInfo]
+                ) -> dict[str, str]:
+    """The runs that crashed (their metrics say when) or whose log ends before the longest
+    one's, each with a note for its legend: "crashed at t = 1.423 s, log ends at 1.999 s"."""
+    ends = {lb: float(ts["t"][-1]) for lb, ts in runs.items() if len(ts.get("t", ())) > 1}
+    longest = max(ends.values(), default=0.0)
+    out = {}
+    for lb, end in ends.items():
+        crashed = None if (i := info.get(lb)) is None else i.crashed_at_s
+        if crashed is not None:
+            out[lb] = f"crashed at t = {crashed:.3f} s, log ends at {end:.3f} s"
+        elif end < longest - 1e-6 * max(longest, 1.0) - 1e-9:
+            out[lb] = f"ended at t = {end:.3f} s"
+    return out
+
+
+def _scale_to(ax: Axes, curves: Sequence[np.ndarray]) -> None:
+    """The y range of the given curves (the runs that flew to the end), padded: a run that
+    crashed and spun up its rotors does not set the scale alone (its curve runs off)."""
+    finite = [c[np.isfinite(c)] for c in curves]
+    finite = [c for c in finite if c.size]
+    if not finite:
+        return
+    lo, hi = min(float(c.min()) for c in finite), max(float(c.max()) for c in finite)
+    pad = 0.08 * max(hi - lo, 1e-9 * max(abs(lo), abs(hi), 1.0))
+    ax.set_ylim(lo - pad, hi + pad)
+
+
+def _labelled(lb: str, ended: Mapping[str, str]) -> str:
+    return f"{lb} ({ended[lb]}; the scale is the other runs')" if lb in ended else lb
 
 
 def plot_runs(runs: dict[str, Timeseries], out_dir: Path, t_zoom: float = PAPER_STEADY_FROM_S,
@@ -136,13 +182,17 @@ def figures(runs: dict[str, Timeseries], t_zoom: float = PAPER_STEADY_FROM_S,
 
     * Figs. 4 and 5: the zoomed panels start at ``t_zoom`` (the paper's 5 s), their y range
       fitted to the most accurate run;
+    * Figs. 6 and 7: a run that ended early (crashed, :func:`ended_early`) is named so in the
+      legend and does not set the y scale (the runs that flew to the end do);
     * Fig. 7: the rotor speeds, with the paper's 4 to 6 s zoom below each;
     * Fig. 8: for each run whose controller uses the observers (``info``, see
       :class:`RunInfo`; by default a label that is a controller's name), the external F_d,
       the lumped disturbance Eq. 11 really estimates (:func:`lumped_disturbance`, with the
       run's model) and the estimate;
     * Fig. 9: the attitude-error rate estimates of those runs against the truth, whole and in
-      the paper's 0 to 5 s and 0 to 2 s zooms.
+      the paper's 0 to 5 s and 0 to 2 s zooms. The paper's caption says "attitude angular
+      rates"; what its observers (Eq. 17-19) estimate is z2 = d(e)/dt of the attitude error
+      (e_phi = phi - phi_d, ...), the body rates p, q, r being measured: the figure says so.
 
     Missing or all-NaN columns skip their curve; the estimates of a run whose controller does
     not use them (traditional, pid) are never drawn."""
@@ -156,12 +206,13 @@ def figures(runs: dict[str, Timeseries], t_zoom: float = PAPER_STEADY_FROM_S,
     cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     color = {lb: cycle[i % len(cycle)] for i, lb in enumerate(runs)}
     names = " vs ".join(runs)
+    ended = ended_early(runs, info)
     out = {
         "fig3_trajectory.png": _fig3(runs, color, names),
         "fig4_tracking_error.png": _fig4(runs, color, names, t_zoom),
         "fig5_heading.png": _fig5(runs, color, names, t_zoom),
-        "fig6_virtual_control.png": _fig6(runs, color, names),
-        "fig7_rotor_speeds.png": _fig7(runs, color, names),
+        "fig6_virtual_control.png": _fig6(runs, color, names, ended),
+        "fig7_rotor_speeds.png": _fig7(runs, color, names, ended),
         "fig8_disturbance_estimates.png": _fig8(runs, color, observed, lumped),
         "fig9_attitude_rate_estimates.png": _fig9(runs, color, observed),
     }
@@ -259,42 +310,64 @@ def _fig5(runs: dict[str, Timeseries], color: dict[str, str], names: str,
     return _dress(fig, list(axs), f"Fig. 5 heading tracking: {names}")
 
 
-def _fig6(runs: dict[str, Timeseries], color: dict[str, str], names: str) -> Figure:
-    """Fig. 6: the virtual control the rotors really produce (plant columns)."""
-    fig, axs = plt.subplots(2, 2, figsize=(12, 7))
+def _fig6(runs: dict[str, Timeseries], color: dict[str, str], names: str,
+          ended: Mapping[str, str]) -> Figure:
+    """Fig. 6: the virtual control the rotors really produce (plant columns); the y scale is
+    the runs' that flew to the end."""
+    fig, axs = plt.subplots(2, 2, figsize=(12, 7.5), layout="constrained")
     for ax, (name, unit) in zip(
         axs.flat, [("U_L", "N"), ("tau_x", "N m"), ("tau_y", "N m"), ("tau_z", "N m")],
         strict=True,
     ):
+        kept = []
         for lb, ts in runs.items():
             y = column(ts, name)
             if y is not None:
-                ax.plot(ts["t"], y, color=color[lb], lw=0.8, label=lb)
+                ax.plot(ts["t"], y, color=color[lb], lw=0.8, label=_labelled(lb, ended))
+                if lb not in ended:
+                    kept.append(y)
+        if ended and kept:
+            _scale_to(ax, kept)
         ax.set_xlabel("time [s]")
         ax.set_ylabel(f"{name} [{unit}]")
-    return _dress(fig, list(axs.flat), f"Fig. 6 virtual control: {names}")
+    return _dress_shared(fig, list(axs.flat),
+                         f"Fig. 6 virtual control: {names}" + _ended_note(ended))
 
 
-def _fig7(runs: dict[str, Timeseries], color: dict[str, str], names: str) -> Figure:
+def _ended_note(ended: Mapping[str, str]) -> str:
+    return "".join(f"\n{lb}: {note}; not in the y scale" for lb, note in ended.items())
+
+
+def _fig7(runs: dict[str, Timeseries], color: dict[str, str], names: str,
+          ended: Mapping[str, str]) -> Figure:
     """Fig. 7: rotor speeds in r/min, whole run (top) and the paper's 4 to 6 s zoom (bottom),
-    where it reads the rotors' rate of change."""
-    fig, axs = plt.subplots(2, 4, figsize=(18, 7), layout="constrained")
+    where it reads the rotors' rate of change; the y scale is the runs' that flew to the end."""
+    fig, axs = plt.subplots(2, 4, figsize=(18, 7.5), layout="constrained")
     lo, hi = ROTOR_RATE_WINDOW_S
     for i, w in enumerate(ROTORS):
+        kept: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])
         for lb, ts in runs.items():
             y = column(ts, w)
             if y is None:
                 continue
             t = ts["t"]
             z = _window_mask(t, ROTOR_RATE_WINDOW_S)
-            axs[0, i].plot(t, y * RAD_S_TO_RPM, color=color[lb], lw=1.0, label=lb)
-            axs[1, i].plot(t[z], y[z] * RAD_S_TO_RPM, color=color[lb], lw=0.8, label=lb)
+            label = _labelled(lb, ended)
+            axs[0, i].plot(t, y * RAD_S_TO_RPM, color=color[lb], lw=1.0, label=label)
+            axs[1, i].plot(t[z], y[z] * RAD_S_TO_RPM, color=color[lb], lw=0.8, label=label)
+            if lb not in ended:
+                kept[0].append(y * RAD_S_TO_RPM)
+                kept[1].append(y[z] * RAD_S_TO_RPM)
+        if ended and kept[0]:
+            _scale_to(axs[0, i], kept[0])
+            _scale_to(axs[1, i], kept[1])
         axs[0, i].set_ylabel(f"speed of rotor {i + 1} [r/min]")
         axs[1, i].set_ylabel(f"rotor {i + 1} [r/min] ({lo:g} to {hi:g} s)")
         axs[1, i].set_xlim(lo, hi)
         for ax in axs[:, i]:
             ax.set_xlabel("time [s]")
-    return _dress(fig, list(axs.flat), f"Fig. 7 rotor speeds: {names}")
+    return _dress_shared(fig, list(axs.flat),
+                         f"Fig. 7 rotor speeds: {names}" + _ended_note(ended))
 
 
 def _who(lb: str, drawn: Sequence[str], what: str) -> str:
@@ -307,7 +380,7 @@ def _fig8(runs: dict[str, Timeseries], color: dict[str, str], observed: Sequence
     """Fig. 8: the position observers' disturbance estimates F_hat = m z2 (Eq. 11-13) against
     the lumped disturbance they really estimate and the external force F_d the plant applies,
     for the runs whose controller uses them. Without such a run, the external force alone."""
-    fig, axs = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
+    fig, axs = plt.subplots(3, 1, figsize=(13, 9), sharex=True, layout="constrained")
     drawn = list(observed) or [lb for lb in runs if column(runs[lb], "Fdx") is not None][:1]
     for ax, a in zip(axs, AXES_XYZ, strict=True):
         for lb in drawn:
@@ -326,7 +399,12 @@ def _fig8(runs: dict[str, Timeseries], color: dict[str, str], observed: Sequence
         ax.set_ylabel(f"disturbance in {a} [N]")
     axs[-1].set_xlabel("time [s]")
     who = ", ".join(observed) if observed else "no run uses the observers"
-    return _dress(fig, list(axs), f"Fig. 8 lumped disturbance and its estimate: {who}")
+    _dress(fig, [], f"Fig. 8 lumped disturbance and its estimate: {who}")
+    for ax in axs:  # the legends beside the panels, off the curves
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig
 
 
 def _fig9(runs: dict[str, Timeseries], color: dict[str, str], observed: Sequence[str]
@@ -359,21 +437,26 @@ def _fig9(runs: dict[str, Timeseries], color: dict[str, str], observed: Sequence
     for ax in axs[-1]:
         ax.set_xlabel("time [s]")
     who = ", ".join(observed) if observed else "no run uses the observers, true rates only"
-    return _dress(fig, list(axs.flat), f"Fig. 9 attitude-error rate estimates: {who}")
+    return _dress(fig, list(axs.flat), "Fig. 9 attitude-error rates d(e)/dt and their estimates "
+                  f"(z2 of Eq. 17-19): {who}\nthe paper's caption says \"attitude angular rates\""
+                  ": its observers estimate these error rates; the body rates p, q, r are "
+                  "measured, not estimated")
 
 
 def _plot_estimation(runs: dict[str, Timeseries], errors: dict[str, dict[str, np.ndarray]],
                      color: dict[str, str], names: str) -> Figure:
     """Estimate minus truth: position, velocity and attitude (rows) per axis (columns)."""
-    fig, axs = plt.subplots(3, 3, figsize=(14, 9), sharex=True)
+    fig, axs = plt.subplots(3, 3, figsize=(14, 9), sharex=True, layout="constrained")
     for row, (key, columns, scale) in zip(axs, ESTIMATE_GROUPS, strict=True):
-        unit = key.split("_", 1)[1].replace("_", "/")
+        quantity, unit = key.split("_", 1)
+        row[0].set_ylabel(f"{quantity} error [{unit.replace('_', '/')}]")
         for ax, name in zip(row, columns, strict=True):
             for lb, ts in runs.items():
                 e = errors[lb].get(name)
                 if e is not None:
                     ax.plot(ts["t"], e * scale, color=color[lb], lw=0.8, label=lb)
-            ax.set_ylabel(f"{name} estimate - truth [{unit}]")
+            ax.set_title(f"{name}: estimate - truth", fontsize=9)
+            ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     for ax in axs[-1]:
         ax.set_xlabel("time [s]")
     return _dress(fig, list(axs.flat), f"Estimation error: {names}")

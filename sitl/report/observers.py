@@ -30,6 +30,7 @@ class RunInfo:
     controller: str | None = None
     model: VehicleParams | None = None
     observer_input: str = "commanded"
+    crashed_at_s: float | None = None  # when the plant saw it crash (sitl_common.outcome)
 
     @property
     def uses_observers(self) -> bool:
@@ -50,9 +51,9 @@ def flown_with(setup: AutopilotSetup) -> dict[str, Any]:
 
 def run_info(label: str, metrics: Mapping[str, Any] | None = None) -> RunInfo:
     """A run's :class:`RunInfo` from its metrics.json entry (``controller``, ``model``,
-    ``observer_input``, which `sitl run` writes); without a controller there, a label that is
-    a controller's name is taken as the controller (`sitl run` names each flight's folder, the
-    label of `sitl report`, after its controller)."""
+    ``observer_input``, ``crashed_at_s``, which `sitl run` writes); without a controller there, a
+    label that is a controller's name is taken as the controller (`sitl run` names each
+    flight's folder, the label of `sitl report`, after its controller)."""
     m = metrics or {}
     controller = m.get("controller")
     if not isinstance(controller, str):
@@ -67,7 +68,9 @@ def run_info(label: str, metrics: Mapping[str, Any] | None = None) -> RunInfo:
     observer_input = m.get("observer_input")
     if observer_input not in OBSERVER_INPUTS:
         observer_input = "commanded"
-    return RunInfo(controller, model, observer_input)
+    crashed = m.get("crashed_at_s")
+    return RunInfo(controller, model, observer_input,
+                   float(crashed) if isinstance(crashed, int | float) else None)
 
 
 def _estimated_attitude(ts: Timeseries) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:

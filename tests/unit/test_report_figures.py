@@ -234,3 +234,58 @@ def test_write_report_zooms_from_5s_and_says_what_each_run_flew(
     info = seen["info"]
     assert isinstance(info, dict)
     assert [i.uses_observers for i in info.values()] == [True, False]
+
+
+def test_a_crashed_run_is_named_and_does_not_set_the_scale_of_figs_6_and_7() -> None:
+    comp, info, _ = _flight()
+    n = int(1.5 / DT)
+    crashed = {k: v[:n].copy() for k, v in comp.items()}
+    for w in ("w1", "w2", "w3", "w4"):
+        crashed[w][-100:] = 5000.0  # the rotors spun up as it flipped
+    figs = figures({"composite": comp, "traditional": crashed},
+                   info={"composite": info, "traditional": RunInfo("traditional", None,
+                                                                   crashed_at_s=1.423)})
+    try:
+        fig7 = figs["fig7_rotor_speeds.png"]
+        note = "crashed at t = 1.423 s, log ends at 1.499 s"
+        assert note in fig7.get_suptitle()
+        assert any(note in t.get_text() for lg in fig7.legends for t in lg.get_texts())
+        whole = comp["w1"] * 60.0 / (2.0 * math.pi)
+        lo, hi = fig7.axes[0].get_ylim()
+        assert lo <= whole.min() and hi >= whole.max() and hi < 5000.0 * 60.0 / (2.0 * math.pi)
+        assert "traditional: crashed" in figs["fig6_virtual_control.png"].get_suptitle()
+        fig8 = figs["fig8_disturbance_estimates.png"]
+        for ax in fig8.axes:  # the legends beside the panels, not on the curves
+            assert ax.get_legend().get_bbox_to_anchor().x0 >= ax.get_window_extent().x1 - 1
+        assert "body rates p, q, r are measured" in (
+            figs["fig9_attitude_rate_estimates.png"].get_suptitle())
+    finally:
+        for fig in figs.values():
+            plt.close(fig)
+
+
+def test_a_run_that_flew_to_the_end_is_not_noted() -> None:
+    comp, info, _ = _flight()
+    figs = figures({"composite": comp}, info={"composite": info})
+    try:
+        assert "crashed" not in figs["fig7_rotor_speeds.png"].get_suptitle()
+    finally:
+        for fig in figs.values():
+            plt.close(fig)
+
+
+def test_a_claim_plot_draws_never_as_a_labelled_marker() -> None:
+    from sitl import claims
+    from sitl.sweep import _claim_axis
+
+    fig, ax = plt.subplots()
+    try:
+        _claim_axis(ax, claims.BY_KEY["heading_settling"], [[0.7, 0.8], []], [0, 5],
+                    ["settles", "never settles"])
+        assert "never" in [t.get_text() for t in ax.get_yticklabels()]
+        crosses = [ln for ln in ax.lines if ln.get_marker() == "x"]
+        assert len(crosses) == 1 and len(crosses[0].get_xdata()) == 5
+        assert all(1.5 < x < 2.5 for x in crosses[0].get_xdata())  # over the second variant
+        assert any(t.get_text() == "never: 5 of 5" for t in ax.texts)
+    finally:
+        plt.close(fig)
