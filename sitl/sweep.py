@@ -673,7 +673,7 @@ def summarize(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, Any]:
         pairs = [(by_key[(spec.subject, n)]["metrics"], by_key[(spec.baseline, n)]["metrics"])
                  for n in range(sweep.runs)
                  if (spec.subject, n) in by_key and (spec.baseline, n) in by_key]
-        out["comparisons"][f"{spec.claim}: {spec.subject}"] = _judged(
+        out["comparisons"][f"{spec.claim}: {spec.subject} vs {spec.baseline}"] = _judged(
             [comparison.value(a, b) for a, b in pairs],
             [comparison.met(a, b) for a, b in pairs]) | {"claim": spec.claim,
                                                           "subject": spec.subject,
@@ -713,7 +713,8 @@ def markdown(summary: Mapping[str, Any]) -> str:
         comparison = claims.COMPARISONS[c["claim"]]
         cells = [_cell(c, comparison.scale) if label == c["subject"] else "-"
                  for label in labels]
-        lines.append(f"| {comparison.title} (vs {c['baseline']}) | {comparison.bound_text} | "
+        title = comparison.title.replace("|", "\\|")
+        lines.append(f"| {title} (vs {c['baseline']}) | {comparison.bound_text} | "
                      + " | ".join(cells) + " |")
     return "\n".join(lines)
 

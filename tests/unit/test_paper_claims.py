@@ -62,20 +62,38 @@ def test_every_run_flew(table: dict[str, Any]) -> None:
 
 def test_beyond_the_paper_meets_every_claim_in_95_percent_of_runs(table: dict[str, Any]) -> None:
     """beyond_paper.toml meets every claim in 95 % of the perturbed runs, the rotor-rate claim
-    at the control rate and nominal recovery (against the baseline with the same gains)
-    included, where the paper's gains meet neither in any run."""
+    at the control rate included, where the paper's gains meet it in no run; nominal recovery
+    only against the traditional law with the same gains (the weaker baseline; against the
+    paper's: the test below)."""
     for claim in table["variants"]["beyond the paper"]["claims"]:
         assert met(table, "beyond the paper", claim) >= 0.95, claim
-    recovery = table["comparisons"]["nominal_recovery: beyond the paper, no disturbance"]
+    recovery = table["comparisons"]["nominal_recovery: beyond the paper, no disturbance vs "
+                                    "traditional, beyond-the-paper gains, no disturbance"]
     assert recovery["fraction_met"] >= 0.95
     assert met(table, "paper gains", "rotor_rate_control") == 0.0
+
+
+def test_against_the_papers_baseline_beyond_the_paper_misses_nominal_recovery(
+        table: dict[str, Any]) -> None:
+    """The fair comparison: against the paper's baseline as printed (the traditional law with
+    the paper's gains) the beyond-the-paper set's steady error without disturbance exceeds the
+    baseline's by more than the 0.1 mm bound in every run; its pass is against the traditional
+    law flown with its own gains, a weaker baseline (README)."""
+    fair = table["comparisons"]["nominal_recovery: beyond the paper, no disturbance vs "
+                                "traditional, no disturbance"]
+    assert fair["fraction_met"] == 0.0
+    assert fair["p5"] > 1e-4
+    weak = table["variants"]["traditional, beyond-the-paper gains, no disturbance"]["claims"]
+    printed = table["variants"]["traditional, no disturbance"]["claims"]
+    assert weak["steady_ex"]["median"] > 100 * printed["steady_ex"]["median"]
 
 
 def test_the_paper_gains_do_not_recover_the_nominal_performance(table: dict[str, Any]) -> None:
     """Without any disturbance the composite controller with the printed gains keeps a steady
     error of millimetres where the baseline's is micrometres: the lumped observers estimate the
     attitude loop's own lag (README)."""
-    recovery = table["comparisons"]["nominal_recovery: paper gains, no disturbance"]
+    recovery = table["comparisons"]["nominal_recovery: paper gains, no disturbance vs "
+                                    "traditional, no disturbance"]
     assert recovery["fraction_met"] == 0.0
     assert recovery["p5"] > 1e-3
 
@@ -128,7 +146,7 @@ def test_every_claim_is_in_the_table(table: dict[str, Any]) -> None:
     printed = sweeps.markdown(table)
     for claim in claims.CLAIMS:
         assert claim.title.replace("|", "\\|") in printed, claim.key
-    assert claims.COMPARISONS["nominal_recovery"].title in printed
+    assert claims.COMPARISONS["nominal_recovery"].title.replace("|", "\\|") in printed
 
 
 def test_composite_against_traditional_under_model_error(uncertain: tuple[Any, Any, Any]) -> None:
