@@ -56,6 +56,7 @@ A sweep file (TOML; paths relative to the file)::
     [families.nanometre]      # optional: other perturbation families (as [perturb]), each the
     initial_position_m = { uniform = [-6e-9, 6e-9] }  # same variants flown with its draws:
                               # sitl sweep FILE --family nanometre, into <results>/nanometre/
+    runs = 20                 # optional: the family's own draws per variant (the first 20)
 
 A verdict can depend on the perturbation (a nanometre offset parts a chaotic loop into a few
 discrete outcomes, a micrometre one spreads it out), so a sweep can name several families; the
@@ -331,7 +332,13 @@ def _families(head: Mapping[str, Any], data: Mapping[str, Any], where: str
                               f"[sweep] family {family!r}")
         if not isinstance(table, Mapping):
             raise ConfigError(f"{w} must be a table")
-        families[name] = _perturbations(table, w)
+        runs = table.get("runs")
+        if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int)
+                                 or not 1 <= runs <= MAX_RUNS):
+            raise ConfigError(f"{w} runs must be an integer in [1, {MAX_RUNS}], got {runs!r}")
+        families[name] = _perturbations({k: v for k, v in table.items() if k != "runs"}, w)
+        if runs is not None:
+            families[name]["runs"] = runs
     return family, families
 
 
@@ -348,7 +355,9 @@ def with_family(sweep: Sweep, name: str) -> Sweep:
     def sub(folder: Path | None) -> Path | None:
         return None if folder is None else folder / name
 
-    return replace(sweep, perturb=sweep.families[name], family=name, families={},
+    perturb = dict(sweep.families[name])
+    runs = perturb.pop("runs", sweep.runs)
+    return replace(sweep, perturb=perturb, runs=runs, family=name, families={},
                    headline=sweep.family, results=sub(sweep.results),
                    committed=sub(sweep.committed))
 
@@ -760,7 +769,7 @@ def family_shares(sweep: Sweep, summary: Mapping[str, Any]) -> dict[str, Any]:
                 s = summarize(family, committed_rows(family))
             except ConfigError:
                 continue
-        out[name] = {"perturb": describe(family.perturb), "variants": {
+        out[name] = {"perturb": describe(family.perturb), "runs": family.runs, "variants": {
             label: {key: {k: c[k] for k in ("fraction_met", "median", "p5", "p95")}
                     for key, c in v["claims"].items()}
             for label, v in s["variants"].items()}}
@@ -776,7 +785,8 @@ def family_markdown(summary: Mapping[str, Any]) -> str:
     names = list(families)
     labels = list(summary["variants"])
     lines = [f"Met shares, {' / '.join(names)}: "
-             + "; ".join(f"{n}: {f['perturb']}" for n, f in families.items()), "",
+             + "; ".join(f"{n} ({f['runs']} runs): {f['perturb']}"
+                         for n, f in families.items()), "",
              "| claim | bound | " + " | ".join(labels) + " |",
              "|---|---|" + "---|" * len(labels)]
 

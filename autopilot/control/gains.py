@@ -13,11 +13,14 @@ one holds the HSMO family, as before families existed:
 Each gain is declared once on its field (:func:`autopilot.parameters.param`): its MAVLink names,
 range and description serve the gain-file loader, ``__post_init__`` and the parameter table.
 :func:`load_gains` returns the dataclass of the file's family; every gain must be in the file.
+An HSMO file whose gains break a stability condition the paper states (Theorem 2, Eq. 10,
+Eq. 16: :func:`theorem_conditions`) loads with a warning on stderr naming the condition.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -159,6 +162,56 @@ def _load_hsmo(path: Path, data: dict[str, Any]) -> Gains:
         return Gains(**values)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from exc
+
+
+def theorem_conditions(gains: Gains, mass: float | None = None,
+                       force_rate: Triple | None = None,
+                       torque_rate: Triple | None = None) -> list[str]:
+    """The stability conditions the paper states that ``gains`` break, each naming its
+    condition (empty: none). Theorem 1's k_x1, k_x2, ... > 0 and Theorem 2's k_i > 0, c_i > 0
+    and positive odd m_i < n_i < 2 m_i are errors already (the fields' ranges and
+    ``__post_init__``: a gain set breaking them does not load). What a loadable set can break:
+
+    * Theorem 2 is proved for Eq. 23 as printed, k sign(sigma); a boundary layer (phi > 0,
+      k sat(sigma / phi)) brings sigma into |sigma| <= phi, not to zero in finite time;
+    * given the disturbance's rate bounds (``force_rate`` |dF_d/dt| [N/s] per axis with the
+      vehicle's ``mass``, ``torque_rate`` |d(tau_d)/dt| [rad/s^3] per axis): Eq. 10,
+      l_po >= |dF_d/dt| / m, and Eq. 16, l_ao >= |dD_A/dt|, of which the torque's rate is a
+      part (D_A = W tau_d - Theta_d''; Section 3.1), so l_ao below it breaks Eq. 16."""
+    out = []
+    if any(p > 0.0 for p in gains.phi):
+        out.append(f"Theorem 2 (finite-time convergence, Eq. 23 with k sign(sigma)): phi = "
+                   f"{_triple(gains.phi)} > 0 replaces sign(sigma) by sat(sigma / phi), so "
+                   "sigma only reaches |sigma| <= phi")
+    if force_rate is not None and mass is not None:
+        need = tuple(abs(r) / mass for r in force_rate)
+        if any(lp < n for lp, n in zip(gains.l_po, need, strict=True)):
+            out.append(f"Eq. 10 (|dF_d/dt| / m <= l_po): l_po = {_triple(gains.l_po)} below "
+                       f"{_triple(need)} m/s^3")
+    if torque_rate is not None:
+        need = tuple(abs(r) for r in torque_rate)
+        if any(la < n for la, n in zip(gains.l_ao, need, strict=True)):
+            out.append(f"Eq. 16 (|dD_A/dt| <= l_ao): l_ao = {_triple(gains.l_ao)} below the "
+                       f"disturbance torque's own rate {_triple(need)} rad/s^3")
+    return out
+
+
+def _triple(values: tuple[float, ...]) -> str:
+    return "[" + ", ".join(f"{v:.3g}" for v in values) + "]"
+
+
+_WARNED: set[tuple[str, str]] = set()
+
+
+def warn_theorem_conditions(path: Path, gains: Gains) -> list[str]:
+    """Say on stderr, once per file and process, each stability condition of the paper the
+    file's gains break (:func:`theorem_conditions`); returns them."""
+    broken = theorem_conditions(gains)
+    for condition in broken:
+        if (str(path), condition) not in _WARNED:
+            _WARNED.add((str(path), condition))
+            print(f"warning: {path}: {condition}", file=sys.stderr)
+    return broken
 
 
 def _gain(raw: object, spec: ParamSpec, where: str) -> tuple[float, ...] | float:
@@ -375,4 +428,6 @@ def load_gains(path: str | Path) -> Any:
         return _load_declared(PidGains, path, data)
     if isinstance(family, type):
         return _load_declared(family, path, data)
-    return _load_hsmo(path, data)
+    gains = _load_hsmo(path, data)
+    warn_theorem_conditions(path, gains)
+    return gains

@@ -303,3 +303,62 @@ def jsonable(obj: Any) -> Any:
     if isinstance(obj, float | np.floating):
         return _finite_or_none(obj)
     return obj
+
+
+# --------------------------------------------------------------------------- the rest of Sec. 4.2
+# Measures of the paper's remaining statements about one flight (tests/flight/
+# test_paper_experiment.py holds them to stated bounds). They are not in compute_metrics: the
+# committed sweep rows hold exactly what it computes.
+
+
+# Fig. 6a, read off the paper: the lift swings between about 8 and 16 N with the disturbance's
+# period (2 pi / 0.3 pi = 6.67 s), a smooth curve. A sinusoid of that swing and period changes
+# by at most 4 N * 0.3 pi = 3.8 N/s, and its total variation per second is 2 / 6.67 s of its
+# swing. The bounds: twice the first (7.5 N/s), 1.25 times the second (0.375 per second).
+FIG6_LIFT_SWING_N, DISTURBANCE_PERIOD_S = 8.0, 2.0 / 0.3
+LIFT_MAX_RATE_N_S = 2.0 * (FIG6_LIFT_SWING_N / 2.0) * 2.0 * math.pi / DISTURBANCE_PERIOD_S
+SMOOTH_VARIATION_PER_S = 1.25 * 2.0 / DISTURBANCE_PERIOD_S
+
+
+def variation_per_swing(t: np.ndarray, y: np.ndarray, t_from: float) -> float:
+    """:func:`smoothness`'s total variation per second divided by the curve's swing (max -
+    min) from ``t_from``: a sinusoid of period T gives 2 / T whatever its amplitude, a
+    chattering curve many times that."""
+    return smoothness(t, y, t_from)["variation_rate"] / float(np.ptp(y[t >= t_from]))
+
+
+def convergence_time(t: np.ndarray, err: np.ndarray, tol: float) -> float | None:
+    """The time after which |err| stays within ``tol`` for the rest of the run (the first
+    sample, if it always does; None if it is outside at the end). The paper's "estimated with
+    high precision after a short interval (less than 3 s)" (Fig. 8) read with a stated ``tol``."""
+    outside = np.nonzero(~(np.abs(err) <= tol))[0]
+    if outside.size == 0:
+        return float(t[0])
+    if outside[-1] == t.size - 1:
+        return None
+    return float(t[outside[-1] + 1])
+
+
+def smoothness(t: np.ndarray, y: np.ndarray, t_from: float) -> dict[str, float]:
+    """How smooth a control curve is from ``t_from`` on: its largest rate of change between
+    samples ``max_rate`` [unit/s] and its total variation per second ``variation_rate``
+    [unit/s] (sum of |dy| over the window's duration: a chattering curve's is many times a
+    smooth curve's of the same swing)."""
+    m = t >= t_from
+    tt, yy = t[m], y[m]
+    dy = np.abs(np.diff(yy))
+    return {"max_rate": float(np.max(dy / np.diff(tt))),
+            "variation_rate": float(dy.sum() / (tt[-1] - tt[0]))}
+
+
+def similarity(t: np.ndarray, a: np.ndarray, b: np.ndarray, window_s: float = 1.0
+               ) -> dict[str, float]:
+    """How alike two flights' curves of one control action are (Fig. 6's "similar control
+    response curves"): the correlation of their ``window_s`` moving means (the switching
+    chatter of Eq. 23 differs from flight to flight; its mean is the action), and the RMS
+    difference of the raw curves relative to the RMS of ``a``."""
+    n = max(1, int(round(window_s / float(np.median(np.diff(t))))))
+    kernel = np.ones(n) / n
+    am, bm = np.convolve(a, kernel, "valid"), np.convolve(b, kernel, "valid")
+    return {"mean_correlation": float(np.corrcoef(am, bm)[0, 1]),
+            "rms_difference": float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(a ** 2)))}

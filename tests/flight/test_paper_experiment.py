@@ -9,6 +9,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from sitl.report.metrics import (
+    LIFT_MAX_RATE_N_S,
+    SMOOTH_VARIATION_PER_S,
+    convergence_time,
+    similarity,
+    smoothness,
+    variation_per_swing,
+)
+from tests.paths import ROOT
+
 
 def test_composite_paper_gains_position_claims(composite_paper: dict) -> None:
     m = composite_paper["metrics"]
@@ -75,10 +85,73 @@ def test_rotor_speeds_within_limits_and_lift_balances_newton(composite_paper: di
 
 
 def test_disturbance_estimates_converge_within_3s(composite_paper: dict) -> None:
+    """Fig. 8: "estimated with high precision after a short interval (less than 3 s)". The
+    measure: the time after which |F_hat - F_d| stays within 10 % of F_d's swing (0.8, 0.48,
+    0.48 N), below 3 s on every axis; the estimates start at 0, so it is not 0."""
     ts = composite_paper["ts"]
-    early = (ts["t"] > 0.0) & (ts["t"] < 0.05)
-    late = ts["t"] >= 3.0
     for axis in "xyz":
-        err = np.abs(ts[f"Fd{axis}_hat"] - ts[f"Fd{axis}"])
-        assert err[early].max() > 1.0  # starts wrong (estimates start at 0)...
-        assert err[late].max() < 1.0  # ...and is right after 3 s
+        true = ts[f"Fd{axis}"]
+        err = ts[f"Fd{axis}_hat"] - true
+        converged = convergence_time(ts["t"], err, 0.1 * float(np.ptp(true)))
+        assert converged is not None and 0.3 < converged < 3.0, (axis, converged)
+
+
+@pytest.mark.parametrize("flight", ["composite_paper", "traditional_paper"])
+def test_the_lift_is_smooth_and_the_torques_are_not(flight: str,
+                                                    request: pytest.FixtureRequest) -> None:
+    """Fig. 6: "the response curve of lift force U_L ... is smooth", while tau_x, tau_y, tau_z
+    are "nonsmooth due to ... the signal function in (23)". From 3 s (after the estimates
+    converge): the lift's largest rate below twice the paper curve's and its total variation
+    per second per swing within 25 % of a sinusoid's of the disturbance period (the bounds from
+    Fig. 6a: sitl.report.metrics.LIFT_MAX_RATE_N_S, SMOOTH_VARIATION_PER_S); each torque's at
+    least ten times the lift's."""
+    ts = request.getfixturevalue(flight)["ts"]
+    t = ts["t"]
+    assert smoothness(t, ts["U_L"], 3.0)["max_rate"] < LIFT_MAX_RATE_N_S
+    lift = variation_per_swing(t, ts["U_L"], 3.0)
+    assert lift < SMOOTH_VARIATION_PER_S
+    for torque in ("tau_x", "tau_y", "tau_z"):
+        assert variation_per_swing(t, ts[torque], 3.0) > 10.0 * lift, torque
+
+
+def test_the_two_controllers_control_curves_are_similar(composite_paper: dict,
+                                                        traditional_paper: dict) -> None:
+    """Fig. 6: "the traditional method has similar control response curves with the proposed
+    method". The measure (sitl.report.metrics.similarity): the lifts' RMS difference within
+    10 % of the lift and their 1 s means correlated by 0.95 or more; each torque's 1 s means
+    correlated by 0.8 or more (their sign() chatter is not alike, its mean is)."""
+    a, b = composite_paper["ts"], traditional_paper["ts"]
+    assert a["t"].size == b["t"].size
+    lift = similarity(a["t"], a["U_L"], b["U_L"])
+    assert lift["rms_difference"] < 0.10 and lift["mean_correlation"] > 0.95
+    for torque in ("tau_x", "tau_y", "tau_z"):
+        assert similarity(a["t"], a[torque], b[torque])["mean_correlation"] > 0.8, torque
+
+
+def traditional_peak(force: float, mass: float, k1: float, k2: float, omega: float) -> float:
+    """The largest |e| of the traditional law's position error under F = force (1 + sin(omega
+    t)) with a perfect attitude loop: Eq. 6 with the baseline's a_u (no F_hat) gives
+    e'' + k2 e' + k1 e = F / m, whose steady response is |force| / m (1 / k1 + 1 / |k1 -
+    omega^2 + j k2 omega|)."""
+    return abs(force) / mass * (1.0 / k1 + 1.0 / abs(complex(k1 - omega ** 2, k2 * omega)))
+
+
+def test_the_traditional_peaks_are_the_disturbance_over_the_printed_gains(
+        traditional_paper: dict) -> None:
+    """The paper says the baseline's peaks are 3 m and 3 m; with its printed gains (k1 = k2 = 4)
+    and disturbance the closed form gives 2.27 m in x, which the flight meets to 0.1 %, and
+    1.36 m for y's steady swing, which the attitude loop (no D_hat) raises to 1.5 m; the
+    take-off transient makes y's peak 1.69 m. No term of the printed equations gives 3 m
+    (docs/claims.md says so)."""
+    ts = traditional_paper["ts"]
+    late = ts["t"] >= 10.0
+    omega = 0.3 * np.pi
+    x = traditional_peak(-4.0, 0.8, 4.0, 4.0, omega)
+    y = traditional_peak(2.4, 0.8, 4.0, 4.0, omega)
+    assert f"{x:.2f} m" == "2.27 m" and f"{y:.2f} m" == "1.36 m"
+    ex, ey = np.abs(ts["x"] - ts["xd"]), np.abs(ts["y"] - ts["yd"])
+    assert np.max(ex[late]) == pytest.approx(x, rel=2e-3)
+    assert y < np.max(ey[late]) < 1.2 * y
+    assert np.max(ex) < 3.0 and np.max(ey) < 0.6 * 3.0
+    text = (ROOT / "docs" / "claims.md").read_text()
+    assert f"{x:.2f} m" in text and f"{y:.2f} m" in text

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from autopilot.control.gains import _SECTIONS, Gains, load_gains
+from autopilot.control.gains import _SECTIONS, Gains, load_gains, theorem_conditions
 from autopilot.parameters import declared
 from sitl_common.config import ConfigError
 from tests.paths import MISSIONS, PAPER_GAINS
@@ -90,3 +91,34 @@ def test_gains_check_their_declarations_and_the_ntsm_pairs() -> None:
     with pytest.raises(ConfigError, match="need m < n < 2m, got m=3 n=7"):
         replace(Gains(), n=(5.0, 7.0, 5.0))
     assert replace(Gains(), m=(7.0, 3.0, 3.0), n=(9.0, 5.0, 5.0)).m[0] == 7.0
+
+
+# Section 4.1's disturbances: F_d = (-4, 2.4, -2.4)[1 + sin(0.3 pi t)] N, so |dF_d/dt| is at most
+# (4, 2.4, 2.4) 0.3 pi N/s; tau_d enters Eq. 4 as (-1, 1, -2)[1 + sin(0.2 pi t)] rad/s^2 (the
+# torques over J), at most (1, 1, 2) 0.2 pi rad/s^3 fast.
+SEC41_FORCE_RATE = tuple(a * 0.3 * math.pi for a in (4.0, 2.4, 2.4))
+SEC41_TORQUE_RATE = tuple(a * 0.2 * math.pi for a in (1.0, 1.0, 2.0))
+
+
+def test_the_paper_gains_meet_the_papers_conditions_for_its_disturbance() -> None:
+    gains = load_gains(PAPER_GAINS)
+    assert theorem_conditions(gains, 0.8, SEC41_FORCE_RATE, SEC41_TORQUE_RATE) == []
+
+
+def test_a_broken_condition_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A boundary layer breaks Theorem 2 as stated (a warning when the file loads); observer
+    gains below the disturbance's rate break Eq. 10 and Eq. 16."""
+    text = PAPER_GAINS.read_text().replace("phi = [0, 0, 0]", "phi = [0.05, 0, 0]")
+    path = tmp_path / "layer.toml"
+    path.write_text(text)
+    gains = load_gains(path)
+    err = capsys.readouterr().err
+    assert err.startswith(f"warning: {path}: Theorem 2") and "phi = [0.05, 0, 0] > 0" in err
+    load_gains(path)
+    assert capsys.readouterr().err == ""  # once per file
+    weak = replace(gains, l_po=(2.0, 20.0, 40.0), l_ao=(200.0, 0.5, 50.0))
+    broken = theorem_conditions(weak, 0.8, SEC41_FORCE_RATE, SEC41_TORQUE_RATE)
+    assert [b.split(" ", 2)[:2] for b in broken] == [["Theorem", "2"], ["Eq.", "10"],
+                                                     ["Eq.", "16"]]
+    assert "l_po = [2, 20, 40] below [4.71, 2.83, 2.83] m/s^3" in broken[1]
+    assert load_gains(PAPER_GAINS) == Gains() and capsys.readouterr().err == ""

@@ -50,3 +50,50 @@ def test_a_bad_loop_name_is_a_clean_error(tmp_path: Path, old: str, new: str) ->
     path.write_text(HEAD.replace(old, new, 1))
     with pytest.raises(ConfigError, match=str(path)):
         sweeps.load_sweep(path)
+
+
+FAMILIES = HEAD.replace('runs = 2\n', 'runs = 2\nfamily = "micrometre"\nresults = "out"\n') + """
+[perturb]
+initial_position_m = { uniform = [-1e-6, 1e-6] }
+
+[families.nanometre]
+initial_position_m = { uniform = [-6e-9, 6e-9] }
+
+[families.attitude]
+initial_euler_deg = { uniform = [-0.1, 0.1] }
+runs = 1
+"""
+
+
+def test_a_sweep_names_its_perturbation_families(tmp_path: Path) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(FAMILIES)
+    plan = sweeps.load_sweep(path)
+    assert plan.family == "micrometre" and list(plan.families) == ["nanometre", "attitude"]
+    nano = sweeps.with_family(plan, "nanometre")
+    assert (nano.family, nano.headline, nano.runs) == ("nanometre", "micrometre", 2)
+    assert nano.results == tmp_path / "out" / "nanometre"
+    assert sweeps.describe(nano.perturb) == "initial_position_m uniform [-6e-09, 6e-09]"
+    # the same seed and run: draws scaled by the family's range, the same variants paired
+    micro, = (j.draws for j in sweeps.jobs(plan) if j.key == "default#1")
+    nanos, = (j.draws for j in sweeps.jobs(nano) if j.key == "default#1")
+    assert micro["initial_position_m.x"] == pytest.approx(nanos["initial_position_m.x"] / 6e-3)
+    attitude = sweeps.with_family(plan, "attitude")
+    assert attitude.runs == 1 and set(sweeps.jobs(attitude)[0].draws) == {
+        "initial_euler_deg.roll", "initial_euler_deg.pitch", "initial_euler_deg.yaw"}
+    assert sweeps.with_family(plan, "micrometre") is plan
+    with pytest.raises(ConfigError, match="no perturbation family 'pico'.*micrometre, nanometre"):
+        sweeps.with_family(plan, "pico")
+
+
+@pytest.mark.parametrize(("old", "new", "match"), [
+    ('family = "micrometre"', 'family = "micro metre"', "family must be a name"),
+    ("[families.nanometre]", "[families.micrometre]", "other than"),
+    ("runs = 1\n", "runs = 0\n", r"\[families.attitude\] runs"),
+    ("[families.nanometre]\n", "[families.nanometre]\nwobble = 1\n", "wobble"),
+])
+def test_a_bad_family_is_a_clean_error(tmp_path: Path, old: str, new: str, match: str) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(FAMILIES.replace(old, new, 1))
+    with pytest.raises(ConfigError, match=match):
+        sweeps.load_sweep(path)
