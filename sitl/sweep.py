@@ -772,7 +772,9 @@ def family_shares(sweep: Sweep, summary: Mapping[str, Any]) -> dict[str, Any]:
         out[name] = {"perturb": describe(family.perturb), "runs": family.runs, "variants": {
             label: {key: {k: c[k] for k in ("fraction_met", "median", "p5", "p95")}
                     for key, c in v["claims"].items()}
-            for label, v in s["variants"].items()}}
+            for label, v in s["variants"].items()},
+            "comparisons": {key: {k: c[k] for k in ("fraction_met", "median", "p5", "p95")}
+                            for key, c in s["comparisons"].items()}}
     return out
 
 
@@ -800,6 +802,17 @@ def family_markdown(summary: Mapping[str, Any]) -> str:
             continue
         title = claim.title.replace("|", "\\|")
         lines.append(f"| {title} | {claim.bound_text} | " + " | ".join(cells) + " |")
+    for key, c in summary.get("comparisons", {}).items():
+        comparison = claims.COMPARISONS[c["claim"]]
+        shares = []
+        for n in names:
+            f = families[n].get("comparisons", {}).get(key)
+            shares.append("-" if f is None or f["fraction_met"] is None
+                          else f"{f['fraction_met']:.0%}")
+        cells = [" / ".join(shares) if label == c["subject"] else "-" for label in labels]
+        title = comparison.title.replace("|", "\\|")
+        lines.append(f"| {title} (vs {c['baseline']}) | {comparison.bound_text} | "
+                     + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -872,6 +885,10 @@ def _claim_axis(ax: Any, claim: claims.Claim, data: list[list[float]], never: li
                showfliers=False, widths=0.5)
     for i, d in zip(positions, data, strict=True):
         ax.plot(i + rng.uniform(-0.15, 0.15, len(d)), d, "o", ms=3, alpha=0.5)
+        if d and len(data) > 1:  # the spread in numbers, where a shared axis flattens it
+            ax.annotate(f"{float(np.median(d)):.4g}\n[{float(np.percentile(d, 5)):.4g}, "
+                        f"{float(np.percentile(d, 95)):.4g}]", (i, max(d)),
+                        textcoords="offset points", xytext=(0, 4), ha="center", fontsize=6)
     bound = claim.bound * claim.scale
     ax.axhline(bound, ls="--", color="k", lw=1, label="paper's bound")
     if any(never):

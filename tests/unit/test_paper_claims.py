@@ -1,6 +1,7 @@
 """The paper's claims (Section 4.2) tested on distributions, not on one draw: the committed
 results of ``missions/sweeps/paper_table.toml`` (50 runs per column, the initial position moved
-by up to 6 nm) and ``missions/sweeps/uncertain_dynamics.toml``. tests/sim/test_committed_sweeps.py
+by up to 1 um: the micrometre family; the nanometre and attitude families beside it) and
+``missions/sweeps/uncertain_dynamics.toml``. tests/sim/test_committed_sweeps.py
 holds those results equal to what the code flies; here they are judged, and docs/claims.md's table
 is held equal to what ``sitl sweep missions/sweeps/paper_table.toml --markdown`` prints."""
 
@@ -52,6 +53,18 @@ def test_the_claims_page_table_is_what_the_sweep_prints(table: dict[str, Any]) -
     assert BEGIN in text and END in text
     block = text.split(BEGIN, 1)[1].split(END, 1)[0].strip()
     assert block == sweeps.markdown(table)
+
+
+def test_the_claims_page_shows_every_familys_met_shares() -> None:
+    """docs/claims.md's families table is the headline summary's: the micrometre family's met
+    shares beside the nanometre and the initial-attitude families', each flown to the end."""
+    plan = sweeps.load_sweep(MISSIONS / "sweeps" / "paper_table.toml")
+    summary = sweeps.full_summary(plan, sweeps.committed_rows(plan))
+    assert list(summary["families"]) == ["micrometre", "nanometre", "attitude"]
+    text = (ROOT / "docs" / "claims.md").read_text()
+    begin, end = "<!-- families-table: begin -->", "<!-- families-table: end -->"
+    block = text.split(begin, 1)[1].split(end, 1)[0].strip()
+    assert block == sweeps.family_markdown(summary)
 
 
 def test_every_run_flew(table: dict[str, Any]) -> None:
