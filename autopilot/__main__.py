@@ -15,6 +15,7 @@ from pathlib import Path
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.build import load_setup
+from autopilot.control.gains import warn_theorem_conditions
 from autopilot.control.registry import ControllerKind
 from autopilot.estimation.registry import DESCRIPTIONS, reads_truth
 from autopilot.gcs.link import LinkSettings
@@ -175,6 +176,7 @@ def check_inputs(args: argparse.Namespace) -> AutopilotInputs:
             args.signing_key and not args.no_gcs) else None
     except SigningKeyError as exc:
         raise ConfigError(str(exc)) from exc
+    warn_theorem_conditions(setup.gains_file, setup.gains)  # every input checked: fly, warned
     return AutopilotInputs(scenario, setup, config, mission, gcs, api,
                            _link_settings(args, (gcs, api)), signing,
                            mission_file=args.mission, params=args.params, no_gcs=args.no_gcs,

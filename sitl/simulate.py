@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from autopilot.build import AutopilotSetup, build_stack, load_setup
+from autopilot.control.gains import warn_theorem_conditions
 from autopilot.flight_stack import FlightStack
 from mavlink_link.codec import as_received, command_as_received
 from plant.build import build_plant, sensor_every
@@ -67,6 +68,7 @@ def fly_in_process(scenario: Path | Scenario, out_dir: Path | None,
                         send_truth=send_truth)
     setup = load_setup(sc, controller=controller, gains=gains, estimator=estimator,
                        sensors=sensors)
+    warn_theorem_conditions(setup.gains_file, setup.gains)
     stack = build_stack(adjust(setup) if adjust else setup)
     every = sensor_every(sc, plant)
     if out_dir is None:

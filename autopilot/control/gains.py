@@ -13,8 +13,9 @@ one holds the HSMO family, as before families existed:
 Each gain is declared once on its field (:func:`autopilot.parameters.param`): its MAVLink names,
 range and description serve the gain-file loader, ``__post_init__`` and the parameter table.
 :func:`load_gains` returns the dataclass of the file's family; every gain must be in the file.
-An HSMO file whose gains break a stability condition the paper states (Theorem 2, Eq. 10,
-Eq. 16: :func:`theorem_conditions`) loads with a warning on stderr naming the condition.
+HSMO gains that break a stability condition the paper states (Theorem 2, Eq. 10, Eq. 16:
+:func:`theorem_conditions`) fly with a warning on stderr naming the condition
+(:func:`warn_theorem_conditions`, when a flight's inputs are loaded and checked).
 """
 
 from __future__ import annotations
@@ -203,14 +204,18 @@ def _triple(values: tuple[float, ...]) -> str:
 _WARNED: set[tuple[str, str]] = set()
 
 
-def warn_theorem_conditions(path: Path, gains: Gains) -> list[str]:
-    """Say on stderr, once per file and process, each stability condition of the paper the
-    file's gains break (:func:`theorem_conditions`); returns them."""
+def warn_theorem_conditions(path: Path | None, gains: object) -> list[str]:
+    """Say on stderr, once per file and process, each stability condition of the paper that
+    HSMO gains break (:func:`theorem_conditions`; other families: none); returns them. The
+    autopilot and the in-process flight call it once their inputs are all checked, so a bad
+    input stays a one-line error."""
+    if not isinstance(gains, Gains):
+        return []
     broken = theorem_conditions(gains)
     for condition in broken:
         if (str(path), condition) not in _WARNED:
             _WARNED.add((str(path), condition))
-            print(f"warning: {path}: {condition}", file=sys.stderr)
+            print(f"warning: {path or gains.name}: {condition}", file=sys.stderr)
     return broken
 
 
@@ -428,6 +433,4 @@ def load_gains(path: str | Path) -> Any:
         return _load_declared(PidGains, path, data)
     if isinstance(family, type):
         return _load_declared(family, path, data)
-    gains = _load_hsmo(path, data)
-    warn_theorem_conditions(path, gains)
-    return gains
+    return _load_hsmo(path, data)

@@ -65,3 +65,13 @@ def test_its_estimates_converge_within_3s_and_its_lift_is_smooth(flown: Timeseri
         assert converged is not None and converged < 3.0, (axis, converged)
     assert smoothness(t, flown["U_L"], 3.0)["max_rate"] < LIFT_MAX_RATE_N_S
     assert variation_per_swing(t, flown["U_L"], 3.0) < SMOOTH_VARIATION_PER_S
+
+
+def test_a_flight_with_a_boundary_layer_warns_of_theorem_2(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The paper's stability conditions on the gains (autopilot.control.gains.
+    theorem_conditions) are said when a flight starts: beyond_paper.toml's boundary layer."""
+    beyond = MISSIONS / "gains" / "beyond_paper.toml"
+    fly_in_process(MISSIONS / "scenarios" / "zhao2020_sec4.toml", None, "composite", beyond,
+                   duration=0.01)
+    assert f"warning: {beyond}: Theorem 2" in capsys.readouterr().err

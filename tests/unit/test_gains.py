@@ -8,7 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.control.gains import _SECTIONS, Gains, load_gains, theorem_conditions
+from autopilot.control.gains import (
+    _SECTIONS,
+    Gains,
+    load_gains,
+    theorem_conditions,
+    warn_theorem_conditions,
+)
 from autopilot.parameters import declared
 from sitl_common.config import ConfigError
 from tests.paths import MISSIONS, PAPER_GAINS
@@ -106,19 +112,23 @@ def test_the_paper_gains_meet_the_papers_conditions_for_its_disturbance() -> Non
 
 
 def test_a_broken_condition_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """A boundary layer breaks Theorem 2 as stated (a warning when the file loads); observer
-    gains below the disturbance's rate break Eq. 10 and Eq. 16."""
-    text = PAPER_GAINS.read_text().replace("phi = [0, 0, 0]", "phi = [0.05, 0, 0]")
+    """A boundary layer breaks Theorem 2 as stated (a warning naming it, once per file, when a
+    flight's inputs are checked); observer gains below the disturbance's rate break Eq. 10 and
+    Eq. 16."""
     path = tmp_path / "layer.toml"
-    path.write_text(text)
+    path.write_text(PAPER_GAINS.read_text().replace("phi = [0, 0, 0]", "phi = [0.05, 0, 0]"))
     gains = load_gains(path)
+    assert capsys.readouterr().err == ""  # loading alone says nothing: an error stays one line
+    assert warn_theorem_conditions(path, gains) == theorem_conditions(gains)
     err = capsys.readouterr().err
     assert err.startswith(f"warning: {path}: Theorem 2") and "phi = [0.05, 0, 0] > 0" in err
-    load_gains(path)
+    warn_theorem_conditions(path, gains)
     assert capsys.readouterr().err == ""  # once per file
     weak = replace(gains, l_po=(2.0, 20.0, 40.0), l_ao=(200.0, 0.5, 50.0))
     broken = theorem_conditions(weak, 0.8, SEC41_FORCE_RATE, SEC41_TORQUE_RATE)
     assert [b.split(" ", 2)[:2] for b in broken] == [["Theorem", "2"], ["Eq.", "10"],
                                                      ["Eq.", "16"]]
     assert "l_po = [2, 20, 40] below [4.71, 2.83, 2.83] m/s^3" in broken[1]
-    assert load_gains(PAPER_GAINS) == Gains() and capsys.readouterr().err == ""
+    assert warn_theorem_conditions(PAPER_GAINS, load_gains(PAPER_GAINS)) == []
+    assert capsys.readouterr().err == ""
+
