@@ -23,6 +23,7 @@ A sweep file (TOML; paths relative to the file)::
     results = "results/chaos"   # optional: the sweep's folder (default runs/sweeps/<name>;
                                 # a shipped sweep of an installed package: the default)
     plot_against = ["model.mass"]  # optional: scatter plots of each claim against a draw
+    family = "micrometre"     # optional: the name of [perturb]'s perturbation family
 
     [[variant]]               # what is compared; each is flown `runs` times
     label = "paper gains"
@@ -52,6 +53,15 @@ A sweep file (TOML; paths relative to the file)::
     parameters = { NTSM_K_Y = { uniform = [1.0, 10.0] } }  # single gains, by MAVLink name
     seed = true               # a seed of its own per run (sensor noise and turbulence)
 
+    [families.nanometre]      # optional: other perturbation families (as [perturb]), each the
+    initial_position_m = { uniform = [-6e-9, 6e-9] }  # same variants flown with its draws:
+                              # sitl sweep FILE --family nanometre, into <results>/nanometre/
+    runs = 20                 # optional: the family's own draws per variant (the first 20)
+
+A verdict can depend on the perturbation (a nanometre offset parts a chaotic loop into a few
+discrete outcomes, a micrometre one spreads it out), so a sweep can name several families; the
+summary of [perturb]'s family shows every flown family's met shares beside its own.
+
 Results: ``results.jsonl`` (one line per finished run, appended as it finishes, so a killed
 sweep loses no finished run and resumes where it stopped), ``results.csv`` (the tidy table: one
 row per run, its draws and its metrics), ``summary.md`` / ``summary.json`` (the distributions
@@ -60,6 +70,7 @@ and the claims) and a box-and-strip plot per claim.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -158,6 +169,9 @@ class Sweep:
     # an installed package's shipped sweep: its committed results (read-only), the start of a
     # new sweep folder (start_from_committed); None in a checkout, where they are ``results``
     committed: Path | None = None
+    family: str = "perturb"  # the name of ``perturb``'s perturbation family
+    families: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # the others
+    headline: str | None = None  # a family's flight of a sweep: the headline family's name
 
 
 def _distribution(value: object, where: str) -> Distribution:
@@ -274,9 +288,9 @@ def load_sweep(path: str | Path) -> Sweep:
     labels = [v.label for v in variants]
     if len(set(labels)) != len(labels):
         raise ConfigError(f"{path}: variant labels must be unique, got {labels}")
-    check_keys(data, {"sweep", "variant", "perturb", "comparison"}, str(path))
+    check_keys(data, {"sweep", "variant", "perturb", "comparison", "families"}, str(path))
     check_keys(head, {"name", "scenario", "runs", "seed", "duration_s", "results",
-                      "plot_against", "estimator", "sensors"}, where)
+                      "plot_against", "estimator", "sensors", "family"}, where)
     defaults = {key: head[key] for key in ("estimator", "sensors") if key in head}
     for key, value in defaults.items():
         if not isinstance(value, str) or not value:
@@ -293,12 +307,70 @@ def load_sweep(path: str | Path) -> Sweep:
     if not isinstance(against, list) or not all(isinstance(a, str) for a in against):
         raise ConfigError(f"{where} plot_against must be a list of draw names")
     perturb = _perturbations(read_table(data, "perturb", str(path)), f"{path}: [perturb]")
+    family, families = _families(head, data, str(path))
     folder, committed = _results_folder(path, results)
     return Sweep(path, str(head.get("name", path.stem)),
                  _path(head.get("scenario"), base, f"{where} scenario"), runs, seed,
                  None if duration is None else float(duration), variants, perturb,
                  _comparisons(data.get("comparison"), labels, str(path)),
-                 folder, tuple(against), committed)
+                 folder, tuple(against), committed, family, families)
+
+
+def _families(head: Mapping[str, Any], data: Mapping[str, Any], where: str
+              ) -> tuple[str, dict[str, dict[str, Any]]]:
+    """[sweep] family (the name of [perturb]'s family) and the [families.NAME] tables."""
+    family = head.get("family", "perturb")
+    if not isinstance(family, str) or not family.isidentifier():
+        raise ConfigError(f"{where}: [sweep] family must be a name (letters, digits, _), "
+                          f"got {family!r}")
+    tables = read_table(data, "families", where)
+    families = {}
+    for name, table in tables.items():
+        w = f"{where}: [families.{name}]"
+        if not name.isidentifier() or name == family:
+            raise ConfigError(f"{w}: a family needs a name (letters, digits, _) other than "
+                              f"[sweep] family {family!r}")
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"{w} must be a table")
+        runs = table.get("runs")
+        if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int)
+                                 or not 1 <= runs <= MAX_RUNS):
+            raise ConfigError(f"{w} runs must be an integer in [1, {MAX_RUNS}], got {runs!r}")
+        families[name] = _perturbations({k: v for k, v in table.items() if k != "runs"}, w)
+        if runs is not None:
+            families[name]["runs"] = runs
+    return family, families
+
+
+def with_family(sweep: Sweep, name: str) -> Sweep:
+    """``sweep`` flown under its perturbation family ``name``: the same variants and seed with
+    that family's draws, its results in ``<results>/<name>/``. Raises ConfigError naming the
+    families it has."""
+    if name == sweep.family:
+        return sweep
+    if name not in sweep.families:
+        known = ", ".join([sweep.family, *sweep.families])
+        raise ConfigError(f"{sweep.path}: no perturbation family {name!r} (it has: {known})")
+
+    def sub(folder: Path | None) -> Path | None:
+        return None if folder is None else folder / name
+
+    perturb = dict(sweep.families[name])
+    runs = perturb.pop("runs", sweep.runs)
+    return replace(sweep, perturb=perturb, runs=runs, family=name, families={},
+                   headline=sweep.family, results=sub(sweep.results),
+                   committed=sub(sweep.committed))
+
+
+def describe(perturb: Mapping[str, Any]) -> str:
+    """A family's draws in words, e.g. ``initial_position_m uniform [-1e-06, 1e-06]``."""
+    def one(name: str, spec: object) -> str:
+        if isinstance(spec, Distribution):
+            return f"{name} {spec.kind} [{', '.join(f'{a:g}' for a in spec.args)}]"
+        if isinstance(spec, Mapping):
+            return ", ".join(one(f"{name}.{k}", v) for k, v in spec.items())
+        return f"{name} {spec}"
+    return "; ".join(one(k, v) for k, v in perturb.items()) or "none"
 
 
 def _results_folder(path: Path, results: str | None) -> tuple[Path | None, Path | None]:
@@ -610,7 +682,7 @@ def summarize(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, Any]:
         pairs = [(by_key[(spec.subject, n)]["metrics"], by_key[(spec.baseline, n)]["metrics"])
                  for n in range(sweep.runs)
                  if (spec.subject, n) in by_key and (spec.baseline, n) in by_key]
-        out["comparisons"][f"{spec.claim}: {spec.subject}"] = _judged(
+        out["comparisons"][f"{spec.claim}: {spec.subject} vs {spec.baseline}"] = _judged(
             [comparison.value(a, b) for a, b in pairs],
             [comparison.met(a, b) for a, b in pairs]) | {"claim": spec.claim,
                                                           "subject": spec.subject,
@@ -650,25 +722,113 @@ def markdown(summary: Mapping[str, Any]) -> str:
         comparison = claims.COMPARISONS[c["claim"]]
         cells = [_cell(c, comparison.scale) if label == c["subject"] else "-"
                  for label in labels]
-        lines.append(f"| {comparison.title} (vs {c['baseline']}) | {comparison.bound_text} | "
+        title = comparison.title.replace("|", "\\|")
+        lines.append(f"| {title} (vs {c['baseline']}) | {comparison.bound_text} | "
+                     + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def csv_text(rows: Iterable[Mapping[str, Any]]) -> str:
+    """results.csv's text: the tidy table of ``rows``, floats as repr (exact)."""
+    columns, table = tidy(rows)
+    lines = [",".join(columns)]
+    lines += [",".join("" if v is None else (f"{v!r}" if isinstance(v, float)
+                                             else str(v).replace(",", ";")) for v in r)
+              for r in table]
+    return "\n".join(lines) + "\n"
+
+
+def sha256(text: str) -> str:
+    """The content hash summary.json carries of results.csv (hex SHA-256 of its UTF-8 bytes)."""
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def full_summary(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """summary.json: :func:`summarize`, the perturbation family, the content hash of
+    results.csv (so an edited row shows: ``tests/unit/test_committed_summaries.py``) and, for
+    the headline family, every flown family's met shares beside its own."""
+    summary = summarize(sweep, rows)
+    summary["family"] = {"name": sweep.family, "perturb": describe(sweep.perturb)}
+    summary["results_csv_sha256"] = sha256(csv_text(rows))
+    if sweep.headline is None and sweep.families:
+        summary["families"] = family_shares(sweep, summary)
+    return summary
+
+
+def family_shares(sweep: Sweep, summary: Mapping[str, Any]) -> dict[str, Any]:
+    """Per family (the headline's first, then each flown one in file order): its draws and,
+    per variant and claim, the met share and the median [p5, p95]. A family not flown to the
+    end is left out (``sitl sweep FILE --family NAME`` flies it)."""
+    out: dict[str, Any] = {}
+    for name in (sweep.family, *sweep.families):
+        family = with_family(sweep, name)
+        if name == sweep.family:
+            s: Mapping[str, Any] = summary
+        else:
+            try:
+                s = summarize(family, committed_rows(family))
+            except ConfigError:
+                continue
+        out[name] = {"perturb": describe(family.perturb), "runs": family.runs, "variants": {
+            label: {key: {k: c[k] for k in ("fraction_met", "median", "p5", "p95")}
+                    for key, c in v["claims"].items()}
+            for label, v in s["variants"].items()},
+            "comparisons": {key: {k: c[k] for k in ("fraction_met", "median", "p5", "p95")}
+                            for key, c in s["comparisons"].items()}}
+    return out
+
+
+def family_markdown(summary: Mapping[str, Any]) -> str:
+    """The met shares under each perturbation family side by side: one row per claim, one
+    column per variant, each cell the families' shares in the order of the header."""
+    families = summary.get("families") or {}
+    if not families:
+        return ""
+    names = list(families)
+    labels = list(summary["variants"])
+    lines = [f"Met shares, {' / '.join(names)}: "
+             + "; ".join(f"{n} ({f['runs']} runs): {f['perturb']}"
+                         for n, f in families.items()), "",
+             "| claim | bound | " + " | ".join(labels) + " |",
+             "|---|---|" + "---|" * len(labels)]
+
+    def share(name: str, label: str, key: str) -> str:
+        c = families[name]["variants"].get(label, {}).get(key)
+        return "-" if c is None or c["fraction_met"] is None else f"{c['fraction_met']:.0%}"
+
+    for claim in claims.CLAIMS:
+        cells = [" / ".join(share(n, label, claim.key) for n in names) for label in labels]
+        if all(set(c.split(" / ")) == {"-"} for c in cells):
+            continue
+        title = claim.title.replace("|", "\\|")
+        lines.append(f"| {title} | {claim.bound_text} | " + " | ".join(cells) + " |")
+    for key, c in summary.get("comparisons", {}).items():
+        comparison = claims.COMPARISONS[c["claim"]]
+        shares = []
+        for n in names:
+            f = families[n].get("comparisons", {}).get(key)
+            shares.append("-" if f is None or f["fraction_met"] is None
+                          else f"{f['fraction_met']:.0%}")
+        cells = [" / ".join(shares) if label == c["subject"] else "-" for label in labels]
+        title = comparison.title.replace("|", "\\|")
+        lines.append(f"| {title} (vs {c['baseline']}) | {comparison.bound_text} | "
                      + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def write_outputs(sweep: Sweep, out_dir: Path, rows: list[dict[str, Any]],
                   plots: bool = True) -> dict[str, Any]:
-    """results.csv, summary.json, summary.md and the plots."""
-    columns, table = tidy(rows)
-    with (out_dir / "results.csv").open("w") as f:
-        f.write(",".join(columns) + "\n")
-        for r in table:
-            f.write(",".join("" if v is None else (f"{v!r}" if isinstance(v, float)
-                                                   else str(v).replace(",", ";"))
-                             for v in r) + "\n")
-    summary = summarize(sweep, rows)
+    """results.csv, summary.json (with results.csv's hash), summary.md and the plots (a
+    family's flight other than the headline's draws no plots: its shares are in the
+    headline's summary)."""
+    text = csv_text(rows)
+    (out_dir / "results.csv").write_text(text)
+    summary = full_summary(sweep, rows)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    (out_dir / "summary.md").write_text(markdown(summary) + "\n")
-    if plots:
+    shares = family_markdown(summary)
+    (out_dir / "summary.md").write_text(markdown(summary) + "\n"
+                                        + (f"\n{shares}\n" if shares else ""))
+    if plots and sweep.headline is None:
         plot_claims(sweep, rows, out_dir)
         for draw_name in sweep.plot_against:
             plot_against(sweep, rows, out_dir, draw_name)
@@ -676,8 +836,11 @@ def write_outputs(sweep: Sweep, out_dir: Path, rows: list[dict[str, Any]],
 
 
 def plot_claims(sweep: Sweep, rows: list[dict[str, Any]], out_dir: Path) -> list[Path]:
-    """A box-and-strip plot per claim: each variant's runs as dots over its box, the bound as
-    a dashed line."""
+    """A box-and-strip plot per claim: each variant's runs as dots over its box (the median
+    its line), the bound as a dashed line, and the runs whose figure never came (a settling
+    time that never comes) as red crosses on a band labelled "never". Variants decades apart
+    (the baseline's metres, the millimetre bound) get a panel each on a linear axis, so every
+    spread shows, instead of one log axis that flattens them."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -686,33 +849,102 @@ def plot_claims(sweep: Sweep, rows: list[dict[str, Any]], out_dir: Path) -> list
     paths = []
     for claim in claims.CLAIMS:
         variants = [v for v in sweep.variants if claim.applies(v.controller)]
-        data = [[x * claim.scale for r in rows if r["variant"] == v.label and not r.get("error")
-                 if (x := claim.value(r["metrics"])) is not None and math.isfinite(x)]
+        mine = [[r for r in rows if r["variant"] == v.label and not r.get("error")]
                 for v in variants]
-        if not any(data):
+        data = [[x * claim.scale for r in runs
+                 if (x := claim.value(r["metrics"])) is not None and math.isfinite(x)]
+                for runs in mine]
+        never = [sum(1 for r in runs if claim.value(r["metrics"]) is None)
+                 if claim.never_means_missed else 0 for runs in mine]
+        if not any(data) and not any(never):
             continue
-        fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(variants), 5.0))
-        ax.boxplot([d if d else [math.nan] for d in data], showfliers=False)
-        rng = np.random.default_rng(0)
-        for i, d in enumerate(data, start=1):
-            ax.plot(i + rng.uniform(-0.15, 0.15, len(d)), d, "o", ms=3, alpha=0.5)
-        ax.axhline(claim.bound * claim.scale, ls="--", color="k", lw=1, label="paper's bound")
         positive = [x for d in data for x in d if x > 0]
-        if positive and len(positive) == sum(map(len, data)) and max(positive) > 100 * min(
-                positive + [claim.bound * claim.scale]):
-            ax.set_yscale("log")  # variants decades apart (the baseline's metres, the mm bound)
-        ax.set_xticks(range(1, len(variants) + 1), [v.label for v in variants], fontsize=8,
-                      rotation=15)
-        ax.set_ylabel(f"{claim.title} [{claim.unit}]")
-        ax.set_title(f"{sweep.name}: {claim.title} ({sweep.runs} runs each)", fontsize=9)
-        ax.legend(fontsize=8)
-        ax.grid(True, alpha=0.3)
+        apart = bool(positive) and len(positive) == sum(map(len, data)) and max(positive) > (
+            100 * min(positive + [claim.bound * claim.scale]))
+        title = f"{sweep.name}: {claim.title} ({sweep.runs} runs each)"
+        if apart:
+            fig = _claim_panels(plt, claim, variants, data, never, title)
+        else:
+            fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(variants), 5.0))
+            _claim_axis(ax, claim, data, never, [v.label for v in variants])
+            ax.set_title(title, fontsize=9)
+            fig.tight_layout()
         path = out_dir / f"claim_{claim.key}.png"
-        fig.tight_layout()
         fig.savefig(path, dpi=110)
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def _claim_axis(ax: Any, claim: claims.Claim, data: list[list[float]], never: list[int],
+                labels: list[str]) -> None:
+    """Boxes, every run as a dot, the bound, and the runs that never reached the figure."""
+    rng = np.random.default_rng(0)
+    positions = range(1, len(data) + 1)
+    ax.boxplot([d if d else [math.nan] for d in data], positions=list(positions),
+               showfliers=False, widths=0.5)
+    for i, d in zip(positions, data, strict=True):
+        ax.plot(i + rng.uniform(-0.15, 0.15, len(d)), d, "o", ms=3, alpha=0.5)
+        if d and len(data) > 1:  # the spread in numbers, where a shared axis flattens it
+            ax.annotate(f"{float(np.median(d)):.4g}\n[{float(np.percentile(d, 5)):.4g}, "
+                        f"{float(np.percentile(d, 95)):.4g}]", (i, max(d)),
+                        textcoords="offset points", xytext=(0, 4), ha="center", fontsize=6)
+    bound = claim.bound * claim.scale
+    ax.axhline(bound, ls="--", color="k", lw=1, label="paper's bound")
+    if any(never):
+        finite = [x for d in data for x in d] + [bound]
+        lo, hi = min(finite + [0.0]), max(finite)
+        level = hi + 0.15 * (hi - lo or 1.0)
+        ax.axhspan(hi + 0.08 * (hi - lo or 1.0), level + 0.07 * (hi - lo or 1.0), color="r",
+                   alpha=0.08, label="never (no such time in the run)")
+        for i, n in zip(positions, never, strict=True):
+            if n:
+                ax.plot(i + rng.uniform(-0.15, 0.15, n), [level] * n, "x", color="r", ms=5)
+                ax.annotate(f"never: {n} of {n + len(data[i - 1])}", (i, level),
+                            textcoords="offset points", xytext=(0, 7), ha="center",
+                            fontsize=7, color="r")
+        ax.set_ylim(lo - 0.05 * (hi - lo or 1.0), level + 0.12 * (hi - lo or 1.0))
+        ticks = [t for t in ax.get_yticks()
+                 if lo - 0.05 * (hi - lo or 1.0) <= t < hi + 0.05 * (hi - lo or 1.0)]
+        ax.set_yticks([*ticks, level], [f"{t:g}" for t in ticks] + ["never"])
+    ax.set_xticks(list(positions), labels, fontsize=8, rotation=15)
+    ax.set_ylabel(f"{claim.title} [{claim.unit}]")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+
+
+def _claim_panels(plt: Any, claim: claims.Claim, variants: list[Variant],
+                  data: list[list[float]], never: list[int], title: str) -> Any:
+    """One panel per variant, each on its own linear axis with its median [5th, 95th] in its
+    title; the bound is drawn where it falls inside a panel's range, else named."""
+    cols = min(len(variants), 6)
+    rows_n = -(-len(variants) // cols)
+    fig, axes = plt.subplots(rows_n, cols, figsize=(max(2.6 * cols, 10.0), 3.6 * rows_n + 0.8),
+                             squeeze=False, layout="constrained")
+    bound = claim.bound * claim.scale
+    for ax, v, d, n in zip(axes.flat, variants, data, never, strict=False):
+        _claim_axis(ax, claim, [d], [n], [v.label])
+        ax.set_ylabel("")
+        ax.get_legend().remove()
+        lo, hi = (min(d), max(d)) if d else (bound, bound)
+        span = hi - lo or abs(hi) * 0.01 or 1.0
+        if not any([n]):
+            ax.set_ylim(lo - 0.3 * span, hi + 0.3 * span)
+        if d and not lo - 0.3 * span <= bound <= hi + 0.3 * span:
+            side = "below" if bound < lo else "above"
+            ax.text(0.5, 0.02, f"bound {claims.fmt(bound, 1.0)} {claim.unit}: {side}",
+                    transform=ax.transAxes, ha="center", fontsize=7)
+        med = f"{float(np.median(d)):.4g} [{float(np.percentile(d, 5)):.4g}, " \
+              f"{float(np.percentile(d, 95)):.4g}]" if d else "no value"
+        ax.set_title(f"{v.label}\n{med}", fontsize=7)
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4), useOffset=False)
+        ax.tick_params(axis="x", labelbottom=False)
+    for ax in list(axes.flat)[len(variants):]:
+        ax.set_visible(False)
+    fig.suptitle(f"{title}\n{claim.title} [{claim.unit}], each panel its own linear scale\n"
+                 f"(median [5th, 95th percentile]; dashed: the paper's bound "
+                 f"{claim.bound_text})", fontsize=9)
+    return fig
 
 
 def plot_against(sweep: Sweep, rows: list[dict[str, Any]], out_dir: Path,
