@@ -37,6 +37,14 @@ machine, and the Markdown tables of docs/speed.md::
 ``--load N`` runs everything beside N processes spinning in pure Python (``tests/load.py``):
 a loaded machine.
 ``--no-pin`` lets the scheduler place the floor's and the pair's processes.
+
+Two sections stand alone (``--only sweep,dask`` runs just them; ``--skip sweep,dask`` leaves
+them out): **sweep**, the CPU seconds of one sweep flight of the paper table
+(``sitl.sweep.fly_job``: flight, logs in memory, metrics, claims) against the bare in-process
+loop flying the same flight, and against the same flight with CSV logs written and read back;
+**dask**, ``--dask-runs`` runs of each paper-table variant on a local Dask cluster of 1 and 2
+worker processes (one thread each), the scaling efficiency T1 / (2 T2), and what a 64-core
+cluster would take for 10,000 runs at the measured cost (docs/speed.md).
 """
 
 from __future__ import annotations
@@ -53,7 +61,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime
 from pathlib import Path
 
@@ -397,7 +405,13 @@ def main(argv: list[str] | None = None) -> int:
                    help="a loaded machine: N busy processes spin throughout (default 0)")
     p.add_argument("--no-pin", action="store_true", help="run the floor's and the pair's "
                    "processes where the scheduler puts them (default: one per CPU)")
+    p.add_argument("--only", default="", help="comma-separated standalone sections to run "
+                   "alone: sweep, dask")
+    p.add_argument("--dask-runs", type=int, default=4, metavar="N",
+                   help="runs per paper-table variant in the dask section (default 4)")
     args = p.parse_args(argv)
+    if args.only:
+        return _standalone(set(args.only.split(",")), args)
     global PIN
     PIN = not args.no_pin
     if args.runs < 1 or not args.duration > 0 or not 0 <= args.load <= 64:
@@ -478,6 +492,7 @@ def _run(args: argparse.Namespace) -> int:
     print(f"\n{scenario.name}, {args.duration:g} s simulated per run, median of {args.runs}; "
           f"{machine()}.")
     in_process_section(scenario.path, args.runs, args.duration)
+    _standalone({"sweep", "dask"} - skip, args)
     return 0
 
 
@@ -554,6 +569,130 @@ def in_process_section(scenario: Path, runs: int, duration: float) -> None:
     print(f"first-ever compile (empty kernel cache): building plant, stack and loop takes "
           f"{fresh['built'] - fresh['imported']:.2f} s, process start to first step "
           f"{fresh['to_first_step']:.2f} s", flush=True)
+
+
+
+# --- standalone sections: a sweep's flight against the bare loop, and Dask's scaling --------
+
+PAPER_TABLE = ROOT / "missions" / "sweeps" / "paper_table.toml"
+
+
+def _standalone(sections: set[str], args: argparse.Namespace) -> int:
+    """The sections run by name (``--only``, or after the others)."""
+    unknown = sections - {"sweep", "dask"}
+    if unknown:
+        print(f"benchmark: unknown section(s) {', '.join(sorted(unknown))} (sweep, dask)",
+              file=sys.stderr)
+        return 2
+    if "sweep" in sections:
+        sweep_section(args.runs)
+    if "dask" in sections:
+        dask_section(args.dask_runs)
+    return 0
+
+
+def _cpu_seconds(run: Callable[[], object]) -> float:
+    started = time.process_time()
+    run()
+    return time.process_time() - started
+
+
+def sweep_section(runs: int) -> None:
+    """CPU seconds of one paper-table flight three ways, in this process, alternated, medians of
+    ``runs``: the bare in-process loop (``fly_in_process`` with no logs: building the plant and
+    the stack, flying), a sweep's flight (``fly_job``: the same, its logs kept in memory, the
+    metrics and the claims), and the same flight as sweeps flew it before (CSV logs written,
+    read back and joined, then the metrics). The target: a sweep's flight within 1.3x of the
+    bare loop."""
+    from sitl import sweep as sweeps
+    from sitl.report.metrics import compute_metrics
+    from sitl.report.timeseries import merge_logs
+    from sitl.simulate import fly_in_process
+
+    job = sweeps.jobs(sweeps.load_sweep(PAPER_TABLE))[0]
+    v = job.variant
+
+    def fly(out_dir: Path | None) -> None:
+        scenario = sweeps._perturbed_scenario(load_scenario(job.scenario), job)
+        fly_in_process(scenario, out_dir, v.controller, v.gains, job.duration,
+                       estimator=v.estimator, sensors=v.sensors, wind=v.wind,
+                       adjust=lambda s: sweeps._perturbed_setup(s, job))
+
+    def csv_flight() -> None:
+        with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
+            folder = Path(tmp)
+            fly(folder)
+            compute_metrics(merge_logs(folder / "plant.csv", folder / "autopilot.csv",
+                                       folder / "timeseries.csv"))
+
+    ways: dict[str, Callable[[], object]] = {
+        "bare in-process loop (no logs)": lambda: fly(None),
+        "sweep flight (sitl.sweep.fly_job: logs in memory, metrics, claims)":
+            lambda: sweeps.fly_job(job),
+        "the same flight with CSV logs written and read back for the metrics": csv_flight,
+    }
+    sweeps.fly_job(job)  # the kernels loaded, the files read once
+    cpu: dict[str, list[float]] = {title: [] for title in ways}
+    for _ in range(runs):
+        for title, run in ways.items():
+            cpu[title].append(_cpu_seconds(run))
+    bare = _median(cpu[next(iter(ways))])
+    print(f"\nsweep flight: {job.key} of {PAPER_TABLE.name} ({v.controller}, 30 s at 1 kHz), "
+          f"CPU seconds in this process, median of {runs}, alternated\nmachine: {machine()}")
+    print("| flight | CPU s (median) | range | of the bare loop |\n|---|---:|---:|---:|")
+    for title, values in cpu.items():
+        print(f"| {title} | {_median(values):.3f} | {min(values):.3f}-{max(values):.3f} | "
+              f"{_median(values) / bare:.2f}x |", flush=True)
+
+
+def _warm_worker() -> None:
+    """A worker's start-up before the clock runs: imports and the kernels loaded."""
+    from sitl import sweep as sweeps
+
+    job = sweeps.jobs(sweeps.load_sweep(PAPER_TABLE))[0]
+    sweeps.fly_job(replace(job, duration=0.1))
+
+
+def dask_section(runs_per_variant: int) -> None:
+    """The paper table's variants, ``runs_per_variant`` runs each, through ``sitl sweep
+    --cluster``'s path (``sitl.sweep._execute`` given a scheduler's address) on a local Dask
+    cluster of 1 and then 2 worker processes of one thread each, the workers warmed up first
+    (start-up is not the table's); wall seconds, the rows of both equal, the scaling
+    efficiency T1 / (2 T2), and 10,000 runs on 64 cores at the 1-worker cost per flight and
+    that efficiency."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    from sitl import sweep as sweeps
+
+    plan = replace(sweeps.load_sweep(PAPER_TABLE), runs=runs_per_variant)
+    todo = sweeps.jobs(plan)
+    wall: dict[int, float] = {}
+    rows: dict[int, dict[str, object]] = {}
+    load = os.getloadavg()[0]
+    for workers in (1, 2):
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                          dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
+                Client(cluster) as client:
+            client.run(_warm_worker)
+            started = time.perf_counter()
+            done = list(sweeps._execute(todo, workers, cluster.scheduler_address))
+            wall[workers] = time.perf_counter() - started
+        rows[workers] = {r["key"]: {k: r[k] for k in ("metrics", "claims", "error")}
+                         for r in done}
+    per_flight = wall[1] / len(todo)
+    efficiency = wall[1] / (2 * wall[2])
+    print(f"\ndask: {len(todo)} flights ({len(plan.variants)} paper-table variants x "
+          f"{runs_per_variant} runs) on a LocalCluster, processes of 1 thread, workers warmed "
+          f"up; load average {load:.2f} before\nmachine: {machine()}")
+    print("| workers | wall s | flights/s |\n|---:|---:|---:|")
+    for workers, seconds in wall.items():
+        print(f"| {workers} | {seconds:.1f} | {len(todo) / seconds:.2f} |")
+    print(f"scaling efficiency T1 / (2 T2) = {efficiency:.2f}; the rows of 1 and 2 workers "
+          f"{'equal' if rows[1] == rows[2] else 'DIFFER'}; {per_flight:.2f} s a flight on one "
+          f"worker: 10,000 runs on 64 workers at this efficiency about "
+          f"{10_000 * per_flight / (64 * efficiency) / 60:.1f} min", flush=True)
 
 
 if __name__ == "__main__":

@@ -611,7 +611,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         kept = out / time.strftime("results-%Y%m%d-%H%M%S.jsonl")
         (out / "results.jsonl").rename(kept)
         print(f"sweep: earlier results kept as {kept}", file=sys.stderr)
-    rows = sweeps.run_sweep(plan, out, args.workers, args.cluster, plots=not args.markdown)
+    rows = sweeps.run_sweep(plan, out, args.workers, args.cluster, plots=not args.markdown,
+                            keep_logs=args.keep_logs)
     table = sweeps.markdown(sweeps.summarize(plan, rows))
     failed = sum(1 for r in rows if r.get("error"))
     if args.markdown:
@@ -620,6 +621,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(table)
         print(f"\nsweep folder: {out} ({len(rows)} runs, {failed} failed)")
     return 1 if failed else 0
+
+
+def _keep_logs_choices() -> tuple[str, ...]:
+    """``sitl sweep --keep-logs``'s choices (sitl.sweep.KEEP_LOGS, imported when asked)."""
+    from sitl.sweep import KEEP_LOGS
+
+    return KEEP_LOGS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -717,6 +725,11 @@ def build_parser() -> argparse.ArgumentParser:
                     "results.jsonl is kept beside as results-<time>.jsonl, not deleted")
     sw.add_argument("--markdown", action="store_true", help="print only the claims table "
                     "(Markdown; docs/claims.md's table is this) and draw no plots")
+    sw.add_argument("--keep-logs", nargs="?", const="all", choices=_keep_logs_choices(),
+                    help="write the runs' logs to <sweep folder>/logs/<variant>-<run>/ "
+                    "(plant.npz, autopilot.npz: a numpy array per column): every run's "
+                    "(all, the default), or only those with an error or a claim missed "
+                    "(failed); without it a run's logs stay in memory")
     sw.set_defaults(func=cmd_sweep)
     rep = sub.add_parser("report", help="recompute metrics and plots of a run folder")
     rep.add_argument("run_dir", type=Path)

@@ -60,14 +60,16 @@ and the claims) and a box-and-strip plot per claim.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
+import re
 import sys
-import tempfile
 import time
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -79,9 +81,9 @@ from autopilot.control.registry import parse_controller
 from autopilot.estimation.registry import check_estimator
 from autopilot.parameters import with_parameter
 from sitl import claims
-from sitl.report.metrics import compute_metrics, jsonable
-from sitl.report.timeseries import merge_logs
-from sitl.simulate import fly_in_process
+from sitl.report.metrics import METRIC_COLUMNS, compute_metrics, jsonable
+from sitl.report.timeseries import join_logs
+from sitl.simulate import FlightLogs, fly_in_memory
 from sitl_common.config import (
     ConfigError,
     check_keys,
@@ -430,30 +432,80 @@ def _perturbed_setup(setup: AutopilotSetup, job: Job) -> AutopilotSetup:
     return replace(setup, model=model, gains=gains)
 
 
-def fly_job(job: Job) -> dict[str, Any]:
-    """Fly one job in this process and return its result row (an error is a row too)."""
+KEEP_LOGS = ("all", "failed")  # sitl sweep --keep-logs: every run's logs, or a failed run's
+
+
+@dataclass(frozen=True)
+class KeepLogs:
+    """Which runs' logs a sweep writes (``which``: one of KEEP_LOGS; "failed": the runs with an
+    error or a claim missed) and where: ``folder/<variant>-<run>/{plant,autopilot}.npz``."""
+
+    folder: Path
+    which: str = "all"
+
+
+def fly_job(job: Job, keep_logs: KeepLogs | None = None) -> dict[str, Any]:
+    """Fly one job in this process and return its result row (an error is a row too).
+
+    The flight keeps its logs in memory (:func:`sitl.simulate.fly_in_memory`: only the columns
+    the metrics read, unless logs are to be kept) and its metrics are computed from them by
+    the functions ``sitl run`` computes them with from the CSVs, to the same floats; nothing
+    is written unless ``keep_logs`` asks (:func:`write_logs`)."""
     started = time.monotonic()
     row: dict[str, Any] = {"key": job.key, "variant": job.variant.label, "run": job.run,
                            "controller": job.variant.controller, "draws": dict(job.draws)}
+    logs: FlightLogs | None = None
     try:
-        scenario = _perturbed_scenario(load_scenario(job.scenario), job)
-        with tempfile.TemporaryDirectory(prefix="sweep-") as tmp:
-            folder = Path(tmp)
-            v = job.variant
-            seed = int(job.draws["seed"]) if "seed" in job.draws else None
-            fly_in_process(scenario, folder, v.controller, v.gains, job.duration,
-                           estimator=v.estimator, sensors=v.sensors, wind=v.wind, seed=seed,
-                           adjust=lambda s: _perturbed_setup(s, job))
-            ts = merge_logs(folder / "plant.csv", folder / "autopilot.csv",
-                            folder / "timeseries.csv")
-            metrics = compute_metrics(ts)
+        scenario = _perturbed_scenario(_scenario(job.scenario), job)
+        v = job.variant
+        seed = int(job.draws["seed"]) if "seed" in job.draws else None
+        logs = fly_in_memory(scenario, v.controller, v.gains, job.duration,
+                             estimator=v.estimator, sensors=v.sensors, wind=v.wind, seed=seed,
+                             adjust=lambda s: _perturbed_setup(s, job),
+                             keep=None if keep_logs else METRIC_COLUMNS)
+        metrics = compute_metrics(join_logs(logs.plant, logs.autopilot))
         row["metrics"] = jsonable(metrics)  # the report's JSON form
         row["claims"] = claims.evaluate(row["metrics"], job.variant.controller)
         row["error"] = None
     except (ConfigError, RuntimeError, ValueError, ArithmeticError) as exc:
         row["metrics"], row["claims"], row["error"] = {}, {}, f"{type(exc).__name__}: {exc}"
+    if keep_logs is not None and logs is not None and (
+            keep_logs.which == "all" or row["error"] or False in row["claims"].values()):
+        write_logs(logs, keep_logs.folder / run_folder(job))
     row["wall_s"] = round(time.monotonic() - started, 3)
     return row
+
+
+_SCENARIOS: dict[tuple[Path, int, int], Scenario] = {}  # this process's, by file and version
+
+
+def _scenario(path: Path) -> Scenario:
+    """The scenario file loaded once per process (a sweep flies one scenario many times), and
+    again if it changes (size and modification time)."""
+    stat = path.stat()
+    key = (path, stat.st_mtime_ns, stat.st_size)
+    if key not in _SCENARIOS:
+        _SCENARIOS[key] = load_scenario(path)
+    return _SCENARIOS[key]
+
+
+def run_folder(job: Job) -> str:
+    """A run's log folder name: its variant's label made a file name, a hash of the label (two
+    labels alike but for punctuation stay apart) and the run number."""
+    slug = re.sub(r"[^A-Za-z0-9._-]+", "_", job.variant.label).strip("_") or "variant"
+    digest = hashlib.sha256(job.variant.label.encode()).hexdigest()[:6]
+    return f"{slug}-{digest}-{job.run}"
+
+
+def write_logs(logs: FlightLogs, folder: Path) -> None:
+    """A flight's logs as ``plant.npz`` and ``autopilot.npz`` (one array per column, the
+    values the CSVs would hold; :func:`sitl.report.timeseries.load_log` reads either form)
+    and its outcome as ``outcome.json``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    save: Any = np.savez  # its keywords are the arrays' names (numpy types them as its options)
+    for name, columns in (("plant", logs.plant), ("autopilot", logs.autopilot)):
+        save(folder / f"{name}.npz", **columns)
+    (folder / "outcome.json").write_text(json.dumps(jsonable(logs.outcome)) + "\n")
 
 
 # --------------------------------------------------------------------------- running a sweep
@@ -489,32 +541,34 @@ def committed_rows(sweep: Sweep, out_dir: Path | None = None) -> list[dict[str, 
     return [done[j.key] for j in jobs(sweep)]
 
 
-def _execute(todo: list[Job], workers: int, cluster: str | None
-             ) -> Iterator[dict[str, Any]]:
+def _execute(todo: list[Job], workers: int, cluster: str | None,
+             keep_logs: KeepLogs | None = None) -> Iterator[dict[str, Any]]:
     """The rows of ``todo`` as they finish: in this process, a pool of processes, or Dask."""
+    fly = fly_job if keep_logs is None else partial(fly_job, keep_logs=keep_logs)
     if cluster is not None:
         from distributed import Client, as_completed
 
         with Client(cluster) as client:
-            futures = client.map(fly_job, todo, pure=False)
+            futures = client.map(fly, todo, pure=False)
             for future in as_completed(futures):
                 yield future.result()
         return
     if workers <= 1 or len(todo) <= 1:
-        yield from map(fly_job, todo)
+        yield from map(fly, todo)
         return
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures import as_completed as done_first
 
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        for future in done_first([pool.submit(fly_job, job) for job in todo]):
+        for future in done_first([pool.submit(fly, job) for job in todo]):
             yield future.result()
 
 
 def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
               cluster: str | None = None, progress: bool = True,
-              plots: bool = True) -> list[dict[str, Any]]:
-    """Fly every job not yet in ``out_dir/results.jsonl`` and return all rows in job order."""
+              plots: bool = True, keep_logs: str | None = None) -> list[dict[str, Any]]:
+    """Fly every job not yet in ``out_dir/results.jsonl`` and return all rows in job order;
+    ``keep_logs`` (one of KEEP_LOGS) writes those runs' logs to ``out_dir/logs``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     results = out_dir / "results.jsonl"
     done = _done(results)
@@ -528,7 +582,8 @@ def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
               file=sys.stderr, flush=True)
     started = time.monotonic()
     with results.open("a") as out:
-        for i, row in enumerate(_execute(todo, workers, cluster), start=1):
+        keep = None if keep_logs is None else KeepLogs(out_dir.resolve() / "logs", keep_logs)
+        for i, row in enumerate(_execute(todo, workers, cluster, keep), start=1):
             out.write(json.dumps(row, allow_nan=False) + "\n")
             out.flush()
             done[row["key"]] = row

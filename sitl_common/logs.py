@@ -13,6 +13,11 @@
   (an autopilot refused by the plant, a restarted one) leaves an earlier log as it was.
 * **Decimated on request**: ``keep_period_s`` keeps the first row of each period of simulated
   time (live flights; experiments keep every step).
+
+A flight that needs its log only for numbers (a sweep's) keeps it in memory instead:
+:class:`ColumnLog` takes the same rows and holds them as one numpy array per column, each value
+rounded to the CSV's ``LOG_DIGITS`` significant digits (:func:`as_logged`), so its columns are
+what reading its CSV back would give, bit for bit.
 """
 
 from __future__ import annotations
@@ -20,16 +25,20 @@ from __future__ import annotations
 import fcntl
 import os
 import queue
+import struct
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import BinaryIO
+
+import numpy as np
 
 from sitl_common.config import ConfigError, shown
 
 FLUSH_PERIOD_S = 1.0  # of simulated time
 LIVE_LOG_RATE_HZ = 50.0  # live (free-run) flights keep one step per 20 ms of simulated time
+LOG_DIGITS = 10  # significant digits of a logged value (CsvLog's "%.10g")
 
 
 class LogInUse(ConfigError):
@@ -168,7 +177,7 @@ class CsvLog:
         self.path = Path(path)
         self.columns = tuple(columns)
         self._writer = Writer(open_exclusive(self.path))
-        self._row_format = ",".join(["%.10g"] * len(self.columns)) + "\n"
+        self._row_format = ",".join([f"%.{LOG_DIGITS}g"] * len(self.columns)) + "\n"
         self._rows: list[Sequence[float]] = []  # kept, not yet formatted
         self._text: list[str] = []  # formatted, not yet flushed
         self._started = False
@@ -232,3 +241,100 @@ class CsvLog:
                  tb: TracebackType | None) -> None:
         self.close()
 
+
+
+# --------------------------------------------------------------------------- logs in memory
+
+_EXACT_POWERS = 10.0 ** np.arange(23)  # 1e0 .. 1e22: every one exact in a double
+_HALF_MARGIN = 1e-5  # > the rounding error of |v| 10^k < 1e10 (half an ulp, <= 2^-20)
+
+
+def as_logged(values: np.ndarray) -> np.ndarray:
+    """``values`` as a :class:`CsvLog` row holds them and a reader parses them back:
+    ``float("%.10g" % v)`` for each, bit for bit, computed for whole arrays.
+
+    With k = LOG_DIGITS - 1 - floor(log10 |v|), v 10^k rounded to an integer m is the logged
+    digits and m / 10^k (one correctly rounded division of exact doubles) is the double that
+    the decimal m e-k parses to. Where that could go wrong - v 10^k within rounding error of a
+    half, the decimal exponent misjudged by log10 near a power of ten, k outside 0..22 (|v| >=
+    1e10 or < 1e-13: 10^k not exact) - the value is formatted and parsed as the CSV does;
+    zeros, NaN and inf are kept."""
+    v = np.asarray(values, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mag = np.abs(v)
+        k = np.log10(mag)
+        np.floor(k, out=k)
+        np.subtract(LOG_DIGITS - 1, k, out=k)
+        power = _EXACT_POWERS.take(k.astype(np.intp), mode="clip")  # NaN, inf: any, see below
+        scaled = v * power
+        m = np.rint(scaled)
+        out: np.ndarray = m / power
+        np.subtract(scaled, m, out=m)  # the part rounded away, in [-0.5, 0.5]
+        np.abs(m, out=m)
+        np.abs(scaled, out=scaled)
+        fast = (scaled >= 10.0 ** (LOG_DIGITS - 1)) & (scaled < 10.0 ** LOG_DIGITS)
+        fast &= m < 0.5 - _HALF_MARGIN
+        slow = ~fast
+    np.copyto(out, v, where=slow)  # zeros (their sign too), NaN and inf are logged as they are
+    slow &= mag > 0.0
+    slow &= mag < np.inf
+    if slow.any():
+        fmt = f"%.{LOG_DIGITS}g"
+        out[slow] = [float(fmt % x) for x in v[slow].tolist()]
+    return out
+
+
+class ColumnLog:
+    """A per-step log kept in memory, as columns: :meth:`append` takes :class:`CsvLog`'s rows
+    (time first); :meth:`columns` gives one array per column of ``keep`` (None: every column),
+    holding what the CSV log would (:func:`as_logged`).
+
+    A row is packed as doubles into a block of ``BLOCK_ROWS`` rows as it comes (``struct``: no
+    Python float outlives its step, so the log costs 8 bytes a value and leaves the CPU's
+    caches to the loop); a full block becomes one array of the kept columns."""
+
+    BLOCK_ROWS = 1024
+
+    def __init__(self, columns: Sequence[str], keep: Collection[str] | None = None) -> None:
+        self._index = [i for i, name in enumerate(columns) if keep is None or name in keep]
+        self.names = tuple(columns[i] for i in self._index)
+        self._width = len(columns)
+        self._blocks: list[np.ndarray] = []
+        self.append: Callable[[Sequence[float]], None]  # a row in (time first)
+        self.append, self._flush = self._packer()
+
+    def _packer(self) -> tuple[Callable[[Sequence[float]], None], Callable[[], None]]:
+        """(append, flush): a row packed at the next place of the block (a closure: its state
+        in cells, not attributes, for the per-step call), and the block so far made an array."""
+        row = struct.Struct(f"={self._width}d")
+        pack, size, end = row.pack_into, row.size, row.size * self.BLOCK_ROWS
+        buffer = bytearray(end)
+        offset = 0
+
+        def append(values: Sequence[float]) -> None:
+            nonlocal offset
+            pack(buffer, offset, *values)
+            offset += size
+            if offset == end:
+                flush()
+
+        def flush() -> None:
+            nonlocal offset
+            rows = offset // size
+            if rows:
+                block = np.frombuffer(buffer, float, rows * self._width)
+                kept = block.reshape(rows, self._width)[:, self._index]  # a copy: buffer reused
+                self._blocks.append(as_logged(kept))
+                offset = 0
+
+        return append, flush
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The kept columns, one array each (the first occurrence of a repeated name)."""
+        self._flush()
+        data = (np.concatenate(self._blocks) if self._blocks
+                else np.empty((0, len(self.names))))
+        out: dict[str, np.ndarray] = {}
+        for i, name in enumerate(self.names):
+            out.setdefault(name, np.ascontiguousarray(data[:, i]))
+        return out

@@ -288,6 +288,22 @@ def attitude_rate_estimate_errors(ts: Timeseries, window: np.ndarray
     return out
 
 
+def _metric_columns() -> frozenset[str]:
+    """Every log column :func:`compute_metrics` reads (a flight kept in memory for its metrics
+    keeps only these; tests/sim/test_sweep_memory.py holds the list complete)."""
+    names = {"t", "epsi", "ekf_healthy", *ROTORS}
+    for axis in AXES_XYZ:
+        names |= {axis, f"{axis}d", f"e{axis}", f"Fd{axis}", f"Fd{axis}_hat"}
+    for angle in ANGLES:
+        names |= {angle, f"{angle}d", f"edot_{angle}_hat"}
+    for _, estimated, _ in ESTIMATE_GROUPS:
+        names |= {n for name in estimated for n in (name, f"{name}_hat")}
+    return frozenset(names)
+
+
+METRIC_COLUMNS = _metric_columns()
+
+
 def jsonable(obj: Any) -> Any:
     """Recursively convert numpy scalars/arrays to plain Python, NaN/inf to None."""
     if isinstance(obj, dict):

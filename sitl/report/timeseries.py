@@ -1,5 +1,7 @@
 """The run's logs as columns: ``plant.csv`` and ``autopilot.csv`` read (a chunk at a time) and
-joined on time, with the tracking errors derived (:func:`merge_logs`)."""
+joined on time, with the tracking errors derived (:func:`merge_logs`). A flight that kept its
+logs in memory (:func:`sitl.simulate.fly_in_memory`) is joined by the same :func:`join_logs`,
+so its metrics are those of its CSVs."""
 
 from __future__ import annotations
 
@@ -85,6 +87,22 @@ def load_timeseries(path: Path) -> Timeseries:
     return _read_csv(Path(path))
 
 
+def load_log(path: Path) -> Timeseries:
+    """One log as columns: a CSV (:func:`_read_csv`) or an ``.npz`` of one array per column,
+    as ``sitl sweep --keep-logs`` writes them (the values the CSV would hold)."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        return _read_csv(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            cols = {name: np.asarray(data[name], dtype=float) for name in data.files}
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a log of columns ({exc})") from exc
+    if "t" not in cols:
+        raise ValueError(f"{path}: no 't' column")
+    return cols
+
+
 def merge_logs(plant_csv: Path, autopilot_csv: Path, out_csv: Path,
                t_end: float | None = None) -> Timeseries:
     """Inner-join plant and autopilot logs on t (rounded to 1 us) and add tracking errors.
@@ -94,8 +112,20 @@ def merge_logs(plant_csv: Path, autopilot_csv: Path, out_csv: Path,
     (-pi, pi]). Rows are sorted by time; with ``t_end`` (the end of the trajectory flown) only
     rows with t <= t_end are read and kept. The result is written to ``out_csv`` and returned.
     """
-    plant = _read_csv(Path(plant_csv), t_end)
-    auto = _read_csv(Path(autopilot_csv), t_end)
+    merged = join_logs(_read_csv(Path(plant_csv), t_end), _read_csv(Path(autopilot_csv), t_end))
+    out_csv = Path(out_csv)
+    out_csv.parent.mkdir(parents=True, exist_ok=True)
+    _write_csv(out_csv, merged)
+    return merged
+
+
+def join_logs(plant: Timeseries, auto: Timeseries, t_end: float | None = None) -> Timeseries:
+    """:func:`merge_logs`'s table from logs already in columns (read from CSV or kept in
+    memory): the inner join on t (rounded to 1 us), then ``ex, ey, ez`` and ``epsi``; with
+    ``t_end``, only the rows with t <= t_end."""
+    if t_end is not None:
+        plant = _until(plant, t_end)
+        auto = _until(auto, t_end)
     kp = np.round(plant["t"] * TIME_KEY_SCALE).astype(np.int64)
     ka = np.round(auto["t"] * TIME_KEY_SCALE).astype(np.int64)
     _, ip, ia = np.intersect1d(kp, ka, assume_unique=False, return_indices=True)
@@ -109,11 +139,13 @@ def merge_logs(plant_csv: Path, autopilot_csv: Path, out_csv: Path,
             merged[f"e{axis}"] = merged[axis] - merged[f"{axis}d"]
     if "psi" in merged and "psid" in merged:
         merged["epsi"] = wrap_pi_array(merged["psi"] - merged["psid"])
-
-    out_csv = Path(out_csv)
-    out_csv.parent.mkdir(parents=True, exist_ok=True)
-    _write_csv(out_csv, merged)
     return merged
+
+
+def _until(cols: Timeseries, t_end: float) -> Timeseries:
+    """The rows with t <= t_end (as :func:`_read_csv` keeps them)."""
+    kept = cols["t"] <= t_end + 1e-9
+    return cols if kept.all() else {name: col[kept] for name, col in cols.items()}
 
 
 def column(ts: Timeseries, name: str) -> np.ndarray | None:
