@@ -673,7 +673,8 @@ def dask_section(runs_per_variant: int) -> None:
     load = os.getloadavg()[0]
     for workers in (1, 2):
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                          dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
+                          dashboard_address=None, host="127.0.0.1",
+                          silence_logs=logging.ERROR) as cluster, \
                 Client(cluster) as client:
             client.run(_warm_worker)
             started = time.perf_counter()

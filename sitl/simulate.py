@@ -32,7 +32,7 @@ from sitl_common.outcome import AUTOPILOT_OUTCOME, PLANT_OUTCOME, clear_outcomes
 from sitl_common.samples import ActuatorCommand, SensorFrame
 from sitl_common.scenario import Scenario, load_scenario
 
-__all__ = ["FlightLogs", "InProcessAutopilot", "Simulation", "SimulationStats", "fly_in_memory",
+__all__ = ["InMemoryLogs", "InProcessAutopilot", "Simulation", "SimulationStats", "fly_in_memory",
            "fly_in_process", "simulate"]
 
 
@@ -112,7 +112,7 @@ def fly_in_process(scenario: Path | Scenario, out_dir: Path | None,
 
 
 @dataclass
-class FlightLogs:
+class InMemoryLogs:
     """A flight's logs as columns (:func:`fly_in_memory`): ``plant`` and ``autopilot`` hold
     what ``plant.csv`` and ``autopilot.csv`` would, read back, for the columns kept."""
 
@@ -127,7 +127,7 @@ def fly_in_memory(scenario: Path | Scenario, controller: str | None = None,
                   estimator: str | None = None, sensors: str | None = None,
                   wind: Path | None = None, seed: int | None = None,
                   adjust: Callable[[AutopilotSetup], AutopilotSetup] | None = None,
-                  keep: Collection[str] | None = None) -> FlightLogs:
+                  keep: Collection[str] | None = None) -> InMemoryLogs:
     """:func:`fly_in_process`'s flight with its logs kept in memory, as columns: the columns
     named in ``keep`` (None: all of both logs), each value what its CSV would hold."""
     f = _build(scenario, controller, gains, estimator, sensors, wind, seed, None, None, adjust)
@@ -138,4 +138,4 @@ def fly_in_memory(scenario: Path | Scenario, controller: str | None = None,
                      duration or f.scenario.duration, log=cast(CsvLog, plant_log),
                      sensor_every=f.sensor_every)
     outcome = {**f.plant.outcome(), **f.stack.commander.outcome()}
-    return FlightLogs(plant_log.columns(), autopilot_log.columns(), stats, outcome)
+    return InMemoryLogs(plant_log.columns(), autopilot_log.columns(), stats, outcome)

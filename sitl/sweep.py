@@ -83,7 +83,7 @@ from autopilot.parameters import with_parameter
 from sitl import claims
 from sitl.report.metrics import METRIC_COLUMNS, compute_metrics, jsonable
 from sitl.report.timeseries import join_logs
-from sitl.simulate import FlightLogs, fly_in_memory
+from sitl.simulate import InMemoryLogs, fly_in_memory
 from sitl_common.config import (
     ConfigError,
     check_keys,
@@ -454,7 +454,7 @@ def fly_job(job: Job, keep_logs: KeepLogs | None = None) -> dict[str, Any]:
     started = time.monotonic()
     row: dict[str, Any] = {"key": job.key, "variant": job.variant.label, "run": job.run,
                            "controller": job.variant.controller, "draws": dict(job.draws)}
-    logs: FlightLogs | None = None
+    logs: InMemoryLogs | None = None
     try:
         scenario = _perturbed_scenario(_scenario(job.scenario), job)
         v = job.variant
@@ -497,7 +497,7 @@ def run_folder(job: Job) -> str:
     return f"{slug}-{digest}-{job.run}"
 
 
-def write_logs(logs: FlightLogs, folder: Path) -> None:
+def write_logs(logs: InMemoryLogs, folder: Path) -> None:
     """A flight's logs as ``plant.npz`` and ``autopilot.npz`` (one array per column, the
     values the CSVs would hold; :func:`sitl.report.timeseries.load_log` reads either form)
     and its outcome as ``outcome.json``."""

@@ -34,7 +34,7 @@ def test_as_logged_is_the_value_a_csv_log_holds(tmp_path: Path) -> None:
         powers, np.nextafter(powers, 0.0), np.nextafter(powers, np.inf),
         [0.0, -0.0, np.nan, np.inf, -np.inf, 5e-324, 1.7e308, 0.5, 2.5, 1234567890.5,
          12345678905.0, 0.12345678905, -0.12345678915, 29.999, 1e-3 * 7]])
-    expected = np.array([float("%.10g" % v) for v in values.tolist()])
+    expected = np.array([float("%.10g" % v) for v in values.tolist()])  # noqa: UP031 - as CsvLog
     got = as_logged(values)
     same = (_bits(got) == _bits(expected)) | (np.isnan(got) & np.isnan(expected))
     assert same.all(), values[~same][:5]
