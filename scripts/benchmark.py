@@ -669,6 +669,7 @@ def dask_section(runs_per_variant: int) -> None:
     plan = replace(sweeps.load_sweep(PAPER_TABLE), runs=runs_per_variant)
     todo = sweeps.jobs(plan)
     wall: dict[int, float] = {}
+    cpu: dict[int, float] = {}  # the workers' CPU seconds over the table
     rows: dict[int, dict[str, object]] = {}
     load = os.getloadavg()[0]
     for workers in (1, 2):
@@ -677,24 +678,30 @@ def dask_section(runs_per_variant: int) -> None:
                           silence_logs=logging.ERROR) as cluster, \
                 Client(cluster) as client:
             client.run(_warm_worker)
+            before = client.run(time.process_time)
             started = time.perf_counter()
             done = list(sweeps._execute(todo, workers, cluster.scheduler_address))
             wall[workers] = time.perf_counter() - started
+            after = client.run(time.process_time)
+            cpu[workers] = sum(after[w] - before[w] for w in after)
         rows[workers] = {r["key"]: {k: r[k] for k in ("metrics", "claims", "error")}
                          for r in done}
-    per_flight = wall[1] / len(todo)
     efficiency = wall[1] / (2 * wall[2])
+    per_flight = cpu[1] / len(todo)
     print(f"\ndask: {len(todo)} flights ({len(plan.variants)} paper-table variants x "
           f"{runs_per_variant} runs) on a LocalCluster, processes of 1 thread, workers warmed "
           f"up; load average {load:.2f} before\nmachine: {machine()}")
-    print("| workers | wall s | flights/s |\n|---:|---:|---:|")
+    print("| workers | wall s | flights/s | workers' CPU s | CPU s a flight | CPU share a worker "
+          "got |\n|---:|---:|---:|---:|---:|---:|")
     for workers, seconds in wall.items():
-        print(f"| {workers} | {seconds:.1f} | {len(todo) / seconds:.2f} |")
-    print(f"scaling efficiency T1 / (2 T2) = {efficiency:.2f}; the rows of 1 and 2 workers "
-          f"{'equal' if rows[1] == rows[2] else 'DIFFER'}; {per_flight:.2f} s a flight on one "
-          f"worker: 10,000 runs on 64 workers at this efficiency about "
-          f"{10_000 * per_flight / (64 * efficiency) / 60:.1f} min", flush=True)
-
+        print(f"| {workers} | {seconds:.1f} | {len(todo) / seconds:.2f} | {cpu[workers]:.1f} | "
+              f"{cpu[workers] / len(todo):.3f} | {cpu[workers] / (workers * seconds):.0%} |")
+    minutes = 10_000 * per_flight / 64 / 60
+    print(f"scaling efficiency T1 / (2 T2) = {efficiency:.2f} (a loaded machine: a worker gets "
+          f"the CPU share above); the rows of 1 and 2 workers "
+          f"{'equal' if rows[1] == rows[2] else 'DIFFER'}; 10,000 runs on 64 cores at "
+          f"{per_flight:.3f} CPU s a flight: {minutes:.1f} min at full efficiency, "
+          f"{minutes / min(efficiency, 1.0):.1f} min at this one", flush=True)
 
 if __name__ == "__main__":
     sys.exit(main())

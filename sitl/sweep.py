@@ -5,9 +5,10 @@ on a difference of 1e-8 and two runs part. ``sitl sweep FILE`` flies every varia
 file ``runs`` times, each run with its own draw of the perturbations, and reports the median,
 the 5th and 95th percentiles, the extremes, and the fraction of runs that meet each claim.
 
-Every run is one flight of the in-process loop (``sitl.simulate.fly_in_process``), which flies
+Every run is one flight of the in-process loop (``sitl.simulate.fly_in_memory``), which flies
 the two-process pair's numbers bit for bit (``tests/flight/test_in_process.py``), and its
-metrics are computed from its logs exactly as ``sitl run`` computes them.
+metrics are computed from its logs exactly as ``sitl run`` computes them from the CSVs, to the
+same floats; the logs stay in memory (``--keep-logs`` writes them, :func:`write_logs`).
 
 A sweep file (TOML; paths relative to the file)::
 
@@ -56,6 +57,9 @@ Results: ``results.jsonl`` (one line per finished run, appended as it finishes, 
 sweep loses no finished run and resumes where it stopped), ``results.csv`` (the tidy table: one
 row per run, its draws and its metrics), ``summary.md`` / ``summary.json`` (the distributions
 and the claims) and a box-and-strip plot per claim.
+With ``--keep-logs`` (``all``, or ``failed``: the runs with an error or a claim missed),
+``logs/<variant>-<run>/`` holds each such run's ``plant.npz``, ``autopilot.npz`` and
+``outcome.json``.
 """
 
 from __future__ import annotations
