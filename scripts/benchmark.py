@@ -400,7 +400,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--long", action="store_true",
                    help="also fly one hour of simulated time and print the RSS at start and end")
     p.add_argument("--skip", default="", help="comma-separated modes to leave out: "
-                   "in-process, codec, scale")
+                   "in-process, codec, scale, sweep, dask")
     p.add_argument("--load", type=int, default=0, metavar="N",
                    help="a loaded machine: N busy processes spin throughout (default 0)")
     p.add_argument("--no-pin", action="store_true", help="run the floor's and the pair's "

@@ -460,7 +460,7 @@ def fly_job(job: Job, keep_logs: KeepLogs | None = None) -> dict[str, Any]:
                            "controller": job.variant.controller, "draws": dict(job.draws)}
     logs: InMemoryLogs | None = None
     try:
-        scenario = _perturbed_scenario(_scenario(job.scenario), job)
+        scenario = _perturbed_scenario(load_scenario(job.scenario), job)
         v = job.variant
         seed = int(job.draws["seed"]) if "seed" in job.draws else None
         logs = fly_in_memory(scenario, v.controller, v.gains, job.duration,
@@ -478,19 +478,6 @@ def fly_job(job: Job, keep_logs: KeepLogs | None = None) -> dict[str, Any]:
         write_logs(logs, keep_logs.folder / run_folder(job))
     row["wall_s"] = round(time.monotonic() - started, 3)
     return row
-
-
-_SCENARIOS: dict[tuple[Path, int, int], Scenario] = {}  # this process's, by file and version
-
-
-def _scenario(path: Path) -> Scenario:
-    """The scenario file loaded once per process (a sweep flies one scenario many times), and
-    again if it changes (size and modification time)."""
-    stat = path.stat()
-    key = (path, stat.st_mtime_ns, stat.st_size)
-    if key not in _SCENARIOS:
-        _SCENARIOS[key] = load_scenario(path)
-    return _SCENARIOS[key]
 
 
 def run_folder(job: Job) -> str:
