@@ -698,7 +698,8 @@ def dask_section(runs_per_variant: int) -> None:
               f"{cpu[workers] / len(todo):.3f} | {cpu[workers] / (workers * seconds):.0%} |")
     minutes = 10_000 * per_flight / 64 / 60
     print(f"scaling efficiency T1 / (2 T2) = {efficiency:.2f} (a loaded machine: a worker gets "
-          f"the CPU share above); the rows of 1 and 2 workers "
+          f"the CPU share above); CPU a flight, 1 worker over 2: {cpu[1] / cpu[2]:.2f} (what "
+          f"the second worker's traffic costs, whatever the load); the rows of 1 and 2 workers "
           f"{'equal' if rows[1] == rows[2] else 'DIFFER'}; 10,000 runs on 64 cores at "
           f"{per_flight:.3f} CPU s a flight: {minutes:.1f} min at full efficiency, "
           f"{minutes / min(efficiency, 1.0):.1f} min at this one", flush=True)

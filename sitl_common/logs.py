@@ -242,7 +242,6 @@ class CsvLog:
         self.close()
 
 
-
 # --------------------------------------------------------------------------- logs in memory
 
 _EXACT_POWERS = 10.0 ** np.arange(23)  # 1e0 .. 1e22: every one exact in a double
