@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import autopilot.control.gains as gains_module
 from sitl.report.metrics import (
     LIFT_MAX_RATE_N_S,
     SMOOTH_VARIATION_PER_S,
@@ -68,9 +69,11 @@ def test_its_estimates_converge_within_3s_and_its_lift_is_smooth(flown: Timeseri
 
 
 def test_a_flight_with_a_boundary_layer_warns_of_theorem_2(
-        capsys: pytest.CaptureFixture[str]) -> None:
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
     """The paper's stability conditions on the gains (autopilot.control.gains.
-    theorem_conditions) are said when a flight starts: beyond_paper.toml's boundary layer."""
+    theorem_conditions) are said when a flight starts: beyond_paper.toml's boundary layer.
+    (Said once per file and process: another test of this worker may have flown the file.)"""
+    monkeypatch.setattr(gains_module, "_WARNED", set())
     beyond = MISSIONS / "gains" / "beyond_paper.toml"
     fly_in_process(MISSIONS / "scenarios" / "zhao2020_sec4.toml", None, "composite", beyond,
                    duration=0.01)
