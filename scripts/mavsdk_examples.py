@@ -54,7 +54,8 @@ CATEGORIES = {
     LACKS: "fails because this vehicle lacks it (PX4 SITL has it)",
     BRANCH: "being added in another branch of issue 20 (att20, fail20, manual20)",
     DEVICE: "needs a device PX4's default SITL model lacks too",
-    CLIENT: "client-side: needs hardware or arguments the example does not have",
+    CLIENT: "client-side: needs hardware, a keyboard, arguments or a Python package the "
+            "example does not have",
 }
 EXPECTED: dict[str, tuple[str, str]] = {
     "offboard_attitude.py": (BRANCH, "SET_ATTITUDE_TARGET (attitude offboard, att20)"),
@@ -65,11 +66,11 @@ EXPECTED: dict[str, tuple[str, str]] = {
     "gimbal.py": (DEVICE, "no gimbal component"),
     "gripper.py": (DEVICE, "no gripper"),
     "winch.py": (DEVICE, "no winch"),
-    "transponder.py": (DEVICE, "no ADS-B transponder"),
     "rtk_base_ublox.py": (CLIENT, "needs a u-blox RTK base station on a serial port"),
-    "px4_ev_automation_keyboard.py": (CLIENT, "reads the keyboard"),
+    "px4_ev_automation_keyboard.py": (CLIENT, "waits for keys on the keyboard"),
+    "shell.py": (LACKS, "no MAVLink shell (SERIAL_CONTROL; PX4 SITL has its nsh); it also "
+                 "needs a terminal on stdin"),
     "upload_params.py": (CLIENT, "needs a connection and a .params file as arguments"),
-    "show_debug_output.py": (CLIENT, "connects to an invalid address on purpose"),
     "calibration.py": (LACKS, "the accelerometer calibration is UNSUPPORTED (only the gyro's "
                        "is simulated; PX4 SITL starts it and waits for the six orientations)"),
     "ftp_download_file.py": (CLIENT, "asks for /etc/extras/px4_io-v2_default.bin, a NuttX "
@@ -81,8 +82,9 @@ EXPECTED: dict[str, tuple[str, str]] = {
 ENDLESS = {"telemetry.py", "telemetry_flight_mode.py", "telemetry_is_armed_is_in_air.py",
            "telemetry_status_text.py", "mavlink_direct_receive.py", "highres_imu.py",
            "shell.py", "transponder.py", "gripper.py", "winch.py", "gimbal.py", "camera.py",
-           "camera_params.py", "px4_ev_automation_keyboard.py", "goto.py"}
-STREAM_TIMES = {"goto.py": 45.0}  # s: takeoff, then the goto accepted and flown for a while
+           "camera_params.py", "goto.py", "px4_ev_automation.py"}
+# s an example gets instead of TIMEOUT or STREAM_TIME: enough for what it does first
+TIMES = {"goto.py": 45.0, "px4_ev_automation.py": 45.0, "px4_ev_automation_keyboard.py": 20.0}
 # What an example prints when it catches a refusal and goes on to exit 0 (the offboard ones)
 CAUGHT = re.compile(r"failed with error")
 ADDRESS = "udpin://0.0.0.0:14540"  # where the examples listen for the vehicle (MAVSDK's default)
@@ -146,8 +148,8 @@ def fly(checkout: Path, example: Path, python: str, out: Path, scratch: Path) ->
                                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                    start_new_session=True)
             try:
-                code: int | None = run.wait(STREAM_TIMES.get(example.name, STREAM_TIME)
-                                            if endless else TIMEOUT)
+                code: int | None = run.wait(TIMES.get(example.name, STREAM_TIME
+                                                      if endless else TIMEOUT))
             except subprocess.TimeoutExpired:
                 code = None
                 os.killpg(run.pid, signal.SIGKILL)
