@@ -199,7 +199,7 @@ def table(outcomes: list[Outcome], mavsdk_version: str) -> str:
         else:
             key, shown, reason = "unexplained", "FAIL", f"unexplained: {o.last_line}"
         counts[key] += 1
-        rows.append(f"| `{o.example}` | {shown} | {reason} | {o.how} | {o.wall:.0f} | "
+        rows.append(f"| {o.example} | {shown} | {reason} | {o.how} | {o.wall:.0f} | "
                     f"{o.max_tilt:.1f} |")
     summary = "\n".join(f"- {counts[k]} {CATEGORIES[k]}" for k in CATEGORIES)
     return f"""# MAVSDK-Python's examples against `sitl fly`
