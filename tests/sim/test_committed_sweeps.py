@@ -16,7 +16,7 @@ from sitl import sweep as sweeps
 from tests.paths import MISSIONS
 from tests.recheck import SEED_ENV, recheck_seed
 
-SHIPPED = ("paper_table", "uncertain_dynamics")
+SHIPPED = ("paper_table", "uncertain_dynamics", "chaos_y")
 
 
 def _cases() -> list[tuple[str, str]]:
