@@ -67,6 +67,21 @@ def test_the_claims_page_shows_every_familys_met_shares() -> None:
     assert block == sweeps.family_markdown(summary)
 
 
+@pytest.mark.parametrize(("name", "families"), [("uncertain_dynamics", ["model_error", "attitude"]),
+                                                ("chaos_y", ["nanometre", "micrometre"])])
+def test_the_claims_page_shows_the_other_sweeps_families(name: str, families: list[str]) -> None:
+    """docs/claims.md's families table of each other committed sweep is its headline summary's:
+    two families flown to the end, met shares side by side (issue 23, deliverable 3)."""
+    plan = sweeps.load_sweep(MISSIONS / "sweeps" / f"{name}.toml")
+    summary = sweeps.full_summary(plan, sweeps.committed_rows(plan))
+    assert list(summary["families"]) == families
+    text = (ROOT / "docs" / "claims.md").read_text()
+    begin, end = f"<!-- families-table {name}: begin -->", f"<!-- families-table {name}: end -->"
+    assert begin in text and end in text
+    block = text.split(begin, 1)[1].split(end, 1)[0].strip()
+    assert block == sweeps.family_markdown(summary)
+
+
 def test_every_run_flew(table: dict[str, Any]) -> None:
     for label, variant in table["variants"].items():
         assert variant["runs"] == table["runs"] == 50, label
