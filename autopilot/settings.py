@@ -202,6 +202,12 @@ class FlightSettings:
     failure_injection: int = param(
         0, "SYS_FAILURE_EN", min=0, max=1, integer=True,
         doc="Enable failure injection (MAV_CMD_INJECT_FAILURE): 0 disabled, 1 enabled")
+    # offboard loss (issue 20), appended: PX4's offboard loss action (failsafe.cpp
+    # fromOffboardLossActParam), PX4's range and default
+    offboard_loss_action: int = param(
+        0, "COM_OBL_RC_ACT", min=0, max=7, integer=True,
+        doc="Offboard loss action: 0 Position, 1 Altitude, 2 Stabilized (each Hold without "
+        "manual control), 3 Return, 4 Land, 5 Hold, 6 terminate, 7 disarm")
 
     def __post_init__(self) -> None:
         check_declared(self)

@@ -232,8 +232,7 @@ class Commander:
             self._enter(nxt)
         if (self.mode is Mode.OFFBOARD
                 and t - setpoints.last_offboard > self._settings.offboard_timeout):
-            self.events.warning("Offboard setpoints lost: holding position")
-            self._enter(Mode.HOLD)
+            self._offboard_lost(self._settings.offboard_loss_action)
         self._check_manual_control(t)
         self._check_attitude(t, state)
         self._detect_landing(t, state)
@@ -268,13 +267,33 @@ class Commander:
                                f"Manual control lost: {modes[action].label} (NAV_RCL_ACT)")
             self._enter(modes[action])
         elif action in (5, 6):
-            self.events.report(Severity.EMERGENCY, "Manual control lost: "
-                               + ("flight termination: rotors off" if action == 5
-                                  else "lockdown: disarmed"))
-            self.armed = False
-            self.setpoints.stop()
+            self._stop_rotors("Manual control lost", action == 5)
         else:
             self.events.warning("Manual control lost")
+
+    def _offboard_lost(self, action: int) -> None:
+        """PX4's offboard loss (failsafe.cpp ``fromOffboardLossActParam``): COM_OBL_RC_ACT 0
+        Position, 1 Altitude, 2 Stabilized, 3 Return, 4 Land, 5 Hold, 6 terminate, 7 disarm.
+        A stick mode needs manual control: without it Hold (PX4 then enacts NAV_RCL_ACT, a
+        difference docs/ground-station.md states)."""
+        modes = (Mode.POSITION, Mode.ALTITUDE, Mode.STABILIZED, Mode.RETURN, Mode.LAND,
+                 Mode.HOLD)
+        if action >= len(modes):
+            self._stop_rotors("Offboard setpoints lost", action == 6)
+            return
+        mode = modes[action]
+        if mode in MANUAL_KINDS and not self.sticks_present:
+            mode = Mode.HOLD
+        self.events.warning(f"Offboard setpoints lost: {mode.label} (COM_OBL_RC_ACT)")
+        self._enter(mode)
+
+    def _stop_rotors(self, cause: str, terminate: bool) -> None:
+        """Flight termination (rotors off) or lockdown (disarmed): both stop the plan."""
+        self.events.report(Severity.EMERGENCY, f"{cause}: "
+                           + ("flight termination: rotors off" if terminate
+                              else "lockdown: disarmed"))
+        self.armed = False
+        self.setpoints.stop()
 
     def _check_attitude(self, t: float, state: VehicleEstimate) -> None:
         """Run the failure detector while armed (PX4 runs it while attitude control is on);

@@ -254,3 +254,40 @@ def test_com_rc_in_mode_decides_whether_manual_control_is_taken() -> None:
                                 "3 take a joystick over MAVLink)"]
     finally:
         station.close()
+
+
+def offboard_stream_stops(f: Flight) -> None:
+    """Offboard from the hover, a stream of one target for 1 s, then nothing."""
+    c = f.commander
+    target = f.position
+    c.offboard_setpoint(target, None, 0.0)
+    assert c.set_mode(Mode.OFFBOARD) is None
+    for k in range(1000):
+        if k % 50 == 0:
+            c.offboard_setpoint(target, None, 0.0)
+        f.step()
+    assert c.mode is Mode.OFFBOARD
+    f.run(1)  # longer than COM_OF_LOSS_T
+
+
+@pytest.mark.parametrize(("action", "mode"), [(0, Mode.POSITION), (1, Mode.ALTITUDE),
+                                              (4, Mode.LAND), (5, Mode.HOLD)])
+def test_offboard_loss_with_sticks_enacts_com_obl_rc_act(action: int, mode: Mode) -> None:
+    f = airborne()
+    f.set_params(COM_OBL_RC_ACT=action)
+    offboard_stream_stops(f)
+    assert f.commander.mode is mode
+    assert f.texts("Offboard setpoints lost") == [
+        f"Offboard setpoints lost: {mode.label} (COM_OBL_RC_ACT)"]
+
+
+def test_offboard_loss_without_sticks_holds_instead_of_a_stick_mode() -> None:
+    f = airborne()
+    f.set_params(NAV_RCL_ACT=1)  # the stick loss itself: Hold too, said first
+    f.sticks = None
+    f.run(1)
+    f.set_params(COM_OBL_RC_ACT=0)
+    offboard_stream_stops(f)
+    assert f.commander.mode is Mode.HOLD
+    assert f.texts("Offboard setpoints lost") == [
+        "Offboard setpoints lost: Hold (COM_OBL_RC_ACT)"]

@@ -54,6 +54,8 @@ SETTINGS_ORDER = [
     "FLW_TGT_HT", "FLW_TGT_DST", "FLW_TGT_FA", "FLW_TGT_RS", "FLW_TGT_ALT_M", "FLW_TGT_MAX_VEL",
     # failure injection (issue 20), appended
     "SYS_FAILURE_EN",
+    # the offboard loss action (issue 20), appended
+    "COM_OBL_RC_ACT",
 ]
 CONSTANTS = ["SYS_AUTOSTART", "MAV_TYPE"]
 
