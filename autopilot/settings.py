@@ -169,8 +169,8 @@ class FlightSettings:
         "only, 2 RC and joystick with fallback, 3 RC or joystick keep first, 4 none")
     rc_loss_exceptions: int = param(
         0, "COM_RCL_EXCEPT", min=0, max=7, integer=True,
-        doc="Modes where manual control loss is ignored (bits): 0 Mission, 1 auto modes "
-        "(Hold, Takeoff, Land, Return, Orbit), 2 Offboard")
+        doc="Modes where manual control loss is ignored (bits): 0 Mission, 1 Hold (and "
+        "Takeoff), 2 Offboard")
     # Follow Me (issue 20), appended: PX4 1.13+'s FLW_TGT_* parameters with PX4's defaults
     # and ranges (autopilot.navigation.follow); PX4 gives FLW_TGT_HT and FLW_TGT_DST no
     # maximum: here RTL's altitude range and PX4's 100 m follow-distance ceiling.

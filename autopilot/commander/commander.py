@@ -90,11 +90,14 @@ ORBIT_YAWS = frozenset((YawBehaviour.FRONT_TO_CENTRE, YawBehaviour.INITIAL_HEADI
 # what each manual mode's sticks fly (autopilot.navigation.manual)
 MANUAL_KINDS = {Mode.POSITION: ManualKind.POSITION, Mode.ALTITUDE: ManualKind.ALTITUDE,
                 Mode.STABILIZED: ManualKind.STABILIZED}
-# COM_RCL_EXCEPT's bits: the modes in which a manual control loss is ignored (PX4 1.15)
+# COM_RCL_EXCEPT's bits: the modes in which a manual control loss is ignored (PX4 1.15's
+# failsafe.cpp checkStateAndMode: bit 0 Mission, bit 1 Hold and Takeoff, bit 2 Offboard)
 RC_LOSS_EXCEPTIONS = ((1, frozenset((Mode.MISSION,))),
-                      (2, frozenset((Mode.HOLD, Mode.TAKEOFF, Mode.LAND, Mode.RETURN,
-                                     Mode.ORBIT))),
+                      (2, frozenset((Mode.HOLD, Mode.TAKEOFF))),
                       (4, frozenset((Mode.OFFBOARD,))))
+# Modes a manual control loss's Return leaves alone, only warning: PX4 1.15's framework.cpp
+# getSelectedAction ("if already landing, do not go into RTL"); a Return already flying goes on
+RETURN_KEPT_IN = frozenset((Mode.LAND, Mode.RETURN))
 COM_RC_IN_MODE_NONE = 4  # COM_RC_IN_MODE "stick input disabled": no manual control failsafe
 
 
@@ -260,9 +263,10 @@ class Commander:
 
     def _manual_control_lost(self, action: int) -> None:
         """NAV_RCL_ACT: 1 Hold, 2 Return, 3 Land, 5 terminate, 6 disarm (lockdown); 4, not a
-        PX4 value, only warns (PX4's default branch takes no action)."""
+        PX4 value, only warns (PX4's default branch takes no action), as does a Return while
+        landing or returning (RETURN_KEPT_IN)."""
         modes = {1: Mode.HOLD, 2: Mode.RETURN, 3: Mode.LAND}
-        if action in modes:
+        if action in modes and not (action == 2 and self.mode in RETURN_KEPT_IN):
             self.events.report(Severity.CRITICAL,
                                f"Manual control lost: {modes[action].label} (NAV_RCL_ACT)")
             self._enter(modes[action])

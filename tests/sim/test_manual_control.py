@@ -184,7 +184,7 @@ def test_sticks_absent_at_arming_or_excepted_mode_do_not_failsafe() -> None:
     assert c.arm() is None and c.takeoff(5.0) is None
     f.run(8)
     assert c.mode is Mode.HOLD and not f.texts("Manual control")  # never had sticks
-    f.set_params(COM_RCL_EXCEPT=2)  # auto modes (Hold among them)
+    f.set_params(COM_RCL_EXCEPT=2)  # bit 1: Hold (and Takeoff)
     f.sticks = CENTRED
     f.run(0.2)
     f.sticks = None
@@ -291,3 +291,29 @@ def test_offboard_loss_without_sticks_holds_instead_of_a_stick_mode() -> None:
     assert f.commander.mode is Mode.HOLD
     assert f.texts("Offboard setpoints lost") == [
         "Offboard setpoints lost: Hold (COM_OBL_RC_ACT)"]
+
+
+@pytest.mark.parametrize(("action", "mode", "said"), [
+    (2, Mode.LAND, "Manual control lost"),  # Return while landing: only said (PX4 1.15)
+    (1, Mode.HOLD, "Manual control lost: Hold (NAV_RCL_ACT)"),
+    (3, Mode.LAND, "Manual control lost: Land (NAV_RCL_ACT)")])
+def test_sticks_lost_during_land(action: int, mode: Mode, said: str) -> None:
+    f = airborne()
+    c = f.commander
+    f.set_params(NAV_RCL_ACT=action, COM_RCL_EXCEPT=2)  # bit 1 (Hold) does not except Land
+    assert c.land() is None
+    f.run(0.5)
+    f.sticks = None
+    f.run(1)
+    assert c.mode is mode and c.armed and f.position[2] > 2.0
+    assert f.texts("Manual control lost") == [said]
+
+
+def test_a_return_lost_sticks_keep_returning() -> None:
+    f = airborne()
+    c = f.commander
+    assert c.return_to_launch() is None
+    f.run(0.5)
+    f.sticks = None
+    f.run(1)
+    assert c.mode is Mode.RETURN and f.texts("Manual control lost") == ["Manual control lost"]
