@@ -33,12 +33,11 @@ class Setpoint(NamedTuple):
 
 class AttitudeSetpoint(NamedTuple):
     """What an attitude loop tracks with the position loop bypassed: PX4's
-    vehicle_attitude_setpoint (offboard SET_ATTITUDE_TARGET; a Stabilized stick mode may make
-    one too). A controller flies it through ``update_attitude``
-    (:class:`autopilot.control.interface.Controller`)."""
+    vehicle_attitude_setpoint (offboard SET_ATTITUDE_TARGET only). A controller flies it
+    through ``update_attitude`` (:class:`autopilot.control.interface.Controller`)."""
 
     attitude: Quaternion  # (w, x, y, z), body FLU -> world NWU: the attitude to hold now
-    body_rates: Vector3  # rad/s, body FLU: the attitude's own rate (feed-forward; 0 if fixed)
+    body_rates: Vector3  # rad/s, body FLU: its own rate (the PID's feed-forward; 0 if fixed)
     thrust: float  # collective thrust along body +z, 0..1 of the vehicle's max_thrust (PX4's)
 
 

@@ -53,8 +53,9 @@ selected by name (:mod:`autopilot.control.registry`), any other by ``module:Clas
 
 An attitude setpoint (:class:`sitl_common.setpoints.AttitudeSetpoint`: offboard
 SET_ATTITUDE_TARGET) is flown through ``update_attitude(t, state, setpoint)``, the position loop
-bypassed: the attitude loop tracks the setpoint's attitude (with its body rates as
-feed-forward) and the collective thrust is the setpoint's fraction of ``vehicle.max_thrust``;
+bypassed: the attitude loop tracks the setpoint's attitude (the PID feeds its body rates
+forward to its rate loop; the HSMO, with no rate loop, does not: its observers estimate the
+reference's motion) and the collective thrust is the setpoint's fraction of ``vehicle.max_thrust``;
 ``attitude_reference()`` is then that attitude, tilted as the setpoint asks (PX4 holds no tilt
 limit on offboard attitude either). It is optional: attitude offboard is refused (DENIED, with
 the reason) for a controller without it. Both kinds of tick may follow each other (offboard
