@@ -210,7 +210,7 @@ def build_stack(setup: AutopilotSetup, settings: FlightSettings | None = None, *
     one process: flown as they are). With ``warm_up`` its parts are warmed up now
     (:meth:`FlightStack.warm_up`); the autopilot process passes False and warms it up after
     its first HEARTBEAT."""
-    commander = Commander(settings or setup.settings, setup.home)
+    commander = Commander(settings or setup.settings, setup.home, setup.model)
     if estimator is None:
         estimator = make_estimator(setup.estimator, setup.home, setup.model.gravity, setup.ekf)
     if controller is None:
@@ -220,10 +220,6 @@ def build_stack(setup: AutopilotSetup, settings: FlightSettings | None = None, *
     stack = FlightStack(setup.model, controller, estimator, commander, trajectory=flown)
     commander.preflight_checks.append(stack.estimator_check)
     commander.attitude_refusal = attitude_refusal(controller)
-    model = setup.model  # what the Stabilized throttle maps to (autopilot.navigation.manual)
-    commander.setpoints.hover_thrust = model.mass * model.gravity / (
-        4 * model.max_thrust_per_rotor)
-    commander.setpoints.gravity = model.gravity
     if setup.faults:
         stack.faults = FailureInjector(setup.model.command == THRUST_FRACTION, setup.faults)
     if flown is not None:

@@ -25,6 +25,7 @@ from autopilot.navigation.attitude_target import AttitudeReference, AttitudeTarg
 from autopilot.navigation.manual import Sticks
 from autopilot.navigation.reference import TargetFollower
 from autopilot.navigation.smoothing import Limits
+from sitl_common.airframe import VehicleParams
 from sitl_common.quaternions import Vector3
 from sitl_common.setpoints import Setpoint, Trajectory, hold
 
@@ -43,7 +44,8 @@ class FlightTask:
 class FlightModeManager:
     """The flight task, its setpoint at the last tick's time, and the offboard follower."""
 
-    def __init__(self) -> None:
+    def __init__(self, vehicle: VehicleParams) -> None:
+        self.vehicle = vehicle  # the flown vehicle: what the Stabilized throttle maps to
         self.task: FlightTask | None = None
         self.t = 0.0  # s, the last tick's time
         self.state: VehicleEstimate | None = None  # the last tick's estimate
@@ -53,12 +55,9 @@ class FlightModeManager:
         self._sampled: tuple[FlightTask, float, Setpoint] | None = None  # setpoint() of a tick
         # a tick's setpoint sampled before the tick (prepare): task, t, its start, setpoint
         self._ahead: tuple[FlightTask, float, float, Setpoint] | None = None
-        # manual control (autopilot.navigation.manual): the last sticks and when they came,
-        # and what the Stabilized throttle maps to (the builder sets them from the model)
+        # manual control (autopilot.navigation.manual): the last sticks and when they came
         self.sticks: Sticks | None = None
         self.last_sticks = -math.inf  # s
-        self.hover_thrust = 0.5  # share of the maximum thrust that carries the weight
-        self.gravity = 9.81  # m/s^2
 
     def update(self, t: float, state: VehicleEstimate) -> None:
         """A new tick at ``t``; a task waiting for its first tick starts now."""

@@ -118,8 +118,8 @@ class VehicleParams:
 
     @property
     def hover_rotor_speed(self) -> float:
-        """Rotor speed [rad/s] at which four rotors carry the weight."""
-        return math.sqrt(self.mass * self.gravity / (4 * self.lift_coefficient))
+        """Rotor speed [rad/s] at which all rotors together carry the weight."""
+        return math.sqrt(self.mass * self.gravity / (len(self.rotors) * self.lift_coefficient))
 
     @property
     def max_thrust_per_rotor(self) -> float:
@@ -131,6 +131,16 @@ class VehicleParams:
         """All rotors at full speed [N]: what a normalised collective thrust of 1 means (PX4's
         thrust setpoints, SET_ATTITUDE_TARGET's ``thrust``, are fractions of it)."""
         return len(self.rotors) * self.max_thrust_per_rotor
+
+    @property
+    def hover_thrust(self) -> float:
+        """The collective thrust fraction that carries the weight, m g / max_thrust (PX4's
+        MPC_THR_HOVER, known here rather than estimated)."""
+        return self.mass * self.gravity / self.max_thrust
+
+    def thrust_newtons(self, fraction: float) -> float:
+        """A collective thrust fraction (PX4's 0..1, clamped to it) in newtons."""
+        return min(max(fraction, 0.0), 1.0) * self.max_thrust
 
     @cached_property
     def geometry(self) -> tuple[float, ...]:

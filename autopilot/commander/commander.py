@@ -66,6 +66,7 @@ from autopilot.navigation.orbit import (
     feasible,
 )
 from autopilot.settings import FlightSettings
+from sitl_common.airframe import VehicleParams
 from sitl_common.frames import Home
 from sitl_common.quaternions import Vector3
 from sitl_common.setpoints import AttitudeSetpoint, Setpoint, Trajectory
@@ -114,7 +115,7 @@ class Commander:
     the navigator and the setpoint layer, and ticks them in PX4's order (commander,
     navigator, flight tasks)."""
 
-    def __init__(self, settings: FlightSettings, home: Home) -> None:
+    def __init__(self, settings: FlightSettings, home: Home, vehicle: VehicleParams) -> None:
         self.home = home
         self.armed = False
         self.mode = Mode.HOLD
@@ -127,7 +128,7 @@ class Commander:
         self.terminated = False
         self.geofence = Geofence(home)
         self.events = EventQueue()  # for STATUSTEXT
-        self.setpoints = FlightModeManager()
+        self.setpoints = FlightModeManager(vehicle)
         self.navigator = Navigator(settings, home, self.events, self.setpoints)
         self._settings = settings
         self.mission: MissionStore = self.navigator.mission  # shared with autopilot.gcs

@@ -437,7 +437,7 @@ class HsmoController:
         motion included. The Euler angles are singular at +-90 deg of pitch, as Eq. 16 is."""
         _, position, velocity, _, euler, rates = state
         attitude_d = euler_from_quaternion(sp.attitude)
-        lift = min(max(sp.thrust, 0.0), 1.0) * self.vehicle.max_thrust
+        lift = self.vehicle.thrust_newtons(sp.thrust)
         out: ControlOutput = self._step(
             self.memory, t, position, velocity, euler, rates, position, velocity, ZERO3,
             attitude_d[2], self.constants, self.tilt_max, self.composite, self.period,

@@ -252,7 +252,7 @@ class PidController:
         self._reference = (roll_d, pitch_d, yaw_d)
         rate_sp = self._attitude_loop(state, sp.attitude, sp.body_rates)
         torque = self._rate_loop(state, rate_sp, dt, step)
-        lift = min(max(sp.thrust, 0.0), 1.0) * self.max_lift
+        lift = self.vehicle.thrust_newtons(sp.thrust)
         omega = allocate(self.vehicle, lift, *torque)
         self._note_saturation(torque, omega)
         v = self.vehicle

@@ -48,6 +48,7 @@ from typing import NamedTuple, Protocol
 
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.settings import FlightSettings
+from sitl_common.airframe import VehicleParams
 from sitl_common.frames import heading_frd_to_world
 from sitl_common.setpoints import Setpoint
 
@@ -77,13 +78,12 @@ class ManualKind(Enum):
 
 
 class StickSource(Protocol):
-    """What a manual task reads each tick: the setpoint layer's estimate, sticks, hover thrust
-    (share of the maximum) and gravity."""
+    """What a manual task reads each tick: the setpoint layer's estimate, sticks and the
+    flown vehicle (its gravity, hover thrust and maximum thrust)."""
 
     state: VehicleEstimate | None
     sticks: Sticks | None
-    hover_thrust: float
-    gravity: float
+    vehicle: VehicleParams
 
 
 def _clamp(x: float, low: float, high: float) -> float:
@@ -223,7 +223,7 @@ class ManualTask:
         """Horizontal acceleration from the raw sticks (g tan(MPC_MAN_TILT_MAX) at full
         stick); the horizontal position and velocity the vehicle's own."""
         x, y = unit_limited(sticks.pitch, sticks.roll)
-        scale = self._source.gravity * math.tan(s.manual_tilt_max)
+        scale = self._source.vehicle.gravity * math.tan(s.manual_tilt_max)
         ax, ay, _ = heading_frd_to_world((x * scale, y * scale, 0.0), self._yaw)
         p, v = state.position, state.velocity
         self._position = (p[0], p[1], self._position[2])
@@ -234,11 +234,11 @@ class ManualTask:
                     dt: float) -> Setpoint:
         """Tilt and collective thrust from the sticks, as the acceleration they give (module
         docstring); the yaw turns at MPC_MAN_Y_MAX times the stick, unfiltered."""
-        src = self._source
+        v = self._source.vehicle
         x, y = _clamp(sticks.pitch, -1.0, 1.0), _clamp(sticks.roll, -1.0, 1.0)
         tilt = min(math.hypot(x, y), 1.0) * s.manual_tilt_max
-        thrust = collective_thrust(sticks.throttle, s.manual_thrust_min, src.hover_thrust)
-        lift = src.gravity * thrust / src.hover_thrust  # m/s^2: thrust over mass
+        thrust = collective_thrust(sticks.throttle, s.manual_thrust_min, v.hover_thrust)
+        lift = v.thrust_newtons(thrust) / v.mass  # m/s^2: thrust over mass
         n = math.hypot(x, y)
         fx, fy = (x / n, y / n) if n > 0 else (0.0, 0.0)
         horizontal = lift * math.sin(tilt)
@@ -247,4 +247,4 @@ class ManualTask:
         self._yaw += self._yaw_rate * dt
         self._position, self._velocity = state.position, state.velocity
         return Setpoint(state.position, state.velocity,
-                        (ax, ay, lift * math.cos(tilt) - src.gravity), self._yaw, self._yaw_rate)
+                        (ax, ay, lift * math.cos(tilt) - v.gravity), self._yaw, self._yaw_rate)

@@ -27,8 +27,7 @@ OFFBOARD = 6  # PX4's main mode
 
 def hover_thrust() -> float:
     """The collective thrust fraction that carries the ground-station scenario's vehicle."""
-    v = load_vehicle(MISSIONS / "vehicles" / "zhao2020_table1.toml")
-    return v.mass * v.gravity / v.max_thrust
+    return load_vehicle(MISSIONS / "vehicles" / "zhao2020_table1.toml").hover_thrust
 
 
 @contextmanager

@@ -37,8 +37,7 @@ def hovering_with(**params: float) -> Flight:
 
 
 def hover_thrust(f: Flight) -> float:
-    model = f.stack.model
-    return model.mass * model.gravity / model.max_thrust
+    return f.stack.model.hover_thrust
 
 
 def fly_targets(f: Flight, target: AttitudeTarget, seconds: float) -> list[float]:

@@ -128,7 +128,7 @@ def test_the_rate_reference_leads_the_vehicle_by_at_most_max_lead() -> None:
 
 
 def _flying_commander(refusal: str | None = None) -> Commander:
-    c = Commander(FlightSettings(), Home())
+    c = Commander(FlightSettings(), Home(), load_vehicle(VEHICLE))
     c.attitude_refusal = refusal
     c.update(0.0, VehicleEstimate(0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), LEVEL, (0.0, 0.0, 0.0),
                                   (0.0, 0.0, 0.0)))

@@ -20,7 +20,9 @@ from autopilot.gcs.server import MAV_SEVERITY
 from autopilot.gcs.telemetry import MAV_LANDED_STATE
 from autopilot.settings import FlightSettings
 from autopilot.ulog import LOG_LEVEL
+from sitl_common.airframe import load_vehicle
 from sitl_common.frames import Home
+from tests.paths import VEHICLE
 
 GCS = Path(__file__).resolve().parents[2] / "autopilot" / "gcs"
 
@@ -56,7 +58,7 @@ def test_the_commander_takes_every_command_of_the_port_as_the_port_declares_it()
 
 
 def test_the_vehicle_status_follows_the_commander_and_cannot_change_it() -> None:
-    c = Commander(FlightSettings(), Home())
+    c = Commander(FlightSettings(), Home(), load_vehicle(VEHICLE))
     status = c.status
     assert isinstance(status, VehicleStatus)
     assert (status.armed, status.mode, status.terminated, status.failure) == (

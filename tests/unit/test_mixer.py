@@ -181,3 +181,14 @@ def test_torque_sign_conventions(vehicle, axis, up, down, same):
         assert omega[i] < hover
     for i in down:
         assert omega[i] > hover
+
+
+@pytest.mark.parametrize("name", ["zhao2020_table1", "px4_quad_x", "jmavsim_quad"])
+def test_the_hover_thrust_carries_the_weight_at_the_hover_rotor_speed(name: str) -> None:
+    """One hover: the thrust fraction m g / max_thrust, in newtons the weight, is every rotor
+    at ``hover_rotor_speed`` (a thrust fraction is the rotor speed's square)."""
+    v = load_vehicle(Path(__file__).parents[2] / "missions" / "vehicles" / f"{name}.toml")
+    assert v.thrust_newtons(v.hover_thrust) == pytest.approx(v.mass * v.gravity, rel=1e-12)
+    assert v.hover_thrust == pytest.approx((v.hover_rotor_speed / v.max_rotor_speed) ** 2,
+                                           rel=1e-12)
+    assert v.thrust_newtons(1.5) == v.max_thrust and v.thrust_newtons(-0.1) == 0.0

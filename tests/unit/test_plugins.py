@@ -202,7 +202,7 @@ def test_param_set_reaches_the_controller_through_set_gains_and_never_replaces_i
 
 def test_the_flight_stack_changes_nothing_it_is_given() -> None:
     setup = load_setup(load_scenario(FIGURE_EIGHT), quiet=True)
-    commander = Commander(setup.settings, setup.home)
+    commander = Commander(setup.settings, setup.home, setup.model)
     controller = PluginController(setup.kind.value, setup.kind.cls)  # type: ignore[union-attr]
     made = controller.cls(setup.model, setup.gains)
     made.tilt_max = 0.123

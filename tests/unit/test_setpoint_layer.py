@@ -13,9 +13,11 @@ from autopilot.flight_mode_manager import FlightModeManager
 from autopilot.navigation.navigator import Navigator
 from autopilot.navigation.trajectory import SampledTrajectory
 from autopilot.settings import FlightSettings
+from sitl_common.airframe import load_vehicle
 from sitl_common.frames import Home
 from sitl_common.quaternions import Vector3
 from sitl_common.setpoints import Setpoint
+from tests.paths import VEHICLE
 
 
 def _at(position: Vector3, yaw: float = 0.0) -> VehicleEstimate:
@@ -43,7 +45,7 @@ class Counted:
 
 
 def test_a_setpoint_prepared_ahead_is_the_one_the_tick_takes() -> None:
-    fmm, line = FlightModeManager(), _line()
+    fmm, line = FlightModeManager(load_vehicle(VEHICLE)), _line()
     counted = Counted(line)
     fmm.run_from_first_tick(counted)
     fmm.update(2.0, _at((0.0, 0.0, 0.0)))  # the task starts at its first tick
@@ -59,7 +61,7 @@ def test_a_setpoint_prepared_ahead_is_the_one_the_tick_takes() -> None:
 
 
 def test_without_a_task_the_setpoint_holds_the_vehicle_where_it_is() -> None:
-    fmm = FlightModeManager()
+    fmm = FlightModeManager(load_vehicle(VEHICLE))
     fmm.run(_line())
     fmm.stop()
     fmm.update(1.0, _at((3.0, -2.0, 4.0), yaw=0.5))
@@ -69,7 +71,7 @@ def test_without_a_task_the_setpoint_holds_the_vehicle_where_it_is() -> None:
 
 
 def test_a_takeoff_ends_in_hold_once_the_vehicle_is_up_and_not_before() -> None:
-    fmm, settings = FlightModeManager(), FlightSettings()
+    fmm, settings = FlightModeManager(load_vehicle(VEHICLE)), FlightSettings()
     nav = Navigator(settings, Home(), EventQueue(), fmm)
     ground = _at((0.0, 0.0, 0.0))
     fmm.update(0.0, ground)

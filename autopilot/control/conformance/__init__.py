@@ -28,7 +28,7 @@ after construction as the flight stack sets them:
 * ``reset``: after ticks that leave state behind, ``reset()``, then the same ticks as a fresh
   controller with the same settings gets: the same outputs and attitude references, exactly;
 * ``attitude entry``: a controller with the optional ``update_attitude`` answers every state of
-  the grid and every attitude setpoint of :data:`ATTITUDE_SETPOINTS` (the same ticks) with valid
+  the grid and every attitude setpoint of :func:`attitude_setpoints` (the same ticks) with valid
   outputs within the rotor limits, and ``attitude_reference()`` is then the setpoint's attitude
   (any tilt). One without it has nothing to check here: attitude offboard is refused for it.
 """
@@ -124,13 +124,17 @@ SETPOINTS = {
 }
 
 
-ATTITUDE_SETPOINTS = {
-    "level at the hover thrust": AttitudeSetpoint((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.2),
-    "rolled 30 deg, yaw -179 deg, full thrust": AttitudeSetpoint(
-        quaternion_from_euler(30 * DEG, 0.0, -179 * DEG), (0.0, 0.0, 0.0), 1.0),
-    "pitched 50 deg and turning, no thrust": AttitudeSetpoint(
-        quaternion_from_euler(0.0, 50 * DEG, 90 * DEG), (0.5, 0.0, 1.0), 0.0),
-}
+def attitude_setpoints(vehicle: VehicleParams) -> dict[str, AttitudeSetpoint]:
+    """The attitude setpoints the attitude entry is checked against, for ``vehicle`` (its
+    hover thrust)."""
+    return {
+        "level at the hover thrust": AttitudeSetpoint((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                                                      vehicle.hover_thrust),
+        "rolled 30 deg, yaw -179 deg, full thrust": AttitudeSetpoint(
+            quaternion_from_euler(30 * DEG, 0.0, -179 * DEG), (0.0, 0.0, 0.0), 1.0),
+        "pitched 50 deg and turning, no thrust": AttitudeSetpoint(
+            quaternion_from_euler(0.0, 50 * DEG, 90 * DEG), (0.5, 0.0, 1.0), 0.0),
+    }
 
 
 def episodes() -> list[Episode]:
@@ -334,7 +338,7 @@ def check_attitude_entry(run: Run) -> list[str]:
     def ticks() -> Iterator[tuple[str, str | None]]:
         for tilt_deg_max, period in SETTINGS:
             for s, state in STATES.items():
-                for label, sp in ATTITUDE_SETPOINTS.items():
+                for label, sp in attitude_setpoints(run.vehicle).items():
                     c = fresh(run.factory, run.vehicle, tilt_deg_max, period)
                     for k, dt in enumerate(OFFSETS):
                         where = (f"'{s} / {label}' tick {k} (tilt_max {tilt_deg_max:.0f} deg, "
