@@ -29,12 +29,12 @@ from autopilot.control.registry import (
 from autopilot.estimation.ekf import EkfParams
 from autopilot.estimation.interface import Estimator
 from autopilot.estimation.registry import DEFAULT_ESTIMATOR, check_estimator, make_estimator
-from autopilot.failure_injection import FailureInjector, Fault, load_faults
+from autopilot.failure_injection import Fault, load_faults
 from autopilot.flight_stack import FlightStack
 from autopilot.navigation.trajectory import load_trajectory
 from autopilot.plugins import is_spec
 from autopilot.settings import FlightSettings, settings_from_params
-from sitl_common.airframe import THRUST_FRACTION, VehicleParams, load_vehicle
+from sitl_common.airframe import VehicleParams, load_vehicle
 from sitl_common.config import ConfigError, check_keys, referred_by
 from sitl_common.frames import Home
 from sitl_common.scenario import Scenario
@@ -147,7 +147,7 @@ def load_setup(scenario: Scenario, *, controller: str | type | None = None,
         settings=settings_from_params(params, f"{scenario.path}: [autopilot.params]"),
         estimator=name,
         ekf=ekf_params_for(scenario_profile(scenario, sensors)),
-        faults=load_faults(cfg.get("faults", []), f"{where} faults"),
+        faults=load_faults(cfg.get("faults", []), f"{where} faults", len(vehicle.rotors)),
     )
 
 
@@ -217,11 +217,10 @@ def build_stack(setup: AutopilotSetup, settings: FlightSettings | None = None, *
         controller = make_controller(setup.kind, setup.model, setup.gains)
     controller.tilt_max = commander.settings.tilt_max
     flown = setup.trajectory if setup.autostart else None
-    stack = FlightStack(setup.model, controller, estimator, commander, trajectory=flown)
+    stack = FlightStack(setup.model, controller, estimator, commander, trajectory=flown,
+                        faults=setup.faults)
     commander.preflight_checks.append(stack.estimator_check)
     commander.attitude_refusal = attitude_refusal(controller)
-    if setup.faults:
-        stack.faults = FailureInjector(setup.model.command == THRUST_FRACTION, setup.faults)
     if flown is not None:
         commander.armed = True
         commander.fly_trajectory(flown)

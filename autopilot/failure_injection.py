@@ -55,7 +55,6 @@ from sitl_common.samples import (
 GPS_WRONG_OFFSET_M = 50.0  # default shift of a ``wrong`` GPS fix, north [m]
 MOTOR_WRONG_THRUST = 0.5  # default thrust fraction of a ``wrong`` (weak) motor
 BATTERY_WRONG_REMAINING = 0.06  # reported by a ``wrong`` battery (PX4's BAT_CRIT_THR is 0.07)
-MOTORS = 4
 NEVER = 1 << 62  # us: a time after any flight's
 METRES_PER_DEG_LAT = 111_320.0
 
@@ -101,14 +100,15 @@ class Fault(NamedTuple):
         return f"{unit_name(self.unit)}{which} {type_name(self.type)}{value}"
 
 
-def problem(unit: int, kind: int, instance: int, value: float) -> str | None:
-    """Why this failure cannot be injected here (the command is UNSUPPORTED), or None."""
+def problem(unit: int, kind: int, instance: int, value: float, motors: int) -> str | None:
+    """Why this failure cannot be injected into a vehicle of ``motors`` rotors (the command is
+    UNSUPPORTED), or None."""
     types = SUPPORTED.get(unit)
     if types is None:
         return f"failure unit {unit} not supported"
     if kind != OK and kind not in types:
         return f"{unit_name(unit)} failure {type_name(kind)} not supported"
-    instances = MOTORS if unit == MOTOR else 1
+    instances = motors if unit == MOTOR else 1
     if not 0 <= instance <= instances:
         return f"{unit_name(unit)} has no instance {instance} (0: all, 1-{instances})"
     if kind == WRONG and not math.isnan(value):
@@ -124,20 +124,21 @@ class FailureInjector:
     :meth:`sensed` and :meth:`actuated` while :attr:`due_usec` says there is work (one integer
     comparison per step otherwise)."""
 
-    def __init__(self, thrust_command: bool = False, schedule: Sequence[Fault] = ()) -> None:
+    def __init__(self, motors: int, thrust_command: bool = False,
+                 schedule: Sequence[Fault] = ()) -> None:
         self.thrust_command = thrust_command  # the wire's controls are T / T_max
         self.schedule = sorted(schedule, key=lambda f: f.t)
         self.imu: dict[int, int] = {}  # gyro/accel/mag/baro -> OFF or STUCK
         self.gps = OK
         self.gps_offset_m = GPS_WRONG_OFFSET_M
-        self.motors: list[tuple[int, float]] = [(OK, 1.0)] * MOTORS  # (type, thrust fraction)
+        self.motors: list[tuple[int, float]] = [(OK, 1.0)] * motors  # (type, thrust fraction)
         self.battery = OK
         self.link_off = False
         self.motor_failed = False
         self.due_usec = NEVER  # the stack calls :meth:`sensed` from this time on
         self._stuck_imu: dict[int, ImuSample] = {}  # a stuck sensor's held sample
         self._stuck_gps: GpsSample | None = None
-        self._stuck_motor: list[float | None] = [None] * MOTORS
+        self._stuck_motor: list[float | None] = [None] * motors
         self._update_due()
 
     @property
@@ -168,7 +169,7 @@ class FailureInjector:
     def _inject_motor(self, fault: Fault) -> None:
         thrust = (MOTOR_WRONG_THRUST if math.isnan(fault.value) else fault.value
                   ) if fault.type == WRONG else 0.0 if fault.type == OFF else 1.0
-        which = range(MOTORS) if fault.instance == 0 else (fault.instance - 1,)
+        which = range(len(self.motors)) if fault.instance == 0 else (fault.instance - 1,)
         for i in which:
             self.motors[i] = (fault.type, thrust)
             self._stuck_motor[i] = None
@@ -254,15 +255,16 @@ class FailureInjector:
         return (out[0], out[1], out[2], out[3])
 
 
-def load_faults(items: object, where: str) -> tuple[Fault, ...]:
-    """A scenario's ``[[autopilot.faults]]``: each ``{t, unit, type, instance, value}`` with
-    PX4's unit and type names. Raises ConfigError naming the file and key."""
+def load_faults(items: object, where: str, motors: int) -> tuple[Fault, ...]:
+    """A scenario's ``[[autopilot.faults]]`` for a vehicle of ``motors`` rotors: each ``{t,
+    unit, type, instance, value}`` with PX4's unit and type names. Raises ConfigError naming
+    the file and key."""
     if not isinstance(items, list):
         raise ConfigError(f"{where} must be a list of tables ([[autopilot.faults]])")
-    return tuple(_fault(item, f"{where}[{i}]") for i, item in enumerate(items))
+    return tuple(_fault(item, f"{where}[{i}]", motors) for i, item in enumerate(items))
 
 
-def _fault(item: object, where: str) -> Fault:
+def _fault(item: object, where: str, motors: int) -> Fault:
     if not isinstance(item, Mapping):
         raise ConfigError(f"{where} must be a table, got {item!r}")
     table: Mapping[str, Any] = item
@@ -273,7 +275,7 @@ def _fault(item: object, where: str) -> Fault:
     instance = int(read_number(table, "instance", where, default=0, low=0, integer=True))
     value = (check_number(table["value"], f"{where} 'value'") if "value" in table
              else math.nan)
-    reason = problem(unit, kind, instance, value)
+    reason = problem(unit, kind, instance, value, motors)
     if reason is not None:
         raise ConfigError(f"{where}: {reason}")
     return Fault(t, unit, kind, instance, value)

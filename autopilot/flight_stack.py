@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Sequence
 from typing import NamedTuple
 
 from autopilot.battery import Battery, rotor_power
@@ -60,7 +61,7 @@ class FlightStack:
 
     def __init__(self, model: VehicleParams, controller: Controller, estimator: Estimator,
                  commander: Commander, battery: Battery | None = None,
-                 trajectory: Trajectory | None = None) -> None:
+                 trajectory: Trajectory | None = None, faults: Sequence[Fault] = ()) -> None:
         self.model = model
         self.controller = controller
         self.trajectory = trajectory
@@ -82,8 +83,9 @@ class FlightStack:
         self._last_frame_usec = 1 << 62  # the last frame's time (none yet: after any frame's)
         self._gyro_offset = _gyro_offset_flu(commander.settings)  # CAL_GYRO0_*OFF (None: 0)
         self._board = _board_rotation(commander.settings)  # SENS_BOARD_*_OFF (None: 0)
-        # the simulator module's failure injection (issue 20): sensors in, motors out
-        self.faults = FailureInjector(model.command == THRUST_FRACTION)
+        # the simulator module's failure injection (issue 20): sensors in, motors out; a
+        # scenario's [[autopilot.faults]] scheduled
+        self.faults = FailureInjector(len(model.rotors), model.command == THRUST_FRACTION, faults)
 
     @property
     def log_columns(self) -> tuple[str, ...]:

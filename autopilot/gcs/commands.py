@@ -430,10 +430,12 @@ class CommandHandler:
             return M.MAV_RESULT_DENIED, "Failure injection disabled (SYS_FAILURE_EN 0)"
         value = math.nan if not math.isfinite(msg.param4) or msg.param4 == 0 else msg.param4
         fault = Fault(0.0, whole(msg.param1, -1), whole(msg.param2, -1), whole(msg.param3), value)
-        reason = problem(fault.unit, fault.type, fault.instance, fault.value)
+        stack = self.telemetry.view.stack
+        reason = problem(fault.unit, fault.type, fault.instance, fault.value,
+                         len(stack.model.rotors))
         if reason is not None:
             return M.MAV_RESULT_UNSUPPORTED, f"Failure injection: {reason}"
-        self.telemetry.view.stack.inject(fault)
+        stack.inject(fault)
         if fault.unit == LINK and fault.type == OK and self.unmute is not None:
             self.unmute()  # muted from the next tick on; back now, so this ACK is heard
         return M.MAV_RESULT_ACCEPTED, ""

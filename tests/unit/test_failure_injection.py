@@ -57,7 +57,7 @@ def frame(k: int, gps: bool = True) -> SensorFrame:
 
 
 def test_nothing_in_force_touches_nothing() -> None:
-    f = FailureInjector()
+    f = FailureInjector(4)
     assert f.due_usec == NEVER and not f.sensors_failed and not f.motor_failed
     one = frame(1)
     assert f.sensed(one) is one
@@ -67,7 +67,7 @@ def test_nothing_in_force_touches_nothing() -> None:
 @pytest.mark.parametrize(("unit", "bits"), [(ACCEL, SENSOR_ACCEL), (GYRO, SENSOR_GYRO),
                                             (MAG, SENSOR_MAG), (BARO, SENSOR_BARO)])
 def test_imu_sensor_off_clears_its_bits_and_stuck_holds_its_value(unit: int, bits: int) -> None:
-    f = FailureInjector()
+    f = FailureInjector(4)
     f.inject(Fault(0.0, unit, OFF))
     assert f.due_usec == -1
     out = f.sensed(frame(1)).imu
@@ -89,7 +89,7 @@ def test_imu_sensor_off_clears_its_bits_and_stuck_holds_its_value(unit: int, bit
 
 
 def test_gps_off_stuck_wrong() -> None:
-    f = FailureInjector()
+    f = FailureInjector(4)
     f.inject(Fault(0.0, GPS, OFF))
     assert f.sensed(frame(1)).gps is None
     f.inject(Fault(0.0, GPS, STUCK))
@@ -112,7 +112,7 @@ def test_gps_off_stuck_wrong() -> None:
 
 @pytest.mark.parametrize("thrust_command", [False, True])
 def test_motor_off_stuck_and_weak(thrust_command: bool) -> None:
-    f = FailureInjector(thrust_command)
+    f = FailureInjector(4, thrust_command)
     f.inject(Fault(0.0, MOTOR, OFF, 2))
     assert f.actuated((0.5, 0.5, 0.5, 0.5)) == (0.5, 0.0, 0.5, 0.5)
     f.inject(Fault(0.0, MOTOR, STUCK, 3))
@@ -129,7 +129,7 @@ def test_motor_off_stuck_and_weak(thrust_command: bool) -> None:
 
 
 def test_link_and_schedule() -> None:
-    f = FailureInjector(schedule=[Fault(2.0, LINK, OK), Fault(1.0, LINK, OFF)])
+    f = FailureInjector(4, schedule=[Fault(2.0, LINK, OK), Fault(1.0, LINK, OFF)])
     assert f.due_usec == 1_000_000
     assert f.run_schedule(999_999) == [] and not f.link_off
     assert [x.type for x in f.run_schedule(1_000_000)] == [OFF] and f.link_off
@@ -147,18 +147,26 @@ def test_link_and_schedule() -> None:
     (LINK, STUCK, 0, math.nan),
 ])
 def test_unsupported(unit: int, kind: int, instance: int, value: float) -> None:
-    assert problem(unit, kind, instance, value) is not None
+    assert problem(unit, kind, instance, value, 4) is not None
 
 
 def test_supported_ones_pass() -> None:
-    assert problem(MOTOR, WRONG, 1, 0.5) is None
-    assert problem(GPS, OK, 0, math.nan) is None
-    assert problem(BARO, STUCK, 1, math.nan) is None
+    assert problem(MOTOR, WRONG, 1, 0.5, 4) is None
+    assert problem(GPS, OK, 0, math.nan, 4) is None
+    assert problem(BARO, STUCK, 1, math.nan, 4) is None
+
+
+def test_the_motor_count_is_the_vehicles() -> None:
+    assert problem(MOTOR, OFF, 6, math.nan, 6) is None
+    assert "1-4" in str(problem(MOTOR, OFF, 6, math.nan, 4))
+    f = FailureInjector(6)
+    f.inject(Fault(0.0, MOTOR, OFF, 0))
+    assert len(f.motors) == 6 and all(kind == OFF for kind, _ in f.motors)
 
 
 def test_load_faults_names_the_key() -> None:
     faults = load_faults([{"t": 3, "unit": "motor", "type": "wrong", "instance": 1,
-                           "value": 0.5}], "s.toml: [autopilot] faults")
+                           "value": 0.5}], "s.toml: [autopilot] faults", 4)
     assert faults == (Fault(3.0, MOTOR, WRONG, 1, 0.5),)
     for item, key in (({"t": 1, "unit": "motor", "type": "off", "when": 2}, "when"),
                       ({"t": 1, "unit": "rotor", "type": "off"}, "unit"),
@@ -167,10 +175,10 @@ def test_load_faults_names_the_key() -> None:
                       ({"unit": "gps", "type": "off"}, "t"),
                       ({"t": 1, "unit": "motor", "type": "off", "instance": 7}, "instance")):
         with pytest.raises(ConfigError, match="s.toml") as err:
-            load_faults([item], "s.toml: [autopilot] faults")
+            load_faults([item], "s.toml: [autopilot] faults", 4)
         assert key in str(err.value)
     with pytest.raises(ConfigError, match="list of tables"):
-        load_faults({"t": 1}, "s.toml: [autopilot] faults")
+        load_faults({"t": 1}, "s.toml: [autopilot] faults", 4)
 
 
 def test_a_bad_fault_in_a_scenario_exits_2_naming_file_and_key(
