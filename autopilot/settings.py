@@ -21,6 +21,11 @@ from sitl_common.config import ConfigError
 
 SPEED_MIN, SPEED_MAX = 0.1, 20.0  # m/s
 ALT_MIN, ALT_MAX = 1.0, 500.0  # m above home
+# COM_RC_IN_MODE's values as used here (PX4's RcInMode; no RC here, so 1, 2 and 3 all mean the
+# joystick over MAVLink): 4 disables manual control and its loss failsafe; 0 (RC only) and 4
+# leave MANUAL_CONTROL unused
+RC_IN_MODE_NONE = 4
+RC_IN_MODES_WITHOUT_STICKS = (0, RC_IN_MODE_NONE)
 
 
 @dataclass(frozen=True)

@@ -65,7 +65,7 @@ from autopilot.navigation.orbit import (
     YawBehaviour,
     feasible,
 )
-from autopilot.settings import FlightSettings
+from autopilot.settings import RC_IN_MODE_NONE, FlightSettings
 from sitl_common.airframe import VehicleParams
 from sitl_common.frames import Home
 from sitl_common.quaternions import Vector3
@@ -99,7 +99,6 @@ RC_LOSS_EXCEPTIONS = ((1, frozenset((Mode.MISSION,))),
 # Modes a manual control loss's Return leaves alone, only warning: PX4 1.15's framework.cpp
 # getSelectedAction ("if already landing, do not go into RTL"); a Return already flying goes on
 RETURN_KEPT_IN = frozenset((Mode.LAND, Mode.RETURN))
-COM_RC_IN_MODE_NONE = 4  # COM_RC_IN_MODE "stick input disabled": no manual control failsafe
 
 
 class AttitudeFailure(NamedTuple):
@@ -255,7 +254,7 @@ class Commander:
                 self.events.info("Manual control regained")
             return
         if (self._sticks_lost or not self._sticks_since_arming or not self.armed
-                or self.landed or s.rc_in_mode == COM_RC_IN_MODE_NONE
+                or self.landed or s.rc_in_mode == RC_IN_MODE_NONE
                 or any(s.rc_loss_exceptions & bit and self.mode in modes
                        for bit, modes in RC_LOSS_EXCEPTIONS)):
             return

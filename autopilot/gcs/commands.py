@@ -58,6 +58,7 @@ from autopilot.gcs.offboard import attitude_target, offboard_setpoint
 from autopilot.gcs.telemetry import Telemetry, autopilot_version, software_hash
 from autopilot.navigation.manual import Sticks
 from autopilot.navigation.orbit import YawBehaviour
+from autopilot.settings import RC_IN_MODES_WITHOUT_STICKS
 from sitl_common.frames import Home, flip, yaw_from_ned
 from sitl_common.quaternions import Vector3
 
@@ -65,9 +66,6 @@ FORCE_MAGIC = 21196  # param2 of ARM_DISARM that forces it, as in PX4
 REFUSAL_REPEAT = 1.0  # s between two STATUSTEXTs giving the same offboard refusal
 BELOW_HOME_TOLERANCE_M = 0.5  # a takeoff target further below home is refused, not "default"
 FOLLOW_POS, FOLLOW_VEL = 1 << 0, 1 << 1  # FOLLOW_TARGET est_capabilities bits
-
-
-STICKS_IGNORED = (0, 4)  # COM_RC_IN_MODE values in which MANUAL_CONTROL is not used
 
 
 def manual_sticks(msg: M.MAVLink_message) -> Sticks:
@@ -185,7 +183,7 @@ class CommandHandler:
         if msg.target not in (0, link.SYSTEM_ID):
             return
         mode = self.status.settings.rc_in_mode
-        if mode in STICKS_IGNORED:
+        if mode in RC_IN_MODES_WITHOUT_STICKS:
             self._refuse_offboard(f"MANUAL_CONTROL ignored: COM_RC_IN_MODE is {mode} "
                                   "(1, 2 or 3 take a joystick over MAVLink)", now)
             return
