@@ -49,15 +49,22 @@ BOARD_NAMES = ("SENS_BOARD_X_OFF", "SENS_BOARD_Y_OFF")
 PROTOCOL = 2  # the "2" of "[cal] calibration started: 2 gyro" (QGC's calibration protocol)
 
 
-class GyroCalibration:
-    """One gyro calibration at a time, fed the IMU samples of each link tick."""
+class _Calibration:
+    """What both calibrations share: one at a time, on the ground only, fed the IMU samples of
+    each link tick, summing one vector per sample over ``SECONDS`` of sample time at rest,
+    progress every ``STEP`` percent, then the result stored (``store``: None, or why not)."""
+
+    NAME = ""  # "[cal] calibration started: 2 <NAME>"
+    SECONDS = 0.0
+    STEP = 10  # percent between two progress reports
+    MOTION = "motion"  # why a moving sample fails it
 
     def __init__(self, status: VehicleStatus,
-                 store: Callable[[tuple[float, float, float]], str | None],
+                 store: Callable[[tuple[float, ...]], str | None],
                  say: Callable[[int, str], None],
                  collect: Callable[[bool], None]) -> None:
-        """``status``: the vehicle's (its settings hold CAL_GYRO0_*OFF); ``store`` sets the
-        offsets (None, or why not); ``say`` sends a STATUSTEXT; ``collect`` turns the IMU
+        """``status``: the vehicle's (its settings hold the old values); ``store`` sets the
+        new ones (None, or why not); ``say`` sends a STATUSTEXT; ``collect`` turns the IMU
         sample feed on and off."""
         self._status, self._store = status, store
         self._say, self._collect = say, collect
@@ -77,57 +84,84 @@ class GyroCalibration:
         self.running, self._sum, self._count = True, [0.0, 0.0, 0.0], 0
         self._start_usec, self._progress = -1, 0
         self._collect(True)
-        return M.MAV_RESULT_ACCEPTED, f"[cal] calibration started: {PROTOCOL} gyro"
+        return M.MAV_RESULT_ACCEPTED, f"[cal] calibration started: {PROTOCOL} {self.NAME}"
 
     def feed(self, samples: list[ImuSample]) -> None:
-        """Average the samples of one link tick; finish when ``GYRO_SECONDS`` are in."""
+        """Add the samples of one link tick; finish when ``SECONDS`` are in."""
         if not self.running:
             return
         if not self._on_ground():
-            self._end("[cal] calibration failed: vehicle armed or in the air")
+            self._fail("vehicle armed or in the air")
             return
         for s in samples:
             if self._start_usec < 0:
                 self._start_usec = s.time_usec
             if _moving(s):
-                self._end("[cal] calibration failed: motion")
+                self._fail(self.MOTION)
                 return
-            p, q, r = s.angular_rate
-            self._sum[0] += p
-            self._sum[1] += q
-            self._sum[2] += r
+            x, y, z = self._measured(s)
+            self._sum[0] += x
+            self._sum[1] += y
+            self._sum[2] += z
             self._count += 1
             elapsed = (s.time_usec - self._start_usec) * 1e-6
-            if elapsed >= GYRO_SECONDS:
+            if elapsed >= self.SECONDS:
                 self._finish()
                 return
             self._report_progress(elapsed)
+
+    def _measured(self, s: ImuSample) -> tuple[float, float, float]:
+        """The vector of a sample that is summed."""
+        raise NotImplementedError
+
+    def _result(self) -> tuple[float, ...] | str:
+        """The values to store from the sum, or why the calibration fails."""
+        raise NotImplementedError
 
     def _on_ground(self) -> bool:
         status = self._status
         return not status.armed and status.landed_state is LandedState.ON_GROUND
 
     def _report_progress(self, elapsed: float) -> None:
-        percent = int(elapsed / GYRO_SECONDS * 10) * 10  # in steps of 10, as PX4 reports
+        percent = int(elapsed / self.SECONDS * (100 // self.STEP)) * self.STEP  # as PX4's
         if percent > self._progress:
             self._progress = percent
             self._say(M.MAV_SEVERITY_INFO, f"[cal] progress <{percent}>")
 
     def _finish(self) -> None:
+        result = self._result()
+        reason = result if isinstance(result, str) else self._store(result)
+        if reason is not None:
+            self._fail(reason)
+            return
+        self._say(M.MAV_SEVERITY_INFO, "[cal] progress <100>")
+        self._stop()
+        self._say(M.MAV_SEVERITY_INFO, f"[cal] calibration done: {self.NAME}")
+
+    def _fail(self, why: str) -> None:
+        """As PX4's gyro calibration says it: one text."""
+        self._stop()
+        self._say(M.MAV_SEVERITY_CRITICAL, f"[cal] calibration failed: {why}")
+
+    def _stop(self) -> None:
+        self.running = False
+        self._collect(False)
+
+
+class GyroCalibration(_Calibration):
+    """One gyro calibration at a time (the module docstring): the mean rate at rest, added to
+    CAL_GYRO0_*OFF."""
+
+    NAME, SECONDS, STEP = "gyro", GYRO_SECONDS, 10
+
+    def _measured(self, s: ImuSample) -> tuple[float, float, float]:
+        return s.angular_rate
+
+    def _result(self) -> tuple[float, ...] | str:
         n = self._count
         p, q, r = (v / n for v in self._sum)  # the mean rate at rest (FLU), old offsets off
         ox, oy, oz = self._status.settings.gyro_offset  # FRD
-        reason = self._store((ox + p, oy - q, oz - r))
-        if reason is not None:
-            self._end(f"[cal] calibration failed: {reason}")
-            return
-        self._say(M.MAV_SEVERITY_INFO, "[cal] progress <100>")
-        self._end("[cal] calibration done: gyro")
-
-    def _end(self, text: str) -> None:
-        self.running = False
-        self._collect(False)
-        self._say(M.MAV_SEVERITY_INFO if "done" in text else M.MAV_SEVERITY_CRITICAL, text)
+        return (ox + p, oy - q, oz - r)
 
 
 def _moving(s: ImuSample) -> bool:
@@ -137,88 +171,36 @@ def _moving(s: ImuSample) -> bool:
             or abs(math.sqrt(fx * fx + fy * fy + fz * fz) - G) > MOTION_ACCEL)
 
 
-class LevelCalibration:
-    """One level-horizon calibration at a time, fed the IMU samples of each link tick (the
-    module docstring)."""
 
-    def __init__(self, status: VehicleStatus,
-                 store: Callable[[tuple[float, float]], str | None],
-                 say: Callable[[int, str], None],
-                 collect: Callable[[bool], None]) -> None:
-        """As :class:`GyroCalibration`'s; ``store`` sets SENS_BOARD_X_OFF / _Y_OFF."""
-        self._status, self._store = status, store
-        self._say, self._collect = say, collect
-        self.running = False
-        self._sum = [0.0, 0.0, 0.0]
-        self._start_usec = -1
-        self._progress = 0
+class LevelCalibration(_Calibration):
+    """One level-horizon calibration at a time (the module docstring): the gravity direction's
+    roll and pitch, turned into SENS_BOARD_X_OFF / _Y_OFF."""
 
-    def start(self) -> tuple[int, str]:
-        """The COMMAND_ACK result and the STATUSTEXT that follows it."""
-        if self.running:
-            return M.MAV_RESULT_TEMPORARILY_REJECTED, "[cal] calibration refused: already running"
-        status = self._status
-        if status.armed or status.landed_state is not LandedState.ON_GROUND:
-            return (M.MAV_RESULT_TEMPORARILY_REJECTED,
-                    "[cal] calibration refused: vehicle is armed or in the air")
-        self.running, self._sum, self._start_usec, self._progress = True, [0.0, 0.0, 0.0], -1, 0
-        self._collect(True)
-        return M.MAV_RESULT_ACCEPTED, f"[cal] calibration started: {PROTOCOL} level"
+    NAME, SECONDS, STEP = "level", LEVEL_SECONDS, 20
+    MOTION = "motion during calibration"
 
-    def feed(self, samples: list[ImuSample]) -> None:
-        """Add the samples of one link tick; finish when ``LEVEL_SECONDS`` are in."""
-        if not self.running:
-            return
-        status = self._status
-        if status.armed or status.landed_state is not LandedState.ON_GROUND:
-            self._fail("vehicle armed or in the air")
-            return
-        for s in samples:
-            if self._start_usec < 0:
-                self._start_usec = s.time_usec
-            if _moving(s):
-                self._fail("motion during calibration")
-                return
-            for i in range(3):
-                self._sum[i] += s.specific_force[i]
-            elapsed = (s.time_usec - self._start_usec) * 1e-6
-            if elapsed >= LEVEL_SECONDS:
-                self._finish()
-                return
-            percent = int(elapsed / LEVEL_SECONDS * 5) * 20  # every 20 %, as PX4 reports
-            if percent > self._progress:
-                self._progress = percent
-                self._say(M.MAV_SEVERITY_INFO, f"[cal] progress <{percent}>")
+    def _measured(self, s: ImuSample) -> tuple[float, float, float]:
+        return s.specific_force
 
-    def _finish(self) -> None:
+    def _result(self) -> tuple[float, ...] | str:
         """The mean gravity direction's roll and pitch (body FLU, Zhao et al. Eq. 2-3's ZYX
         angles: f = g (-sin theta, sin phi cos theta, cos phi cos theta) at rest), after the
-        old board rotation, stored as the new one in FRD degrees."""
+        old board rotation: the new one in FRD degrees."""
         fx, fy, fz = self._sum
         roll, pitch = math.atan2(fy, fz), math.atan2(-fx, math.hypot(fy, fz))
-        if abs(roll) > LEVEL_MAX_TILT or abs(pitch) > LEVEL_MAX_TILT:
-            self._fail("excess roll angle" if abs(roll) > LEVEL_MAX_TILT
-                       else "excess pitch angle")
-            return
+        if abs(roll) > LEVEL_MAX_TILT:
+            return "excess roll angle"
+        if abs(pitch) > LEVEL_MAX_TILT:
+            return "excess pitch angle"
         old_x, old_y = self._status.settings.board_offset
         old_roll, old_pitch, _ = flip_euler(math.radians(old_x), math.radians(old_y), 0.0)
         new = multiply(quaternion_from_euler(roll, pitch, 0.0),  # the old rotation, then this
                        quaternion_from_euler(old_roll, old_pitch, 0.0))
         new_roll, new_pitch, _ = flip_euler(*euler_from_quaternion(new))  # FLU -> FRD
-        reason = self._store((math.degrees(new_roll), math.degrees(new_pitch)))
-        if reason is not None:
-            self._fail(reason)
-            return
-        self._say(M.MAV_SEVERITY_INFO, "[cal] progress <100>")
-        self._stop()
-        self._say(M.MAV_SEVERITY_INFO, "[cal] calibration done: level")
+        return (math.degrees(new_roll), math.degrees(new_pitch))
 
     def _fail(self, why: str) -> None:
+        """As PX4's level calibration says it: why, then that it failed."""
         self._stop()
         self._say(M.MAV_SEVERITY_CRITICAL, f"[cal] {why}")
         self._say(M.MAV_SEVERITY_CRITICAL, "[cal] calibration failed: level")
-
-    def _stop(self) -> None:
-        self.running = False
-        self._collect(False)
-

@@ -13,6 +13,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 from pymavlink.dialects.v20 import common as M
@@ -77,10 +78,10 @@ class GcsServer:
         self.commands = CommandHandler(commands, self.telemetry, link, view.home,
                                        missions.set_current, param_storage)
         self.commands.capabilities = capabilities
-        self.calibration = GyroCalibration(view.status, self._store_gyro_offsets, self._say,
-                                           self.telemetry.imu.set_calibrating)
+        self.calibration = GyroCalibration(view.status, partial(self._store, OFFSET_NAMES),
+                                           self._say, self.telemetry.imu.set_calibrating)
         self.commands.calibration = self.calibration
-        self.level_calibration = LevelCalibration(view.status, self._store_board_offsets,
+        self.level_calibration = LevelCalibration(view.status, partial(self._store, BOARD_NAMES),
                                                   self._say, self.telemetry.imu.set_calibrating)
         self.commands.level_calibration = self.level_calibration
         self.commands.unmute = self._unmute
@@ -156,23 +157,12 @@ class GcsServer:
                 self.link.reply(peer, M.MAVLink_ping_message(
                     msg.time_usec, msg.seq, peer.system_id, peer.component_id))
 
-    def _store_gyro_offsets(self, offsets: tuple[float, float, float]) -> str | None:
-        """A gyro calibration's result as its parameters, announced as PX4 announces a
-        change (PARAM_VALUE); None, or why the table refused them."""
-        reason: str | None = self.params.table.set_many(dict(zip(OFFSET_NAMES, offsets,
-                                                                 strict=True)))
+    def _store(self, names: tuple[str, ...], values: tuple[float, ...]) -> str | None:
+        """A calibration's result as its parameters, announced as PX4 announces a change
+        (PARAM_VALUE); None, or why the table refused them."""
+        reason: str | None = self.params.table.set_many(dict(zip(names, values, strict=True)))
         if reason is None:
-            for name in OFFSET_NAMES:
-                self.params.announce(name)
-        return reason
-
-    def _store_board_offsets(self, offsets: tuple[float, float]) -> str | None:
-        """A level calibration's result as SENS_BOARD_X_OFF / _Y_OFF, announced as the gyro
-        offsets are; None, or why the table refused them."""
-        reason: str | None = self.params.table.set_many(dict(zip(BOARD_NAMES, offsets,
-                                                                 strict=True)))
-        if reason is None:
-            for name in BOARD_NAMES:
+            for name in names:
                 self.params.announce(name)
         return reason
 
