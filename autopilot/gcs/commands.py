@@ -47,6 +47,7 @@ from autopilot.gcs.calibration import GyroCalibration, LevelCalibration
 from autopilot.gcs.checks import (
     WORLD_HEIGHT,
     GlobalTarget,
+    altitude_limit,
     coordinates,
     distance_limit,
     global_target,
@@ -56,6 +57,7 @@ from autopilot.gcs.checks import (
 from autopilot.gcs.link import Outbox, Peer
 from autopilot.gcs.offboard import attitude_target, offboard_setpoint
 from autopilot.gcs.telemetry import Telemetry, autopilot_version, software_hash
+from autopilot.navigation.follow import flown_height
 from autopilot.navigation.manual import Sticks
 from autopilot.navigation.orbit import YawBehaviour
 from autopilot.settings import RC_IN_MODES_WITHOUT_STICKS
@@ -207,7 +209,9 @@ class CommandHandler:
         if reason is None:
             x, y, z = self.home.to_local(lat, lon, msg.alt)
             position = (float(x), float(y), float(z))
-            reason = distance_limit(position, self.status.settings)
+            settings = self.status.settings
+            reason = distance_limit(position, settings) or altitude_limit(
+                flown_height(position[2], settings), settings)  # where the vehicle flies
         if reason is not None:
             self._refuse_offboard(f"Follow target: {reason}", now)
             return

@@ -65,6 +65,14 @@ def filter_gains(responsiveness: float) -> tuple[float, float]:
     return 1.0 - theta * theta, (1.0 - theta) ** 2
 
 
+
+def flown_height(target_height: float, s: FlightSettings) -> float:
+    """The height above home Follow Me flies at for a target ``target_height`` above home:
+    FLW_TGT_HT above home, or above the target with FLW_TGT_ALT_M 2; never below
+    MIN_HEIGHT."""
+    return max(s.follow_height + (target_height if s.follow_altitude_mode == 2 else 0.0),
+               MIN_HEIGHT)
+
 class TargetEstimate:
     """The filtered target position and velocity (paper frame) from FOLLOW_TARGET messages."""
 
@@ -157,8 +165,7 @@ class FollowTrajectory:
             self.course = math.atan2(v[1], v[0])
         angle = self._turn(wrap_pi(self.course - s.follow_angle), dt, s)
         here = f.sample(t).position  # the setpoint being flown, close to the vehicle
-        height = s.follow_height + (target[2] if s.follow_altitude_mode == 2 else 0.0)
-        height = max(height, MIN_HEIGHT)
+        height = flown_height(target[2], s)
         d = s.follow_distance
         goal: Vector3 = (target[0] + d * math.cos(angle), target[1] + d * math.sin(angle),
                          height)

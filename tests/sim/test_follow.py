@@ -181,6 +181,19 @@ def test_follow_target_checked_at_the_door(station: Station, flying: Flight) -> 
     assert estimate.position is not None
 
 
+def test_the_flown_height_is_held_to_gf_max_ver_dist(station: Station, flying: Flight) -> None:
+    """GF_MAX_VER_DIST bounds where the vehicle flies, FLW_TGT_HT above home (mode 0) or
+    above the target (FLW_TGT_ALT_M 2), as offboard targets are bounded."""
+    estimate = flying.commander.navigator.follow_target
+    flying.set_params(GF_MAX_VER_DIST=20.0, FLW_TGT_HT=10.0, FLW_TGT_ALT_M=2)
+    said = send(station, target_message((5.0, 0.0, 15.0)))  # 25 m flown
+    assert any("GF_MAX_VER_DIST" in t for t in said), said
+    assert estimate.position is None
+    flying.set_params(FLW_TGT_ALT_M=0)  # the same target, 10 m flown
+    assert send(station, target_message((5.0, 0.0, 15.0))) == []
+    assert estimate.position is not None
+
+
 def test_follow_is_refused_on_the_ground() -> None:
     ground = Flight()
     assert ground.commander.set_mode(Mode.FOLLOW) == "not flying (take off first)"
