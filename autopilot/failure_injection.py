@@ -74,6 +74,7 @@ SUPPORTED = {GYRO: {OFF, STUCK}, ACCEL: {OFF, STUCK}, MAG: {OFF, STUCK}, BARO: {
              LINK: {OFF}}
 IMU_BITS = {GYRO: SENSOR_GYRO, ACCEL: SENSOR_ACCEL, MAG: SENSOR_MAG, BARO: SENSOR_BARO}
 FAULT_KEYS = {"t", "unit", "type", "instance", "value"}
+VALUED_UNITS = (MOTOR, GPS)  # whose ``wrong`` failure takes a value (a scenario's ``value``)
 
 
 def unit_name(unit: int) -> str:
@@ -273,6 +274,9 @@ def _fault(item: object, where: str, motors: int) -> Fault:
     unit = _named(read_string(table, "unit", where), UNIT_NAMES, f"{where} 'unit'")
     kind = _named(read_string(table, "type", where), TYPE_NAMES, f"{where} 'type'")
     instance = int(read_number(table, "instance", where, default=0, low=0, integer=True))
+    if "value" in table and not (kind == WRONG and unit in VALUED_UNITS):
+        raise ConfigError(f"{where} 'value': a {unit_name(unit)} {type_name(kind)} failure "
+                          "takes no value (only a wrong motor or gps does)")
     value = (check_number(table["value"], f"{where} 'value'") if "value" in table
              else math.nan)
     reason = problem(unit, kind, instance, value, motors)

@@ -173,7 +173,9 @@ def test_load_faults_names_the_key() -> None:
                       ({"t": 1, "unit": "gps", "type": "broken"}, "type"),
                       ({"t": -1, "unit": "gps", "type": "off"}, "t"),
                       ({"unit": "gps", "type": "off"}, "t"),
-                      ({"t": 1, "unit": "motor", "type": "off", "instance": 7}, "instance")):
+                      ({"t": 1, "unit": "motor", "type": "off", "instance": 7}, "instance"),
+                      ({"t": 1, "unit": "motor", "type": "off", "value": 0.5}, "value"),
+                      ({"t": 1, "unit": "battery", "type": "wrong", "value": 0.5}, "value")):
         with pytest.raises(ConfigError, match="s.toml") as err:
             load_faults([item], "s.toml: [autopilot] faults", 4)
         assert key in str(err.value)
