@@ -20,9 +20,10 @@ first orbit the vehicle's own position. In the air only.
 
 MANUAL_CONTROL follows PX4's mavlink receiver: x (pitch, forward +), y (roll, right +) and r
 (yaw, clockwise +) over 1000, z (throttle) over 1000 in [0, 1] as MAVSDK sends it; a target
-other than 0 or this system is ignored. Values beyond the range (the int16 fields reach
-+-32767; MAVLink's INT16_MAX "axis unused" among them) are clamped to it, as PX4's stick code
-constrains them. With COM_RC_IN_MODE 0 (RC only: there is no RC here) or 4 (no stick input)
+other than 0 or this system is ignored. An axis outside +-1000 (the int16 fields reach +-32767;
+MAVLink's INT16_MAX "axis unused" among them) is centred, as PX4's current receiver leaves it at
+0 (``math::isInRange``; the throttle's 0 is mid-stick); z in [-1000, 0) is the lowest throttle.
+With COM_RC_IN_MODE 0 (RC only: there is no RC here) or 4 (no stick input)
 MANUAL_CONTROL is ignored, said once a second.
 
 FOLLOW_TARGET (Follow Me's target, ``autopilot.navigation.follow``) is read as PX4's receiver
@@ -58,7 +59,7 @@ from autopilot.gcs.link import Outbox, Peer
 from autopilot.gcs.offboard import attitude_target, offboard_setpoint
 from autopilot.gcs.telemetry import Telemetry, autopilot_version, software_hash
 from autopilot.navigation.follow import flown_height
-from autopilot.navigation.manual import Sticks
+from autopilot.navigation.manual import CENTRED, Sticks
 from autopilot.navigation.orbit import YawBehaviour
 from autopilot.settings import RC_IN_MODES_WITHOUT_STICKS
 from sitl_common.frames import Home, flip, yaw_from_ned
@@ -71,11 +72,12 @@ FOLLOW_POS, FOLLOW_VEL = 1 << 0, 1 << 1  # FOLLOW_TARGET est_capabilities bits
 
 
 def manual_sticks(msg: M.MAVLink_message) -> Sticks:
-    """A MANUAL_CONTROL's axes as PX4 reads them (module docstring), clamped to range."""
+    """A MANUAL_CONTROL's axes as PX4 reads them (module docstring): outside +-1000 centred."""
     def axis(value: int) -> float:
-        return min(max(value, -1000), 1000) / 1000.0
+        return value / 1000.0 if -1000 <= value <= 1000 else 0.0
 
-    return Sticks(axis(msg.x), axis(msg.y), min(max(msg.z, 0), 1000) / 1000.0, axis(msg.r))
+    throttle = max(msg.z, 0) / 1000.0 if -1000 <= msg.z <= 1000 else CENTRED.throttle
+    return Sticks(axis(msg.x), axis(msg.y), throttle, axis(msg.r))
 
 
 def whole(value: float, default: int = 0) -> int:

@@ -234,7 +234,8 @@ def test_the_mavsdk_examples_random_sticks_never_flip_the_vehicle() -> None:
 @pytest.mark.io
 def test_com_rc_in_mode_decides_whether_manual_control_is_taken() -> None:
     """Through the ground-station door (a real socket): COM_RC_IN_MODE 0 (RC only) and 4 (no
-    sticks) ignore MANUAL_CONTROL and say so; 3 (PX4's default) takes it, clamped."""
+    sticks) ignore MANUAL_CONTROL and say so; 3 (PX4's default) takes it, an axis out of
+    range centred."""
     f = Flight()
     station = Station(f)
     try:
@@ -246,7 +247,7 @@ def test_com_rc_in_mode_decides_whether_manual_control_is_taken() -> None:
                                                   float(mode))
             said = texts(station.replies())
             if taken:
-                assert f.commander.setpoints.sticks == Sticks(1.0, -0.3, 0.7, 0.0)
+                assert f.commander.setpoints.sticks == Sticks(0.0, -0.3, 0.7, 0.0)
                 assert not said
             else:
                 assert f.commander.setpoints.sticks is None

@@ -55,11 +55,12 @@ def test_manual_control_is_read_as_px4_reads_it() -> None:
 
 
 @pytest.mark.parametrize(("x", "z", "pitch", "throttle"), [
-    (32767, 32767, 1.0, 1.0),  # INT16_MAX ("axis unused" in MAVLink): clamped, as PX4 does
-    (-32768, -32768, -1.0, 0.0),
-    (1001, -1, 1.0, 0.0),
+    (32767, 32767, 0.0, 0.5),  # INT16_MAX ("axis unused" in MAVLink): centred, as PX4 does
+    (-32768, -32768, 0.0, 0.5),
+    (1001, -1, 0.0, 0.0),  # a throttle below 0: the lowest
+    (1000, -1000, 1.0, 0.0),
 ])
-def test_out_of_range_axes_are_clamped(x: int, z: int, pitch: float, throttle: float) -> None:
+def test_out_of_range_axes_are_centred(x: int, z: int, pitch: float, throttle: float) -> None:
     sticks = manual_sticks(manual(x, x, z, x))
     assert sticks == Sticks(pitch, pitch, throttle, pitch)
 
