@@ -107,10 +107,11 @@ def square(x: float) -> float:
 
 
 _numba: Any = None  # the numba module, once a kernel has been called (with the JIT on)
-# The first-ever compile (an empty kernel cache: a new install, or a changed kernel source) takes
-# about this long on the 2-core VM of docs/speed.md (5 s idle, 11 s loaded; scripts/benchmark.py
-# prints it): what the note before it promises.
-FIRST_COMPILE_S = 10
+# What is said before the first-ever compile (an empty kernel cache: a new install, or a
+# changed kernel source). Its length depends on the machine's load (scripts/benchmark.py
+# measures it: docs/speed.md), so the note gives no figure.
+COMPILE_NOTE = ("compiling flight kernels, once (seconds to tens of seconds, with the machine's "
+                "load)")
 _program: str | None = None  # who says the first compile is coming (announce_compiling)
 
 
@@ -127,8 +128,7 @@ def _say_if_compiling(cache: Path) -> None:
     (numba's index files, ``*.nbi``) yet."""
     if _program is None or next(cache.rglob("*.nbi"), None) is not None:
         return
-    print(f"{_program}: compiling flight kernels, about {FIRST_COMPILE_S} s, once (cached in "
-          f"{cache})", file=sys.stderr, flush=True)
+    print(f"{_program}: {COMPILE_NOTE}; cached in {cache}", file=sys.stderr, flush=True)
 
 
 def _start_numba() -> Any:

@@ -57,7 +57,7 @@ def test_the_first_compile_is_said_before_it_and_a_cached_start_says_nothing(
         return done
 
     first = run(ANNOUNCED)
-    assert f"plant: compiling flight kernels, about {jit.FIRST_COMPILE_S} s, once" in first.stderr
+    assert f"plant: {jit.COMPILE_NOTE}" in first.stderr
     assert "compiling" not in run(ANNOUNCED).stderr  # cached now
     env["NUMBA_CACHE_DIR"] = str(tmp_path / "another")
     assert "compiling" not in run(ANNOUNCED.replace('jit.announce_compiling("plant")', "")).stderr
