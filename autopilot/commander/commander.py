@@ -596,8 +596,9 @@ class Commander:
             return self.attitude_refusal
         self.setpoints.attitude_target(target, flying=self.mode is Mode.OFFBOARD)
         return None
+
     def manual_control(self, sticks: Sticks) -> None:
-        """A MANUAL_CONTROL's sticks (already normalised and clamped), for the manual modes
+        """A MANUAL_CONTROL's sticks (already normalised at the door), for the manual modes
         and the manual control loss check."""
         self.setpoints.manual_input(sticks)
 

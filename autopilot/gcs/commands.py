@@ -182,6 +182,7 @@ class CommandHandler:
                 note = f"Offboard: {reason}"
         if note is not None:
             self._refuse_offboard(note, now)
+
     def handle_manual_control(self, msg: M.MAVLink_message, peer: Peer, now: float) -> None:
         """MANUAL_CONTROL (module docstring) -> the command port's ``manual_control``."""
         if msg.target not in (0, link.SYSTEM_ID):

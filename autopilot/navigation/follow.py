@@ -38,7 +38,7 @@ from collections.abc import Callable
 from dataclasses import replace
 
 from autopilot.commander.events import EventQueue
-from autopilot.navigation.reference import TargetFollower, _within_speeds
+from autopilot.navigation.reference import TargetFollower, within_speeds
 from autopilot.settings import FlightSettings
 from sitl_common.quaternions import Vector3, wrap_pi
 from sitl_common.setpoints import Setpoint
@@ -178,7 +178,7 @@ class FollowTrajectory:
         share = replace(lim, speed_hor=FEED_FORWARD_SHARE * lim.speed_hor,
                         speed_up=FEED_FORWARD_SHARE * lim.speed_up,
                         speed_down=FEED_FORWARD_SHARE * lim.speed_down)
-        velocity = _within_speeds(velocity, share)
+        velocity = within_speeds(velocity, share)
         if self._goal is not None and self._steady(t, goal, velocity):
             f.set_target(f.target, yaw, self._goal[2])  # the same goal: only the yaw turns
             return

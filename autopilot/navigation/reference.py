@@ -107,7 +107,7 @@ class TargetFollower:
         position, velocity = self._target
         p, v, a = now.position, now.velocity, now.acceleration
         if position is None:
-            goal = _within_speeds(velocity, lim)
+            goal = within_speeds(velocity, lim)
             direction = (goal[0] - v[0], goal[1] - v[1])
             sx, sy = horizontal_shares(direction)
             axes: tuple[AxisMove | AxisProfile, ...] = (
@@ -140,7 +140,7 @@ def _effort(now: Setpoint, target: Vector3, limits: Limits) -> tuple[float, floa
             abs(target[1] - p[1]) + abs(stops[1] - p[1]))
 
 
-def _within_speeds(v: Vector3, limits: Limits) -> Vector3:
+def within_speeds(v: Vector3, limits: Limits) -> Vector3:
     """``v`` scaled down (direction kept) until it keeps MPC_XY_VEL_MAX horizontally and
     MPC_Z_VEL_MAX_UP / _DN vertically."""
     scale = 1.0
