@@ -40,8 +40,10 @@ def _after(rows: list[dict[str, float]]) -> list[dict[str, float]]:
 
 @pytest.mark.parametrize("kind", ["off", "stuck", "wrong"])
 def test_a_scheduled_motor_failure_is_flown_by_the_plant(tmp_path: Path, kind: str) -> None:
-    plant, autopilot = _fly(tmp_path, {"t": AT, "unit": "motor", "type": kind, "instance": 1,
-                                       "value": 0.5})
+    fault: dict[str, Any] = {"t": AT, "unit": "motor", "type": kind, "instance": 1}
+    if kind == "wrong":
+        fault["value"] = 0.5  # only a wrong motor takes one
+    plant, autopilot = _fly(tmp_path, fault)
     before = [r for r in plant if 0.5 < r["t"] < AT]
     assert min(r["w1"] for r in before) > 100.0  # the rotor ran before
     after = _after(plant)
