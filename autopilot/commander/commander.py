@@ -292,12 +292,14 @@ class Commander:
         self._enter(mode)
 
     def _stop_rotors(self, cause: str, terminate: bool) -> None:
-        """Flight termination (rotors off) or lockdown (disarmed): both stop the plan."""
+        """Flight termination (rotors off) or lockdown (disarmed): both stop the plan and leave
+        the mode (Hold, as the attitude failure's response does)."""
         self.events.report(Severity.EMERGENCY, f"{cause}: "
                            + ("flight termination: rotors off" if terminate
                               else "lockdown: disarmed"))
         self.armed = False
         self.setpoints.stop()
+        self.mode = Mode.HOLD
 
     def _check_attitude(self, t: float, state: VehicleEstimate) -> None:
         """Run the failure detector while armed (PX4 runs it while attitude control is on);

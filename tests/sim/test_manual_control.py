@@ -318,3 +318,13 @@ def test_a_return_lost_sticks_keep_returning() -> None:
     f.sticks = None
     f.run(1)
     assert c.mode is Mode.RETURN and f.texts("Manual control lost") == ["Manual control lost"]
+
+
+@pytest.mark.parametrize(("action", "said"), [(6, "flight termination: rotors off"),
+                                              (7, "lockdown: disarmed")])
+def test_offboard_loss_can_terminate_or_disarm(action: int, said: str) -> None:
+    f = airborne()
+    f.set_params(COM_OBL_RC_ACT=action)
+    offboard_stream_stops(f)
+    assert not f.commander.armed
+    assert f.texts("Offboard setpoints lost") == [f"Offboard setpoints lost: {said}"]
