@@ -21,6 +21,11 @@ from sitl_common.config import ConfigError
 
 SPEED_MIN, SPEED_MAX = 0.1, 20.0  # m/s
 ALT_MIN, ALT_MAX = 1.0, 500.0  # m above home
+# COM_RC_IN_MODE's values as used here (PX4's RcInMode; no RC here, so 1, 2 and 3 all mean the
+# joystick over MAVLink): 4 disables manual control and its loss failsafe; 0 (RC only) and 4
+# leave MANUAL_CONTROL unused
+RC_IN_MODE_NONE = 4
+RC_IN_MODES_WITHOUT_STICKS = (0, RC_IN_MODE_NONE)
 
 
 @dataclass(frozen=True)
@@ -169,8 +174,8 @@ class FlightSettings:
         "only, 2 RC and joystick with fallback, 3 RC or joystick keep first, 4 none")
     rc_loss_exceptions: int = param(
         0, "COM_RCL_EXCEPT", min=0, max=7, integer=True,
-        doc="Modes where manual control loss is ignored (bits): 0 Mission, 1 auto modes "
-        "(Hold, Takeoff, Land, Return, Orbit), 2 Offboard")
+        doc="Modes where manual control loss is ignored (bits): 0 Mission, 1 Hold (and "
+        "Takeoff), 2 Offboard")
     # Follow Me (issue 20), appended: PX4 1.13+'s FLW_TGT_* parameters with PX4's defaults
     # and ranges (autopilot.navigation.follow); PX4 gives FLW_TGT_HT and FLW_TGT_DST no
     # maximum: here RTL's altitude range and PX4's 100 m follow-distance ceiling.
@@ -202,6 +207,12 @@ class FlightSettings:
     failure_injection: int = param(
         0, "SYS_FAILURE_EN", min=0, max=1, integer=True,
         doc="Enable failure injection (MAV_CMD_INJECT_FAILURE): 0 disabled, 1 enabled")
+    # offboard loss (issue 20), appended: PX4's offboard loss action (failsafe.cpp
+    # fromOffboardLossActParam), PX4's range and default
+    offboard_loss_action: int = param(
+        0, "COM_OBL_RC_ACT", min=0, max=7, integer=True,
+        doc="Offboard loss action: 0 Position, 1 Altitude, 2 Stabilized (each Hold without "
+        "manual control), 3 Return, 4 Land, 5 Hold, 6 terminate, 7 disarm")
 
     def __post_init__(self) -> None:
         check_declared(self)

@@ -65,7 +65,8 @@ from autopilot.navigation.orbit import (
     YawBehaviour,
     feasible,
 )
-from autopilot.settings import FlightSettings
+from autopilot.settings import RC_IN_MODE_NONE, FlightSettings
+from sitl_common.airframe import VehicleParams
 from sitl_common.frames import Home
 from sitl_common.quaternions import Vector3
 from sitl_common.setpoints import AttitudeSetpoint, Setpoint, Trajectory
@@ -90,12 +91,14 @@ ORBIT_YAWS = frozenset((YawBehaviour.FRONT_TO_CENTRE, YawBehaviour.INITIAL_HEADI
 # what each manual mode's sticks fly (autopilot.navigation.manual)
 MANUAL_KINDS = {Mode.POSITION: ManualKind.POSITION, Mode.ALTITUDE: ManualKind.ALTITUDE,
                 Mode.STABILIZED: ManualKind.STABILIZED}
-# COM_RCL_EXCEPT's bits: the modes in which a manual control loss is ignored (PX4 1.15)
+# COM_RCL_EXCEPT's bits: the modes in which a manual control loss is ignored (PX4 1.15's
+# failsafe.cpp checkStateAndMode: bit 0 Mission, bit 1 Hold and Takeoff, bit 2 Offboard)
 RC_LOSS_EXCEPTIONS = ((1, frozenset((Mode.MISSION,))),
-                      (2, frozenset((Mode.HOLD, Mode.TAKEOFF, Mode.LAND, Mode.RETURN,
-                                     Mode.ORBIT))),
+                      (2, frozenset((Mode.HOLD, Mode.TAKEOFF))),
                       (4, frozenset((Mode.OFFBOARD,))))
-COM_RC_IN_MODE_NONE = 4  # COM_RC_IN_MODE "stick input disabled": no manual control failsafe
+# Modes a manual control loss's Return leaves alone, only warning: PX4 1.15's framework.cpp
+# getSelectedAction ("if already landing, do not go into RTL"); a Return already flying goes on
+RETURN_KEPT_IN = frozenset((Mode.LAND, Mode.RETURN))
 
 
 class AttitudeFailure(NamedTuple):
@@ -111,7 +114,7 @@ class Commander:
     the navigator and the setpoint layer, and ticks them in PX4's order (commander,
     navigator, flight tasks)."""
 
-    def __init__(self, settings: FlightSettings, home: Home) -> None:
+    def __init__(self, settings: FlightSettings, home: Home, vehicle: VehicleParams) -> None:
         self.home = home
         self.armed = False
         self.mode = Mode.HOLD
@@ -124,7 +127,7 @@ class Commander:
         self.terminated = False
         self.geofence = Geofence(home)
         self.events = EventQueue()  # for STATUSTEXT
-        self.setpoints = FlightModeManager()
+        self.setpoints = FlightModeManager(vehicle)
         self.navigator = Navigator(settings, home, self.events, self.setpoints)
         self._settings = settings
         self.mission: MissionStore = self.navigator.mission  # shared with autopilot.gcs
@@ -232,8 +235,7 @@ class Commander:
             self._enter(nxt)
         if (self.mode is Mode.OFFBOARD
                 and t - setpoints.last_offboard > self._settings.offboard_timeout):
-            self.events.warning("Offboard setpoints lost: holding position")
-            self._enter(Mode.HOLD)
+            self._offboard_lost(self._settings.offboard_loss_action)
         self._check_manual_control(t)
         self._check_attitude(t, state)
         self._detect_landing(t, state)
@@ -252,7 +254,7 @@ class Commander:
                 self.events.info("Manual control regained")
             return
         if (self._sticks_lost or not self._sticks_since_arming or not self.armed
-                or self.landed or s.rc_in_mode == COM_RC_IN_MODE_NONE
+                or self.landed or s.rc_in_mode == RC_IN_MODE_NONE
                 or any(s.rc_loss_exceptions & bit and self.mode in modes
                        for bit, modes in RC_LOSS_EXCEPTIONS)):
             return
@@ -261,20 +263,43 @@ class Commander:
 
     def _manual_control_lost(self, action: int) -> None:
         """NAV_RCL_ACT: 1 Hold, 2 Return, 3 Land, 5 terminate, 6 disarm (lockdown); 4, not a
-        PX4 value, only warns (PX4's default branch takes no action)."""
+        PX4 value, only warns (PX4's default branch takes no action), as does a Return while
+        landing or returning (RETURN_KEPT_IN)."""
         modes = {1: Mode.HOLD, 2: Mode.RETURN, 3: Mode.LAND}
-        if action in modes:
+        if action in modes and not (action == 2 and self.mode in RETURN_KEPT_IN):
             self.events.report(Severity.CRITICAL,
                                f"Manual control lost: {modes[action].label} (NAV_RCL_ACT)")
             self._enter(modes[action])
         elif action in (5, 6):
-            self.events.report(Severity.EMERGENCY, "Manual control lost: "
-                               + ("flight termination: rotors off" if action == 5
-                                  else "lockdown: disarmed"))
-            self.armed = False
-            self.setpoints.stop()
+            self._stop_rotors("Manual control lost", action == 5)
         else:
             self.events.warning("Manual control lost")
+
+    def _offboard_lost(self, action: int) -> None:
+        """PX4's offboard loss (failsafe.cpp ``fromOffboardLossActParam``): COM_OBL_RC_ACT 0
+        Position, 1 Altitude, 2 Stabilized, 3 Return, 4 Land, 5 Hold, 6 terminate, 7 disarm.
+        A stick mode needs manual control: without it Hold (PX4 then enacts NAV_RCL_ACT, a
+        difference docs/ground-station.md states)."""
+        modes = (Mode.POSITION, Mode.ALTITUDE, Mode.STABILIZED, Mode.RETURN, Mode.LAND,
+                 Mode.HOLD)
+        if action >= len(modes):
+            self._stop_rotors("Offboard setpoints lost", action == 6)
+            return
+        mode = modes[action]
+        if mode in MANUAL_KINDS and not self.sticks_present:
+            mode = Mode.HOLD
+        self.events.warning(f"Offboard setpoints lost: {mode.label} (COM_OBL_RC_ACT)")
+        self._enter(mode)
+
+    def _stop_rotors(self, cause: str, terminate: bool) -> None:
+        """Flight termination (rotors off) or lockdown (disarmed): both stop the plan and leave
+        the mode (Hold, as the attitude failure's response does)."""
+        self.events.report(Severity.EMERGENCY, f"{cause}: "
+                           + ("flight termination: rotors off" if terminate
+                              else "lockdown: disarmed"))
+        self.armed = False
+        self.setpoints.stop()
+        self.mode = Mode.HOLD
 
     def _check_attitude(self, t: float, state: VehicleEstimate) -> None:
         """Run the failure detector while armed (PX4 runs it while attitude control is on);
@@ -573,8 +598,9 @@ class Commander:
             return self.attitude_refusal
         self.setpoints.attitude_target(target, flying=self.mode is Mode.OFFBOARD)
         return None
+
     def manual_control(self, sticks: Sticks) -> None:
-        """A MANUAL_CONTROL's sticks (already normalised and clamped), for the manual modes
+        """A MANUAL_CONTROL's sticks (already normalised at the door), for the manual modes
         and the manual control loss check."""
         self.setpoints.manual_input(sticks)
 

@@ -20,9 +20,10 @@ first orbit the vehicle's own position. In the air only.
 
 MANUAL_CONTROL follows PX4's mavlink receiver: x (pitch, forward +), y (roll, right +) and r
 (yaw, clockwise +) over 1000, z (throttle) over 1000 in [0, 1] as MAVSDK sends it; a target
-other than 0 or this system is ignored. Values beyond the range (the int16 fields reach
-+-32767; MAVLink's INT16_MAX "axis unused" among them) are clamped to it, as PX4's stick code
-constrains them. With COM_RC_IN_MODE 0 (RC only: there is no RC here) or 4 (no stick input)
+other than 0 or this system is ignored. An axis outside +-1000 (the int16 fields reach +-32767;
+MAVLink's INT16_MAX "axis unused" among them) is centred, as PX4's current receiver leaves it at
+0 (``math::isInRange``; the throttle's 0 is mid-stick); z in [-1000, 0) is the lowest throttle.
+With COM_RC_IN_MODE 0 (RC only: there is no RC here) or 4 (no stick input)
 MANUAL_CONTROL is ignored, said once a second.
 
 FOLLOW_TARGET (Follow Me's target, ``autopilot.navigation.follow``) is read as PX4's receiver
@@ -47,6 +48,7 @@ from autopilot.gcs.calibration import GyroCalibration, LevelCalibration
 from autopilot.gcs.checks import (
     WORLD_HEIGHT,
     GlobalTarget,
+    altitude_limit,
     coordinates,
     distance_limit,
     global_target,
@@ -56,8 +58,10 @@ from autopilot.gcs.checks import (
 from autopilot.gcs.link import Outbox, Peer
 from autopilot.gcs.offboard import attitude_target, offboard_setpoint
 from autopilot.gcs.telemetry import Telemetry, autopilot_version, software_hash
-from autopilot.navigation.manual import Sticks
+from autopilot.navigation.follow import flown_height
+from autopilot.navigation.manual import CENTRED, Sticks
 from autopilot.navigation.orbit import YawBehaviour
+from autopilot.settings import RC_IN_MODES_WITHOUT_STICKS
 from sitl_common.frames import Home, flip, yaw_from_ned
 from sitl_common.quaternions import Vector3
 
@@ -67,15 +71,13 @@ BELOW_HOME_TOLERANCE_M = 0.5  # a takeoff target further below home is refused, 
 FOLLOW_POS, FOLLOW_VEL = 1 << 0, 1 << 1  # FOLLOW_TARGET est_capabilities bits
 
 
-STICKS_IGNORED = (0, 4)  # COM_RC_IN_MODE values in which MANUAL_CONTROL is not used
-
-
 def manual_sticks(msg: M.MAVLink_message) -> Sticks:
-    """A MANUAL_CONTROL's axes as PX4 reads them (module docstring), clamped to range."""
+    """A MANUAL_CONTROL's axes as PX4 reads them (module docstring): outside +-1000 centred."""
     def axis(value: int) -> float:
-        return min(max(value, -1000), 1000) / 1000.0
+        return value / 1000.0 if -1000 <= value <= 1000 else 0.0
 
-    return Sticks(axis(msg.x), axis(msg.y), min(max(msg.z, 0), 1000) / 1000.0, axis(msg.r))
+    throttle = max(msg.z, 0) / 1000.0 if -1000 <= msg.z <= 1000 else CENTRED.throttle
+    return Sticks(axis(msg.x), axis(msg.y), throttle, axis(msg.r))
 
 
 def whole(value: float, default: int = 0) -> int:
@@ -180,12 +182,13 @@ class CommandHandler:
                 note = f"Offboard: {reason}"
         if note is not None:
             self._refuse_offboard(note, now)
+
     def handle_manual_control(self, msg: M.MAVLink_message, peer: Peer, now: float) -> None:
         """MANUAL_CONTROL (module docstring) -> the command port's ``manual_control``."""
         if msg.target not in (0, link.SYSTEM_ID):
             return
         mode = self.status.settings.rc_in_mode
-        if mode in STICKS_IGNORED:
+        if mode in RC_IN_MODES_WITHOUT_STICKS:
             self._refuse_offboard(f"MANUAL_CONTROL ignored: COM_RC_IN_MODE is {mode} "
                                   "(1, 2 or 3 take a joystick over MAVLink)", now)
             return
@@ -209,7 +212,9 @@ class CommandHandler:
         if reason is None:
             x, y, z = self.home.to_local(lat, lon, msg.alt)
             position = (float(x), float(y), float(z))
-            reason = distance_limit(position, self.status.settings)
+            settings = self.status.settings
+            reason = distance_limit(position, settings) or altitude_limit(
+                flown_height(position[2], settings), settings)  # where the vehicle flies
         if reason is not None:
             self._refuse_offboard(f"Follow target: {reason}", now)
             return
@@ -430,10 +435,12 @@ class CommandHandler:
             return M.MAV_RESULT_DENIED, "Failure injection disabled (SYS_FAILURE_EN 0)"
         value = math.nan if not math.isfinite(msg.param4) or msg.param4 == 0 else msg.param4
         fault = Fault(0.0, whole(msg.param1, -1), whole(msg.param2, -1), whole(msg.param3), value)
-        reason = problem(fault.unit, fault.type, fault.instance, fault.value)
+        stack = self.telemetry.view.stack
+        reason = problem(fault.unit, fault.type, fault.instance, fault.value,
+                         len(stack.model.rotors))
         if reason is not None:
             return M.MAV_RESULT_UNSUPPORTED, f"Failure injection: {reason}"
-        self.telemetry.view.stack.inject(fault)
+        stack.inject(fault)
         if fault.unit == LINK and fault.type == OK and self.unmute is not None:
             self.unmute()  # muted from the next tick on; back now, so this ACK is heard
         return M.MAV_RESULT_ACCEPTED, ""

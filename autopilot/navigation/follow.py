@@ -38,7 +38,7 @@ from collections.abc import Callable
 from dataclasses import replace
 
 from autopilot.commander.events import EventQueue
-from autopilot.navigation.reference import TargetFollower, _within_speeds
+from autopilot.navigation.reference import TargetFollower, within_speeds
 from autopilot.settings import FlightSettings
 from sitl_common.quaternions import Vector3, wrap_pi
 from sitl_common.setpoints import Setpoint
@@ -64,6 +64,14 @@ def filter_gains(responsiveness: float) -> tuple[float, float]:
     theta = math.sqrt(min(max(responsiveness, RESPONSIVENESS_MIN), 1.0))
     return 1.0 - theta * theta, (1.0 - theta) ** 2
 
+
+
+def flown_height(target_height: float, s: FlightSettings) -> float:
+    """The height above home Follow Me flies at for a target ``target_height`` above home:
+    FLW_TGT_HT above home, or above the target with FLW_TGT_ALT_M 2; never below
+    MIN_HEIGHT."""
+    return max(s.follow_height + (target_height if s.follow_altitude_mode == 2 else 0.0),
+               MIN_HEIGHT)
 
 class TargetEstimate:
     """The filtered target position and velocity (paper frame) from FOLLOW_TARGET messages."""
@@ -157,8 +165,7 @@ class FollowTrajectory:
             self.course = math.atan2(v[1], v[0])
         angle = self._turn(wrap_pi(self.course - s.follow_angle), dt, s)
         here = f.sample(t).position  # the setpoint being flown, close to the vehicle
-        height = s.follow_height + (target[2] if s.follow_altitude_mode == 2 else 0.0)
-        height = max(height, MIN_HEIGHT)
+        height = flown_height(target[2], s)
         d = s.follow_distance
         goal: Vector3 = (target[0] + d * math.cos(angle), target[1] + d * math.sin(angle),
                          height)
@@ -171,7 +178,7 @@ class FollowTrajectory:
         share = replace(lim, speed_hor=FEED_FORWARD_SHARE * lim.speed_hor,
                         speed_up=FEED_FORWARD_SHARE * lim.speed_up,
                         speed_down=FEED_FORWARD_SHARE * lim.speed_down)
-        velocity = _within_speeds(velocity, share)
+        velocity = within_speeds(velocity, share)
         if self._goal is not None and self._steady(t, goal, velocity):
             f.set_target(f.target, yaw, self._goal[2])  # the same goal: only the yaw turns
             return

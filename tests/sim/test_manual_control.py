@@ -184,7 +184,7 @@ def test_sticks_absent_at_arming_or_excepted_mode_do_not_failsafe() -> None:
     assert c.arm() is None and c.takeoff(5.0) is None
     f.run(8)
     assert c.mode is Mode.HOLD and not f.texts("Manual control")  # never had sticks
-    f.set_params(COM_RCL_EXCEPT=2)  # auto modes (Hold among them)
+    f.set_params(COM_RCL_EXCEPT=2)  # bit 1: Hold (and Takeoff)
     f.sticks = CENTRED
     f.run(0.2)
     f.sticks = None
@@ -234,7 +234,8 @@ def test_the_mavsdk_examples_random_sticks_never_flip_the_vehicle() -> None:
 @pytest.mark.io
 def test_com_rc_in_mode_decides_whether_manual_control_is_taken() -> None:
     """Through the ground-station door (a real socket): COM_RC_IN_MODE 0 (RC only) and 4 (no
-    sticks) ignore MANUAL_CONTROL and say so; 3 (PX4's default) takes it, clamped."""
+    sticks) ignore MANUAL_CONTROL and say so; 3 (PX4's default) takes it, an axis out of
+    range centred."""
     f = Flight()
     station = Station(f)
     try:
@@ -246,7 +247,7 @@ def test_com_rc_in_mode_decides_whether_manual_control_is_taken() -> None:
                                                   float(mode))
             said = texts(station.replies())
             if taken:
-                assert f.commander.setpoints.sticks == Sticks(1.0, -0.3, 0.7, 0.0)
+                assert f.commander.setpoints.sticks == Sticks(0.0, -0.3, 0.7, 0.0)
                 assert not said
             else:
                 assert f.commander.setpoints.sticks is None
@@ -254,3 +255,76 @@ def test_com_rc_in_mode_decides_whether_manual_control_is_taken() -> None:
                                 "3 take a joystick over MAVLink)"]
     finally:
         station.close()
+
+
+def offboard_stream_stops(f: Flight) -> None:
+    """Offboard from the hover, a stream of one target for 1 s, then nothing."""
+    c = f.commander
+    target = f.position
+    c.offboard_setpoint(target, None, 0.0)
+    assert c.set_mode(Mode.OFFBOARD) is None
+    for k in range(1000):
+        if k % 50 == 0:
+            c.offboard_setpoint(target, None, 0.0)
+        f.step()
+    assert c.mode is Mode.OFFBOARD
+    f.run(1)  # longer than COM_OF_LOSS_T
+
+
+@pytest.mark.parametrize(("action", "mode"), [(0, Mode.POSITION), (1, Mode.ALTITUDE),
+                                              (4, Mode.LAND), (5, Mode.HOLD)])
+def test_offboard_loss_with_sticks_enacts_com_obl_rc_act(action: int, mode: Mode) -> None:
+    f = airborne()
+    f.set_params(COM_OBL_RC_ACT=action)
+    offboard_stream_stops(f)
+    assert f.commander.mode is mode
+    assert f.texts("Offboard setpoints lost") == [
+        f"Offboard setpoints lost: {mode.label} (COM_OBL_RC_ACT)"]
+
+
+def test_offboard_loss_without_sticks_holds_instead_of_a_stick_mode() -> None:
+    f = airborne()
+    f.set_params(NAV_RCL_ACT=1)  # the stick loss itself: Hold too, said first
+    f.sticks = None
+    f.run(1)
+    f.set_params(COM_OBL_RC_ACT=0)
+    offboard_stream_stops(f)
+    assert f.commander.mode is Mode.HOLD
+    assert f.texts("Offboard setpoints lost") == [
+        "Offboard setpoints lost: Hold (COM_OBL_RC_ACT)"]
+
+
+@pytest.mark.parametrize(("action", "mode", "said"), [
+    (2, Mode.LAND, "Manual control lost"),  # Return while landing: only said (PX4 1.15)
+    (1, Mode.HOLD, "Manual control lost: Hold (NAV_RCL_ACT)"),
+    (3, Mode.LAND, "Manual control lost: Land (NAV_RCL_ACT)")])
+def test_sticks_lost_during_land(action: int, mode: Mode, said: str) -> None:
+    f = airborne()
+    c = f.commander
+    f.set_params(NAV_RCL_ACT=action, COM_RCL_EXCEPT=2)  # bit 1 (Hold) does not except Land
+    assert c.land() is None
+    f.run(0.5)
+    f.sticks = None
+    f.run(1)
+    assert c.mode is mode and c.armed and f.position[2] > 2.0
+    assert f.texts("Manual control lost") == [said]
+
+
+def test_a_return_lost_sticks_keep_returning() -> None:
+    f = airborne()
+    c = f.commander
+    assert c.return_to_launch() is None
+    f.run(0.5)
+    f.sticks = None
+    f.run(1)
+    assert c.mode is Mode.RETURN and f.texts("Manual control lost") == ["Manual control lost"]
+
+
+@pytest.mark.parametrize(("action", "said"), [(6, "flight termination: rotors off"),
+                                              (7, "lockdown: disarmed")])
+def test_offboard_loss_can_terminate_or_disarm(action: int, said: str) -> None:
+    f = airborne()
+    f.set_params(COM_OBL_RC_ACT=action)
+    offboard_stream_stops(f)
+    assert not f.commander.armed
+    assert f.texts("Offboard setpoints lost") == [f"Offboard setpoints lost: {said}"]
