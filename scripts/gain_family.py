@@ -345,11 +345,16 @@ def plot_curve(rows: Mapping[str, dict[str, Any]], path: Path) -> Path:
     return path
 
 
-def fly_sweep(path: Path, workers: int, log: Any) -> list[dict[str, Any]]:
+def fly_sweep(path: Path, workers: int, log: Any, family: str | None = None
+              ) -> list[dict[str, Any]]:
     """A sweep file's runs flown with :func:`fly` (the sweep's metrics plus the rotor rate
     after the transient), resumed from its results folder, with the sweep's outputs
-    (results.csv, summary.json, summary.md, the claim plots) written there."""
+    (results.csv, summary.json, summary.md, the claim plots) written there; ``family``: its
+    ``[families.NAME]`` perturbation family instead (into ``<results>/NAME/``; the headline's
+    outputs are written again, so its summary shows the family's met shares beside its own)."""
     plan = sweeps.load_sweep(path)
+    if family is not None:
+        plan = sweeps.with_family(plan, family)
     assert plan.results is not None, f"{path}: [sweep] names no results folder"
     plan.results.mkdir(parents=True, exist_ok=True)
     results = plan.results / "results.jsonl"
@@ -367,6 +372,10 @@ def fly_sweep(path: Path, workers: int, log: Any) -> list[dict[str, Any]]:
                   file=log, flush=True)
     rows = [done[j.key] for j in sweeps.jobs(plan)]
     sweeps.write_outputs(plan, plan.results, rows)
+    if plan.headline is not None:  # the headline's summary, with this family beside it
+        head = sweeps.load_sweep(path)
+        assert head.results is not None
+        sweeps.write_outputs(head, head.results, sweeps.committed_rows(head))
     return rows
 
 
@@ -643,6 +652,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--only", nargs="*", help="candidate labels (default: all)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--log", type=Path)
+    ap.add_argument("--family", help="sweep: fly the files' [families.NAME] perturbation family")
     args = ap.parse_args(argv)
     labels = args.only or list(CANDIDATES)
     log = args.log.open("a") if args.log else sys.stdout
@@ -653,7 +663,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         report(labels, log)
     elif args.command == "sweep":
         for path in args.files:
-            fly_sweep(path, args.workers, log)
+            fly_sweep(path, args.workers, log, args.family)
     elif args.command == "sensors":
         fly_sensors(log)
     elif args.command == "docs":
