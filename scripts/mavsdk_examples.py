@@ -47,20 +47,15 @@ STREAM_TIME = 20.0  # s an endless example streams before it counts as passed
 
 # Category of an example that does not pass (the table's column), and why.
 LACKS = "lacks"  # this vehicle lacks what PX4 SITL has
-BRANCH = "in another branch"  # being added beside this change (issue 20)
 DEVICE = "device"  # needs a camera, gimbal, winch, gripper, ... PX4's default model lacks too
 CLIENT = "client-side"  # the example needs what only its user can give (hardware, arguments)
 CATEGORIES = {
     LACKS: "fails because this vehicle lacks it (PX4 SITL has it)",
-    BRANCH: "being added in another branch of issue 20 (att20, fail20, manual20)",
     DEVICE: "needs a device PX4's default SITL model lacks too",
     CLIENT: "client-side: needs hardware, a keyboard, arguments or a Python package the "
             "example does not have",
 }
 EXPECTED: dict[str, tuple[str, str]] = {
-    "offboard_attitude.py": (BRANCH, "SET_ATTITUDE_TARGET (attitude offboard, att20)"),
-    "failure_injection.py": (BRANCH, "SYS_FAILURE_EN / MAV_CMD_INJECT_FAILURE (fail20)"),
-    "manual_control.py": (BRANCH, "MANUAL_CONTROL sticks (manual20)"),
     "camera.py": (DEVICE, "no camera component (PX4's default gz_x500 has none either)"),
     "camera_params.py": (DEVICE, "no camera component; also reads the keyboard"),
     "gimbal.py": (DEVICE, "no gimbal component"),
@@ -82,9 +77,11 @@ EXPECTED: dict[str, tuple[str, str]] = {
 ENDLESS = {"telemetry.py", "telemetry_flight_mode.py", "telemetry_is_armed_is_in_air.py",
            "telemetry_status_text.py", "mavlink_direct_receive.py", "highres_imu.py",
            "shell.py", "transponder.py", "gripper.py", "winch.py", "gimbal.py", "camera.py",
-           "camera_params.py", "goto.py", "px4_ev_automation.py"}
+           "camera_params.py", "goto.py", "px4_ev_automation.py",
+           "manual_control.py"}  # manual_control: random sticks for ever once in the air
 # s an example gets instead of TIMEOUT or STREAM_TIME: enough for what it does first
-TIMES = {"goto.py": 45.0, "px4_ev_automation.py": 45.0, "px4_ev_automation_keyboard.py": 20.0}
+TIMES = {"goto.py": 45.0, "manual_control.py": 90.0, "px4_ev_automation.py": 45.0,
+         "px4_ev_automation_keyboard.py": 20.0}
 # What an example prints when it catches a refusal and goes on to exit 0 (the offboard ones)
 CAUGHT = re.compile(r"failed with error")
 ADDRESS = "udpin://0.0.0.0:14540"  # where the examples listen for the vehicle (MAVSDK's default)
