@@ -23,7 +23,7 @@ import pytest
 mavsdk = pytest.importorskip("mavsdk", reason="mavsdk is in the test extra: "
                              "pip install -e '.[test]'")
 
-from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Mavsdk  # noqa: E402
+from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Mavsdk, System  # noqa: E402
 from mavsdk.asyncio.plugins.action import ActionAsync, ActionError  # noqa: E402
 from mavsdk.asyncio.plugins.mission import (  # noqa: E402
     MissionAsync,
@@ -127,12 +127,34 @@ async def _action(name: str, call: Any, rec: Record) -> None:
         raise AssertionError(f"action.{name}() failed: {exc}; {rec.summary()}") from exc
 
 
+async def _connect(sdk: Mavsdk, api_port: int) -> System:
+    """The autopilot on the pair's API port, as a script finds it (20 s at most)."""
+    await sdk.add_any_connection(f"udpin://127.0.0.1:{api_port}")
+    system = await sdk.first_autopilot(timeout_s=20.0)
+    assert system is not None, "MAVSDK found no autopilot on the API port in 20 s"
+    return system
+
+
+async def _ready(telemetry: TelemetryAsync, rec: Record) -> None:
+    """Wait, as a real script does, for a global position and home."""
+    await _first(telemetry.subscribe_health(), lambda h: h.is_global_position_ok
+                 and h.is_home_position_ok, 20.0, "global position ok", rec)
+
+
+async def _take_off(telemetry: TelemetryAsync, action: ActionAsync, altitude: float,
+                    rec: Record, within: float = 0.3) -> None:
+    """Arm and take off to ``altitude`` m above home; back once within ``within`` m of it."""
+    await action.set_takeoff_altitude(altitude)
+    await _action("arm", action.arm(), rec)
+    await _action("takeoff", action.takeoff(), rec)
+    await _first(telemetry.subscribe_position(),
+                 lambda p: p.relative_altitude_m > altitude - within, 30.0, "takeoff", rec)
+
+
 async def _fly(api_port: int, rec: Record) -> None:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as sdk:
-        await sdk.add_any_connection(f"udpin://127.0.0.1:{api_port}")
-        system = await sdk.first_autopilot(timeout_s=20.0)
-        assert system is not None, "MAVSDK found no autopilot on the API port in 20 s"
+        system = await _connect(sdk, api_port)
         assert await system.autopilot_type() == Autopilot.PX4
         telemetry, action, mission = (TelemetryAsync(system), ActionAsync(system),
                                       MissionAsync(system))

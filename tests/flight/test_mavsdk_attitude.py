@@ -24,8 +24,9 @@ from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync  # noqa:
 from tests.flight.test_mavsdk import (  # noqa: E402
     Record,
     _action,
-    _first,
+    _connect,
     _follow,
+    _ready,
     _until,
     fly_with_mavsdk,
 )
@@ -52,9 +53,7 @@ async def _attitude_flight(api_port: int, rec: Record) -> None:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     hover = hover_thrust()
     async with Mavsdk(config) as sdk:
-        await sdk.add_any_connection(f"udpin://127.0.0.1:{api_port}")
-        system = await sdk.first_autopilot(timeout_s=20.0)
-        assert system is not None
+        system = await _connect(sdk, api_port)
         telemetry, action, offboard = (TelemetryAsync(system), ActionAsync(system),
                                        OffboardAsync(system))
         attitude: list[Any] = []
@@ -65,8 +64,7 @@ async def _attitude_flight(api_port: int, rec: Record) -> None:
             (telemetry.subscribe_status_text(), lambda s: rec.texts.append(s.text)),
         )]
         try:
-            await _first(telemetry.subscribe_health(), lambda h: h.is_global_position_ok
-                         and h.is_home_position_ok, 20.0, "global position ok", rec)
+            await _ready(telemetry, rec)
             await _action("arm", action.arm(), rec)
             await offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.0))
             await offboard.start()  # raises OffboardError unless ACCEPTED

@@ -30,6 +30,7 @@ from tests.flight.test_mavsdk import (  # noqa: E402
     HOME,
     Record,
     _action,
+    _connect,
     _distance,
     _first,
     _follow,
@@ -57,9 +58,7 @@ class Speeds:
 async def _fly(api_port: int, rec: Record, at_commands: list[float]) -> None:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as sdk:
-        await sdk.add_any_connection(f"udpin://127.0.0.1:{api_port}")
-        system = await sdk.first_autopilot(timeout_s=20.0)
-        assert system is not None, "MAVSDK found no autopilot on the API port in 20 s"
+        system = await _connect(sdk, api_port)
         telemetry, action, mission = (TelemetryAsync(system), ActionAsync(system),
                                       MissionAsync(system))
         speed = Speeds()

@@ -27,9 +27,10 @@ from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync  # noqa:
 
 from tests.flight.test_mavsdk import (  # noqa: E402
     Record,
-    _action,
-    _first,
+    _connect,
     _follow,
+    _ready,
+    _take_off,
     _until,
     fly_with_mavsdk,  # noqa: E402
 )
@@ -41,9 +42,7 @@ ALTITUDE = 5.0  # m above home
 async def _gps_failure(api_port: int, rec: Record) -> None:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as sdk:
-        await sdk.add_any_connection(f"udpin://127.0.0.1:{api_port}")
-        system = await sdk.first_autopilot(timeout_s=20.0)
-        assert system is not None
+        system = await _connect(sdk, api_port)
         telemetry, action = TelemetryAsync(system), ActionAsync(system)
         failure, param = FailureAsync(system), ParamAsync(system)
         tasks = [asyncio.create_task(_follow(stream, sink)) for stream, sink in (
@@ -52,8 +51,7 @@ async def _gps_failure(api_port: int, rec: Record) -> None:
             (telemetry.subscribe_status_text(), lambda s: rec.texts.append(s.text)),
         )]
         try:
-            await _first(telemetry.subscribe_health(), lambda h: h.is_global_position_ok
-                         and h.is_home_position_ok, 20.0, "global position ok", rec)
+            await _ready(telemetry, rec)
             assert await param.get_param_int("SYS_FAILURE_EN") == 0  # PX4's default
             with pytest.raises(FailureError) as refused:  # MAVSDK refuses it itself
                 await failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
@@ -64,11 +62,7 @@ async def _gps_failure(api_port: int, rec: Record) -> None:
             failure = FailureAsync(system)
             result = await _inject_result(failure, FailureUnit.SENSOR_OPTICAL_FLOW, rec)
             assert result == FailureResult.UNSUPPORTED, rec.summary()  # no optical flow here
-            await action.set_takeoff_altitude(ALTITUDE)
-            await _action("arm", action.arm(), rec)
-            await _action("takeoff", action.takeoff(), rec)
-            await _first(telemetry.subscribe_position(),
-                         lambda p: p.relative_altitude_m > ALTITUDE - 0.5, 30.0, "takeoff", rec)
+            await _take_off(telemetry, action, ALTITUDE, rec, within=0.5)
             await failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
             await _until(lambda: any("Failure injected: gps off" in t for t in rec.texts),
                          10.0, "the injection said", rec)

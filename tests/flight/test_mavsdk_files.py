@@ -23,6 +23,7 @@ from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 
 from tests.flight.live_pair import LivePair, live_pair  # noqa: E402
+from tests.flight.test_mavsdk import _connect  # noqa: E402
 from tests.paths import MAVSDK_PLAN, QGC_PX4_PLAN  # noqa: E402
 
 BUDGET = 90.0  # wall seconds for one test's client
@@ -44,9 +45,7 @@ def pair(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LivePair]:
 async def _with_system(api_port: int, body: Any) -> Any:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as sdk:
-        await sdk.add_any_connection(f"udpin://127.0.0.1:{api_port}")
-        system = await sdk.first_autopilot(timeout_s=20.0)
-        assert system is not None, "MAVSDK found no autopilot on the API port in 20 s"
+        system = await _connect(sdk, api_port)
         return await body(system)
 
 

@@ -29,9 +29,11 @@ from tests.flight.test_mavsdk import (  # noqa: E402
     HOME,
     Record,
     _action,
-    _first,
+    _connect,
     _follow,
     _offset,
+    _ready,
+    _take_off,
     _until,
     fly_with_mavsdk,
 )
@@ -96,9 +98,7 @@ class Walker:
 async def _follow_me(api_port: int, rec: Record) -> None:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as sdk:
-        await sdk.add_any_connection(f"udpin://127.0.0.1:{api_port}")
-        system = await sdk.first_autopilot(timeout_s=20.0)
-        assert system is not None
+        system = await _connect(sdk, api_port)
         telemetry, action, follow_me = (TelemetryAsync(system), ActionAsync(system),
                                         FollowMeAsync(system))
         speeds: list[float] = []
@@ -111,17 +111,12 @@ async def _follow_me(api_port: int, rec: Record) -> None:
         )]
         walker = Walker(follow_me)
         try:
-            await _first(telemetry.subscribe_health(), lambda h: h.is_global_position_ok
-                         and h.is_home_position_ok, 20.0, "global position ok", rec)
+            await _ready(telemetry, rec)
             await follow_me.set_config(Config(HEIGHT, DISTANCE, 0.1,
                                               Config.FollowAltitudeMode.CONSTANT, 5.0, ANGLE))
             got = await follow_me.get_config()
             assert (got.follow_distance_m, got.follow_angle_deg) == (DISTANCE, ANGLE)
-            await action.set_takeoff_altitude(HEIGHT)
-            await _action("arm", action.arm(), rec)
-            await _action("takeoff", action.takeoff(), rec)
-            await _first(telemetry.subscribe_position(),
-                         lambda p: p.relative_altitude_m > HEIGHT - 0.3, 30.0, "takeoff", rec)
+            await _take_off(telemetry, action, HEIGHT, rec)
             await follow_me.start()
             await _until(lambda: bool(rec.modes) and rec.modes[-1] == FlightMode.FOLLOW_ME,
                          10.0, "Follow Me mode", rec)

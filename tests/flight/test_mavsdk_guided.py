@@ -25,9 +25,11 @@ from tests.flight.test_mavsdk import (  # noqa: E402  # noqa: E402
     HOME,
     Record,
     _action,
-    _first,
+    _connect,
     _follow,
     _offset,
+    _ready,
+    _take_off,
     fly_with_mavsdk,
 )
 
@@ -42,9 +44,7 @@ def _angle(a: float, b: float) -> float:
 async def _guided(api_port: int, rec: Record) -> None:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as sdk:
-        await sdk.add_any_connection(f"udpin://127.0.0.1:{api_port}")
-        system = await sdk.first_autopilot(timeout_s=20.0)
-        assert system is not None
+        system = await _connect(sdk, api_port)
         telemetry, action, offboard = (TelemetryAsync(system), ActionAsync(system),
                                        OffboardAsync(system))
         headings: list[float] = []
@@ -59,13 +59,8 @@ async def _guided(api_port: int, rec: Record) -> None:
             (telemetry.subscribe_status_text(), lambda s: rec.texts.append(s.text)),
         )]
         try:
-            await _first(telemetry.subscribe_health(), lambda h: h.is_global_position_ok
-                         and h.is_home_position_ok, 20.0, "global position ok", rec)
-            await action.set_takeoff_altitude(ALTITUDE)
-            await _action("arm", action.arm(), rec)
-            await _action("takeoff", action.takeoff(), rec)
-            await _first(telemetry.subscribe_position(),
-                         lambda p: p.relative_altitude_m > ALTITUDE - 0.3, 30.0, "takeoff", rec)
+            await _ready(telemetry, rec)
+            await _take_off(telemetry, action, ALTITUDE, rec)
 
             # --- goto_location with a yaw: MAVSDK sends param4 in radians ---------------------
             lat, lon = _offset(3.0, 0.0)

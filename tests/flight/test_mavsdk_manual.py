@@ -23,9 +23,10 @@ from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync  # noqa:
 
 from tests.flight.test_mavsdk import (  # noqa: E402
     Record,
-    _action,
-    _first,
+    _connect,
     _follow,
+    _ready,
+    _take_off,
     _until,
     fly_with_mavsdk,
 )
@@ -44,9 +45,7 @@ async def _joystick(manual: ManualControlAsync, sticks: list[float]) -> None:
 async def _manual(api_port: int, rec: Record) -> None:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as sdk:
-        await sdk.add_any_connection(f"udpin://127.0.0.1:{api_port}")
-        system = await sdk.first_autopilot(timeout_s=20.0)
-        assert system is not None
+        system = await _connect(sdk, api_port)
         telemetry, action = TelemetryAsync(system), ActionAsync(system)
         manual = ManualControlAsync(system)
         velocity: list[float] = [0.0, 0.0, 0.0]
@@ -60,16 +59,11 @@ async def _manual(api_port: int, rec: Record) -> None:
         sticks = [0.0, 0.0, 0.5, 0.0]  # x (forward), y (right), z (throttle 0..1), r
         joystick = asyncio.create_task(_joystick(manual, sticks))
         try:
-            await _first(telemetry.subscribe_health(), lambda h: h.is_global_position_ok
-                         and h.is_home_position_ok, 20.0, "global position ok", rec)
+            await _ready(telemetry, rec)
             # 2 s of COM_RC_LOSS_T (PX4: 0.5), so a stall of this process on a loaded machine
             # is no loss of the joystick
             await ParamAsync(system).set_param_float("COM_RC_LOSS_T", 2.0)
-            await action.set_takeoff_altitude(ALTITUDE)
-            await _action("arm", action.arm(), rec)
-            await _action("takeoff", action.takeoff(), rec)
-            await _first(telemetry.subscribe_position(),
-                         lambda p: p.relative_altitude_m > ALTITUDE - 0.3, 30.0, "takeoff", rec)
+            await _take_off(telemetry, action, ALTITUDE, rec)
             await manual.start_position_control()
             await _until(lambda: bool(rec.modes) and rec.modes[-1] == FlightMode.POSCTL, 5.0,
                          "Position mode", rec)

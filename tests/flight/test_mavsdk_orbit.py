@@ -20,10 +20,13 @@ from tests.flight.test_mavsdk import (  # noqa: E402
     HOME,
     Record,
     _action,
+    _connect,
     _distance,
     _first,
     _follow,
     _offset,
+    _ready,
+    _take_off,
     fly_with_mavsdk,
 )
 
@@ -38,9 +41,7 @@ ON_CIRCLE = 8.0  # wall seconds the vehicle must stay on the circle
 async def _orbit(api_port: int, rec: Record) -> None:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as sdk:
-        await sdk.add_any_connection(f"udpin://127.0.0.1:{api_port}")
-        system = await sdk.first_autopilot(timeout_s=20.0)
-        assert system is not None
+        system = await _connect(sdk, api_port)
         telemetry, action = TelemetryAsync(system), ActionAsync(system)
         tasks = [asyncio.create_task(_follow(stream, sink)) for stream, sink in (
             (telemetry.subscribe_flight_mode(), rec.modes.append),
@@ -48,13 +49,8 @@ async def _orbit(api_port: int, rec: Record) -> None:
             (telemetry.subscribe_status_text(), lambda s: rec.texts.append(s.text)),
         )]
         try:
-            await _first(telemetry.subscribe_health(), lambda h: h.is_global_position_ok
-                         and h.is_home_position_ok, 20.0, "global position ok", rec)
-            await action.set_takeoff_altitude(ALTITUDE)
-            await _action("arm", action.arm(), rec)
-            await _action("takeoff", action.takeoff(), rec)
-            await _first(telemetry.subscribe_position(),
-                         lambda p: p.relative_altitude_m > ALTITUDE - 0.3, 30.0, "takeoff", rec)
+            await _ready(telemetry, rec)
+            await _take_off(telemetry, action, ALTITUDE, rec)
             centre = _offset(6.0, 0.0)
             await _action("do_orbit", action.do_orbit(
                 RADIUS, SPEED, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER, centre[0],
