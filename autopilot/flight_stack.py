@@ -30,7 +30,7 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 from autopilot.battery import Battery, rotor_power
-from autopilot.commander.commander import Commander
+from autopilot.commander.commander import Commander, QuietTicks
 from autopilot.commander.events import Severity
 from autopilot.control.interface import Controller
 from autopilot.control.registry import apply_gains
@@ -154,6 +154,41 @@ class FlightStack:
         command = tuple.__new__(ActuatorCommand, (time_usec, controls, armed, True))
         return tuple.__new__(StepResult, (command, signals))
 
+    def quiet_ticks(self, interval_usec: int) -> QuietTicks | None:
+        """The conditions under which the coming ticks, ``interval_usec`` apart, are quiet: the
+        commander's (:meth:`Commander.quiet_ticks`), bounded by the next failure due, with no
+        calibration to apply, a healthy estimate and the period learned (no shorter interval
+        to learn). A quiet tick is the estimator, the controller and the battery alone: the
+        compiled segments of the in-process loop (:mod:`sitl.segments`) fly such ticks. None:
+        the next tick needs this code."""
+        if (self._board is not None or self._gyro_offset is not None
+                or not self.estimator.status.healthy or self._period_usec > interval_usec
+                or self._unsettled is not None):
+            return None
+        quiet = self.commander.quiet_ticks()
+        if quiet is None or self.faults.due_usec < 0:
+            return None
+        return quiet._replace(until_t=min(quiet.until_t, self.faults.due_usec * 1e-6))
+
+    @property
+    def last_step_usec(self) -> int:
+        """The time of the last tick settled [us] (-1: none yet): the battery's last drain."""
+        return self._last_step_usec
+
+    def resume(self, time_usec: int, state: VehicleEstimate, ticks: int, rotor_fraction: float,
+               consumed_mah: float) -> None:
+        """Take up the flight after a compiled segment (:mod:`sitl.segments`) flew ``ticks``
+        quiet ticks, the last at ``time_usec`` on ``state``, each settled (the last one's
+        throttle ``rotor_fraction``, the battery drained to ``consumed_mah``). The setpoint
+        layer's time and estimate are the last tick's, as its update leaves them."""
+        t = time_usec * 1e-6
+        self.state, self.time = state, t
+        self.steps += ticks
+        self.rotor_fraction = rotor_fraction
+        self.battery.consumed_mah = consumed_mah
+        self._last_step_usec = self._last_frame_usec = time_usec
+        self.commander.setpoints.update(t, state)
+
     def inject(self, fault: Fault) -> None:
         """Put a failure in force from the next step (a checked MAV_CMD_INJECT_FAILURE or a
         scheduled one), said as an event."""
@@ -185,7 +220,8 @@ class FlightStack:
             return
         speeds, armed, time_usec = self._unsettled
         self._unsettled = None
-        self.rotor_fraction = rotor_fraction = sum(speeds) / 4
+        w1, w2, w3, w4 = speeds  # summed in this order (sum() compensates from Python 3.12)
+        self.rotor_fraction = rotor_fraction = (w1 + w2 + w3 + w4) / 4
         if self._last_step_usec >= 0:
             power = rotor_power(rotor_fraction, armed)
             self.battery.update(power, (time_usec - self._last_step_usec) * 1e-6)

@@ -41,9 +41,17 @@ from sitl_common.stopping import Stopped, StopRequest
 
 
 class AutopilotPort(Protocol):
-    """The autopilot as the loop sees it: one step's sensor frame in, its command out."""
+    """The autopilot as the loop sees it: one step's sensor frame in, its command out.
+
+    A port may also fly steps ahead itself, ``fly_ahead(sim, limit) -> int``: at most
+    ``limit`` whole steps from ``sim.k`` (each advanced), exactly as :meth:`Simulation.step`
+    would fly them, returning how many it flew (0: none, the loop flies the next). The
+    in-process autopilot does so in compiled code (:mod:`sitl.segments`)."""
 
     def exchange(self, frame: SensorFrame) -> ActuatorCommand: ...
+
+
+FlyAhead = Callable[["Simulation", int], int]
 
 
 @dataclass
@@ -109,6 +117,7 @@ class Simulation:
         self.withheld = 0  # sensor steps a stall withheld
         self.k = 0  # the next step to fly
         self.last_command: ActuatorCommand | None = None
+        self.fly_ahead: FlyAhead | None = getattr(autopilot, "fly_ahead", None)
         plant.warm_up()  # the physics kernels loaded (or compiled) before the first step
 
     @property
@@ -138,12 +147,26 @@ class Simulation:
         return command
 
     def run(self, seconds: float, until: Callable[[], bool] | None = None) -> bool:
-        """Fly ``seconds`` more (stopping early when ``until()`` becomes true; then True)."""
-        for _ in range(int(round(seconds * 1e6 / self.plant.dt_usec))):
+        """Fly ``seconds`` more (stopping early when ``until()`` becomes true; then True). Without
+        ``until`` the port may fly steps ahead (:class:`AutopilotPort`)."""
+        end = self.k + int(round(seconds * 1e6 / self.plant.dt_usec))
+        while self.k < end:
+            if until is None and self.fly_ahead is not None and self.fly_ahead(self, end - self.k):
+                continue
             self.step()
             if until is not None and until():
                 return True
         return until is None
+
+
+def _ahead_limit(k: int, n_steps: int, every: int, progress: str | None) -> int:
+    """How many steps from k a port may fly ahead: never the last (it is not advanced), nor
+    one a progress line follows."""
+    if progress is None:
+        return n_steps - k
+    if k % every == 0:
+        return 0
+    return min(n_steps, (k // every + 1) * every) - k
 
 
 def simulate(plant: PlantModel, autopilot: AutopilotPort, duration: float, *,
@@ -162,8 +185,15 @@ def simulate(plant: PlantModel, autopilot: AutopilotPort, duration: float, *,
     started = time.monotonic()
     first_step = 0.0
     stopped_by = None
+    ahead = sim.fly_ahead
     try:
-        for k in range(n_steps + 1):
+        while sim.k <= n_steps:
+            k = sim.k
+            if ahead is not None and k and ahead(sim, _ahead_limit(k, n_steps, every, progress)):
+                if stop is not None and stop.signum is not None:
+                    stopped_by = stop.signum
+                    break
+                continue
             sim.step(advance=k < n_steps)
             if k == 0:
                 first_step = time.monotonic() - started

@@ -285,6 +285,43 @@ class QuadrotorPlant:
         imu = self.imu.sample(k, t_usec, specific_force, rate, field, z)
         return tuple.__new__(SensorFrame, (imu, gps, truth, mocap))
 
+    def quiet_steps(self, k: int) -> int:
+        """How many steps from k on the plant needs no Python: in the air, no crash yet, no
+        wind, no command delay, no mocap, exact IMU samples (the truth of the step alone), the
+        truth sent, and no GPS event (:meth:`plant.sensors.Gps.next_event`). The compiled
+        segments of the in-process loop (:mod:`sitl.segments`) fly such steps; 0: none."""
+        if (self.body.on_ground or self.crash is not None or self.wind is not None
+                or self._delay or self.mocap is not None or not self.imu.exact
+                or not self.send_truth):
+            return 0
+        return self.gps.next_event(k, self.dt_usec) - k
+
+    def compiled_state(self) -> tuple[State, Rotors, Rotors]:
+        """(state, rotor command, rotor speeds) as a compiled loop takes them up."""
+        return self.body.s, self._omega_command, self.omega
+
+    def compiled_form(self) -> tuple[Any, tuple[Any, ...], Any, bool, float, bool, bool]:
+        """What a compiled loop (:mod:`sitl.segments`, :mod:`sitl.floor`) needs of the plant's
+        constants: the :data:`CONSTANTS` record, the rotor model (:func:`log_row_kernel`), the
+        disturbance's compiled form, omega_max, whether the command is a thrust fraction and
+        whether the motors are instant."""
+        v = self.vehicle
+        return (self._constants, v.rotor_model, self._terms, self._summed, v.max_rotor_speed,
+                self._thrust_command, self._instant_motors)
+
+    def resume(self, k: int, s: State, command: Rotors, omega: Rotors, acceleration: Vector3,
+               imu_truth: tuple[Vector3, Vector3] | None, rejected: int) -> None:
+        """Take up the flight after a compiled segment (:mod:`sitl.segments`) as if its steps
+        had been flown here: the plant at step k (sensed, applied; ``imu_truth`` None: not
+        yet advanced) in state ``s``, driving the rotors at ``command`` from ``omega``, under
+        ``acceleration`` (and with the exact IMU's specific force and field there, from the
+        physics step that made ``s``); ``rejected`` non-finite commands more."""
+        self._t_usec = k * self.dt_usec
+        self.body.s = s
+        self._omega_command, self.omega, self._acceleration = command, omega, acceleration
+        self._imu_truth = None if imu_truth is None else (s, *imu_truth)
+        self.rejected_commands += rejected
+
     def apply(self, command: ActuatorCommand) -> None:
         """Drive the rotors by the command ``command_delay_steps`` steps old (none yet: stopped):
         each control the rotor speed it asks for in the vehicle file's command type, within

@@ -156,6 +156,12 @@ class Imu:
         self._exact = (self.every == (1, 1, 1, 1) and self.accel.exact and self.gyro.exact
                        and self.mag.exact and self.baro.exact)
 
+    @property
+    def exact(self) -> bool:
+        """Every sensor exact and sampled every step (the ideal profile): a sample is the truth
+        of its step alone, whatever steps were sampled before (no state between samples)."""
+        return self._exact
+
     def measure(self, k: int, time_usec: int, s: RigidBodyState,
                 acceleration: Vector3) -> ImuSample:
         """The sample at step k in the state ``s`` under the world ``acceleration``."""
@@ -238,6 +244,14 @@ class Gps:
             fix = queue.popleft()[1]
             return fix if fix.time_usec == time_usec else _sent_at(fix, time_usec)
         return None
+
+    def next_event(self, k: int, dt_usec: int) -> int:
+        """The first step from k at which :meth:`fix` does anything (a fix due, or one queued
+        arriving): until then a step may skip it and nothing changes."""
+        due = self._due if self.enabled else 1 << 62
+        if self.queue:
+            due = min(due, -(-self.queue[0][0] // dt_usec))  # its delivery time, in steps
+        return max(due, k)
 
     def _in_outage(self, t: float) -> bool:
         return any(start <= t < start + duration for start, duration in self.spec.outages)

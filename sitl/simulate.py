@@ -28,6 +28,7 @@ from mavlink_link.codec import as_received, command_as_received
 from plant.build import build_plant, sensor_every
 from plant.loop import Simulation, SimulationStats, simulate
 from plant.model import QuadrotorPlant
+from sitl.segments import Segments
 from sitl_common.logs import ColumnLog, CsvLog
 from sitl_common.outcome import AUTOPILOT_OUTCOME, PLANT_OUTCOME, clear_outcomes, write_outcome
 from sitl_common.samples import ActuatorCommand, SensorFrame
@@ -45,10 +46,25 @@ class InProcessAutopilot:
     """
 
     def __init__(self, stack: FlightStack, log: CsvLog | None = None,
-                 wire_rounding: bool = True) -> None:
+                 wire_rounding: bool = True, segments: bool = True) -> None:
         self.stack = stack
         self.log = log
         self.wire_rounding = wire_rounding
+        self.segments: Segments | None = None  # built at the first fly_ahead
+        self._segments_tried = not segments  # False: fly_ahead may build them
+
+    def fly_ahead(self, sim: Simulation, limit: int) -> int:
+        """Fly the loop's quiet steps ahead in compiled code (:mod:`sitl.segments`), at most
+        ``limit``; the number flown (0: the loop flies the next step itself)."""
+        if self.segments is None:
+            if self._segments_tried:
+                return 0
+            self._segments_tried = True
+            self.segments = Segments.of(sim.plant, self.stack, self.wire_rounding, sim.log,
+                                        self.log)
+            if self.segments is None:
+                return 0
+        return self.segments.fly(sim, limit)
 
     def exchange(self, frame: SensorFrame) -> ActuatorCommand:
         if self.wire_rounding:

@@ -63,8 +63,11 @@ F = TypeVar("F", bound=Callable[..., Any])
 ENABLED = os.environ.get("SITL_JIT", "1").strip().lower() not in ("0", "false", "no", "off")
 
 _PACKAGES = Path(__file__).resolve().parents[1]
-# Where kernels live (and what they call): a change to any file here recompiles every kernel.
-KERNEL_SOURCES = ("autopilot/control", "autopilot/navigation", "plant", "sitl_common")
+# Where kernels live (and what they call), folders and files: a change to any file here
+# recompiles every kernel.
+KERNEL_SOURCES = ("autopilot/control", "autopilot/navigation", "plant", "sitl_common",
+                  "autopilot/battery.py", "autopilot/commander/failure_detector.py",
+                  "sitl/floor.py", "sitl/segments.py")
 KEPT_CACHES = 3  # cache folders of earlier sources kept beside the current one (branch switches)
 
 
@@ -74,8 +77,9 @@ def sources_fingerprint() -> str:
     ``hsmo_step`` would keep an old ``observer_step`` compiled in. The cache folder is named by
     this hash instead, so any edit of a kernel source recompiles."""
     digest = hashlib.sha256()
-    for folder in KERNEL_SOURCES:
-        for path in sorted((_PACKAGES / folder).glob("*.py")):
+    for source in KERNEL_SOURCES:
+        place = _PACKAGES / source
+        for path in ([place] if place.suffix == ".py" else sorted(place.glob("*.py"))):
             digest.update(path.name.encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()[:16]

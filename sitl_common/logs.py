@@ -195,6 +195,12 @@ class CsvLog:
             self.flush()
             self._next_flush_usec = t_usec + int(FLUSH_PERIOD_S * 1e6)
 
+    def extend(self, rows: np.ndarray) -> None:
+        """Rows as a block (a compiled segment's, :mod:`sitl.segments`), each :meth:`append`ed."""
+        append = self.append
+        for row in rows.tolist():
+            append(row)
+
     def start(self) -> None:
         """The flight has begun (its first step) before any row: a CSV waits for its first row
         (its header comes with it); a log with a head of its own writes it here."""
@@ -327,6 +333,13 @@ class ColumnLog:
                 offset = 0
 
         return append, flush
+
+    def extend(self, rows: np.ndarray) -> None:
+        """Rows as a block (time first; a compiled segment's, :mod:`sitl.segments`): what
+        :meth:`append` of each would keep."""
+        self._flush()
+        if len(rows):
+            self._blocks.append(as_logged(rows[:, self._index]))
 
     def columns(self) -> dict[str, np.ndarray]:
         """The kept columns, one array each (the first occurrence of a repeated name)."""

@@ -50,7 +50,12 @@ from autopilot.commander.events import EventQueue, Severity
 from autopilot.commander.failure_detector import FailureDetector
 from autopilot.commander.geofence import Geofence, GeofenceAction
 from autopilot.commander.interface import MANUAL_MODES, Mode, VehicleStatus
-from autopilot.commander.land_detector import TAKEOFF_HEIGHT, LandDetector, LandedState
+from autopilot.commander.land_detector import (
+    GROUND_HEIGHT,
+    TAKEOFF_HEIGHT,
+    LandDetector,
+    LandedState,
+)
 from autopilot.estimation.interface import VehicleEstimate
 from autopilot.flight_mode_manager import FlightModeManager
 from autopilot.mission.items import MissionItem
@@ -99,6 +104,21 @@ RC_LOSS_EXCEPTIONS = ((1, frozenset((Mode.MISSION,))),
 # Modes a manual control loss's Return leaves alone, only warning: PX4 1.15's framework.cpp
 # getSelectedAction ("if already landing, do not go into RTL"); a Return already flying goes on
 RETURN_KEPT_IN = frozenset((Mode.LAND, Mode.RETURN))
+
+
+class QuietTicks(NamedTuple):
+    """While these hold at a tick, :meth:`Commander.update` changes nothing but the setpoint
+    layer's time and estimate (:meth:`Commander.quiet_ticks`): the conditions the compiled
+    segments of the in-process loop (:mod:`sitl.segments`) check at each tick they fly, before
+    it, handing the tick to this code when one fails."""
+
+    until_t: float  # s: ticks before this time (a time-out or a plan's landing to come)
+    fail_roll: float  # FD_FAIL_R [deg]: quiet while roll is not over it (failure_detector)
+    fail_pitch: float  # FD_FAIL_P [deg]
+    min_height: float  # m: quiet while this high or higher (the land detector)
+    min_climb: float  # m/s: quiet while the setpoint climbs faster (-inf: any climb)
+    max_distance: float  # m: quiet while nearer home than this (0: no limit; the geofence)
+    max_height: float  # m: quiet while not higher than this (0: no limit)
 
 
 class AttitudeFailure(NamedTuple):
@@ -222,6 +242,35 @@ class Commander:
     def landed_state(self) -> LandedState:
         """The landed state at the last ``update``."""
         return self.land_detector.state
+
+    def quiet_ticks(self) -> QuietTicks | None:
+        """The conditions under which the coming ticks change nothing here but the setpoint
+        layer's time and estimate (:class:`QuietTicks`), or None when a tick may (a landing,
+        a plan being followed, sticks, a running failure timer, a fence area). Armed and in
+        the air on a task that is no plan of the navigator's: the navigator has nothing to
+        report; the offboard time-out is a time; manual control is absent and not awaited; the
+        failure detector watches and the land detector sees the vehicle high; the landed
+        state stays (climbing out while the setpoint climbs); the geofence's limits are
+        checked, its areas are not (none may exist)."""
+        a, detector, s = self.setpoints.task, self.land_detector, self._settings
+        if (not self.armed or a is None or detector.landed or not self._flown_since_arming
+                or self._fence_breached or self.geofence.areas or self.failure_detector.running
+                or self.setpoints.attitude is not None or self.navigator.following(a)
+                or self.sticks_present
+                or not (self._sticks_lost or not self._sticks_since_arming
+                        or s.rc_in_mode == RC_IN_MODE_NONE)):
+            return None
+        min_climb = detector.quiet_climb(a.landing_from is not None
+                                         and self.t - a.start >= a.landing_from)
+        if min_climb is None:
+            return None
+        until = math.inf
+        if a.landing_from is not None and self.t - a.start < a.landing_from:
+            until = a.start + a.landing_from  # the landed state changes to landing then
+        if self.mode is Mode.OFFBOARD:
+            until = min(until, self.setpoints.last_offboard + s.offboard_timeout)
+        return QuietTicks(until, float(s.fail_roll), float(s.fail_pitch), GROUND_HEIGHT,
+                          min_climb, float(s.max_distance), float(s.max_altitude))
 
     # --- per tick ---------------------------------------------------------------------------
 

@@ -19,6 +19,13 @@ import math
 DEG = math.pi / 180.0
 
 
+def over_limit(angle: float, limit_deg: float) -> bool:
+    """``angle`` [rad] beyond ``limit_deg`` (0 or less: the check is off). The compiled segments
+    of the in-process loop (:mod:`sitl.segments`) run this very source: the detector is quiet
+    while neither angle is over and no trigger time runs."""
+    return limit_deg > 0.0 and abs(angle) > limit_deg * DEG
+
+
 class _Hysteresis:
     """A flag that becomes true after its condition held for ``delay`` seconds and false as
     soon as the condition fails (PX4's ``systemlib::Hysteresis`` with a time from false only)."""
@@ -55,6 +62,11 @@ class FailureDetector:
         return self._pitch.state
 
     @property
+    def running(self) -> bool:
+        """A trigger time runs (an angle was over at the last update)."""
+        return self._roll.since is not None or self._pitch.since is not None
+
+    @property
     def failed(self) -> bool:
         """Either flag: PX4's attitude failure (a critical failure of the failsafe framework)."""
         return self._roll.state or self._pitch.state
@@ -63,8 +75,8 @@ class FailureDetector:
                max_pitch_deg: float, roll_time: float, pitch_time: float) -> bool:
         """Take the attitude at ``t`` [s] (``roll``, ``pitch`` in rad); the limits in degrees
         (0 or less: that check is off) and trigger times in seconds. True if a flag changed."""
-        roll_over = max_roll_deg > 0.0 and abs(roll) > max_roll_deg * DEG
-        pitch_over = max_pitch_deg > 0.0 and abs(pitch) > max_pitch_deg * DEG
+        roll_over = over_limit(roll, max_roll_deg)
+        pitch_over = over_limit(pitch, max_pitch_deg)
         r, p = self._roll, self._pitch
         if not (roll_over or pitch_over or r.since is not None or p.since is not None):
             return False  # within both limits and nothing running: every tick of a flight

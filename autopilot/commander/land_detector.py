@@ -92,6 +92,19 @@ class LandDetector:
                 return True
         return False
 
+    def quiet_climb(self, landing: bool) -> float | None:
+        """In the air following a setpoint, with ``landing`` as at the last tick: the climb
+        [m/s] the setpoint must exceed at a tick for the landed state to stay what it is
+        (-inf: any climb), or None if it may change whatever the climb (the commander's
+        :meth:`~autopilot.commander.commander.Commander.quiet_ticks`). Climbing out, the
+        state stays taking off while the setpoint climbs faster than CLIMB_SPEED; else it is
+        landing or in the air by ``landing`` alone."""
+        if self.landed:
+            return None
+        if self._climbing_out:
+            return CLIMB_SPEED if self.state is TAKEOFF else None
+        return -math.inf if self.state is (LANDING if landing else IN_AIR) else None
+
     def _landed_state(self, setpoint: Callable[[], Setpoint] | None,
                       landing: bool) -> LandedState:
         if self.landed:

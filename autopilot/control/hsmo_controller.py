@@ -407,6 +407,11 @@ class HsmoController:
         clear_record(self.memory)
         self._signals = None
 
+    def resume(self, signals: tuple[float, ...]) -> None:
+        """The last tick's signals, after a compiled segment (:mod:`sitl.segments`) flew the
+        ticks with :func:`hsmo_step` on :attr:`memory`, as :meth:`update` keeps them."""
+        self._signals = signals
+
     def attitude_reference(self) -> Quaternion:
         """The attitude the last tick commanded: Eq. 7's (phi_d, theta_d) within the tilt limit
         and the setpoint's yaw psi_d (what e_phi, e_theta, e_psi are errors from); level before

@@ -83,6 +83,11 @@ class Navigator:
 
     # --- per tick ---------------------------------------------------------------------------
 
+    def following(self, task: object) -> bool:
+        """``task`` is a plan of this navigator's, whose progress :meth:`update` follows (a
+        scenario's trajectory file is not: nothing is reported on it)."""
+        return self._plan is not None and self._plan.task is task
+
     def update(self, t: float, state: VehicleEstimate, mode: Mode) -> Mode | None:
         """Report what the plan has reached by now, once the vehicle is there too (the plan
         waits for it). At the end: the mode to go on in (Mission again for the next part of a

@@ -123,6 +123,15 @@ class SampledTrajectory:
         spline.warm_up(flat, 0, order, 0.0)
         return flat, order, spline
 
+    def compiled_form(self) -> tuple[float, float, Any, Any, int, Any, Any]:
+        """The trajectory as :func:`sample_kernel` takes it after ``t``: (start time, duration,
+        breaks, the flat coefficients, coefficients per channel, the first and the last row's
+        x, y, z, yaw), for compiled loops that sample it (:mod:`sitl.segments`,
+        :mod:`sitl.floor`)."""
+        flat, order, _ = self._flat_coeffs
+        return (self.start_time, self.duration, np.asarray(self._breaks, dtype=np.float64),
+                np.frombuffer(flat), order, np.asarray(self._first), np.asarray(self._last))
+
     def sample(self, t: float) -> Setpoint:
         if t < self.start_time:
             p = self._first
@@ -136,6 +145,23 @@ class SampledTrajectory:
         coeffs, order, spline = self._flat_coeffs
         start, h = i * 4 * order, t - b[i]
         return spline(coeffs, start, order, h)  # type: ignore[no-any-return]
+
+
+@kernel
+def sample_kernel(t: float, start_time: float, duration: float, breaks: Any, coeffs: Any,
+                  order: int, first: Any, last: Any) -> tuple[Any, Any, Any, float, float]:
+    """:meth:`SampledTrajectory.sample` at ``t`` in compiled code (its :meth:`compiled_form`):
+    the first row held before the start, the last after the end, else the spline in the
+    interval whose break is the last at or before ``t`` (the one ``sample``'s bisection finds;
+    it keeps the last interval only to find it sooner)."""
+    zero = (0.0, 0.0, 0.0)
+    if t < start_time:
+        return (first[0], first[1], first[2]), zero, zero, first[3], 0.0
+    if t > duration:
+        return (last[0], last[1], last[2]), zero, zero, last[3], 0.0
+    i = np.searchsorted(breaks, t, side="right") - 1
+    i = min(max(i, 0), len(breaks) - 2)
+    return spline_sample(coeffs, i * 4 * order, order, t - breaks[i])
 
 
 def load_trajectory(value: str | Path | object, where: str,
