@@ -38,10 +38,13 @@ machine, and the Markdown tables of docs/speed.md::
 a loaded machine.
 ``--no-pin`` lets the scheduler place the floor's and the pair's processes.
 
-Two sections stand alone (``--only sweep,dask`` runs just them; ``--skip sweep,dask`` leaves
-them out): **sweep**, the CPU seconds of one sweep flight of the paper table
-(``sitl.sweep.fly_job``: flight, logs in memory, metrics, claims) against the bare in-process
-loop flying the same flight, and against the same flight with CSV logs written and read back;
+Three sections stand alone (``--only sweep,batch,dask`` runs just them; ``--skip
+sweep,batch,dask`` leaves them out): **sweep**, the CPU seconds of one sweep flight of the paper
+table (``sitl.sweep.fly_job``: flight, logs in memory, metrics, claims) against the bare
+in-process loop flying the same flight, and against the same flight with CSV logs written and
+read back; **batch**, simulated seconds per CPU second of N = 1, 10 and 100 perturbed runs of
+one paper-table variant flown as one batch (``sitl.sweep.fly_batch``) and of the same runs
+flown one by one (``fly_job``);
 **dask**, ``--dask-runs`` runs of each paper-table variant on a local Dask cluster of 1 and 2
 worker processes (one thread each), the scaling efficiency T1 / (2 T2), and what a 64-core
 cluster would take for 10,000 runs at the measured cost (docs/speed.md).
@@ -423,7 +426,7 @@ def main(argv: list[str] | None = None) -> int:
                    f"{LATEST.relative_to(ROOT)} and into {SPEED_DOC.relative_to(ROOT)}'s "
                    "benchmark block (what tests/unit/test_speed_tables.py holds the docs to)")
     p.add_argument("--only", default="", help="comma-separated standalone sections to run "
-                   "alone: sweep, dask")
+                   "alone: sweep, batch, dask")
     p.add_argument("--dask-runs", type=int, default=4, metavar="N",
                    help="runs per paper-table variant in the dask section (default 4)")
     args = p.parse_args(argv)
@@ -573,7 +576,7 @@ def _run(args: argparse.Namespace) -> int:
     in_process_section(scenario.path, args.runs, args.duration)
     if "floor" not in skip:
         floor_section(scenario.path, args.runs, args.duration)
-    _standalone({"sweep", "dask"} - skip, args)
+    _standalone({"sweep", "batch", "dask"} - skip, args)
     return 0
 
 
@@ -663,10 +666,11 @@ from sitl.simulate import InProcessAutopilot, Simulation
 from sitl_common.scenario import load_scenario
 scenario, duration, runs = load_scenario(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
 
-def loop(wire_rounding):
+def loop(wire_rounding, segments=True):
     plant = build_plant(scenario)
     stack = build_stack(load_setup(scenario, estimator="truth"))
-    sim = Simulation(plant, InProcessAutopilot(stack, wire_rounding=wire_rounding))
+    sim = Simulation(plant, InProcessAutopilot(stack, wire_rounding=wire_rounding,
+                                               segments=segments))
     sim.step()  # the first step: the loop's start-up (SimulationStats.first_step_wall)
     started = time.process_time()
     sim.run(duration)
@@ -680,7 +684,8 @@ fly_floor(scenario, 0.01)  # the driver compiled or loaded
 loop(False)
 rows = []
 for _ in range(runs):  # interleaved, so that a change of the machine's load touches all alike
-    rows.append({"floor": floor(), "loop": loop(False), "wire": loop(True)})
+    rows.append({"floor": floor(), "loop": loop(False), "wire": loop(True),
+                 "python": loop(False, segments=False)})
 print(json.dumps(rows))
 """
 
@@ -754,8 +759,9 @@ def floor_section(scenario: Path, runs: int, duration: float) -> None:
     time, so that on a loaded machine a run preempted more often than another is not charged
     for it; the steps alone, not the building of plant and stack): the in-process loop as the
     benchmark's in-process mode flies it (no wire rounding, no logs) and as ``sitl run
-    --in-process`` does (rounded as the link rounds, no logs); the share of the floor each
-    reaches (issue 24's target: 0.5)."""
+    --in-process`` does (rounded as the link rounds, no logs), both with their quiet steps in
+    compiled segments (:mod:`sitl.segments`, the default), and the first with every step in
+    Python; the share of the floor each reaches (issue 24's target: 0.5)."""
     import json
 
     done = subprocess.run([sys.executable, "-c", FLOOR_PROBE, str(scenario), repr(duration),
@@ -769,7 +775,9 @@ def floor_section(scenario: Path, runs: int, duration: float) -> None:
           "|---|---:|---:|---:|---:|", flush=True)
     for key, title in (("floor", "compiled floor: the flight's kernels back to back"),
                        ("loop", "in-process loop (truth estimator, no logs)"),
-                       ("wire", "in-process loop, wire rounding (`sitl run --in-process`)")):
+                       ("wire", "in-process loop, wire rounding (`sitl run --in-process`)"),
+                       ("python", "in-process loop, every step in Python (no compiled "
+                        "segments)")):
         values = [r[key] for r in rows]
         med = statistics.median(values)
         print(f"| {title} | {med * 1e6:.2f} | {min(values) * 1e6:.2f}-{max(values) * 1e6:.2f} | "
@@ -785,13 +793,15 @@ PAPER_TABLE = ROOT / "missions" / "sweeps" / "paper_table.toml"
 
 def _standalone(sections: set[str], args: argparse.Namespace) -> int:
     """The sections run by name (``--only``, or after the others)."""
-    unknown = sections - {"sweep", "dask"}
+    unknown = sections - {"sweep", "batch", "dask"}
     if unknown:
-        print(f"benchmark: unknown section(s) {', '.join(sorted(unknown))} (sweep, dask)",
-              file=sys.stderr)
+        print(f"benchmark: unknown section(s) {', '.join(sorted(unknown))} (sweep, batch, "
+              "dask)", file=sys.stderr)
         return 2
     if "sweep" in sections:
         sweep_section(args.runs)
+    if "batch" in sections:
+        batch_section(args.runs)
     if "dask" in sections:
         dask_section(args.dask_runs)
     return 0
@@ -849,6 +859,47 @@ def sweep_section(runs: int) -> None:
     for title, values in cpu.items():
         print(f"| {title} | {_median(values):.3f} | {min(values):.3f}-{max(values):.3f} | "
               f"{_median(values) / bare:.2f}x |", flush=True)
+
+
+BATCH_SIZES = (1, 10, 100)
+
+
+def batch_section(runs: int) -> None:
+    """Simulated seconds per CPU second (this process's) of N = 1, 10 and 100 runs of the paper
+    table's first variant (its perturbations drawn as the table draws them, 30 s each) flown
+    as one batch (``sitl.sweep.fly_batch``: the scenario read and the autopilot's setup loaded
+    once) and one by one (``fly_job`` each: both read per run), medians of ``runs``, the two
+    alternated. Each row's flights are the same, bit for bit (tests/flight/test_sweep.py)."""
+    from sitl import sweep as sweeps
+
+    plan = replace(sweeps.load_sweep(PAPER_TABLE), runs=max(BATCH_SIZES))
+    first = plan.variants[0]
+    todo = [j for j in sweeps.jobs(plan) if j.variant == first]
+    simulated = todo[0].duration or load_scenario(todo[0].scenario).duration
+    sweeps.fly_batch(todo[:2])  # the kernels loaded, the files read once
+    print(f"\nbatched ensembles: runs of {first.label} ({first.controller}, {simulated:g} s at "
+          f"1 kHz each) from {PAPER_TABLE.name}, CPU seconds in this process, median of {runs}"
+          f", alternated\nmachine: {machine()}\n"
+          "| runs N | batch CPU s | simulated s per CPU s, batch | one by one CPU s | "
+          "simulated s per CPU s, one by one | batch over one by one |\n"
+          "|---:|---:|---:|---:|---:|---:|", flush=True)
+    for n in BATCH_SIZES:
+        jobs = todo[:n]
+
+        def as_batch(jobs: list[sweeps.Job] = jobs) -> object:
+            return sweeps.fly_batch(jobs)
+
+        def one_by_one(jobs: list[sweeps.Job] = jobs) -> object:
+            return [sweeps.fly_job(j) for j in jobs]
+
+        batch: list[float] = []
+        alone: list[float] = []
+        for _ in range(runs if n < 100 else max(1, runs // 2)):
+            batch.append(_cpu_seconds(as_batch))
+            alone.append(_cpu_seconds(one_by_one))
+        b, a = _median(batch), _median(alone)
+        print(f"| {n} | {b:.3f} | {n * simulated / b:.0f} | {a:.3f} | {n * simulated / a:.0f} "
+              f"| {a / b:.2f}x |", flush=True)
 
 
 def _warm_worker() -> None:

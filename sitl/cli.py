@@ -602,6 +602,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         plan = replace(plan, runs=args.runs)
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    batch = sweeps.BATCH_RUNS if args.batch is None else args.batch
+    if not 1 <= batch <= sweeps.MAX_BATCH_RUNS:
+        raise ConfigError(f"--batch must be in [1, {sweeps.MAX_BATCH_RUNS}], got {batch}")
     if args.cluster is not None:
         try:
             import distributed  # noqa: F401
@@ -618,7 +621,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         (out / "results.jsonl").rename(kept)
         print(f"sweep: earlier results kept as {kept}", file=sys.stderr)
     rows = sweeps.run_sweep(plan, out, args.workers, args.cluster, plots=not args.markdown,
-                            keep_logs=args.keep_logs)
+                            keep_logs=args.keep_logs, batch=batch)
     table = sweeps.markdown(sweeps.summarize(plan, rows))
     failed = sum(1 for r in rows if r.get("error"))
     if args.markdown:
@@ -738,6 +741,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "(plant.npz, autopilot.npz: a numpy array per column): every run's "
                     "(all, the default), or only those with an error or a claim missed "
                     "(failed); without it a run's logs stay in memory")
+    sw.add_argument("--batch", type=int, metavar="N", help="runs of a variant flown as one "
+                    "batch, sharing the scenario's and the autopilot's set-up (default 10; 1: "
+                    "each run on its own)")
     sw.set_defaults(func=cmd_sweep)
     rep = sub.add_parser("report", help="recompute metrics and plots of a run folder")
     rep.add_argument("run_dir", type=Path)

@@ -51,8 +51,8 @@ from plant.loop import Simulation
 from plant.model import STILL, QuadrotorPlant, flight_step, log_row_kernel
 from sitl_common import jit
 from sitl_common.airframe import commanded_speeds
-from sitl_common.jit import kernel, square
-from sitl_common.logs import CsvLog
+from sitl_common.jit import CompiledStep, kernel, square
+from sitl_common.logs import ColumnLog, CsvLog
 from sitl_common.quaternions import euler_kernel
 from sitl_common.samples import ActuatorCommand
 
@@ -199,11 +199,13 @@ class Segments:
         self._trajectory = trajectory.compiled_form()
         self._plant_form = plant.compiled_form()
         self._logging = plant_log is not None or autopilot_log is not None
-        rows = MAX_STEPS if self._logging else 1
-        self._plant_rows = np.zeros((rows, len(plant.log_columns)))
-        self._autopilot_rows = np.zeros((rows, len(stack.log_columns)))
+        # where the kernel writes the logs' rows: a column log's own block, else an array
+        # whose rows are appended to the log after the segment (or none: no log)
+        self._plant_rows = _RowsFor(plant_log, len(plant.log_columns), self._logging)
+        self._autopilot_rows = _RowsFor(autopilot_log, len(stack.log_columns), self._logging)
         self.flown = 0  # steps flown in segments
         self.segments = 0
+        self._fly_segment = CompiledStep(fly_segment)  # dispatched once, at the first segment
 
     @staticmethod
     def of(plant: object, stack: FlightStack, wire_rounding: bool,
@@ -230,7 +232,8 @@ class Segments:
                 or task.trajectory is not self._trajectory_task or sim.last_command is None
                 or not sim.last_command.armed):
             return 0
-        steps = min(limit, MAX_STEPS, plant.quiet_steps(k))
+        steps = min(limit, MAX_STEPS, plant.quiet_steps(k), self._plant_rows.free(),
+                    self._autopilot_rows.free())
         if steps <= 0:
             return 0
         quiet = stack.quiet_ticks(plant.dt_usec)
@@ -242,24 +245,27 @@ class Segments:
              quiet: QuietTicks) -> int:
         plant, stack, controller = self.plant, self.stack, self.controller
         battery = stack.battery
-        (done, pending, s, command, now, acceleration, imu, rejected, estimate, controls,
-         signals, fraction, consumed, _) = fly_segment(
+        arguments = (
             k, steps, plant.dt_usec, self.wire_rounding, *plant.compiled_state(),
             *self._plant_form, controller.memory, controller.constants,
             float(controller.tilt_max), bool(controller.composite), float(controller.period),
-            self._trajectory, task_start, tuple(quiet),
-            (battery.consumed_mah, battery.capacity_mah, battery.cells, battery.efficiency),
-            stack.last_step_usec, self._plant_rows, self._autopilot_rows, self._logging)
+            self._trajectory, float(task_start), tuple(quiet),
+            (float(battery.consumed_mah), float(battery.capacity_mah), int(battery.cells),
+             float(battery.efficiency)),
+            stack.last_step_usec, self._plant_rows.rows, self._autopilot_rows.rows,
+            self._logging)
+        fly = self._fly_segment
+        if fly.exact is fly.kernel:  # the first segment: compiled (or loaded) for these types
+            fly.warm_up(*arguments[:1], 0, *arguments[2:])  # no step flown, nothing written
+        (done, pending, s, command, now, acceleration, imu, rejected, estimate, controls,
+         signals, fraction, consumed, _) = fly(*arguments)
         ticks = done + pending  # a pending step was ticked and logged, not advanced
         if ticks == 0:
             return 0
         self.segments += 1
         self.flown += done
-        if self._logging:
-            if self.plant_log is not None:
-                self.plant_log.extend(self._plant_rows[:ticks])
-            if self.autopilot_log is not None:
-                self.autopilot_log.extend(self._autopilot_rows[:ticks])
+        self._plant_rows.wrote(ticks)
+        self._autopilot_rows.wrote(ticks)
         last = k + ticks - 1
         time_usec = last * plant.dt_usec
         p, v, q, euler, w = estimate
@@ -274,4 +280,34 @@ class Segments:
         else:  # step `last` flown: the state it integrated to, with its IMU truth
             plant.resume(last, s, command, now, acceleration, imu, rejected)
         sim.k = k + ticks
-        return ticks
+        return int(ticks)
+
+
+class _RowsFor:
+    """Where :func:`fly_segment` writes a log's rows (``rows``, at most :meth:`free`): a
+    :class:`ColumnLog`'s own block (no copy), else an array of MAX_STEPS rows appended to the
+    log (a CSV log) when the segment is done; a one-row array nothing is written to when the
+    flight keeps no logs."""
+
+    def __init__(self, log: CsvLog | ColumnLog | None, width: int, logging: bool) -> None:
+        self.log = log
+        self._direct = isinstance(log, ColumnLog)
+        self.rows = np.zeros((MAX_STEPS if logging else 1, width))
+
+    def free(self) -> int:
+        """Rows that can be written now (refreshing :attr:`rows` to a column log's block)."""
+        if not self._direct:
+            return MAX_STEPS
+        assert isinstance(self.log, ColumnLog)
+        self.rows = self.log.free_rows()
+        return len(self.rows)
+
+    def wrote(self, n: int) -> None:
+        """``n`` rows written: the column log told, or the rows appended to the log."""
+        if self.log is None or n == 0:
+            return
+        if self._direct:
+            assert isinstance(self.log, ColumnLog)
+            self.log.wrote(n)
+        else:
+            self.log.extend(self.rows[:n])

@@ -89,12 +89,14 @@ class _Flight:
 def _build(scenario: Path | Scenario, controller: str | None, gains: Path | None,
            estimator: str | None, sensors: str | None, wind: Path | None, seed: int | None,
            vehicle: Path | None, send_truth: bool | None,
-           adjust: Callable[[AutopilotSetup], AutopilotSetup] | None) -> _Flight:
+           adjust: Callable[[AutopilotSetup], AutopilotSetup] | None,
+           setup: AutopilotSetup | None = None) -> _Flight:
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     plant = build_plant(sc, vehicle=vehicle, sensors=sensors, seed=seed, wind=wind,
                         send_truth=send_truth)
-    setup = load_setup(sc, controller=controller, gains=gains, estimator=estimator,
-                       sensors=sensors)
+    if setup is None:
+        setup = load_setup(sc, controller=controller, gains=gains, estimator=estimator,
+                           sensors=sensors)
     warn_theorem_conditions(setup.gains_file, setup.gains)  # once per file and process
     stack = build_stack(adjust(setup) if adjust else setup)
     return _Flight(sc, plant, stack, sensor_every(sc, plant))
@@ -145,10 +147,14 @@ def fly_in_memory(scenario: Path | Scenario, controller: str | None = None,
                   estimator: str | None = None, sensors: str | None = None,
                   wind: Path | None = None, seed: int | None = None,
                   adjust: Callable[[AutopilotSetup], AutopilotSetup] | None = None,
-                  keep: Collection[str] | None = None) -> InMemoryLogs:
+                  keep: Collection[str] | None = None,
+                  setup: AutopilotSetup | None = None) -> InMemoryLogs:
     """:func:`fly_in_process`'s flight with its logs kept in memory, as columns: the columns
-    named in ``keep`` (None: all of both logs), each value what its CSV would hold."""
-    f = _build(scenario, controller, gains, estimator, sensors, wind, seed, None, None, adjust)
+    named in ``keep`` (None: all of both logs), each value what its CSV would hold. ``setup``:
+    the autopilot's setup for this scenario and these options, loaded already (a sweep's
+    batch loads it once for its runs), else loaded here."""
+    f = _build(scenario, controller, gains, estimator, sensors, wind, seed, None, None, adjust,
+               setup)
     plant_log = ColumnLog(f.plant.log_columns, keep)
     autopilot_log = ColumnLog(f.stack.log_columns, keep)
     # plant.loop types its log as the CSV log; it only calls append, which ColumnLog has

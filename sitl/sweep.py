@@ -89,7 +89,7 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.build import AutopilotSetup
+from autopilot.build import AutopilotSetup, load_setup
 from autopilot.control.gains import OBSERVER_STARTS, Gains
 from autopilot.control.registry import parse_controller
 from autopilot.estimation.registry import check_estimator
@@ -526,18 +526,62 @@ def fly_job(job: Job, keep_logs: KeepLogs | None = None) -> dict[str, Any]:
     the metrics read, unless logs are to be kept) and its metrics are computed from them by
     the functions ``sitl run`` computes them with from the CSVs, to the same floats; nothing
     is written unless ``keep_logs`` asks (:func:`write_logs`)."""
+    return _fly(job, None, keep_logs)
+
+
+def fly_batch(batch: list[Job], keep_logs: KeepLogs | None = None) -> list[dict[str, Any]]:
+    """Fly the runs of one variant in this process, one after another, and return their rows:
+    each :func:`fly_job`'s row, bit for bit (``tests/flight/test_sweep.py``), sharing what no
+    draw changes. The scenario file is read once, and the autopilot's setup is loaded once
+    (the trajectory file parsed and splined, the gain file read and checked): a run's draws
+    change the plant's table (:func:`_perturbed_scenario`), which the setup is not loaded
+    from, and the autopilot's model and gains (:func:`_perturbed_setup`), which are applied
+    to the shared setup per run. Each flight flies its quiet steps in compiled segments
+    (:mod:`sitl.segments`), so what a run costs beyond them is mostly this set-up: a batch pays
+    it once (``scripts/benchmark.py``'s batch section)."""
+    if not batch:
+        return []
+    first = batch[0]
+    if any((j.variant, j.scenario, j.duration) != (first.variant, first.scenario,
+                                                   first.duration) for j in batch):
+        raise ValueError("a batch is the runs of one variant")
+    try:
+        scenario = load_scenario(first.scenario)
+        v = first.variant
+        setup = load_setup(scenario, controller=v.controller, gains=v.gains,
+                           estimator=v.estimator, sensors=v.sensors)
+    except (ConfigError, RuntimeError, ValueError, ArithmeticError):
+        return [fly_job(job, keep_logs) for job in batch]  # each run says the error itself
+    return [_fly(job, (scenario, setup), keep_logs) for job in batch]
+
+
+def batches(todo: list[Job], size: int) -> list[list[Job]]:
+    """``todo`` as batches of at most ``size`` runs of one variant each (:func:`fly_batch`),
+    in the order of each variant's first run."""
+    by_variant: dict[Variant, list[Job]] = {}
+    for job in todo:
+        by_variant.setdefault(job.variant, []).append(job)
+    return [runs[i:i + size] for runs in by_variant.values()
+            for i in range(0, len(runs), max(size, 1))]
+
+
+def _fly(job: Job, shared: tuple[Scenario, AutopilotSetup] | None,
+         keep_logs: KeepLogs | None) -> dict[str, Any]:
+    """:func:`fly_job`, with the scenario read and the setup loaded already (``shared``, a
+    batch's) or here."""
     started = time.monotonic()
     row: dict[str, Any] = {"key": job.key, "variant": job.variant.label, "run": job.run,
                            "controller": job.variant.controller, "draws": dict(job.draws)}
     logs: InMemoryLogs | None = None
     try:
-        scenario = _perturbed_scenario(load_scenario(job.scenario), job)
+        base, setup = shared if shared is not None else (load_scenario(job.scenario), None)
+        scenario = _perturbed_scenario(base, job)
         v = job.variant
         seed = int(job.draws["seed"]) if "seed" in job.draws else None
         logs = fly_in_memory(scenario, v.controller, v.gains, job.duration,
                              estimator=v.estimator, sensors=v.sensors, wind=v.wind, seed=seed,
                              adjust=lambda s: _perturbed_setup(s, job),
-                             keep=None if keep_logs else METRIC_COLUMNS)
+                             keep=None if keep_logs else METRIC_COLUMNS, setup=setup)
         metrics = compute_metrics(join_logs(logs.plant, logs.autopilot))
         row["metrics"] = jsonable(metrics)  # the report's JSON form
         row["claims"] = claims.evaluate(row["metrics"], job.variant.controller)
@@ -603,34 +647,44 @@ def committed_rows(sweep: Sweep, out_dir: Path | None = None) -> list[dict[str, 
     return [done[j.key] for j in jobs(sweep)]
 
 
+BATCH_RUNS = 10  # runs of a variant flown as one batch (fly_batch) by default
+MAX_BATCH_RUNS = 1000  # the most sitl sweep --batch takes
+
+
 def _execute(todo: list[Job], workers: int, cluster: str | None,
-             keep_logs: KeepLogs | None = None) -> Iterator[dict[str, Any]]:
-    """The rows of ``todo`` as they finish: in this process, a pool of processes, or Dask."""
-    fly = fly_job if keep_logs is None else partial(fly_job, keep_logs=keep_logs)
+             keep_logs: KeepLogs | None = None,
+             batch: int = BATCH_RUNS) -> Iterator[dict[str, Any]]:
+    """The rows of ``todo`` as they finish: in this process, a pool of processes, or Dask; the
+    runs of a variant flown in batches of ``batch`` (:func:`fly_batch`; 1: one by one)."""
+    fly = fly_batch if keep_logs is None else partial(fly_batch, keep_logs=keep_logs)
+    work = batches(todo, batch)
     if cluster is not None:
         from distributed import Client, as_completed
 
         with Client(cluster) as client:
-            futures = client.map(fly, todo, pure=False)
+            futures = client.map(fly, work, pure=False)
             for future in as_completed(futures):
-                yield future.result()
+                yield from future.result()
         return
-    if workers <= 1 or len(todo) <= 1:
-        yield from map(fly, todo)
+    if workers <= 1 or len(work) <= 1:
+        for rows in map(fly, work):
+            yield from rows
         return
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures import as_completed as done_first
 
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        for future in done_first([pool.submit(fly, job) for job in todo]):
-            yield future.result()
+        for future in done_first([pool.submit(fly, runs) for runs in work]):
+            yield from future.result()
 
 
 def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
               cluster: str | None = None, progress: bool = True,
-              plots: bool = True, keep_logs: str | None = None) -> list[dict[str, Any]]:
+              plots: bool = True, keep_logs: str | None = None,
+              batch: int = BATCH_RUNS) -> list[dict[str, Any]]:
     """Fly every job not yet in ``out_dir/results.jsonl`` and return all rows in job order;
-    ``keep_logs`` (one of KEEP_LOGS) writes those runs' logs to ``out_dir/logs``."""
+    ``keep_logs`` (one of KEEP_LOGS) writes those runs' logs to ``out_dir/logs``; ``batch``:
+    runs of a variant flown as one batch (:func:`fly_batch`)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     results = out_dir / "results.jsonl"
     done = _done(results)
@@ -645,7 +699,7 @@ def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
     started = time.monotonic()
     with results.open("a") as out:
         keep = None if keep_logs is None else KeepLogs(out_dir.resolve() / "logs", keep_logs)
-        for i, row in enumerate(_execute(todo, workers, cluster, keep), start=1):
+        for i, row in enumerate(_execute(todo, workers, cluster, keep, batch), start=1):
             out.write(json.dumps(row, allow_nan=False) + "\n")
             out.flush()
             done[row["key"]] = row

@@ -306,11 +306,20 @@ class ColumnLog:
         self._width = len(columns)
         self._blocks: list[np.ndarray] = []
         self.append: Callable[[Sequence[float]], None]  # a row in (time first)
-        self.append, self._flush = self._packer()
+        self.extend: Callable[[np.ndarray], None]  # rows in, as an array (time first)
+        # the block's free rows as an array to write rows into, and how many were written
+        self.free_rows: Callable[[], np.ndarray]
+        self.wrote: Callable[[int], None]
+        self.append, self.extend, self.free_rows, self.wrote, self._flush = self._packer()
 
-    def _packer(self) -> tuple[Callable[[Sequence[float]], None], Callable[[], None]]:
-        """(append, flush): a row packed at the next place of the block (a closure: its state
-        in cells, not attributes, for the per-step call), and the block so far made an array."""
+    def _packer(self) -> tuple[Callable[[Sequence[float]], None], Callable[[np.ndarray], None],
+                               Callable[[], np.ndarray], Callable[[int], None],
+                               Callable[[], None]]:
+        """(append, extend, free_rows, wrote, flush): a row packed at the next place of the
+        block (a closure: its state in cells, not attributes, for the per-step call); rows of
+        an array copied there as they are, the same doubles; the block's free rows as an array
+        (a compiled segment writes its rows there, :mod:`sitl.segments`), and that ``n`` of
+        them were written; the block so far made an array."""
         row = struct.Struct(f"={self._width}d")
         pack, size, end = row.pack_into, row.size, row.size * self.BLOCK_ROWS
         buffer = bytearray(end)
@@ -323,30 +332,47 @@ class ColumnLog:
             if offset == end:
                 flush()
 
+        def extend(rows: np.ndarray) -> None:
+            nonlocal offset
+            data = np.ascontiguousarray(rows, dtype=np.float64).data.cast("B")
+            start = 0
+            while start < len(data):
+                n = min(end - offset, len(data) - start)
+                buffer[offset:offset + n] = data[start:start + n]
+                offset += n
+                start += n
+                if offset == end:
+                    flush()
+
+        def free_rows() -> np.ndarray:
+            rows = (end - offset) // size
+            return np.frombuffer(buffer, float, rows * self._width, offset).reshape(
+                rows, self._width)
+
+        def wrote(n: int) -> None:
+            nonlocal offset
+            offset += n * size
+            if offset == end:
+                flush()
+
         def flush() -> None:
             nonlocal offset
             rows = offset // size
             if rows:
                 block = np.frombuffer(buffer, float, rows * self._width)
-                kept = block.reshape(rows, self._width)[:, self._index]  # a copy: buffer reused
+                # the kept columns, a column per row (a copy: the buffer is reused)
+                kept = block.reshape(rows, self._width).T[self._index]
                 self._blocks.append(as_logged(kept))
                 offset = 0
 
-        return append, flush
-
-    def extend(self, rows: np.ndarray) -> None:
-        """Rows as a block (time first; a compiled segment's, :mod:`sitl.segments`): what
-        :meth:`append` of each would keep."""
-        self._flush()
-        if len(rows):
-            self._blocks.append(as_logged(rows[:, self._index]))
+        return append, extend, free_rows, wrote, flush
 
     def columns(self) -> dict[str, np.ndarray]:
         """The kept columns, one array each (the first occurrence of a repeated name)."""
         self._flush()
-        data = (np.concatenate(self._blocks) if self._blocks
-                else np.empty((0, len(self.names))))
+        data = (np.concatenate(self._blocks, axis=1) if self._blocks
+                else np.empty((len(self.names), 0)))
         out: dict[str, np.ndarray] = {}
         for i, name in enumerate(self.names):
-            out.setdefault(name, np.ascontiguousarray(data[:, i]))
+            out.setdefault(name, data[i])  # each a contiguous row of the one array
         return out

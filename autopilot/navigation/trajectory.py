@@ -159,7 +159,7 @@ def sample_kernel(t: float, start_time: float, duration: float, breaks: Any, coe
         return (first[0], first[1], first[2]), zero, zero, first[3], 0.0
     if t > duration:
         return (last[0], last[1], last[2]), zero, zero, last[3], 0.0
-    i = np.searchsorted(breaks, t, side="right") - 1
+    i = int(np.searchsorted(breaks, t, side="right")) - 1
     i = min(max(i, 0), len(breaks) - 2)
     return spline_sample(coeffs, i * 4 * order, order, t - breaks[i])
 

@@ -128,7 +128,12 @@ def join_logs(plant: Timeseries, auto: Timeseries, t_end: float | None = None) -
         auto = _until(auto, t_end)
     kp = np.round(plant["t"] * TIME_KEY_SCALE).astype(np.int64)
     ka = np.round(auto["t"] * TIME_KEY_SCALE).astype(np.int64)
-    _, ip, ia = np.intersect1d(kp, ka, assume_unique=False, return_indices=True)
+    ip: np.ndarray | slice
+    ia: np.ndarray | slice
+    if len(kp) == len(ka) and bool(np.all(kp[1:] > kp[:-1])) and np.array_equal(kp, ka):
+        ip = ia = slice(None)  # the same rising times (a flight's two logs): the join is all
+    else:
+        _, ip, ia = np.intersect1d(kp, ka, assume_unique=False, return_indices=True)
 
     merged: Timeseries = {name: col[ip] for name, col in plant.items()}
     for name, col in auto.items():

@@ -12,7 +12,6 @@ with a motor lag, the wire's rounding on and off.
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Any

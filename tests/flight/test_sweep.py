@@ -81,6 +81,29 @@ def test_the_same_sweep_twice_gives_the_same_numbers(tmp_path: Path) -> None:
     assert metrics_by_key(a) == metrics_by_key(b)
 
 
+def test_a_batch_flies_each_run_as_fly_job_does_bit_for_bit(tmp_path: Path) -> None:
+    """A variant's runs flown as one batch (the scenario and the autopilot's set-up shared,
+    each run's draws applied: initial position, disturbance, the model's mass) give each run's
+    row of fly_job, to the last bit; and a sweep in batches of one equals one in batches."""
+    plan = sweeps.load_sweep(write(tmp_path))
+    tuned = [j for j in sweeps.jobs(plan) if j.variant.label == "tuned"]
+
+    def without_wall(row: dict) -> dict:
+        return {k: v for k, v in row.items() if k != "wall_s"}
+
+    batch = sweeps.fly_batch(tuned)
+    alone = [sweeps.fly_job(job) for job in tuned]
+    assert [without_wall(r) for r in batch] == [without_wall(r) for r in alone]
+    assert len({r["metrics"]["max_abs_error_m"]["x"] for r in batch}) == 3  # three flights
+    assert [len(b) for b in sweeps.batches(sweeps.jobs(plan), 2)] == [2, 1, 2, 1]
+    with pytest.raises(ValueError, match="one variant"):
+        sweeps.fly_batch(sweeps.jobs(plan)[:2])
+    one = sweeps.run_sweep(plan, tmp_path / "one", workers=1, progress=False, batch=1)
+    assert metrics_by_key(one) == metrics_by_key(batch + [sweeps.fly_job(j) for j in
+                                                          sweeps.jobs(plan)
+                                                          if j.variant.label == "paper"])
+
+
 def test_a_killed_sweep_resumes_and_loses_no_finished_run(tmp_path: Path) -> None:
     text = SWEEP.replace("runs = 3", "runs = 6").replace("duration_s = 2.0", "duration_s = 3.0")
     path = write(tmp_path, text)
