@@ -44,7 +44,8 @@ them out): **sweep**, the CPU seconds of one sweep flight of the paper table
 loop flying the same flight, and against the same flight with CSV logs written and read back;
 **dask**, ``--dask-runs`` runs of each paper-table variant on a local Dask cluster of 1 and 2
 worker processes (one thread each), the scaling efficiency T1 / (2 T2), and what a 64-core
-cluster would take for 10,000 runs at the measured cost (docs/speed.md).
+cluster would take for 10,000 runs at the measured cost (docs/speed.md). ``--only startup``
+prints the start-up lines alone (``--runs`` pairs of ``--duration`` seconds).
 """
 
 from __future__ import annotations
@@ -215,6 +216,21 @@ def bare_start() -> float:
     started = time.perf_counter()
     subprocess.run([sys.executable, "-c", "import numpy, pymavlink"], cwd=ROOT, check=True)
     return time.perf_counter() - started
+
+
+def print_startup(pair_runs: list[PairRun], runs: int) -> None:
+    """The pair runs' start-up, and against ``runs`` bare starts (:func:`bare_start`)."""
+    print(f"\nstart-up, spawn to serving (plant) and to the first answer (autopilot; median of "
+          f"{len(pair_runs)}): plant "
+          f"{_median([r.plant_startup for r in pair_runs]):.2f} s, autopilot "
+          f"{_median([r.autopilot_startup for r in pair_runs]):.2f} s")
+    bare = _median([bare_start() for _ in range(runs)])
+    print(f"start-up against a bare `python -c \"import numpy, pymavlink\"` (spawn to exit, "
+          f"median of {runs}: {bare:.2f} s): plant "
+          f"{_median([r.plant_startup for r in pair_runs]) / bare:.1f}x, autopilot "
+          f"{_median([r.autopilot_startup for r in pair_runs]) / bare:.1f}x (issue 24: within 3x); "
+          f"the plant's spawn to the first step answered "
+          f"{_median([r.to_first_step for r in pair_runs]):.2f} s")
 
 
 def first_answer_wait(plant: Watched) -> float:
@@ -423,7 +439,7 @@ def main(argv: list[str] | None = None) -> int:
                    f"{LATEST.relative_to(ROOT)} and into {SPEED_DOC.relative_to(ROOT)}'s "
                    "benchmark block (what tests/unit/test_speed_tables.py holds the docs to)")
     p.add_argument("--only", default="", help="comma-separated standalone sections to run "
-                   "alone: sweep, dask")
+                   "alone: sweep, dask, startup (the start-up lines alone)")
     p.add_argument("--dask-runs", type=int, default=4, metavar="N",
                    help="runs per paper-table variant in the dask section (default 4)")
     args = p.parse_args(argv)
@@ -544,17 +560,7 @@ def _run(args: argparse.Namespace) -> int:
     print("|---|---:|---:|---:|---:|---:|")
     for s in summaries:
         print(s.row(floor if s.title.startswith("Pair") else None))
-    print(f"\nstart-up, spawn to serving (plant) and to the first answer (autopilot; median of "
-          f"{len(pair_runs)}): plant "
-          f"{_median([r.plant_startup for r in pair_runs]):.2f} s, autopilot "
-          f"{_median([r.autopilot_startup for r in pair_runs]):.2f} s")
-    bare = _median([bare_start() for _ in range(args.runs)])
-    print(f"start-up against a bare `python -c \"import numpy, pymavlink\"` (spawn to exit, "
-          f"median of {args.runs}: {bare:.2f} s): plant "
-          f"{_median([r.plant_startup for r in pair_runs]) / bare:.1f}x, autopilot "
-          f"{_median([r.autopilot_startup for r in pair_runs]) / bare:.1f}x (issue 24: within 3x); "
-          f"the plant's spawn to the first step answered "
-          f"{_median([r.to_first_step for r in pair_runs]):.2f} s")
+    print_startup(pair_runs, args.runs)
     if "scale" not in skip:
         print("\n| pairs at once | aggregate steps/s | per pair |\n|---:|---:|---:|")
         for count in (1, 2, 4):
@@ -785,16 +791,27 @@ PAPER_TABLE = ROOT / "missions" / "sweeps" / "paper_table.toml"
 
 def _standalone(sections: set[str], args: argparse.Namespace) -> int:
     """The sections run by name (``--only``, or after the others)."""
-    unknown = sections - {"sweep", "dask"}
+    unknown = sections - {"sweep", "dask", "startup"}
     if unknown:
-        print(f"benchmark: unknown section(s) {', '.join(sorted(unknown))} (sweep, dask)",
-              file=sys.stderr)
+        print(f"benchmark: unknown section(s) {', '.join(sorted(unknown))} (sweep, dask, "
+              "startup)", file=sys.stderr)
         return 2
+    if "startup" in sections:  # only with --only: the full run prints it after the pair's rows
+        startup_section(args)
     if "sweep" in sections:
         sweep_section(args.runs)
     if "dask" in sections:
         dask_section(args.dask_runs)
     return 0
+
+
+def startup_section(args: argparse.Namespace) -> None:
+    """The start-up lines alone (``--only startup``): ``--runs`` pairs flying ``--duration``
+    seconds, measured as in the full run (:func:`run_pair`, :func:`print_startup`)."""
+    scenario = load_scenario(args.scenario)
+    print(f"start-up: {scenario.name}, {args.runs} pairs of {args.duration:g} s"
+          f"\nmachine: {machine()}", flush=True)
+    print_startup([run_pair(scenario.path, args.duration) for _ in range(args.runs)], args.runs)
 
 
 def _cpu_seconds(run: Callable[[], object]) -> float:
