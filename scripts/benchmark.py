@@ -51,6 +51,7 @@ prints the start-up lines alone (``--runs`` pairs of ``--duration`` seconds).
 from __future__ import annotations
 
 import argparse
+import compileall
 import contextlib
 import io
 import math
@@ -208,6 +209,21 @@ def start_pair(scenario: Path, duration: float, extra: list[str] | None = None,
                          "--estimator", ESTIMATOR, "--plant", f"127.0.0.1:{port}",
                          "--idle-exit", "5"], rss_every, cpus[1])
     return plant, autopilot
+
+
+PACKAGES = ("autopilot", "plant", "mavlink_link", "sitl", "sitl_common", "missions")
+
+
+def compile_bytecode() -> None:
+    """The project's modules compiled to bytecode (``__pycache__``) before anything is timed, as
+    a user's processes have them after their first run (an import writes them) or after a
+    ``pip install`` (which compiles what it installs). Start-up is a warm start, the kernels
+    loaded from their cache; so is the bytecode. Without this, in a shell with
+    ``PYTHONDONTWRITEBYTECODE=1`` (the shells on the benchmark machine have it) every spawned plant
+    and autopilot compiled its hundred modules from source again: 0.07 s of the autopilot's
+    0.37 s, paid once by a user, while the yardstick's numpy and pymavlink came compiled."""
+    for package in PACKAGES:
+        compileall.compile_dir(ROOT / package, quiet=1)
 
 
 def bare_start() -> float:
@@ -443,6 +459,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dask-runs", type=int, default=4, metavar="N",
                    help="runs per paper-table variant in the dask section (default 4)")
     args = p.parse_args(argv)
+    compile_bytecode()
     if args.only:
         return _standalone(set(args.only.split(",")), args)
     global PIN
