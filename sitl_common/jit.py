@@ -190,7 +190,7 @@ class _Kernel:
 
     def compiled(self) -> Any:
         if self.dispatcher is None:
-            self.dispatcher = _numba.njit(cache=True, fastmath=False)(self.py_func)
+            self.dispatcher = _njit(self.py_func)
         return self.dispatcher
 
     def __call__(self, *args: Any) -> Any:
@@ -200,6 +200,45 @@ class _Kernel:
             with _no_blas_check():  # numba sets up its targets at this first compile or load
                 return self.compiled()(*args)
         return self.compiled()(*args)
+
+
+def _njit(function: Callable[..., Any]) -> Any:
+    """``function`` as a numba dispatcher: nopython, fastmath off, cached on disk, its cached
+    specializations loaded without numba's refresh (:func:`_lean_cache_loads`)."""
+    dispatcher = _numba.njit(cache=True, fastmath=False)(function)
+    _lean_cache_loads(dispatcher)
+    return dispatcher
+
+
+def _lean_cache_loads(dispatcher: Any) -> None:
+    """Have ``dispatcher`` load a cached specialization without refreshing numba's target first.
+
+    numba's cache refreshes the target context before every load (``Cache.load_overload``). At
+    the first load in a process that imports some 75 of numba's modules of typing and lowering
+    rules (arrays, dicts, sets, random numbers, datetimes, linear algebra...) and installs
+    them: 0.06 s of the autopilot's start-up, two thirds of its warm-up. A loaded kernel uses
+    none of them: it is machine code, called through the dispatcher's type dispatch, and needs
+    of the runtime only numba's NRT, which is initialised here as the refresh would. numba
+    refreshes by itself wherever the rules are used, at every compile (the compiler's first
+    step) and at the first lookup of a lowering rule, so a kernel compiled later (an empty
+    cache, arguments of new types) compiles exactly as before. The kernels' vocabulary (floats,
+    tuples, records; no strings, hashes or parallel loops, whose registries add symbols of
+    their own) links against what numba sets up when it starts. A numba whose cache lacks the
+    methods used here keeps its own load."""
+    cache: Any = getattr(dispatcher, "_cache", None)
+    load = getattr(cache, "_load_overload", None)
+    guard = getattr(cache, "_guard_against_spurious_io_errors", None)
+    if load is None or guard is None:
+        return
+    from numba.core.runtime.nrt import rtsys
+
+    def load_overload(sig: Any, target_context: Any) -> Any:
+        rtsys.initialize(target_context)
+        with guard():
+            return load(sig, target_context)
+        return None  # what numba's returns when the guard swallowed an I/O error
+
+    cache.load_overload = load_overload
 
 
 @contextmanager
@@ -241,7 +280,7 @@ def kernel(function: F) -> F:
     if not ENABLED:
         return function
     if _numba is not None:
-        return cast(F, _numba.njit(cache=True, fastmath=False)(function))
+        return cast(F, _njit(function))
     return cast(F, _Kernel(function))  # a stand-in with the function's call signature
 
 

@@ -1,4 +1,5 @@
-"""Starting numba leaves SciPy alone: its BLAS check is skipped, and SciPy still imports."""
+"""Starting numba leaves SciPy alone: its BLAS check is skipped, and SciPy still imports; a cached
+kernel loads without numba's target refresh; the first-ever compile is said."""
 
 from __future__ import annotations
 
@@ -61,3 +62,30 @@ def test_the_first_compile_is_said_before_it_and_a_cached_start_says_nothing(
     assert "compiling" not in run(ANNOUNCED).stderr  # cached now
     env["NUMBA_CACHE_DIR"] = str(tmp_path / "another")
     assert "compiling" not in run(ANNOUNCED.replace('jit.announce_compiling("plant")', "")).stderr
+
+
+LEAN = """
+import sys
+from sitl_common.jit import hypot
+RULES = ("numba.np.linalg", "numba.cpython.randomimpl")  # imported only by numba's refresh
+assert hypot(3.0, 4.0) == 5.0  # loaded from the cache
+assert not [name for name in RULES if name in sys.modules], "the cache load refreshed numba"
+assert hypot(3, 4) == 5.0  # arguments of new types: compiled, and the compiler refreshes
+assert all(name in sys.modules for name in RULES), "a compile without numba's refresh"
+print("ok")
+"""
+
+
+@pytest.mark.skipif(not jit.ENABLED, reason="the JIT is off (SITL_JIT=0)")
+def test_a_cached_kernel_loads_without_numbas_refresh_and_a_compile_still_refreshes(
+        tmp_path: Path) -> None:
+    """A kernel in the cache is loaded without numba's target refresh (its typing and lowering
+    rules, 0.06 s of the autopilot's start-up); a kernel compiled afterwards in the same process
+    gets them, as numba's compiler refreshes first, and gives the same answer."""
+    env = {**os.environ, "SITL_JIT": "1", "NUMBA_CACHE_DIR": str(tmp_path)}
+    for script, out in (("from sitl_common.jit import hypot\nprint(hypot(3.0, 4.0))", "5.0"),
+                        (LEAN, "ok")):
+        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                              env=env, timeout=300)
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.strip() == out
