@@ -17,7 +17,6 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -62,10 +61,14 @@ def _key(t: np.ndarray, values: np.ndarray) -> str:
 
 
 def _scipy_version() -> str:
+    """SciPy's version, from its package (a few ms, and numba imports it anyway when it
+    starts), not from ``importlib.metadata`` (which scans every installed distribution: 17 ms
+    of the autopilot's start-up); the same string either way."""
     try:
-        return metadata.version("scipy")
-    except metadata.PackageNotFoundError:
+        import scipy
+    except ImportError:
         return "unknown"
+    return str(scipy.__version__)
 
 
 def _read(path: Path, t: np.ndarray, channels: int) -> tuple[np.ndarray, np.ndarray] | None:
