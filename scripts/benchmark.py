@@ -22,7 +22,8 @@ controller, 1 kHz physics) through the one simulation loop, ``sitl.simulate.simu
 
 Besides: each process's start-up (the plant: spawn to serving its port; the autopilot: spawn to
 its first answer, i.e. its first HEARTBEAT at the plant and then its warm-up, which the plant's
-first step waits for; the pair's steps/s are those after that first step), and the aggregate
+first step waits for; the pair's steps/s are those after that first step; each against a bare
+``python -c "import numpy, pymavlink"`` started just before the pair), and the aggregate
 steps/s of 1, 2 and 4 pairs at once (pair i pinned to CPU i mod the CPUs, so pairs do not
 starve each other).
 ``--long`` flies one hour of simulated time and prints each process's RSS at its start and
@@ -183,6 +184,7 @@ class PairRun:
     rss_mib: tuple[tuple[float, float, float], tuple[float, float, float]]  # plant, autopilot:
     # RSS a second after the first step, half-way and at the end [MiB]
     to_first_step: float = math.nan  # the plant's spawn to the first step answered [s]
+    bare: float = math.nan  # a bare start (:func:`bare_start`) just before the pair's [s]
 
 
 def two_cpus() -> tuple[int | None, int | None]:
@@ -234,15 +236,15 @@ def bare_start() -> float:
     return time.perf_counter() - started
 
 
-def print_startup(pair_runs: list[PairRun], runs: int) -> None:
-    """The pair runs' start-up, and against ``runs`` bare starts (:func:`bare_start`)."""
+def print_startup(pair_runs: list[PairRun]) -> None:
+    """The pair runs' start-up, and against the bare start before each (:func:`bare_start`)."""
     print(f"\nstart-up, spawn to serving (plant) and to the first answer (autopilot; median of "
           f"{len(pair_runs)}): plant "
           f"{_median([r.plant_startup for r in pair_runs]):.2f} s, autopilot "
           f"{_median([r.autopilot_startup for r in pair_runs]):.2f} s")
-    bare = _median([bare_start() for _ in range(runs)])
+    bare = _median([r.bare for r in pair_runs])
     print(f"start-up against a bare `python -c \"import numpy, pymavlink\"` (spawn to exit, "
-          f"median of {runs}: {bare:.2f} s): plant "
+          f"median of {len(pair_runs)}: {bare:.2f} s): plant "
           f"{_median([r.plant_startup for r in pair_runs]) / bare:.1f}x, autopilot "
           f"{_median([r.autopilot_startup for r in pair_runs]) / bare:.1f}x (issue 24: within 3x); "
           f"the plant's spawn to the first step answered "
@@ -270,7 +272,11 @@ def finish_pair(plant: Watched, autopilot: Watched, duration: float) -> Sample:
 
 def run_pair(scenario: Path, duration: float, extra: list[str] | None = None,
              rss_every: float = 0.0) -> PairRun:
-    """Both processes in lockstep; the plant times its own loop."""
+    """Both processes in lockstep; the plant times its own loop. A bare start just before, the
+    start-up's yardstick under the same load (a loaded machine slows both alike: measured
+    after all the pairs instead, the ratio moved between 2.8x and 4.4x from one run to the
+    next as the load of the machine's other work came and went)."""
+    bare = bare_start()
     plant, autopilot = start_pair(scenario, duration, extra, rss_every, two_cpus())
     plant_startup = plant.wait_for("plant: serving", 60)
     flying = plant.wait_for("plant: autopilot at", 60) + plant.spawned
@@ -278,7 +284,7 @@ def run_pair(scenario: Path, duration: float, extra: list[str] | None = None,
     answered = flying + first_answer_wait(plant)
     return PairRun(sample, plant_startup, answered - autopilot.spawned,
                    (_rss_over_flight(plant, flying), _rss_over_flight(autopilot, flying)),
-                   answered - plant.spawned)
+                   answered - plant.spawned, bare)
 
 
 def _rss_over_flight(process: Watched, flying: float) -> tuple[float, float, float]:
@@ -577,7 +583,7 @@ def _run(args: argparse.Namespace) -> int:
     print("|---|---:|---:|---:|---:|---:|")
     for s in summaries:
         print(s.row(floor if s.title.startswith("Pair") else None))
-    print_startup(pair_runs, args.runs)
+    print_startup(pair_runs)
     if "scale" not in skip:
         print("\n| pairs at once | aggregate steps/s | per pair |\n|---:|---:|---:|")
         for count in (1, 2, 4):
@@ -828,7 +834,7 @@ def startup_section(args: argparse.Namespace) -> None:
     scenario = load_scenario(args.scenario)
     print(f"start-up: {scenario.name}, {args.runs} pairs of {args.duration:g} s"
           f"\nmachine: {machine()}", flush=True)
-    print_startup([run_pair(scenario.path, args.duration) for _ in range(args.runs)], args.runs)
+    print_startup([run_pair(scenario.path, args.duration) for _ in range(args.runs)])
 
 
 def _cpu_seconds(run: Callable[[], object]) -> float:
