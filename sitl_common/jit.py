@@ -113,6 +113,7 @@ _numba: Any = None  # the numba module, once a kernel has been called (with the 
 COMPILE_NOTE = ("compiling flight kernels, once (seconds to tens of seconds, with the machine's "
                 "load)")
 _program: str | None = None  # who says the first compile is coming (announce_compiling)
+_said = False  # the note is said once a process
 
 
 def announce_compiling(program: str) -> None:
@@ -123,12 +124,23 @@ def announce_compiling(program: str) -> None:
     _program = program
 
 
-def _say_if_compiling(cache: Path) -> None:
-    """The note of :func:`announce_compiling`, when the kernel cache holds no compiled kernel
-    (numba's index files, ``*.nbi``) yet."""
-    if _program is None or next(cache.rglob("*.nbi"), None) is not None:
+def _say_if_compiling(kernel: Any) -> None:
+    """The note of :func:`announce_compiling` (once), when the cache holds nothing of
+    ``kernel`` (a :class:`_Kernel` or numba dispatcher about to be called for the first time:
+    numba's index file of it, ``*.nbi``, is missing, so numba compiles it). Asked of each step
+    kernel, not of the cache as a whole: the plant and the autopilot started together share
+    one cache, and the one that finds the other's first kernels there still compiles its own."""
+    global _said
+    if _program is None or _said:
         return
-    print(f"{_program}: {COMPILE_NOTE}; cached in {cache}", file=sys.stderr, flush=True)
+    dispatcher = getattr(kernel, "dispatcher", None) or kernel
+    index = getattr(getattr(getattr(dispatcher, "_cache", None), "_cache_file", None),
+                    "_index_path", None)
+    if index is None or os.path.exists(index):
+        return
+    _said = True
+    print(f"{_program}: {COMPILE_NOTE}; cached in {_numba.config.CACHE_DIR}", file=sys.stderr,
+          flush=True)
 
 
 def _start_numba() -> Any:
@@ -142,9 +154,7 @@ def _start_numba() -> Any:
     from llvmlite import ir
     from numba.extending import intrinsic, overload
 
-    cache = _cache_dir()
-    numba.config.CACHE_DIR = str(cache)  # type: ignore[attr-defined]
-    _say_if_compiling(cache)
+    numba.config.CACHE_DIR = str(_cache_dir())  # type: ignore[attr-defined]
 
     @intrinsic
     def _libm_pow(typingctx: Any, x: Any, y: Any) -> tuple[Any, Callable[..., Any]]:
@@ -197,6 +207,7 @@ class _Kernel:
         if _numba is None:
             _start_numba()
             _swap_in_dispatchers()
+            _say_if_compiling(self)
             with _no_blas_check():  # numba sets up its targets at this first compile or load
                 return self.compiled()(*args)
         return self.compiled()(*args)
@@ -326,8 +337,15 @@ class CompiledStep:
         self._result = result
 
     def warm_up(self, *example: Any) -> Any:
-        """The kernel's answer for ``example`` (compiling or loading it first)."""
-        result = self.kernel(*example)
+        """The kernel's answer for ``example`` (compiling or loading it first; a compile is
+        said, :func:`announce_compiling`, and numba's BLAS check skipped, :func:`_no_blas_check`,
+        whichever step kernel it comes at)."""
+        if _numba is None:  # this call starts numba
+            result = self.kernel(*example)
+        else:
+            _say_if_compiling(self.kernel)
+            with _no_blas_check():
+                result = self.kernel(*example)
         self.exact = entry_point(self.kernel, *example)
         return result
 

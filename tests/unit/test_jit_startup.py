@@ -89,3 +89,43 @@ def test_a_cached_kernel_loads_without_numbas_refresh_and_a_compile_still_refres
                               env=env, timeout=300)
         assert done.returncode == 0, done.stderr
         assert done.stdout.strip() == out
+
+
+KERNEL = """
+from sitl_common import jit
+
+
+@jit.kernel
+def double(x: float) -> float:
+    return 2.0 * x
+"""
+
+SECOND = """
+from sitl_common import jit
+import kern
+jit.announce_compiling("autopilot")
+assert jit.hypot(3.0, 4.0) == 5.0  # the first kernel, cached by the other process
+print(jit.CompiledStep(kern.double).warm_up(1.5))  # a step kernel nobody compiled yet
+"""
+
+
+@pytest.mark.skipif(not jit.ENABLED, reason="the JIT is off (SITL_JIT=0)")
+def test_a_process_that_finds_the_others_kernels_cached_still_says_it_compiles_its_own(
+        tmp_path: Path) -> None:
+    """The plant and the autopilot share one cache: the one that finds the other's first kernel
+    there is told its own step kernel compiles, before it does; once cached, it is quiet."""
+    (tmp_path / "kern.py").write_text(KERNEL)
+    env = {**os.environ, "SITL_JIT": "1", "NUMBA_CACHE_DIR": str(tmp_path / "cache"),
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(tmp_path),
+                                                       os.environ.get("PYTHONPATH")]))}
+
+    def run(script: str) -> str:
+        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                              env=env, timeout=300, cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.strip() in ("5.0", "3.0")
+        return done.stderr
+
+    assert f"plant: {jit.COMPILE_NOTE}" in run(ANNOUNCED)
+    assert f"autopilot: {jit.COMPILE_NOTE}" in run(SECOND)
+    assert "compiling" not in run(SECOND)  # all cached now
