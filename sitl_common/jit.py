@@ -41,7 +41,9 @@ default.
 
 The compiled kernels are cached in ``__pycache__/kernels-<hash>`` next to this file, the hash
 of every kernel source (:func:`sources_fingerprint`): numba itself only notices a change of the
-cached function's own file.
+cached function's own file. A cached kernel is loaded without numba's target refresh
+(:func:`_lean_cache_loads`): of numba's start-up, only its import and the set-up of its
+runtime (NRT) remain on the way to a first step.
 """
 
 from __future__ import annotations
@@ -107,9 +109,9 @@ def square(x: float) -> float:
 
 
 _numba: Any = None  # the numba module, once a kernel has been called (with the JIT on)
-# What is said before the first-ever compile (an empty kernel cache: a new install, or a
-# changed kernel source). Its length depends on the machine's load (scripts/benchmark.py
-# measures it: docs/speed.md), so the note gives no figure.
+# What is said before the first-ever compile (a step kernel not in the cache: a new install,
+# or a changed kernel source; _say_if_compiling). Its length depends on the machine's load
+# (scripts/benchmark.py measures it: docs/speed.md), so the note gives no figure.
 COMPILE_NOTE = ("compiling flight kernels, once (seconds to tens of seconds, with the machine's "
                 "load)")
 _program: str | None = None  # who says the first compile is coming (announce_compiling)
