@@ -22,7 +22,8 @@ controller, 1 kHz physics) through the one simulation loop, ``sitl.simulate.simu
 
 Besides: each process's start-up (the plant: spawn to serving its port; the autopilot: spawn to
 its first answer, i.e. its first HEARTBEAT at the plant and then its warm-up, which the plant's
-first step waits for; the pair's steps/s are those after that first step), and the aggregate
+first step waits for; the pair's steps/s are those after that first step; each against a bare
+``python -c "import numpy, pymavlink"`` started just before the pair), and the aggregate
 steps/s of 1, 2 and 4 pairs at once (pair i pinned to CPU i mod the CPUs, so pairs do not
 starve each other).
 ``--long`` flies one hour of simulated time and prints each process's RSS at its start and
@@ -47,12 +48,14 @@ one paper-table variant flown as one batch (``sitl.sweep.fly_batch``) and of the
 flown one by one (``fly_job``);
 **dask**, ``--dask-runs`` runs of each paper-table variant on a local Dask cluster of 1 and 2
 worker processes (one thread each), the scaling efficiency T1 / (2 T2), and what a 64-core
-cluster would take for 10,000 runs at the measured cost (docs/speed.md).
+cluster would take for 10,000 runs at the measured cost (docs/speed.md). ``--only startup``
+prints the start-up lines alone (``--runs`` pairs of ``--duration`` seconds).
 """
 
 from __future__ import annotations
 
 import argparse
+import compileall
 import contextlib
 import io
 import math
@@ -184,6 +187,7 @@ class PairRun:
     rss_mib: tuple[tuple[float, float, float], tuple[float, float, float]]  # plant, autopilot:
     # RSS a second after the first step, half-way and at the end [MiB]
     to_first_step: float = math.nan  # the plant's spawn to the first step answered [s]
+    bare: float = math.nan  # a bare start (:func:`bare_start`) just before the pair's [s]
 
 
 def two_cpus() -> tuple[int | None, int | None]:
@@ -212,12 +216,42 @@ def start_pair(scenario: Path, duration: float, extra: list[str] | None = None,
     return plant, autopilot
 
 
+PACKAGES = ("autopilot", "plant", "mavlink_link", "sitl", "sitl_common", "missions")
+
+
+def compile_bytecode() -> None:
+    """The project's modules compiled to bytecode (``__pycache__``) before anything is timed, as
+    a user's processes have them after their first run (an import writes them) or after a
+    ``pip install`` (which compiles what it installs). Start-up is a warm start, the kernels
+    loaded from their cache; so is the bytecode. Without this, in a shell with
+    ``PYTHONDONTWRITEBYTECODE=1`` (the shells on the benchmark machine have it) every spawned plant
+    and autopilot compiled its hundred modules from source again: 0.07 s of the autopilot's
+    0.37 s, paid once by a user, while the yardstick's numpy and pymavlink came compiled."""
+    for package in PACKAGES:
+        compileall.compile_dir(ROOT / package, quiet=1)
+
+
 def bare_start() -> float:
     """Wall seconds from spawn to exit of ``python -c "import numpy, pymavlink"``: what any
     MAVLink process in Python pays before its own work (the yardstick of the pair's start-up)."""
     started = time.perf_counter()
     subprocess.run([sys.executable, "-c", "import numpy, pymavlink"], cwd=ROOT, check=True)
     return time.perf_counter() - started
+
+
+def print_startup(pair_runs: list[PairRun]) -> None:
+    """The pair runs' start-up, and against the bare start before each (:func:`bare_start`)."""
+    print(f"\nstart-up, spawn to serving (plant) and to the first answer (autopilot; median of "
+          f"{len(pair_runs)}): plant "
+          f"{_median([r.plant_startup for r in pair_runs]):.2f} s, autopilot "
+          f"{_median([r.autopilot_startup for r in pair_runs]):.2f} s")
+    bare = _median([r.bare for r in pair_runs])
+    print(f"start-up against a bare `python -c \"import numpy, pymavlink\"` (spawn to exit, "
+          f"median of {len(pair_runs)}: {bare:.2f} s): plant "
+          f"{_median([r.plant_startup for r in pair_runs]) / bare:.1f}x, autopilot "
+          f"{_median([r.autopilot_startup for r in pair_runs]) / bare:.1f}x (issue 24: within 3x); "
+          f"the plant's spawn to the first step answered "
+          f"{_median([r.to_first_step for r in pair_runs]):.2f} s")
 
 
 def first_answer_wait(plant: Watched) -> float:
@@ -241,7 +275,11 @@ def finish_pair(plant: Watched, autopilot: Watched, duration: float) -> Sample:
 
 def run_pair(scenario: Path, duration: float, extra: list[str] | None = None,
              rss_every: float = 0.0) -> PairRun:
-    """Both processes in lockstep; the plant times its own loop."""
+    """Both processes in lockstep; the plant times its own loop. A bare start just before, the
+    start-up's yardstick under the same load (a loaded machine slows both alike: measured
+    after all the pairs instead, the ratio moved between 2.8x and 4.4x from one run to the
+    next as the load of the machine's other work came and went)."""
+    bare = bare_start()
     plant, autopilot = start_pair(scenario, duration, extra, rss_every, two_cpus())
     plant_startup = plant.wait_for("plant: serving", 60)
     flying = plant.wait_for("plant: autopilot at", 60) + plant.spawned
@@ -249,7 +287,7 @@ def run_pair(scenario: Path, duration: float, extra: list[str] | None = None,
     answered = flying + first_answer_wait(plant)
     return PairRun(sample, plant_startup, answered - autopilot.spawned,
                    (_rss_over_flight(plant, flying), _rss_over_flight(autopilot, flying)),
-                   answered - plant.spawned)
+                   answered - plant.spawned, bare)
 
 
 def _rss_over_flight(process: Watched, flying: float) -> tuple[float, float, float]:
@@ -426,10 +464,11 @@ def main(argv: list[str] | None = None) -> int:
                    f"{LATEST.relative_to(ROOT)} and into {SPEED_DOC.relative_to(ROOT)}'s "
                    "benchmark block (what tests/unit/test_speed_tables.py holds the docs to)")
     p.add_argument("--only", default="", help="comma-separated standalone sections to run "
-                   "alone: sweep, batch, dask")
+                   "alone: sweep, batch, dask, startup (the start-up lines alone)")
     p.add_argument("--dask-runs", type=int, default=4, metavar="N",
                    help="runs per paper-table variant in the dask section (default 4)")
     args = p.parse_args(argv)
+    compile_bytecode()
     if args.only:
         return _standalone(set(args.only.split(",")), args)
     global PIN
@@ -547,17 +586,7 @@ def _run(args: argparse.Namespace) -> int:
     print("|---|---:|---:|---:|---:|---:|")
     for s in summaries:
         print(s.row(floor if s.title.startswith("Pair") else None))
-    print(f"\nstart-up, spawn to serving (plant) and to the first answer (autopilot; median of "
-          f"{len(pair_runs)}): plant "
-          f"{_median([r.plant_startup for r in pair_runs]):.2f} s, autopilot "
-          f"{_median([r.autopilot_startup for r in pair_runs]):.2f} s")
-    bare = _median([bare_start() for _ in range(args.runs)])
-    print(f"start-up against a bare `python -c \"import numpy, pymavlink\"` (spawn to exit, "
-          f"median of {args.runs}: {bare:.2f} s): plant "
-          f"{_median([r.plant_startup for r in pair_runs]) / bare:.1f}x, autopilot "
-          f"{_median([r.autopilot_startup for r in pair_runs]) / bare:.1f}x (issue 24: within 3x); "
-          f"the plant's spawn to the first step answered "
-          f"{_median([r.to_first_step for r in pair_runs]):.2f} s")
+    print_startup(pair_runs)
     if "scale" not in skip:
         print("\n| pairs at once | aggregate steps/s | per pair |\n|---:|---:|---:|")
         for count in (1, 2, 4):
@@ -793,11 +822,13 @@ PAPER_TABLE = ROOT / "missions" / "sweeps" / "paper_table.toml"
 
 def _standalone(sections: set[str], args: argparse.Namespace) -> int:
     """The sections run by name (``--only``, or after the others)."""
-    unknown = sections - {"sweep", "batch", "dask"}
+    unknown = sections - {"sweep", "batch", "dask", "startup"}
     if unknown:
         print(f"benchmark: unknown section(s) {', '.join(sorted(unknown))} (sweep, batch, "
-              "dask)", file=sys.stderr)
+              "dask, startup)", file=sys.stderr)
         return 2
+    if "startup" in sections:  # only with --only: the full run prints it after the pair's rows
+        startup_section(args)
     if "sweep" in sections:
         sweep_section(args.runs)
     if "batch" in sections:
@@ -805,6 +836,15 @@ def _standalone(sections: set[str], args: argparse.Namespace) -> int:
     if "dask" in sections:
         dask_section(args.dask_runs)
     return 0
+
+
+def startup_section(args: argparse.Namespace) -> None:
+    """The start-up lines alone (``--only startup``): ``--runs`` pairs flying ``--duration``
+    seconds, measured as in the full run (:func:`run_pair`, :func:`print_startup`)."""
+    scenario = load_scenario(args.scenario)
+    print(f"start-up: {scenario.name}, {args.runs} pairs of {args.duration:g} s"
+          f"\nmachine: {machine()}", flush=True)
+    print_startup([run_pair(scenario.path, args.duration) for _ in range(args.runs)])
 
 
 def _cpu_seconds(run: Callable[[], object]) -> float:

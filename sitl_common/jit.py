@@ -41,7 +41,9 @@ default.
 
 The compiled kernels are cached in ``__pycache__/kernels-<hash>`` next to this file, the hash
 of every kernel source (:func:`sources_fingerprint`): numba itself only notices a change of the
-cached function's own file.
+cached function's own file. A cached kernel is loaded without numba's target refresh
+(:func:`_lean_cache_loads`): of numba's start-up, only its import and the set-up of its
+runtime (NRT) remain on the way to a first step.
 """
 
 from __future__ import annotations
@@ -111,12 +113,13 @@ def square(x: float) -> float:
 
 
 _numba: Any = None  # the numba module, once a kernel has been called (with the JIT on)
-# What is said before the first-ever compile (an empty kernel cache: a new install, or a
-# changed kernel source). Its length depends on the machine's load (scripts/benchmark.py
-# measures it: docs/speed.md), so the note gives no figure.
+# What is said before the first-ever compile (a step kernel not in the cache: a new install,
+# or a changed kernel source; _say_if_compiling). Its length depends on the machine's load
+# (scripts/benchmark.py measures it: docs/speed.md), so the note gives no figure.
 COMPILE_NOTE = ("compiling flight kernels, once (seconds to tens of seconds, with the machine's "
                 "load)")
 _program: str | None = None  # who says the first compile is coming (announce_compiling)
+_said = False  # the note is said once a process
 
 
 def announce_compiling(program: str) -> None:
@@ -127,12 +130,23 @@ def announce_compiling(program: str) -> None:
     _program = program
 
 
-def _say_if_compiling(cache: Path) -> None:
-    """The note of :func:`announce_compiling`, when the kernel cache holds no compiled kernel
-    (numba's index files, ``*.nbi``) yet."""
-    if _program is None or next(cache.rglob("*.nbi"), None) is not None:
+def _say_if_compiling(kernel: Any) -> None:
+    """The note of :func:`announce_compiling` (once), when the cache holds nothing of
+    ``kernel`` (a :class:`_Kernel` or numba dispatcher about to be called for the first time:
+    numba's index file of it, ``*.nbi``, is missing, so numba compiles it). Asked of each step
+    kernel, not of the cache as a whole: the plant and the autopilot started together share
+    one cache, and the one that finds the other's first kernels there still compiles its own."""
+    global _said
+    if _program is None or _said:
         return
-    print(f"{_program}: {COMPILE_NOTE}; cached in {cache}", file=sys.stderr, flush=True)
+    dispatcher = getattr(kernel, "dispatcher", None) or kernel
+    index = getattr(getattr(getattr(dispatcher, "_cache", None), "_cache_file", None),
+                    "_index_path", None)
+    if index is None or os.path.exists(index):
+        return
+    _said = True
+    print(f"{_program}: {COMPILE_NOTE}; cached in {_numba.config.CACHE_DIR}", file=sys.stderr,
+          flush=True)
 
 
 def _start_numba() -> Any:
@@ -146,9 +160,7 @@ def _start_numba() -> Any:
     from llvmlite import ir
     from numba.extending import intrinsic, overload
 
-    cache = _cache_dir()
-    numba.config.CACHE_DIR = str(cache)  # type: ignore[attr-defined]
-    _say_if_compiling(cache)
+    numba.config.CACHE_DIR = str(_cache_dir())  # type: ignore[attr-defined]
 
     @intrinsic
     def _libm_pow(typingctx: Any, x: Any, y: Any) -> tuple[Any, Callable[..., Any]]:
@@ -194,16 +206,56 @@ class _Kernel:
 
     def compiled(self) -> Any:
         if self.dispatcher is None:
-            self.dispatcher = _numba.njit(cache=True, fastmath=False)(self.py_func)
+            self.dispatcher = _njit(self.py_func)
         return self.dispatcher
 
     def __call__(self, *args: Any) -> Any:
         if _numba is None:
             _start_numba()
             _swap_in_dispatchers()
+            _say_if_compiling(self)
             with _no_blas_check():  # numba sets up its targets at this first compile or load
                 return self.compiled()(*args)
         return self.compiled()(*args)
+
+
+def _njit(function: Callable[..., Any]) -> Any:
+    """``function`` as a numba dispatcher: nopython, fastmath off, cached on disk, its cached
+    specializations loaded without numba's refresh (:func:`_lean_cache_loads`)."""
+    dispatcher = _numba.njit(cache=True, fastmath=False)(function)
+    _lean_cache_loads(dispatcher)
+    return dispatcher
+
+
+def _lean_cache_loads(dispatcher: Any) -> None:
+    """Have ``dispatcher`` load a cached specialization without refreshing numba's target first.
+
+    numba's cache refreshes the target context before every load (``Cache.load_overload``). At
+    the first load in a process that imports some 75 of numba's modules of typing and lowering
+    rules (arrays, dicts, sets, random numbers, datetimes, linear algebra...) and installs
+    them: 0.06 s of the autopilot's start-up, two thirds of its warm-up. A loaded kernel uses
+    none of them: it is machine code, called through the dispatcher's type dispatch, and needs
+    of the runtime only numba's NRT, which is initialised here as the refresh would. numba
+    refreshes by itself wherever the rules are used, at every compile (the compiler's first
+    step) and at the first lookup of a lowering rule, so a kernel compiled later (an empty
+    cache, arguments of new types) compiles exactly as before. The kernels' vocabulary (floats,
+    tuples, records; no strings, hashes or parallel loops, whose registries add symbols of
+    their own) links against what numba sets up when it starts. A numba whose cache lacks the
+    methods used here keeps its own load."""
+    cache: Any = getattr(dispatcher, "_cache", None)
+    load = getattr(cache, "_load_overload", None)
+    guard = getattr(cache, "_guard_against_spurious_io_errors", None)
+    if load is None or guard is None:
+        return
+    from numba.core.runtime.nrt import rtsys
+
+    def load_overload(sig: Any, target_context: Any) -> Any:
+        rtsys.initialize(target_context)
+        with guard():
+            return load(sig, target_context)
+        return None  # what numba's returns when the guard swallowed an I/O error
+
+    cache.load_overload = load_overload
 
 
 @contextmanager
@@ -245,7 +297,7 @@ def kernel(function: F) -> F:
     if not ENABLED:
         return function
     if _numba is not None:
-        return cast(F, _numba.njit(cache=True, fastmath=False)(function))
+        return cast(F, _njit(function))
     return cast(F, _Kernel(function))  # a stand-in with the function's call signature
 
 
@@ -291,8 +343,15 @@ class CompiledStep:
         self._result = result
 
     def warm_up(self, *example: Any) -> Any:
-        """The kernel's answer for ``example`` (compiling or loading it first)."""
-        result = self.kernel(*example)
+        """The kernel's answer for ``example`` (compiling or loading it first; a compile is
+        said, :func:`announce_compiling`, and numba's BLAS check skipped, :func:`_no_blas_check`,
+        whichever step kernel it comes at)."""
+        if _numba is None:  # this call starts numba
+            result = self.kernel(*example)
+        else:
+            _say_if_compiling(self.kernel)
+            with _no_blas_check():
+                result = self.kernel(*example)
         self.exact = entry_point(self.kernel, *example)
         return result
 
