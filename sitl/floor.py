@@ -6,8 +6,8 @@ each kernel call. :func:`fly_floor` flies the same scenario with none of it: a c
 (:func:`floor_loop`, a kernel of :mod:`sitl_common.jit`) calls, per physics step, the very
 kernels the loop calls, in the loop's order, with no Python between them:
 
-* the setpoint, :func:`autopilot.navigation.trajectory.spline_sample` (the scenario's trajectory
-  file, started at the first step);
+* the setpoint, :func:`autopilot.navigation.trajectory.sample_kernel` (the scenario's
+  trajectory file, started at the first step);
 * the truth estimate's Euler angles, :data:`sitl_common.quaternions.euler_kernel`;
 * the controller's tick, :func:`autopilot.control.hsmo_controller.hsmo_step`;
 * the wire's controls to rotor speeds, :func:`sitl_common.airframe.commanded_speeds`;
@@ -25,51 +25,35 @@ from __future__ import annotations
 import time
 from typing import Any
 
-import numpy as np
-
 from autopilot.build import build_stack, load_setup
 from autopilot.control.hsmo_controller import HsmoController, hsmo_step
-from autopilot.navigation.trajectory import SampledTrajectory, spline_sample
+from autopilot.navigation.trajectory import SampledTrajectory, sample_kernel
 from plant.build import build_plant
 from plant.model import QuadrotorPlant, flight_step
-from sitl_common.airframe import THRUST_FRACTION, commanded_speeds
+from sitl_common.airframe import commanded_speeds
 from sitl_common.jit import kernel, square
 from sitl_common.quaternions import euler_kernel
 from sitl_common.scenario import Scenario
 
 
 @kernel
-def _setpoint(t: float, breaks: Any, coeffs: Any, order: int, first: Any,
-              last: Any) -> tuple[Any, Any, Any, float, float]:
-    """:meth:`SampledTrajectory.sample` at ``t`` (a linear search from the last interval is
-    the method's own shortcut; a flight samples forward)."""
-    zero = (0.0, 0.0, 0.0)
-    if t < breaks[0]:
-        return (first[0], first[1], first[2]), zero, zero, first[3], 0.0
-    n = len(breaks)
-    if t > breaks[n - 1]:
-        return (last[0], last[1], last[2]), zero, zero, last[3], 0.0
-    i = 0
-    while i < n - 2 and breaks[i + 1] <= t:
-        i += 1
-    return spline_sample(coeffs, i * 4 * order, order, t - breaks[i])
-
-
-@kernel
 def floor_loop(steps: int, dt_usec: int, s: Any, physics: Any, terms: Any, summed: bool,
                winds: Any, omega_max: float, thrust: bool,
                memory: Any, constants: Any, tilt_max: float, composite: bool,
-               breaks: Any, coeffs: Any, order: int, first: Any, last: Any) -> Any:
+               trajectory: Any) -> Any:
     """``steps`` physics steps of the flight's kernels back to back (the module docstring) from
     the state ``s`` -> the state after them. ``memory`` (the controller's, written in place)
     and ``constants`` are :class:`HsmoController`'s records, ``physics`` the plant's
-    (:data:`plant.model.CONSTANTS`)."""
+    (:data:`plant.model.CONSTANTS`), ``trajectory`` the setpoints' :meth:`SampledTrajectory.
+    compiled_form`."""
+    t_first, t_last, breaks, coeffs, order, first, last = trajectory
     dt = dt_usec * 1e-6
     now = (0.0, 0.0, 0.0, 0.0)
     for k in range(steps):
         t_usec = k * dt_usec
         t = t_usec * 1e-6
-        sp_p, sp_v, sp_a, sp_yaw, _ = _setpoint(t, breaks, coeffs, order, first, last)
+        sp_p, sp_v, sp_a, sp_yaw, _ = sample_kernel(t, t_first, t_last, breaks, coeffs, order,
+                                                    first, last)
         position = (s[0], s[1], s[2])
         velocity = (s[3], s[4], s[5])
         euler = euler_kernel((s[6], s[7], s[8], s[9]))
@@ -94,15 +78,11 @@ def floor_loop(steps: int, dt_usec: int, s: Any, physics: Any, terms: Any, summe
 def floor_arguments(plant: QuadrotorPlant, controller: HsmoController,
                     trajectory: SampledTrajectory) -> tuple[Any, ...]:
     """:func:`floor_loop`'s arguments after ``steps`` and ``dt_usec`` for this plant, controller
-    and trajectory (the trajectory's coefficients as the flat buffer its sample uses)."""
-    v = plant.vehicle
-    flat, order, _ = trajectory._flat_coeffs
-    return (plant.body.s, plant._constants, plant.disturbance.terms, plant.disturbance.summed,
-            ((0.0, 0.0, 0.0),) * 3,
-            v.max_rotor_speed, v.command == THRUST_FRACTION, controller.memory,
-            controller.constants, float(controller.tilt_max), bool(controller.composite),
-            np.asarray(trajectory._breaks, dtype=np.float64), np.frombuffer(flat),
-            order, np.asarray(trajectory._first), np.asarray(trajectory._last))
+    and trajectory (their compiled forms)."""
+    physics, _, terms, summed, omega_max, thrust, _ = plant.compiled_form()
+    return (plant.body.s, physics, terms, summed, ((0.0, 0.0, 0.0),) * 3, omega_max, thrust,
+            controller.memory, controller.constants, float(controller.tilt_max),
+            bool(controller.composite), trajectory.compiled_form())
 
 
 def fly_floor(scenario: Scenario, duration: float,
