@@ -5,7 +5,7 @@ has an event, the commander's detectors watch and stay quiet. For such steps the
 loop (:class:`plant.loop.Simulation`) is the flight's kernels and a little arithmetic between
 them, and its Python glue costs ten times the kernels (``scripts/benchmark.py``'s compiled
 floor). :func:`fly_segment` flies a run of them in one compiled call, per step exactly what the
-loop does (DESIGN.md, "Compiled segments"):
+loop does (DESIGN.md, "Compiled code"):
 
 * the plant's truth at step k, rounded as the MAVLink link rounds it (float32, ODOMETRY) when
   the flight rounds, and the truth estimator's estimate of it (its Euler angles,
