@@ -854,12 +854,13 @@ def _cpu_seconds(run: Callable[[], object]) -> float:
 
 
 def sweep_section(runs: int) -> None:
-    """CPU seconds of one paper-table flight three ways, in this process, alternated, medians of
+    """CPU seconds of one paper-table flight four ways, in this process, alternated, medians of
     ``runs``: the bare in-process loop (``fly_in_process`` with no logs: building the plant and
-    the stack, flying), a sweep's flight (``fly_job``: the same, its logs kept in memory, the
-    metrics and the claims), and the same flight as sweeps flew it before (CSV logs written,
-    read back and joined, then the metrics). The target: a sweep's flight within 1.3x of the
-    bare loop."""
+    the stack, flying), a sweep's flight alone (``fly_job``: the same, its logs kept in memory,
+    the metrics and the claims), the mean flight of a sweep's batch of the variant's first runs
+    (``fly_batch``: the set-up shared, as ``sitl sweep`` flies them), and the same flight as
+    sweeps flew it before (CSV logs written, read back and joined, then the metrics). The
+    target: a sweep's flight within 1.3x of the bare loop."""
     from sitl import sweep as sweeps
     from sitl.report.metrics import compute_metrics
     from sitl.report.timeseries import merge_logs
@@ -881,17 +882,25 @@ def sweep_section(runs: int) -> None:
             compute_metrics(merge_logs(folder / "plant.csv", folder / "autopilot.csv",
                                        folder / "timeseries.csv"))
 
+    batch = [j for j in sweeps.jobs(sweeps.load_sweep(PAPER_TABLE)) if j.variant == v][
+        :sweeps.BATCH_RUNS]
+
+    def batch_flight() -> None:
+        sweeps.fly_batch(batch)
+
     ways: dict[str, Callable[[], object]] = {
         "bare in-process loop (no logs)": lambda: fly(None),
         "sweep flight (sitl.sweep.fly_job: logs in memory, metrics, claims)":
             lambda: sweeps.fly_job(job),
+        f"a flight of a sweep's batch (fly_batch of this variant's first {len(batch)} runs, "
+        "per flight)": batch_flight,
         "the same flight with CSV logs written and read back for the metrics": csv_flight,
     }
     sweeps.fly_job(job)  # the kernels loaded, the files read once
     cpu: dict[str, list[float]] = {title: [] for title in ways}
     for _ in range(runs):
         for title, run in ways.items():
-            cpu[title].append(_cpu_seconds(run))
+            cpu[title].append(_cpu_seconds(run) / (len(batch) if run is batch_flight else 1))
     bare = _median(cpu[next(iter(ways))])
     print(f"\nsweep flight: {job.key} of {PAPER_TABLE.name} ({v.controller}, 30 s at 1 kHz), "
           f"CPU seconds in this process, median of {runs}, alternated\nmachine: {machine()}")
