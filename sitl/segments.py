@@ -212,13 +212,17 @@ class Segments:
            plant_log: CsvLog | None, autopilot_log: CsvLog | None) -> Segments | None:
         """The flight's segments, or None when it has none to fly: the JIT off (the loop is
         then the reference it is tested against), another plant, controller, estimator or
-        setpoint source, or wind (their steps are the Python loop's)."""
+        setpoint source (a subclass too: a plug-in may fly otherwise), or wind (their steps
+        are the Python loop's)."""
         controller, trajectory = stack.controller, stack.trajectory
-        if (not jit.ENABLED or not isinstance(plant, QuadrotorPlant) or plant.wind is not None
-                or not isinstance(controller, HsmoController)
-                or not isinstance(stack.estimator, TruthEstimator)
-                or not isinstance(trajectory, SampledTrajectory)):
+        # the classes themselves: a subclass (a user's plug-in) may fly otherwise
+        if (not jit.ENABLED or type(plant) is not QuadrotorPlant or plant.wind is not None
+                or type(controller) is not HsmoController
+                or type(stack.estimator) is not TruthEstimator
+                or type(trajectory) is not SampledTrajectory):
             return None
+        assert isinstance(plant, QuadrotorPlant) and isinstance(controller, HsmoController)
+        assert isinstance(trajectory, SampledTrajectory)
         return Segments(plant, stack, controller, trajectory, wire_rounding, plant_log,
                         autopilot_log)
 

@@ -158,3 +158,20 @@ def test_a_segment_stops_where_a_detector_would_act() -> None:
     failure = compiled["outcome"]["attitude_failure_at_s"]
     assert failure is not None and 8.0 < failure < 8.5
     assert compiled["segments"] > 5000
+
+
+def test_a_plug_in_subclass_flies_every_step_in_python() -> None:
+    """A subclass of the HSMO controller (a user's plug-in may override its update) is not
+    the class the segments compile: its flight has no segments."""
+    from autopilot.control.hsmo_controller import HsmoController
+    from sitl.segments import Segments
+
+    class Mine(HsmoController):
+        pass
+
+    sc = load_scenario(SCENARIO)
+    plant = build_plant(sc, sensors="ideal")
+    stack = build_stack(load_setup(sc, gains=PAPER_GAINS, estimator="truth", sensors="ideal"))
+    assert Segments.of(plant, stack, True, None, None) is not None
+    stack.controller.__class__ = Mine
+    assert Segments.of(plant, stack, True, None, None) is None
