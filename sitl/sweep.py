@@ -558,9 +558,9 @@ def fly_batch(batch: list[Job], keep_logs: KeepLogs | None = None) -> list[dict[
 def batches(todo: list[Job], size: int) -> list[list[Job]]:
     """``todo`` as batches of at most ``size`` runs of one variant each (:func:`fly_batch`),
     in the order of each variant's first run."""
-    by_variant: dict[Variant, list[Job]] = {}
+    by_variant: dict[str, list[Job]] = {}  # by label: a variant's tables are not hashable
     for job in todo:
-        by_variant.setdefault(job.variant, []).append(job)
+        by_variant.setdefault(job.variant.label, []).append(job)
     return [runs[i:i + size] for runs in by_variant.values()
             for i in range(0, len(runs), max(size, 1))]
 

@@ -87,6 +87,11 @@ def test_a_batch_flies_each_run_as_fly_job_does_bit_for_bit(tmp_path: Path) -> N
     row of fly_job, to the last bit; and a sweep in batches of one equals one in batches."""
     plan = sweeps.load_sweep(write(tmp_path))
     tuned = [j for j in sweeps.jobs(plan) if j.variant.label == "tuned"]
+    calm = sweeps.load_sweep(write(tmp_path, SWEEP.replace(
+        'gains = "' + str(TUNED_GAINS) + '"',
+        'gains = "' + str(TUNED_GAINS) + '"\ndisturbance = { model = "none" }'), "calm.toml"))
+    assert calm.variants[1].disturbance == {"model": "none"}  # a table: not hashable
+    assert [len(b) for b in sweeps.batches(sweeps.jobs(calm), 10)] == [3, 3]
 
     def without_wall(row: dict) -> dict:
         return {k: v for k, v in row.items() if k != "wall_s"}
