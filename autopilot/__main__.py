@@ -10,7 +10,7 @@ from __future__ import annotations
 from sitl_common.heap import pause_collection
 
 if __name__ == "__main__":  # run as the program (python -m), not imported (the tests import it)
-    pause_collection()  # start-up without the collector, until freeze_start_up (first step)
+    pause_collection()  # start-up without the collector, until freeze_start_up (warmed up)
 
 import argparse
 import os
@@ -37,7 +37,7 @@ from sitl import __version__
 from sitl_common.config import ConfigError, check_port, cli_number
 from sitl_common.errors import guarded
 from sitl_common.heap import freeze_start_up
-from sitl_common.jit import announce_compiling
+from sitl_common.jit import announce_compiling, compiled_any
 from sitl_common.missions import argument
 from sitl_common.outcome import AUTOPILOT_OUTCOME, write_outcome
 from sitl_common.scenario import load_scenario
@@ -199,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"autopilot: error: {exc}", file=sys.stderr)
         return 2
-    freeze_start_up()  # no full collection of the start-up's objects mid-flight
+    autopilot.after_warm_up = _freeze_start_up  # no full collection of start-up mid-flight
     code = autopilot.run()
     if stop.signum is not None:
         code = 128 + stop.signum
@@ -217,6 +217,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.log_dir:
         write_outcome(args.log_dir, AUTOPILOT_OUTCOME, autopilot.stack.commander.outcome())
     return code
+
+
+def _freeze_start_up() -> None:
+    """Once the warm-up is done (numba and the kernels loaded): the collector on, with what
+    start-up made frozen, collected first only after a compile (:func:`freeze_start_up`)."""
+    freeze_start_up(collect=compiled_any())
 
 
 def _link_settings(args: argparse.Namespace,

@@ -25,6 +25,7 @@ from __future__ import annotations
 import select
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -121,6 +122,8 @@ class Autopilot:
         self.exit_code = 0
         self._connect_tried = 0.0
         self._warmed = False  # the stack's warm-up is done (after the first HEARTBEAT)
+        self.after_warm_up: Callable[[], None] | None = None  # called once it is (the
+        # process: freeze_start_up, so that numba and the kernels are frozen with the rest)
         if config.plant.scheme == "udp":  # bound now: a taken --bind is an input error
             try:
                 self.link = connect(config.plant, (config.bind_host, config.bind_port))
@@ -191,6 +194,8 @@ class Autopilot:
         if took >= 1.0:
             print(f"autopilot: warm-up (compiling or loading kernels) took {took:.1f} s",
                   file=sys.stderr, flush=True)
+        if self.after_warm_up is not None:
+            self.after_warm_up()
 
     def _connect(self, now: float) -> Link | None:
         """TCP: connect to the plant, once every 0.2 s until it listens (PX4 retries too)."""

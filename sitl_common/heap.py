@@ -4,8 +4,8 @@ A full (oldest-generation) collection walks every object the process holds: the 
 numba's compiled kernels, the scenario. Measured in a free-run plant: one took 63 ms in the
 middle of a hover, 63 physics steps that the autopilot could not answer. The objects made at
 start-up live as long as the process, so :func:`freeze_start_up` moves them out of the
-collector's reach once, before the first step; later collections walk only what the flight
-made (cycles are still collected).
+collector's reach once, after the warm-up (numba and the kernels in) and before the first step;
+later collections walk only what the flight made (cycles are still collected).
 
 Before that, during start-up, the collector is off (:func:`pause_collection`, the first thing
 the plant and the autopilot process do): what start-up makes (modules, numba's compiler, the
@@ -26,11 +26,18 @@ def pause_collection() -> None:
     gc.disable()
 
 
-def freeze_start_up() -> None:
-    """Collect what start-up left over, then freeze the rest (``gc.freeze``) and collect again
-    from then on (after :func:`pause_collection`): called once, by the plant and the autopilot
-    process, just before their first step."""
-    gc.collect()
+def freeze_start_up(collect: bool = True) -> None:
+    """Freeze what start-up made (``gc.freeze``) and collect again from then on (after
+    :func:`pause_collection`): called once, by the plant and the autopilot process, just before
+    their first step. ``collect``: collect what start-up left over first.
+
+    The plant collects (while the autopilot it waits for warms up). The autopilot collects
+    only if its warm-up compiled kernels (:func:`sitl_common.jit.compiled_any`): numba's
+    compiler leaves its work behind as cyclic garbage, some 217,000 objects in the autopilot of
+    the paper experiment with an empty kernel cache, not to be kept for good. Loading them from
+    the cache leaves about 1,300 (the same autopilot), frozen with the rest instead: collecting
+    them walks all the 82,000 objects start-up made, 34 ms of its 0.24 s start-up."""
+    if collect:
+        gc.collect()
     gc.freeze()
     gc.enable()
-

@@ -219,12 +219,22 @@ class _Kernel:
         return self.compiled()(*args)
 
 
+_dispatchers: list[Any] = []  # every numba dispatcher made here (_njit), for compiled_any
+
+
 def _njit(function: Callable[..., Any]) -> Any:
     """``function`` as a numba dispatcher: nopython, fastmath off, cached on disk, its cached
     specializations loaded without numba's refresh (:func:`_lean_cache_loads`)."""
     dispatcher = _numba.njit(cache=True, fastmath=False)(function)
     _lean_cache_loads(dispatcher)
+    _dispatchers.append(dispatcher)
     return dispatcher
+
+
+def compiled_any() -> bool:
+    """Whether this process compiled a kernel (found it missing from the cache: numba's cache
+    misses), rather than only loading them; False with ``SITL_JIT=0`` or before numba starts."""
+    return any(d.stats.cache_misses for d in _dispatchers)
 
 
 def _lean_cache_loads(dispatcher: Any) -> None:

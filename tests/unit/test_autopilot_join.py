@@ -76,3 +76,25 @@ def test_a_step_of_an_earlier_flight_is_forgotten_when_our_plant_greets_us() -> 
         plant.close()
         assert autopilot.link is not None
         autopilot.link.close()
+
+
+def test_the_process_hook_runs_once_after_the_warm_up() -> None:
+    """``after_warm_up`` (the process's ``freeze_start_up``) comes once, after the stack's
+    warm-up: what it freezes includes numba and the kernels the warm-up loaded."""
+    scenario = load_scenario(SCENARIO)
+    stack = build_stack(load_setup(scenario, estimator="truth", quiet=True), warm_up=False)
+    plant = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    plant.bind((HOST, 0))
+    autopilot = Autopilot(stack, AutopilotConfig(
+        plant=PlantAddress("udp", HOST, plant.getsockname()[1]), idle_exit=0.0))
+    seen: list[bool] = []
+    warm_up = stack.warm_up
+    stack.warm_up = lambda: (seen.append(False), warm_up())[-1]  # type: ignore[method-assign]
+    autopilot.after_warm_up = lambda: seen.append(True)
+    try:
+        autopilot._warm_up()
+        assert seen == [False, True]
+    finally:
+        plant.close()
+        assert autopilot.link is not None
+        autopilot.link.close()
