@@ -26,9 +26,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import pymap3d
 
+from sitl_common.imports import without
 from sitl_common.quaternions import Quaternion, Vector3
+
+with without("dateutil.parser"):  # pymap3d's parser of time strings, for sidereal times we never
+    import pymap3d  # ask (7 ms of a process's start-up; sitl_common/imports.py)
 
 RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 

@@ -60,6 +60,8 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, TypeVar, cast
 
+from sitl_common.imports import without
+
 F = TypeVar("F", bound=Callable[..., Any])
 
 ENABLED = os.environ.get("SITL_JIT", "1").strip().lower() not in ("0", "false", "no", "off")
@@ -149,14 +151,21 @@ def _say_if_compiling(kernel: Any) -> None:
           flush=True)
 
 
+NUMBA_CONFIG = ".numba_config.yaml"  # numba's own configuration file, read from the cwd
+
+
 def _start_numba() -> Any:
-    """Import numba (0.15-0.3 s) and teach it :func:`square` as libm ``pow``. Done at the first
+    """Import numba (0.08-0.3 s) and teach it :func:`square` as libm ``pow``. Done at the first
     call of a kernel, not at import: a process that never steps a vehicle (``sitl fly``'s parent,
-    ``sitl report``, ``sitl paper-table``) does not pay for it."""
+    ``sitl report``, ``sitl paper-table``) does not pay for it. numba imports PyYAML for its
+    configuration file (:data:`NUMBA_CONFIG`, in the working directory), whether there is one
+    or not: without one, it is imported without PyYAML (:func:`sitl_common.imports.without`;
+    7 ms of the autopilot's start-up)."""
     global _numba
     if _numba is not None:
         return _numba
-    import numba
+    with without("yaml", skip=not os.path.isfile(NUMBA_CONFIG)):
+        import numba
     from llvmlite import ir
     from numba.extending import intrinsic, overload
 
@@ -276,16 +285,8 @@ def _no_blas_check() -> Iterator[None]:
     kernels use no linear algebra, so for that moment the import is made to fail (``None`` in
     ``sys.modules`` stops an import, as the import system documents), and numba notes that it
     has no BLAS. The block is lifted at once: ``scipy.linalg`` imports as usual afterwards."""
-    name = "scipy.linalg.cython_blas"
-    if name in sys.modules:
+    with without("scipy.linalg.cython_blas"):
         yield
-        return
-    sys.modules[name] = None  # type: ignore[assignment]
-    try:
-        yield
-    finally:
-        if sys.modules.get(name, 0) is None:
-            del sys.modules[name]
 
 
 def _swap_in_dispatchers() -> None:

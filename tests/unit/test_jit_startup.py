@@ -129,3 +129,47 @@ def test_a_process_that_finds_the_others_kernels_cached_still_says_it_compiles_i
     assert f"plant: {jit.COMPILE_NOTE}" in run(ANNOUNCED)
     assert f"autopilot: {jit.COMPILE_NOTE}" in run(SECOND)
     assert "compiling" not in run(SECOND)  # all cached now
+
+
+COMPILED = """
+from sitl_common import jit
+assert not jit.compiled_any()  # numba not started yet
+assert jit.hypot(3.0, 4.0) == 5.0
+print(jit.compiled_any())
+"""
+
+
+@pytest.mark.skipif(not jit.ENABLED, reason="the JIT is off (SITL_JIT=0)")
+def test_compiled_any_tells_a_compile_from_a_cache_load(tmp_path: Path) -> None:
+    """What the autopilot's start-up collection is decided on (``freeze_start_up``): a process
+    that compiled its kernels (an empty cache) says so, one that loaded them does not."""
+    env = {**os.environ, "SITL_JIT": "1", "NUMBA_CACHE_DIR": str(tmp_path)}
+    said = [subprocess.run([sys.executable, "-c", COMPILED], capture_output=True, text=True,
+                           env=env, timeout=300) for _ in range(2)]
+    assert [done.returncode for done in said] == [0, 0], said[0].stderr + said[1].stderr
+    assert [done.stdout.strip() for done in said] == ["True", "False"]
+
+
+OPTIONAL = """
+import sys
+from sitl_common import frames, jit
+jit.hypot(3.0, 4.0)  # numba started
+print(sorted(name for name in ("yaml", "dateutil.parser") if name in sys.modules))
+import yaml, dateutil.parser  # and both import as usual afterwards
+print(dateutil.parser.parse("2020-01-02").day)
+"""
+
+
+@pytest.mark.skipif(not jit.ENABLED, reason="the JIT is off (SITL_JIT=0)")
+@pytest.mark.parametrize("config", [False, True])
+def test_numba_and_pymap3d_start_without_their_unused_optional_imports(
+        tmp_path: Path, config: bool) -> None:
+    """pymap3d starts without dateutil's parser and numba without PyYAML (unless there is a
+    numba configuration file in the working directory, which numba then reads with it); both
+    import as usual afterwards."""
+    if config:
+        (tmp_path / jit.NUMBA_CONFIG).write_text("# no settings\n")
+    done = subprocess.run([sys.executable, "-c", OPTIONAL], capture_output=True, text=True,
+                          env={**os.environ, "SITL_JIT": "1"}, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n")[:2] == [str(["yaml"] if config else []), "2"]
