@@ -290,12 +290,16 @@ def _no_blas_check() -> Iterator[None]:
 
 
 def _swap_in_dispatchers() -> None:
-    """Every module attribute that is a :class:`_Kernel` becomes its numba dispatcher."""
+    """Every module attribute that is a :class:`_Kernel` becomes its numba dispatcher. The
+    namespaces that hold none (numpy's, numba's, the standard library's: most of some 28,000
+    names in the autopilot) are told apart by ids, without a Python step per name (2 ms instead
+    of 4 of the autopilot's start-up)."""
     for kernel_ in _Kernel.made:
         kernel_.compiled()
+    stand_ins = {id(kernel_) for kernel_ in _Kernel.made}
     for module in list(sys.modules.values()):
         namespace = getattr(module, "__dict__", None)
-        if not isinstance(namespace, dict):
+        if not isinstance(namespace, dict) or stand_ins.isdisjoint(map(id, namespace.values())):
             continue
         for name, value in list(namespace.items()):
             if type(value) is _Kernel:
