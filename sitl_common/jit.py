@@ -60,6 +60,8 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, TypeVar, cast
 
+from sitl_common.imports import without
+
 F = TypeVar("F", bound=Callable[..., Any])
 
 ENABLED = os.environ.get("SITL_JIT", "1").strip().lower() not in ("0", "false", "no", "off")
@@ -149,14 +151,21 @@ def _say_if_compiling(kernel: Any) -> None:
           flush=True)
 
 
+NUMBA_CONFIG = ".numba_config.yaml"  # numba's own configuration file, read from the cwd
+
+
 def _start_numba() -> Any:
-    """Import numba (0.15-0.3 s) and teach it :func:`square` as libm ``pow``. Done at the first
+    """Import numba (0.08-0.3 s) and teach it :func:`square` as libm ``pow``. Done at the first
     call of a kernel, not at import: a process that never steps a vehicle (``sitl fly``'s parent,
-    ``sitl report``, ``sitl paper-table``) does not pay for it."""
+    ``sitl report``, ``sitl paper-table``) does not pay for it. numba imports PyYAML for its
+    configuration file (:data:`NUMBA_CONFIG`, in the working directory), whether there is one
+    or not: without one, it is imported without PyYAML (:func:`sitl_common.imports.without`;
+    7 ms of the autopilot's start-up)."""
     global _numba
     if _numba is not None:
         return _numba
-    import numba
+    with without("yaml", skip=not os.path.isfile(NUMBA_CONFIG)):
+        import numba
     from llvmlite import ir
     from numba.extending import intrinsic, overload
 
@@ -219,12 +228,22 @@ class _Kernel:
         return self.compiled()(*args)
 
 
+_dispatchers: list[Any] = []  # every numba dispatcher made here (_njit), for compiled_any
+
+
 def _njit(function: Callable[..., Any]) -> Any:
     """``function`` as a numba dispatcher: nopython, fastmath off, cached on disk, its cached
     specializations loaded without numba's refresh (:func:`_lean_cache_loads`)."""
     dispatcher = _numba.njit(cache=True, fastmath=False)(function)
     _lean_cache_loads(dispatcher)
+    _dispatchers.append(dispatcher)
     return dispatcher
+
+
+def compiled_any() -> bool:
+    """Whether this process compiled a kernel (found it missing from the cache: numba's cache
+    misses), rather than only loading them; False with ``SITL_JIT=0`` or before numba starts."""
+    return any(d.stats.cache_misses for d in _dispatchers)
 
 
 def _lean_cache_loads(dispatcher: Any) -> None:
@@ -266,25 +285,21 @@ def _no_blas_check() -> Iterator[None]:
     kernels use no linear algebra, so for that moment the import is made to fail (``None`` in
     ``sys.modules`` stops an import, as the import system documents), and numba notes that it
     has no BLAS. The block is lifted at once: ``scipy.linalg`` imports as usual afterwards."""
-    name = "scipy.linalg.cython_blas"
-    if name in sys.modules:
+    with without("scipy.linalg.cython_blas"):
         yield
-        return
-    sys.modules[name] = None  # type: ignore[assignment]
-    try:
-        yield
-    finally:
-        if sys.modules.get(name, 0) is None:
-            del sys.modules[name]
 
 
 def _swap_in_dispatchers() -> None:
-    """Every module attribute that is a :class:`_Kernel` becomes its numba dispatcher."""
+    """Every module attribute that is a :class:`_Kernel` becomes its numba dispatcher. The
+    namespaces that hold none (numpy's, numba's, the standard library's: most of some 28,000
+    names in the autopilot) are told apart by ids, without a Python step per name (2 ms instead
+    of 4 of the autopilot's start-up)."""
     for kernel_ in _Kernel.made:
         kernel_.compiled()
+    stand_ins = {id(kernel_) for kernel_ in _Kernel.made}
     for module in list(sys.modules.values()):
         namespace = getattr(module, "__dict__", None)
-        if not isinstance(namespace, dict):
+        if not isinstance(namespace, dict) or stand_ins.isdisjoint(map(id, namespace.values())):
             continue
         for name, value in list(namespace.items()):
             if type(value) is _Kernel:
