@@ -176,11 +176,14 @@ class FlightStack:
         return self._last_step_usec
 
     def resume(self, time_usec: int, state: VehicleEstimate, ticks: int, rotor_fraction: float,
-               consumed_mah: float) -> None:
+               consumed_mah: float, gps: GpsSample | None) -> None:
         """Take up the flight after a compiled segment (:mod:`sitl.segments`) flew ``ticks``
         quiet ticks, the last at ``time_usec`` on ``state``, each settled (the last one's
-        throttle ``rotor_fraction``, the battery drained to ``consumed_mah``). The setpoint
-        layer's time and estimate are the last tick's, as its update leaves them."""
+        throttle ``rotor_fraction``, the battery drained to ``consumed_mah``), the last GPS fix
+        among their frames ``gps`` (None: none came). The setpoint layer's time and estimate
+        are the last tick's, as its update leaves them."""
+        if gps is not None:
+            self.gps = gps
         t = time_usec * 1e-6
         self.state, self.time = state, t
         self.steps += ticks

@@ -334,7 +334,9 @@ def _received_truth(s: TruthSample) -> TruthSample:
                                        (w1, w2, w3), (0.0, 0.0, 0.0)))  # acceleration: default
 
 
-def _received_gps(s: GpsSample) -> GpsSample:
+def gps_as_received(s: GpsSample) -> GpsSample:
+    """A GPS fix as the autopilot decodes it after :class:`FrameEncoder` (HIL_GPS: integer
+    degrees e7, mm, cm/s, cm), bit for bit."""
     vn, ve, vd = flip(s.velocity)
     return GpsSample(
         s.time_usec, int(round(s.lat_deg * 1e7)) * 1e-7, int(round(s.lon_deg * 1e7)) * 1e-7,
@@ -355,7 +357,7 @@ def as_received(frame: SensorFrame) -> SensorFrame:
     imu, gps, truth, mocap = frame
     return tuple.__new__(SensorFrame, (
         _received_imu(imu),
-        None if gps is None else _received_gps(gps),
+        None if gps is None else gps_as_received(gps),
         None if truth is None else _received_truth(truth),
         None if mocap is None else _received_mocap(mocap),
     ))

@@ -46,7 +46,8 @@ class AutopilotPort(Protocol):
     A port may also fly steps ahead itself, ``fly_ahead(sim, limit) -> int``: at most
     ``limit`` whole steps from ``sim.k`` (each advanced), exactly as :meth:`Simulation.step`
     would fly them, returning how many it flew (0: none, the loop flies the next). The
-    in-process autopilot does so in compiled code (:mod:`sitl.segments`)."""
+    in-process autopilot does so in compiled code (:mod:`sitl.segments`), which it loads
+    when the loop is built (``prepare_loop(sim)``, optional too)."""
 
     def exchange(self, frame: SensorFrame) -> ActuatorCommand: ...
 
@@ -119,6 +120,9 @@ class Simulation:
         self.last_command: ActuatorCommand | None = None
         self.fly_ahead: FlyAhead | None = getattr(autopilot, "fly_ahead", None)
         plant.warm_up()  # the physics kernels loaded (or compiled) before the first step
+        prepare = getattr(autopilot, "prepare_loop", None)
+        if prepare is not None:  # what the port flies ahead with, loaded now too
+            prepare(self)
 
     @property
     def time(self) -> float:

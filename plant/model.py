@@ -23,7 +23,7 @@ from sitl_common.airframe import THRUST_FRACTION, VehicleParams, commanded_speed
 from sitl_common.frames import Home
 from sitl_common.jit import CompiledStep, kernel, new_record
 from sitl_common.quaternions import Vector3, euler_kernel
-from sitl_common.samples import ActuatorCommand, SensorFrame, TruthSample
+from sitl_common.samples import ActuatorCommand, GpsSample, SensorFrame, TruthSample
 from sitl_common.sensor_profile import SensorProfile
 
 PLANT_COLUMNS = tuple(
@@ -285,16 +285,22 @@ class QuadrotorPlant:
         imu = self.imu.sample(k, t_usec, specific_force, rate, field, z)
         return tuple.__new__(SensorFrame, (imu, gps, truth, mocap))
 
-    def quiet_steps(self, k: int) -> int:
-        """How many steps from k on the plant needs no Python: in the air, no crash yet, no
-        wind, no command delay, no mocap, exact IMU samples (the truth of the step alone), the
-        truth sent, and no GPS event (:meth:`plant.sensors.Gps.next_event`). The compiled
-        segments of the in-process loop (:mod:`sitl.segments`) fly such steps; 0: none."""
-        if (self.body.on_ground or self.crash is not None or self.wind is not None
-                or self._delay or self.mocap is not None or not self.imu.exact
-                or not self.send_truth):
-            return 0
-        return self.gps.next_event(k, self.dt_usec) - k
+    def quiet(self) -> bool:
+        """Whether the coming steps need no Python on the plant's side: in the air, no crash
+        yet, no wind, no command delay, no mocap, exact IMU samples (the truth of the step
+        alone), the truth sent. The compiled segments of the in-process loop
+        (:mod:`sitl.segments`) fly such steps; the GPS receiver is asked afterwards for the
+        steps they flew (:meth:`replay_gps`)."""
+        return not (self.body.on_ground or self.crash is not None or self.wind is not None
+                    or self._delay or self.mocap is not None or not self.imu.exact
+                    or not self.send_truth)
+
+    def replay_gps(self, k: int, end: int,
+                   truth: dict[int, tuple[Vector3, Vector3]]) -> GpsSample | None:
+        """The GPS receiver asked at the steps of [k, end) a compiled segment flew, with the
+        true position and velocity at the steps a fix was due (:meth:`plant.sensors.Gps.
+        due_steps`, :meth:`plant.sensors.Gps.replay`): the last fix delivered (None: none)."""
+        return self.gps.replay(k, end, self.dt_usec, truth)
 
     def compiled_state(self) -> tuple[State, Rotors, Rotors]:
         """(state, rotor command, rotor speeds) as a compiled loop takes them up."""

@@ -245,6 +245,34 @@ class Gps:
             return fix if fix.time_usec == time_usec else _sent_at(fix, time_usec)
         return None
 
+    def due_steps(self, k: int, end: int) -> list[int]:
+        """The steps of [k, end) at which :meth:`fix` measures (a fix due), sensed every step."""
+        steps: list[int] = []
+        if not self.enabled:
+            return steps
+        due = max(self._due, k)
+        while due < end:
+            steps.append(due)
+            due = _next_due(due, self.every)
+        return steps
+
+    def replay(self, k: int, end: int, dt_usec: int,
+               truth: dict[int, tuple[Vector3, Vector3]]) -> GpsSample | None:
+        """:meth:`fix` at each step of [k, end) at which it does anything, in order, with the
+        true position and velocity of each step a fix is due (``truth``, from
+        :meth:`due_steps`): the receiver as if it had been asked at every step of them (a
+        compiled segment's, :mod:`sitl.segments`; its random draws too, in the same order).
+        The last fix it delivered then (None: none)."""
+        last = None
+        j = k
+        while (j := self.next_event(j, dt_usec)) < end:
+            position, velocity = truth.get(j, ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+            fix = self.fix(j, j * dt_usec, position, velocity)
+            if fix is not None:
+                last = fix
+            j += 1
+        return last
+
     def next_event(self, k: int, dt_usec: int) -> int:
         """The first step from k at which :meth:`fix` does anything (a fix due, or one queued
         arriving): until then a step may skip it and nothing changes."""

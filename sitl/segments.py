@@ -47,6 +47,7 @@ from autopilot.estimation.interface import VehicleEstimate
 from autopilot.estimation.truth import TruthEstimator
 from autopilot.flight_stack import FlightStack
 from autopilot.navigation.trajectory import SampledTrajectory, sample_kernel
+from mavlink_link.codec import gps_as_received
 from plant.loop import Simulation
 from plant.model import STILL, QuadrotorPlant, flight_step, log_row_kernel
 from sitl_common import jit
@@ -54,7 +55,7 @@ from sitl_common.airframe import commanded_speeds
 from sitl_common.jit import CompiledStep, kernel, square
 from sitl_common.logs import ColumnLog, CsvLog
 from sitl_common.quaternions import euler_kernel
-from sitl_common.samples import ActuatorCommand
+from sitl_common.samples import ActuatorCommand, GpsSample
 
 MAX_STEPS = 1000  # steps a segment flies at most (a stop request is seen between segments)
 FENCE_MARGIN = 1e-9  # quiet strictly inside GF_MAX_HOR_DIST by this share: never on its edge
@@ -81,7 +82,8 @@ def fly_segment(k0: int, steps: int, dt_usec: int, wire: bool, s: Any, command: 
                 thrust: bool, instant: bool, memory: Any, constants: Any, tilt_max: float,
                 composite: bool, period: float, trajectory: Any, task_start: float,
                 quiet: Any, battery: Any, last_step_usec: int, plant_rows: Any,
-                autopilot_rows: Any, logging: bool) -> Any:
+                autopilot_rows: Any, logging: bool, due_steps: Any, due_count: int,
+                due_truth: Any) -> Any:
     """Fly steps ``k0``, ``k0 + 1``, ... (at most ``steps``) of the in-process loop while they
     are quiet (the module docstring) -> (steps flown, whether the next step stopped before its
     physics step only, the plant's state, rotor command, rotor speeds, acceleration, IMU truth
@@ -92,7 +94,10 @@ def fly_segment(k0: int, steps: int, dt_usec: int, wire: bool, s: Any, command: 
     ``trajectory``: the task's :meth:`SampledTrajectory.compiled_form`, started at
     ``task_start``. ``quiet``: the :class:`QuietTicks` fields. ``battery``: (consumed mAh,
     capacity mAh, cells, efficiency). Rows of the plant's and the autopilot's logs go to
-    ``plant_rows`` and ``autopilot_rows`` when ``logging``. ``memory`` is written in place."""
+    ``plant_rows`` and ``autopilot_rows`` when ``logging``. The true position and velocity at
+    the steps a GPS fix is due (the first ``due_count`` of ``due_steps``, rising) go to
+    ``due_truth``, for the receiver to be asked afterwards (:meth:`QuadrotorPlant.replay_gps`).
+    ``memory`` is written in place."""
     dt = dt_usec * 1e-6
     t_first, t_last, breaks, coeffs, order, first, last = trajectory
     until_t, fail_roll, fail_pitch, min_height, min_climb, max_distance, max_height = quiet
@@ -107,11 +112,16 @@ def fly_segment(k0: int, steps: int, dt_usec: int, wire: bool, s: Any, command: 
     fraction = 0.0
     rejected = 0
     done = 0
+    due = 0
     pending = False
     while done < steps:
         k = k0 + done
         t_usec = k * dt_usec
         t = t_usec * 1e-6
+        if due < due_count and due_steps[due] == k:  # a GPS fix due: the truth it measures
+            for i in range(6):
+                due_truth[due, i] = s[i]
+            due += 1
         # the truth as the autopilot receives it (mavlink_link.codec._received_truth)
         p = (s[0], s[1], s[2])
         v = (s[3], s[4], s[5])
@@ -194,6 +204,10 @@ class Segments:
                  autopilot_log: CsvLog | None) -> None:
         self.plant, self.stack, self.controller = plant, stack, controller
         self.wire_rounding = wire_rounding
+        # a fix as the stack keeps it: as the link delivers it, or as measured
+        self._gps_received = gps_as_received if wire_rounding else _as_measured
+        self._due_steps = np.zeros(MAX_STEPS, dtype=np.int64)  # GPS fixes due in a segment
+        self._due_truth = np.zeros((MAX_STEPS, 6))  # and the truth there (x y z vx vy vz)
         self.plant_log, self.autopilot_log = plant_log, autopilot_log
         self._trajectory_task = trajectory
         self._trajectory = trajectory.compiled_form()
@@ -226,6 +240,25 @@ class Segments:
         return Segments(plant, stack, controller, trajectory, wire_rounding, plant_log,
                         autopilot_log)
 
+    def warm_up(self) -> None:
+        """Load (or compile) :func:`fly_segment` for this flight's argument types now, flying no
+        step (the loop calls it when it is built, :meth:`InProcessAutopilot.prepare_loop`, so
+        that the first segment does not wait for it)."""
+        plant, stack, controller, battery = self.plant, self.stack, self.controller, \
+            self.stack.battery
+        s, command, now = plant.compiled_state()
+        floats = (tuple(float(x) for x in s), tuple(float(x) for x in command),
+                  tuple(float(x) for x in now))
+        quiet = QuietTicks(math.inf, 0.0, 0.0, 0.0, -math.inf, 0.0, 0.0)
+        self._fly_segment.warm_up(
+            0, 0, plant.dt_usec, self.wire_rounding, *floats, *self._plant_form,
+            controller.memory, controller.constants, float(controller.tilt_max),
+            bool(controller.composite), float(controller.period), self._trajectory, math.nan,
+            tuple(quiet), (float(battery.consumed_mah), float(battery.capacity_mah),
+                           int(battery.cells), float(battery.efficiency)),
+            int(stack.last_step_usec), self._plant_rows.rows, self._autopilot_rows.rows,
+            self._logging, self._due_steps, 0, self._due_truth)
+
     def fly(self, sim: Simulation, limit: int) -> int:
         """Fly at most ``limit`` steps from the loop's next one while they are quiet, as the
         loop would; the number flown (0: the next step is the loop's own)."""
@@ -236,8 +269,9 @@ class Segments:
                 or task.trajectory is not self._trajectory_task or sim.last_command is None
                 or not sim.last_command.armed):
             return 0
-        steps = min(limit, MAX_STEPS, plant.quiet_steps(k), self._plant_rows.free(),
-                    self._autopilot_rows.free())
+        if not plant.quiet():
+            return 0
+        steps = min(limit, MAX_STEPS, self._plant_rows.free(), self._autopilot_rows.free())
         if steps <= 0:
             return 0
         quiet = stack.quiet_ticks(plant.dt_usec)
@@ -249,6 +283,8 @@ class Segments:
              quiet: QuietTicks) -> int:
         plant, stack, controller = self.plant, self.stack, self.controller
         battery = stack.battery
+        due = plant.gps.due_steps(k, k + steps)
+        self._due_steps[:len(due)] = due
         arguments = (
             k, steps, plant.dt_usec, self.wire_rounding, *plant.compiled_state(),
             *self._plant_form, controller.memory, controller.constants,
@@ -257,9 +293,9 @@ class Segments:
             (float(battery.consumed_mah), float(battery.capacity_mah), int(battery.cells),
              float(battery.efficiency)),
             stack.last_step_usec, self._plant_rows.rows, self._autopilot_rows.rows,
-            self._logging)
+            self._logging, self._due_steps, len(due), self._due_truth)
         fly = self._fly_segment
-        if fly.exact is fly.kernel:  # the first segment: compiled (or loaded) for these types
+        if fly.exact is fly.kernel:  # not warmed up (warm_up): compiled or loaded now
             fly.warm_up(*arguments[:1], 0, *arguments[2:])  # no step flown, nothing written
         (done, pending, s, command, now, acceleration, imu, rejected, estimate, controls,
          signals, fraction, consumed, _) = fly(*arguments)
@@ -274,7 +310,11 @@ class Segments:
         time_usec = last * plant.dt_usec
         p, v, q, euler, w = estimate
         state = tuple.__new__(VehicleEstimate, (time_usec, p, v, q, euler, w))
-        stack.resume(time_usec, state, ticks, fraction, consumed)
+        truth = {j: (tuple(row[:3]), tuple(row[3:])) for j, row in
+                 zip(due, self._due_truth[:len(due)].tolist(), strict=True) if j <= last}
+        fix = plant.replay_gps(k, last + 1, truth)  # the receiver asked at the steps flown
+        stack.resume(time_usec, state, ticks, fraction, consumed,
+                     None if fix is None else self._gps_received(fix))
         controller.resume(tuple(signals))
         sim.last_command = tuple.__new__(ActuatorCommand, (time_usec, controls, True, True))
         if pending:
@@ -285,6 +325,10 @@ class Segments:
             plant.resume(last, s, command, now, acceleration, imu, rejected)
         sim.k = k + ticks
         return int(ticks)
+
+
+def _as_measured(fix: GpsSample) -> GpsSample:
+    return fix
 
 
 class _RowsFor:

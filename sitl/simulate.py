@@ -53,15 +53,21 @@ class InProcessAutopilot:
         self.segments: Segments | None = None  # built at the first fly_ahead
         self._segments_tried = not segments  # False: fly_ahead may build them
 
+    def prepare_loop(self, sim: Simulation) -> None:
+        """The loop is built: the flight's compiled segments (:mod:`sitl.segments`), if it has
+        any, built and their kernel loaded (or compiled) now, before the first step."""
+        if not self._segments_tried:
+            self._segments_tried = True
+            self.segments = Segments.of(sim.plant, self.stack, self.wire_rounding, sim.log,
+                                        self.log)
+            if self.segments is not None:
+                self.segments.warm_up()
+
     def fly_ahead(self, sim: Simulation, limit: int) -> int:
         """Fly the loop's quiet steps ahead in compiled code (:mod:`sitl.segments`), at most
         ``limit``; the number flown (0: the loop flies the next step itself)."""
         if self.segments is None:
-            if self._segments_tried:
-                return 0
-            self._segments_tried = True
-            self.segments = Segments.of(sim.plant, self.stack, self.wire_rounding, sim.log,
-                                        self.log)
+            self.prepare_loop(sim)
             if self.segments is None:
                 return 0
         return self.segments.fly(sim, limit)

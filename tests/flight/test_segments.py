@@ -49,12 +49,13 @@ def _faults(*faults: Fault) -> Any:
 
 def _fly(segments: bool, scenario: Path, duration: float, controller: str | None = None,
          gains: Path | None = None, adjust: Any = None, wire: bool = True,
-         csv: Path | None = None) -> dict[str, Any]:
-    """One flight (truth estimator, ideal sensors); what it logged and left behind."""
+         csv: Path | None = None, sensors: str = "ideal") -> dict[str, Any]:
+    """One flight (truth estimator, ideal sensors unless told); what it logged and left
+    behind."""
     sc = load_scenario(scenario)
-    plant = build_plant(sc, sensors="ideal")
+    plant = build_plant(sc, sensors=sensors)
     setup = load_setup(sc, controller=controller, gains=gains, estimator="truth",
-                       sensors="ideal")
+                       sensors=sensors)
     stack = build_stack(adjust(setup) if adjust else setup)
     if csv is None:
         plant_log: Any = ColumnLog(plant.log_columns)
@@ -73,10 +74,12 @@ def _fly(segments: bool, scenario: Path, duration: float, controller: str | None
         "steps": stats.steps,
         "plant": (body.s, body.on_ground, plant.omega, plant._omega_command,
                   plant._acceleration, plant.rejected_commands, plant.crash,
-                  plant._t_usec, plant.gps._due, list(plant.gps.queue)),
+                  plant._t_usec),
+        "gps": (plant.gps._due, list(plant.gps.queue), plant.gps.error,
+                plant.gps.rng.getstate()),
         "controller": (stack.controller.memory.tobytes(), stack.controller._signals),
         "stack": (stack.steps, stack.rotor_fraction, stack.battery.consumed_mah, stack.state,
-                  stack.time, stack.last_step_usec, stack.period),
+                  stack.time, stack.last_step_usec, stack.period, stack.gps, stack.imu),
         "commander": (c.mode, c.armed, c.terminated, c.t, c.attitude_failure,
                       vars(c.land_detector), c.failure_detector.roll, c.failure_detector.pitch,
                       c.failure_detector.running, [(e.severity, e.text) for e in c.events]),
@@ -136,6 +139,32 @@ def test_segments_fly_the_loops_flight_bit_for_bit(name: str) -> None:
     compiled, python = _fly(True, **flight), _fly(False, **flight)
     assert python["segments"] == 0
     assert compiled["segments"] > (0 if "flips" in name else 0.4 * compiled["steps"])
+    _assert_same(compiled, python)
+
+
+LATE_NOISY_GPS = """
+name = "exact IMU, a late and noisy GPS"
+[gps]
+rate_hz = 8.0
+latency_s = 0.12
+error_sigma_m = [1.1, 2.2]
+error_correlation_s = 60.0
+velocity_noise_m_s = [0.063, 0.126]
+"""
+
+
+def test_segments_ask_a_late_noisy_gps_as_the_loop_does(tmp_path: Path) -> None:
+    """A GPS at 8 Hz, 0.12 s late, with random errors: a segment flies past its fixes and the
+    receiver is asked for them afterwards, at the same steps with the same truth, so its queue,
+    its error and its random generator end where the loop leaves them, and the stack keeps the
+    same last fix."""
+    profile = tmp_path / "late_gps.toml"
+    profile.write_text(LATE_NOISY_GPS)
+    flight = dict(scenario=SCENARIO, duration=6.0, controller="composite", gains=PAPER_GAINS,
+                  sensors=str(profile))
+    compiled, python = _fly(True, **flight), _fly(False, **flight)
+    assert compiled["segments"] > 0.5 * compiled["steps"]
+    assert compiled["stack"][7] is not None  # a fix came
     _assert_same(compiled, python)
 
 
