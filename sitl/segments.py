@@ -1,7 +1,7 @@
 """Compiled segments of the in-process loop: quiet steps flown in one compiled call.
 
-Most steps of a flight decide nothing: the vehicle is in the air on its trajectory, no sensor
-has an event, the commander's detectors watch and stay quiet. For such steps the in-process
+Most steps of a flight decide nothing: the vehicle is in the air on its trajectory, the sensors
+measure the truth of the step, the commander's detectors watch and stay quiet. For such steps the in-process
 loop (:class:`plant.loop.Simulation`) is the flight's kernels and a little arithmetic between
 them, and its Python glue costs ten times the kernels (``scripts/benchmark.py``'s compiled
 floor). :func:`fly_segment` flies a run of them in one compiled call, per step exactly what the
@@ -9,7 +9,10 @@ loop does (DESIGN.md, "Compiled code"):
 
 * the plant's truth at step k, rounded as the MAVLink link rounds it (float32, ODOMETRY) when
   the flight rounds, and the truth estimator's estimate of it (its Euler angles,
-  :data:`sitl_common.quaternions.euler_kernel`);
+  :data:`sitl_common.quaternions.euler_kernel`); at a step a GPS fix is due, the truth it
+  measures, kept for the receiver, which is asked afterwards at the steps flown
+  (:meth:`QuadrotorPlant.replay_gps`: its queue, its errors and its random draws as the loop
+  leaves them, and the stack given the last fix delivered);
 * the commander's quiet conditions (:class:`autopilot.commander.commander.QuietTicks`), checked
   before anything of the step is done: the first that fails ends the segment there, and the
   loop flies that step in Python;
@@ -26,7 +29,7 @@ Every function called is the one the Python loop calls (or compiles from the sam
 nothing here restates their arithmetic. Which flights can be flown so is checked once
 (:meth:`Segments.of`: the HSMO controller on a trajectory file, the truth estimator, the
 plant's own model, one sensor step per physics step, the JIT on), which steps at each call
-(:meth:`QuadrotorPlant.quiet_steps`, :meth:`FlightStack.quiet_ticks`); then the plant, the
+(:meth:`QuadrotorPlant.quiet`, :meth:`FlightStack.quiet_ticks`); then the plant, the
 stack and the loop take the flight up where the segment left it (their ``resume``), and the
 flight goes on as if every step had been flown one by one: ``tests/flight/test_segments.py``
 holds the logs and the final state of both processes' objects equal, bit for bit.
