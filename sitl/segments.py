@@ -1,11 +1,11 @@
 """Compiled segments of the in-process loop: quiet steps flown in one compiled call.
 
 Most steps of a flight decide nothing: the vehicle is in the air on its trajectory, the sensors
-measure the truth of the step, the commander's detectors watch and stay quiet. For such steps the in-process
-loop (:class:`plant.loop.Simulation`) is the flight's kernels and a little arithmetic between
-them, and its Python glue costs ten times the kernels (``scripts/benchmark.py``'s compiled
-floor). :func:`fly_segment` flies a run of them in one compiled call, per step exactly what the
-loop does (DESIGN.md, "Compiled code"):
+measure the truth of the step, the commander's detectors watch and stay quiet. For such steps
+the in-process loop (:class:`plant.loop.Simulation`) is the flight's kernels and a little
+arithmetic between them, and its Python glue costs ten times the kernels
+(``scripts/benchmark.py``'s compiled floor). :func:`fly_segment` flies a run of them in one
+compiled call, per step exactly what the loop does (DESIGN.md, "Compiled code"):
 
 * the plant's truth at step k, rounded as the MAVLink link rounds it (float32, ODOMETRY) when
   the flight rounds, and the truth estimator's estimate of it (its Euler angles,
