@@ -31,13 +31,12 @@ starts, :class:`plant.loop.Simulation`; the plant process before it waits for th
 call their kernels once, so that loading or compiling
 them happens before the first step, not while a free-running plant's clock runs.
 
-What it costs at start-up, per process that flies (``scripts/benchmark.py``'s in-process
-section, 2-vCPU AMD EPYC, Python 3.11, numba 0.68; idle / loaded with ``--load 2``): importing
-numba 0.13 / 0.18 s, so 0.38 / 0.51 s from the interpreter's start to the first step against
-0.17 / 0.22 s with ``SITL_JIT=0``. The first-ever compile, once per change of the kernel
-sources, takes 5.1 s (idle). In exchange a step of the in-process loop costs 7.9 instead of
-52.8 us (idle), so the JIT pays for itself after about 5 simulated seconds at 1 kHz; it is on by
-default.
+What it costs at start-up, per process that flies, and what it buys: ``scripts/benchmark.py``'s
+in-process section measures the numba import, the time from the interpreter's start to the
+first step with and without ``SITL_JIT``, the first-ever compile (once per change of the kernel
+sources) and a step of the in-process loop either way (the committed figures:
+``docs/benchmark/latest.txt``). The JIT pays for itself within seconds of simulated flight; it
+is on by default.
 
 The compiled kernels are cached in ``__pycache__/kernels-<hash>`` next to this file, the hash
 of every kernel source (:func:`sources_fingerprint`): numba itself only notices a change of the
