@@ -181,7 +181,9 @@ class FlightStack:
         quiet ticks, the last at ``time_usec`` on ``state``, each settled (the last one's
         throttle ``rotor_fraction``, the battery drained to ``consumed_mah``), the last GPS fix
         among their frames ``gps`` (None: none came). The setpoint layer's time and estimate
-        are the last tick's, as its update leaves them."""
+        are the last tick's, as its update leaves them. :attr:`imu` stays the last sample the
+        stack itself took (the ground-station face reads it, and there is none in one process;
+        the next tick the loop flies takes its sample again)."""
         if gps is not None:
             self.gps = gps
         t = time_usec * 1e-6

@@ -181,7 +181,8 @@ def simulate(plant: PlantModel, autopilot: AutopilotPort, duration: float, *,
     """Fly ``duration`` simulated seconds: steps 0..n with n = duration / dt, every
     ``sensor_every``-th answered by ``autopilot``. ``progress`` is a prefix for a progress
     line on stderr every ``progress_every`` simulated seconds (None: quiet). A signal recorded
-    by ``stop`` ends the flight after the step in hand (``stopped_by`` in the result; a port's
+    by ``stop`` ends the flight after the step in hand (or the run of steps a port flies
+    ahead, at most ``sitl.segments.MAX_STEPS``) (``stopped_by`` in the result; a port's
     waits may also raise :class:`Stopped`). ``stalls``: injected stalls (:class:`Simulation`)."""
     n_steps = int(round(duration * 1e6 / plant.dt_usec))
     every = max(1, int(round(progress_every * 1e6 / plant.dt_usec)))

@@ -743,7 +743,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "(failed); without it a run's logs stay in memory")
     sw.add_argument("--batch", type=int, metavar="N", help="runs of a variant flown as one "
                     "batch, sharing the scenario's and the autopilot's set-up (default 10; 1: "
-                    "each run on its own)")
+                    "each run on its own); a batch's rows are written when it is done")
     sw.set_defaults(func=cmd_sweep)
     rep = sub.add_parser("report", help="recompute metrics and plots of a run folder")
     rep.add_argument("run_dir", type=Path)

@@ -138,6 +138,8 @@ def fly_segment(k0: int, steps: int, dt_usec: int, wire: bool, s: Any, command: 
             if (_wire_overflows(p[0], rp[0]) or _wire_overflows(p[1], rp[1])
                     or _wire_overflows(p[2], rp[2]) or _wire_overflows(v[0], rv[0])
                     or _wire_overflows(v[1], rv[1]) or _wire_overflows(v[2], rv[2])
+                    or _wire_overflows(q[0], rq[0]) or _wire_overflows(q[1], rq[1])
+                    or _wire_overflows(q[2], rq[2]) or _wire_overflows(q[3], rq[3])
                     or _wire_overflows(w[0], rw[0]) or _wire_overflows(w[1], rw[1])
                     or _wire_overflows(w[2], rw[2])):
                 break

@@ -93,6 +93,7 @@ from autopilot.build import AutopilotSetup, load_setup
 from autopilot.control.gains import OBSERVER_STARTS, Gains
 from autopilot.control.registry import parse_controller
 from autopilot.estimation.registry import check_estimator
+from autopilot.navigation.trajectory import SampledTrajectory
 from autopilot.parameters import with_parameter
 from sitl import claims
 from sitl.report.metrics import METRIC_COLUMNS, compute_metrics, jsonable
@@ -533,7 +534,8 @@ def fly_batch(batch: list[Job], keep_logs: KeepLogs | None = None) -> list[dict[
     """Fly the runs of one variant in this process, one after another, and return their rows:
     each :func:`fly_job`'s row, bit for bit (``tests/flight/test_sweep.py``), sharing what no
     draw changes. The scenario file is read once, and the autopilot's setup is loaded once
-    (the trajectory file parsed and splined, the gain file read and checked): a run's draws
+    (the trajectory file parsed and splined, the gain file read and checked; a plug-in setpoint
+    source, which may keep state, is built per run instead): a run's draws
     change the plant's table (:func:`_perturbed_scenario`), which the setup is not loaded
     from, and the autopilot's model and gains (:func:`_perturbed_setup`), which are applied
     to the shared setup per run. Each flight flies its quiet steps in compiled segments
@@ -552,6 +554,9 @@ def fly_batch(batch: list[Job], keep_logs: KeepLogs | None = None) -> list[dict[
                            estimator=v.estimator, sensors=v.sensors)
     except (ConfigError, RuntimeError, ValueError, ArithmeticError):
         return [fly_job(job, keep_logs) for job in batch]  # each run says the error itself
+    if setup.trajectory is not None and type(setup.trajectory) is not SampledTrajectory:
+        # a plug-in setpoint source may keep state from run to run: each run builds its own
+        return [fly_job(job, keep_logs) for job in batch]
     return [_fly(job, (scenario, setup), keep_logs) for job in batch]
 
 
@@ -563,6 +568,12 @@ def batches(todo: list[Job], size: int) -> list[list[Job]]:
         by_variant.setdefault(job.variant.label, []).append(job)
     return [runs[i:i + size] for runs in by_variant.values()
             for i in range(0, len(runs), max(size, 1))]
+
+
+def batch_size(runs: int, batch: int, workers: int) -> int:
+    """``batch``, or fewer runs a batch where ``runs`` would otherwise leave one of ``workers``
+    local processes without work (a variant of 10 runs on 2 workers: 2 batches of 5)."""
+    return max(1, min(batch, -(-runs // max(workers, 1))))
 
 
 def _fly(job: Job, shared: tuple[Scenario, AutopilotSetup] | None,
@@ -655,9 +666,12 @@ def _execute(todo: list[Job], workers: int, cluster: str | None,
              keep_logs: KeepLogs | None = None,
              batch: int = BATCH_RUNS) -> Iterator[dict[str, Any]]:
     """The rows of ``todo`` as they finish: in this process, a pool of processes, or Dask; the
-    runs of a variant flown in batches of ``batch`` (:func:`fly_batch`; 1: one by one)."""
+    runs of a variant flown in batches of ``batch`` (:func:`fly_batch`; 1: one by one), smaller
+    where fewer runs than ``batch`` a local worker are left. A batch's rows come when it is done
+    (a killed sweep loses the batches in flight) and batches go variant by variant, so a
+    sweep cut short has whole variants left to fly, not whole runs."""
     fly = fly_batch if keep_logs is None else partial(fly_batch, keep_logs=keep_logs)
-    work = batches(todo, batch)
+    work = batches(todo, batch if cluster is not None else batch_size(len(todo), batch, workers))
     if cluster is not None:
         from distributed import Client, as_completed
 

@@ -334,6 +334,8 @@ class ColumnLog:
 
         def extend(rows: np.ndarray) -> None:
             nonlocal offset
+            if rows.ndim != 2 or rows.shape[1] != self._width:
+                raise ValueError(f"rows of {self._width} columns expected, got {rows.shape}")
             data = np.ascontiguousarray(rows, dtype=np.float64).data.cast("B")
             start = 0
             while start < len(data):

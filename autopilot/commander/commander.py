@@ -106,6 +106,9 @@ RC_LOSS_EXCEPTIONS = ((1, frozenset((Mode.MISSION,))),
 RETURN_KEPT_IN = frozenset((Mode.LAND, Mode.RETURN))
 
 
+QUIET_MARGIN_S = 1e-6  # quiet_ticks' time bounds end this much before the time itself
+
+
 class QuietTicks(NamedTuple):
     """While these hold at a tick, :meth:`Commander.update` changes nothing but the setpoint
     layer's time and estimate (:meth:`Commander.quiet_ticks`): the conditions the compiled
@@ -264,11 +267,14 @@ class Commander:
                                          and self.t - a.start >= a.landing_from)
         if min_climb is None:
             return None
+        # the time bounds a microsecond early: update compares differences (t - start >= L),
+        # which near the bound may round otherwise than t against a sum
         until = math.inf
         if a.landing_from is not None and self.t - a.start < a.landing_from:
-            until = a.start + a.landing_from  # the landed state changes to landing then
+            until = a.start + a.landing_from - QUIET_MARGIN_S  # then the landed state: landing
         if self.mode is Mode.OFFBOARD:
-            until = min(until, self.setpoints.last_offboard + s.offboard_timeout)
+            until = min(until, self.setpoints.last_offboard + s.offboard_timeout
+                        - QUIET_MARGIN_S)
         return QuietTicks(until, float(s.fail_roll), float(s.fail_pitch), GROUND_HEIGHT,
                           min_climb, float(s.max_distance), float(s.max_altitude))
 

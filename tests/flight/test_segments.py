@@ -204,3 +204,14 @@ def test_a_plug_in_subclass_flies_every_step_in_python() -> None:
     assert Segments.of(plant, stack, True, None, None) is not None
     stack.controller.__class__ = Mine
     assert Segments.of(plant, stack, True, None, None) is None
+
+
+def test_quiet_time_bounds_end_before_the_commanders_own_test() -> None:
+    """The time bounds of Commander.quiet_ticks end a microsecond before the tick at which
+    update's own test (a difference of times) turns: never on the far side of it."""
+    from autopilot.commander.commander import QUIET_MARGIN_S
+
+    start, landing_from = 0.887, 6.923  # t - start >= L and t < start + L disagree here
+    t = 7.81
+    assert t - start >= landing_from and t < start + landing_from
+    assert not (t < start + landing_from - QUIET_MARGIN_S)

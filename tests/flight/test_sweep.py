@@ -109,6 +109,38 @@ def test_a_batch_flies_each_run_as_fly_job_does_bit_for_bit(tmp_path: Path) -> N
                                                           if j.variant.label == "paper"])
 
 
+def test_batches_keep_every_worker_busy_and_plug_in_trajectories_are_built_per_run(
+        tmp_path: Path) -> None:
+    """A variant of 10 runs on 2 workers flies as 2 batches of 5, not one batch on one worker;
+    a plug-in setpoint source (it may keep state) is built per run, and its batch's rows are
+    still each run's own."""
+    assert sweeps.batch_size(10, 10, 2) == 5
+    assert sweeps.batch_size(550, 10, 2) == 10
+    assert sweeps.batch_size(3, 10, 8) == 1
+    eight = ROOT / "examples" / "figure_eight.toml"
+    plan = sweeps.load_sweep(write(tmp_path, f"""
+[sweep]
+name = "eight"
+scenario = "{eight}"
+runs = 2
+seed = 3
+duration_s = 1.0
+
+[[variant]]
+label = "composite on the eight"
+controller = "composite"
+gains = "{PAPER_GAINS}"
+
+[perturb]
+model = {{ mass = {{ normal = [1.0, 0.05] }} }}
+""", "eight.toml"))
+    runs = sweeps.jobs(plan)
+    batch = sweeps.fly_batch(runs)
+    assert all(r["error"] is None for r in batch)
+    assert [{k: v for k, v in r.items() if k != "wall_s"} for r in batch] == [
+        {k: v for k, v in sweeps.fly_job(j).items() if k != "wall_s"} for j in runs]
+
+
 def test_a_killed_sweep_resumes_and_loses_no_finished_run(tmp_path: Path) -> None:
     text = SWEEP.replace("runs = 3", "runs = 6").replace("duration_s = 2.0", "duration_s = 3.0")
     path = write(tmp_path, text)
