@@ -4,17 +4,20 @@ free ports, for tests that drive the vehicle with real ground-station tools."""
 from __future__ import annotations
 
 import sys
+import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pymavlink import mavutil
 from pymavlink.dialects.v20.common import MAV_SYS_STATUS_PREARM_CHECK as PREARM_CHECK
 
 from mavlink_link.transport import free_port
 from sitl.cli import _start, _stop, free_udp_port
+from tests.load import HANG_S
 
 ROOT = Path(__file__).resolve().parents[2]
 GROUND_STATION = ROOT / "missions" / "scenarios" / "ground_station.toml"
@@ -72,3 +75,35 @@ def wait_ready_to_arm(conn: Any, timeout: float) -> None:
                 msg.onboard_control_sensors_health & PREARM_CHECK:
             return
     raise AssertionError(f"the vehicle's pre-arm checks did not pass within {timeout:.0f} s")
+
+
+@contextmanager
+def ground_station(pair: LivePair) -> Iterator[mavutil.mavfile]:
+    """A pymavlink ground station (system 255, component 190) on the pair's ground-station port,
+    its first HEARTBEAT from the vehicle heard, closed when the block ends."""
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{pair.gcs_port}", source_system=255,
+                                      source_component=190)
+    try:
+        assert conn.wait_heartbeat(timeout=HANG_S), "no HEARTBEAT from the vehicle"
+        yield conn
+    finally:
+        conn.close()
+
+
+@contextmanager
+def sent_at(hz: float, send: Callable[[], None]) -> Iterator[None]:
+    """``send()`` from a thread every 1 / ``hz`` s of wall clock, as a ground station or an API
+    client streams a message, until the block ends."""
+    stop = threading.Event()
+
+    def loop() -> None:
+        while not stop.wait(1.0 / hz):
+            send()
+
+    thread = threading.Thread(target=loop, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()

@@ -15,7 +15,7 @@ from pymavlink.dialects.v20 import common as M
 
 from autopilot.failure_injection import GPS_WRONG_OFFSET_M, METRES_PER_DEG_LAT
 from sitl_common.samples import SENSOR_ACCEL, SENSOR_BARO, SENSOR_GYRO, SENSOR_MAG
-from tests.flight.live_pair import LivePair, live_pair, wait_ready_to_arm
+from tests.flight.live_pair import LivePair, ground_station, live_pair, wait_ready_to_arm
 from tests.flight.test_gcs_protocols import command, recv
 from tests.load import HANG_S
 
@@ -32,11 +32,8 @@ def pair(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LivePair]:
 
 @pytest.fixture(scope="module")
 def gcs(pair: LivePair) -> Iterator[mavutil.mavfile]:
-    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{pair.gcs_port}", source_system=255,
-                                      source_component=190)
-    assert conn.wait_heartbeat(timeout=HANG_S), "no HEARTBEAT from the vehicle"
-    yield conn
-    conn.close()
+    with ground_station(pair) as conn:
+        yield conn
 
 
 def set_param(conn: mavutil.mavfile, name: str, value: int) -> None:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 import socket
-import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -17,7 +16,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
 from autopilot.mission.files import load_mission
-from tests.flight.live_pair import LivePair, live_pair
+from tests.flight.live_pair import LivePair, ground_station, live_pair, sent_at
 from tests.load import HANG_S
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -35,11 +34,8 @@ def pair(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LivePair]:
 
 @pytest.fixture(scope="module")
 def gcs(pair: LivePair) -> Iterator[mavutil.mavfile]:
-    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{pair.gcs_port}", source_system=255,
-                                      source_component=190)
-    assert conn.wait_heartbeat(timeout=HANG_S), "no HEARTBEAT from the vehicle"
-    yield conn
-    conn.close()
+    with ground_station(pair) as conn:
+        yield conn
 
 
 def vehicle_address(conn: mavutil.mavfile) -> tuple[str, int]:
@@ -301,20 +297,12 @@ def test_malformed_datagrams_to_the_gcs_socket_change_nothing(gcs) -> None:
 def streaming_setpoints(conn, target, mask: int, hz: float = 100.0) -> Iterator[None]:
     """Stream SET_POSITION_TARGET_LOCAL_NED from a thread at ``hz`` (wall clock), as an
     offboard API client does, until the block ends."""
-    stop = threading.Event()
-
     def send() -> None:
-        while not stop.wait(1.0 / hz):
-            conn.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, mask,
-                                                        *target, 0, 0, 0, 0, 0, 0, 0, 0)
+        conn.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, mask,
+                                                    *target, 0, 0, 0, 0, 0, 0, 0, 0)
 
-    thread = threading.Thread(target=send, daemon=True)
-    thread.start()
-    try:
+    with sent_at(hz, send):
         yield
-    finally:
-        stop.set()
-        thread.join()
 
 
 def test_arm_takeoff_offboard_and_loss_of_stream(gcs) -> None:

@@ -7,7 +7,6 @@ MAV_MODE_FLAG_MANUAL_INPUT_ENABLED, and when the stick stream stops the vehicle 
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -16,7 +15,7 @@ from pathlib import Path
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
-from tests.flight.live_pair import live_pair
+from tests.flight.live_pair import live_pair, sent_at
 from tests.flight.test_gcs_protocols import command, recv
 from tests.load import HANG_S
 
@@ -31,20 +30,12 @@ def joystick(conn: mavutil.mavfile, sticks: list[int], target: int = 1,
              hz: float = 20.0) -> Iterator[None]:
     """Stream MANUAL_CONTROL (x, y, z, r in ``sticks``, read afresh each time) at ``hz`` wall
     clock, as QGroundControl's joystick does, until the block ends."""
-    stop = threading.Event()
-
     def send() -> None:
-        while not stop.wait(1.0 / hz):
-            x, y, z, r = sticks
-            conn.mav.manual_control_send(target, x, y, z, r, 0)
+        x, y, z, r = sticks
+        conn.mav.manual_control_send(target, x, y, z, r, 0)
 
-    thread = threading.Thread(target=send, daemon=True)
-    thread.start()
-    try:
+    with sent_at(hz, send):
         yield
-    finally:
-        stop.set()
-        thread.join()
 
 
 def heartbeat(conn: mavutil.mavfile) -> M.MAVLink_heartbeat_message:

@@ -21,7 +21,7 @@ from mavsdk.asyncio.plugins.offboard import OffboardAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync  # noqa: E402
 from mavsdk.plugins.offboard import VelocityBodyYawspeed  # noqa: E402
 
-from tests.flight.test_mavsdk import (  # noqa: E402  # noqa: E402
+from tests.flight.test_mavsdk import (  # noqa: E402
     HOME,
     Record,
     _action,

@@ -5,7 +5,6 @@ stops the vehicle says so and holds, as it does after a position stream (COM_OF_
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -15,7 +14,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
 from sitl_common.airframe import load_vehicle
-from tests.flight.live_pair import live_pair, wait_ready_to_arm
+from tests.flight.live_pair import live_pair, sent_at, wait_ready_to_arm
 from tests.flight.test_gcs_protocols import command, recv
 from tests.load import HANG_S
 from tests.paths import MISSIONS, ROOT
@@ -34,19 +33,11 @@ def hover_thrust() -> float:
 def streaming(conn: mavutil.mavfile, mask: int, q: list[float], rates: tuple[float, ...],
               thrust: float, hz: float = 100.0) -> Iterator[None]:
     """SET_ATTITUDE_TARGET from a thread at ``hz`` (wall clock) until the block ends."""
-    stop = threading.Event()
-
     def send() -> None:
-        while not stop.wait(1.0 / hz):
-            conn.mav.set_attitude_target_send(0, 1, 1, mask, q, *rates, thrust)
+        conn.mav.set_attitude_target_send(0, 1, 1, mask, q, *rates, thrust)
 
-    thread = threading.Thread(target=send, daemon=True)
-    thread.start()
-    try:
+    with sent_at(hz, send):
         yield
-    finally:
-        stop.set()
-        thread.join()
 
 
 def _main_mode(conn: mavutil.mavfile) -> int:

@@ -5,7 +5,6 @@ while following; a lost target is held beside; what cannot be read is dropped wi
 
 from __future__ import annotations
 
-import copy
 import math
 
 import pytest
@@ -22,29 +21,6 @@ RATE = 5.0  # Hz of FOLLOW_TARGET messages (MAVSDK sends 1 Hz; QGroundControl mo
 DISTANCE_TOLERANCE = 0.5  # m from FLW_TGT_DST / FLW_TGT_HT behind a target at a steady speed
 ANGLE_TOLERANCE = math.radians(6.0)  # from the commanded angle round the target
 YAW_TOLERANCE = math.radians(8.0)  # from the bearing to the target
-
-
-@pytest.fixture(scope="module")
-def hovering() -> Flight:
-    """Hovering 10 m above home in Hold (flown once; each test gets its own copy)."""
-    f = Flight()
-    c = f.commander
-    assert c.arm() is None and c.takeoff(10.0) is None
-    assert f.run(20, until=lambda: c.mode is Mode.HOLD)
-    f.run(1)
-    return f
-
-
-@pytest.fixture
-def flying(hovering: Flight) -> Flight:
-    return copy.deepcopy(hovering)
-
-
-@pytest.fixture
-def station(flying: Flight):
-    s = Station(flying)
-    yield s
-    s.close()
 
 
 def target_message(position: Vector3, velocity: Vector3 = (0.0, 0.0, 0.0),

@@ -6,7 +6,6 @@ the vehicle flying on where it was."""
 
 from __future__ import annotations
 
-import copy
 import math
 import socket
 import time
@@ -101,29 +100,6 @@ def reposition_int(frame: int, x: int, y: int, z: float, yaw: float = NAN,
                    speed: float = -1) -> M.MAVLink_message:
     return M.MAVLink_command_int_message(1, 1, frame, M.MAV_CMD_DO_REPOSITION, 0, 0,
                                          speed, 1, 0, yaw, x, y, z)
-
-
-@pytest.fixture(scope="module")
-def hovering() -> Flight:
-    """Hovering 10 m above home in Hold (flown once; each test gets its own copy)."""
-    f = Flight()
-    c = f.commander
-    assert c.arm() is None and c.takeoff(10.0) is None
-    assert f.run(20, until=lambda: c.mode is Mode.HOLD)
-    f.run(1)
-    return f
-
-
-@pytest.fixture
-def flying(hovering: Flight) -> Flight:
-    return copy.deepcopy(hovering)
-
-
-@pytest.fixture
-def station(flying: Flight):
-    s = Station(flying)
-    yield s
-    s.close()
 
 
 def yaw_of(f: Flight) -> float:

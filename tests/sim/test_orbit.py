@@ -5,7 +5,6 @@ the orbit while it lasts; another mode command ends it; what cannot be flown is 
 
 from __future__ import annotations
 
-import copy
 import math
 
 import pytest
@@ -27,29 +26,6 @@ from tests.sim.test_gcs_commands import HOME, NAN, Station, long, yaw_of
 
 RADIUS_TOLERANCE = 0.3  # m from the circle once on it
 SPEED_TOLERANCE = 0.15  # m/s from the commanded speed
-
-
-@pytest.fixture(scope="module")
-def hovering() -> Flight:
-    """Hovering 10 m above home in Hold (flown once; each test gets its own copy)."""
-    f = Flight()
-    c = f.commander
-    assert c.arm() is None and c.takeoff(10.0) is None
-    assert f.run(20, until=lambda: c.mode is Mode.HOLD)
-    f.run(1)
-    return f
-
-
-@pytest.fixture
-def flying(hovering: Flight) -> Flight:
-    return copy.deepcopy(hovering)
-
-
-@pytest.fixture
-def station(flying: Flight):
-    s = Station(flying)
-    yield s
-    s.close()
 
 
 def orbit(radius: float, speed: float = NAN, yaw: float = NAN, lat: float = NAN,
