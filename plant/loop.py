@@ -43,7 +43,8 @@ from sitl_common.stopping import Stopped, StopRequest
 class AutopilotPort(Protocol):
     """The autopilot as the loop sees it: one step's sensor frame in, its command out.
 
-    A port may also fly steps ahead itself, ``fly_ahead(sim, limit) -> int``: at most
+    A port may also fly steps ahead itself, ``fly_ahead(sim, limit) -> int`` (None: it has
+    none to fly; read once the loop is built and ``prepare_loop(sim)`` has run): at most
     ``limit`` whole steps from ``sim.k`` (each advanced), exactly as :meth:`Simulation.step`
     would fly them, returning how many it flew (0: none, the loop flies the next). The
     in-process autopilot does so in compiled code (:mod:`sitl.segments`), which it loads
@@ -118,11 +119,12 @@ class Simulation:
         self.withheld = 0  # sensor steps a stall withheld
         self.k = 0  # the next step to fly
         self.last_command: ActuatorCommand | None = None
-        self.fly_ahead: FlyAhead | None = getattr(autopilot, "fly_ahead", None)
         plant.warm_up()  # the physics kernels loaded (or compiled) before the first step
         prepare = getattr(autopilot, "prepare_loop", None)
         if prepare is not None:  # what the port flies ahead with, loaded now too
             prepare(self)
+        # read once prepared: a port with nothing to fly ahead costs the steps nothing
+        self.fly_ahead: FlyAhead | None = getattr(autopilot, "fly_ahead", None)
 
     @property
     def time(self) -> float:

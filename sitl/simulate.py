@@ -50,27 +50,23 @@ class InProcessAutopilot:
         self.stack = stack
         self.log = log
         self.wire_rounding = wire_rounding
-        self.segments: Segments | None = None  # built at the first fly_ahead
-        self._segments_tried = not segments  # False: fly_ahead may build them
+        self.segments: Segments | None = None  # built by prepare_loop
+        self._segments_tried = not segments  # False: prepare_loop may build them
+        # the loop's fly_ahead (plant.loop.AutopilotPort): the segments', once prepared
+        self.fly_ahead: Callable[[Simulation, int], int] | None = None
 
     def prepare_loop(self, sim: Simulation) -> None:
         """The loop is built: the flight's compiled segments (:mod:`sitl.segments`), if it has
-        any, built and their kernel loaded (or compiled) now, before the first step."""
-        if not self._segments_tried:
-            self._segments_tried = True
-            self.segments = Segments.of(sim.plant, self.stack, self.wire_rounding, sim.log,
-                                        self.log)
-            if self.segments is not None:
-                self.segments.warm_up()
-
-    def fly_ahead(self, sim: Simulation, limit: int) -> int:
-        """Fly the loop's quiet steps ahead in compiled code (:mod:`sitl.segments`), at most
-        ``limit``; the number flown (0: the loop flies the next step itself)."""
-        if self.segments is None:
-            self.prepare_loop(sim)
-            if self.segments is None:
-                return 0
-        return self.segments.fly(sim, limit)
+        any, built and their kernel loaded (or compiled) now, before the first step; then
+        :attr:`fly_ahead` flies them (None: every step is the loop's)."""
+        if self._segments_tried:
+            return
+        self._segments_tried = True
+        self.segments = Segments.of(sim.plant, self.stack, self.wire_rounding, sim.log,
+                                    self.log)
+        if self.segments is not None:
+            self.segments.warm_up()
+            self.fly_ahead = self.segments.fly
 
     def exchange(self, frame: SensorFrame) -> ActuatorCommand:
         if self.wire_rounding:
