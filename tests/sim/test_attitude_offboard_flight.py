@@ -18,7 +18,6 @@ from autopilot.navigation.attitude_target import AttitudeTarget
 from sitl_common.quaternions import euler_from_quaternion, quaternion_from_euler
 from tests.sim.test_commander import Flight
 from tests.sim.test_gcs_commands import Station, texts
-from tests.sim.test_gcs_commands import hovering as hovering  # noqa: F401 - the fixture
 from tests.sim.test_gcs_fuzz import FUZZ, floats
 
 STREAM = 0.05  # s of simulated time between two targets (a 20 Hz client, as MAVSDK's)
@@ -86,7 +85,7 @@ def test_the_geofence_ends_an_attitude_offboard_climb() -> None:
 @given(mask=st.one_of(st.sampled_from([0b0000_0111, 0b1000_0000, 0b1000_0100, 0, 0b0100_0111,
                                        0xFF]), st.integers(0, 255)),
        values=st.lists(floats, min_size=8, max_size=8))
-def test_fuzz_attitude_targets(hovering: Flight, mask: int,  # noqa: F811
+def test_fuzz_attitude_targets(hovering: Flight, mask: int,
                                values: list[float]) -> None:
     """Any SET_ATTITUDE_TARGET, then Offboard: nothing raises, an accepted target is finite
     with a unit quaternion and a thrust within 0..1, and the vehicle's state stays finite."""

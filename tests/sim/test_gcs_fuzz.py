@@ -40,7 +40,6 @@ from autopilot.settings import FlightSettings
 from sitl_common.quaternions import quaternion_from_euler
 from tests.sim.test_commander import Flight
 from tests.sim.test_gcs_commands import HOME, Station
-from tests.sim.test_gcs_commands import hovering as hovering  # noqa: F401 - the fixture
 
 EXAMPLES = int(os.environ.get("HSMO_FUZZ_EXAMPLES", "100"))
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, database=None,
@@ -121,7 +120,7 @@ def valid(msg: M.MAVLink_message, is_int: bool) -> bool:
 @FUZZ
 @given(command=commands, is_int=st.booleans(), frame=frames, params=st.lists(
     floats, min_size=7, max_size=7), x=int32s, y=int32s)
-def test_fuzz_commands(hovering: Flight,  # noqa: F811
+def test_fuzz_commands(hovering: Flight,
                        command: int, is_int: bool, frame: int, params: list[float],
                        x: int, y: int) -> None:
     flight = copy.deepcopy(hovering)
