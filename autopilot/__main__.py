@@ -37,7 +37,7 @@ from sitl import __version__
 from sitl_common.config import ConfigError, check_port, cli_number
 from sitl_common.errors import guarded
 from sitl_common.heap import freeze_start_up
-from sitl_common.jit import announce_compiling, compiled_any
+from sitl_common.jit import announce_compiling, compiled_any, compiled_by
 from sitl_common.missions import argument
 from sitl_common.outcome import AUTOPILOT_OUTCOME, write_outcome
 from sitl_common.scenario import load_scenario
@@ -207,7 +207,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"autopilot: stopped after {autopilot.steps} steps "
           f"({autopilot.cache.repeats} repeated steps answered from cache, {backlog.dropped} "
           f"older steps dropped unanswered, largest backlog {backlog.largest_usec / 1000:.0f} "
-          f"ms, {autopilot.foreign} foreign datagrams ignored)", file=sys.stderr)
+          f"ms, {autopilot.foreign} foreign datagrams ignored; kernels: {compiled_by()})",
+          file=sys.stderr)
     if autopilot.gcs is not None:
         _say_stats(autopilot.gcs)
     failure = autopilot.stack.commander.attitude_failure

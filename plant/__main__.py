@@ -43,7 +43,7 @@ from sitl import __version__
 from sitl_common.config import ConfigError, cli_number, cli_port
 from sitl_common.errors import guarded
 from sitl_common.heap import freeze_start_up
-from sitl_common.jit import announce_compiling
+from sitl_common.jit import announce_compiling, compiled_by
 from sitl_common.logs import LIVE_LOG_RATE_HZ, CsvLog
 from sitl_common.missions import argument
 from sitl_common.outcome import PLANT_OUTCOME, write_outcome
@@ -356,7 +356,7 @@ def _summary(plant: QuadrotorPlant, autopilot: RemoteAutopilot, stats: Simulatio
                  "steps on the failsafe")
     if plant.crash is not None:
         line += f"; crashed at t = {plant.crash[0]:.3f} s ({plant.crash[1]})"
-    print(line, file=sys.stderr)
+    print(f"{line}; kernels: {compiled_by()}", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -72,7 +72,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from datetime import datetime
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 from autopilot.build import build_stack, load_setup
 from autopilot.flight_stack import FlightStack
@@ -82,6 +82,7 @@ from mavlink_link.wire import Framer
 from plant.build import build_plant
 from plant.loop import AutopilotPort
 from sitl.simulate import InProcessAutopilot, simulate
+from sitl_common.aot import build_if_missing
 from sitl_common.errors import guarded
 from sitl_common.frames import Home
 from sitl_common.samples import ActuatorCommand, SensorFrame
@@ -96,6 +97,7 @@ ESTIMATOR = "truth"  # the paper's experiment as the README table flies it (the 
 PIN = True  # --no-pin: the floor and the pair where the scheduler puts them
 # the plant's steps and wall time, and the part of it the first step took: the autopilot's first
 # answer, after its warm-up (start-up, measured apart; the pair's rate is the loop's after it)
+KERNELS_LINE = re.compile(r"kernels: ([^);]+)")  # a process's closing line: who ran them
 DONE_LINE = re.compile(r"plant: done, (\d+) steps in ([0-9.]+) s wall \(([0-9.]+) s of it to the "
                        r"first answer")
 
@@ -188,6 +190,7 @@ class PairRun:
     # RSS a second after the first step, half-way and at the end [MiB]
     to_first_step: float = math.nan  # the plant's spawn to the first step answered [s]
     bare: float = math.nan  # a bare start (:func:`bare_start`) just before the pair's [s]
+    kernels: str = ""  # which code ran the autopilot's kernels (its closing line)
 
 
 def two_cpus() -> tuple[int | None, int | None]:
@@ -241,8 +244,9 @@ def bare_start() -> float:
 
 def print_startup(pair_runs: list[PairRun]) -> None:
     """The pair runs' start-up, and against the bare start before each (:func:`bare_start`)."""
-    print(f"\nstart-up, spawn to serving (plant) and to the first answer (autopilot; median of "
-          f"{len(pair_runs)}): plant "
+    kernels = "; ".join(sorted({r.kernels for r in pair_runs}))
+    print(f"\nstart-up, spawn to serving (plant) and to the first answer (autopilot; kernels: "
+          f"{kernels}; median of {len(pair_runs)}): plant "
           f"{_median([r.plant_startup for r in pair_runs]):.2f} s, autopilot "
           f"{_median([r.autopilot_startup for r in pair_runs]):.2f} s")
     bare = _median([r.bare for r in pair_runs])
@@ -252,6 +256,28 @@ def print_startup(pair_runs: list[PairRun]) -> None:
           f"{_median([r.autopilot_startup for r in pair_runs]) / bare:.1f}x (issue 24: within 3x); "
           f"the plant's spawn to the first step answered "
           f"{_median([r.to_first_step for r in pair_runs]):.2f} s")
+
+
+def print_jit_startup(scenario: Path, runs: int) -> None:
+    """The same start-up with the ahead-of-time module ignored (``SITL_AOT=0``: numba imported
+    and the kernels loaded from its cache, as before sitl_common/aot.py), ``runs`` pairs of
+    1 s, each after its own bare start: what the module buys, in the same run."""
+    before = os.environ.get("SITL_AOT")
+    os.environ["SITL_AOT"] = "0"
+    try:
+        rows = [run_pair(scenario, 1.0) for _ in range(runs)]
+    finally:
+        if before is None:
+            del os.environ["SITL_AOT"]
+        else:
+            os.environ["SITL_AOT"] = before
+    bare = _median([r.bare for r in rows])
+    autopilot = _median([r.autopilot_startup for r in rows])
+    plant = _median([r.plant_startup for r in rows])
+    kernels = "; ".join(sorted({r.kernels for r in rows}))
+    print(f"the same with SITL_AOT=0 (kernels: {kernels}; median of {runs}, bare start "
+          f"{bare:.2f} s): plant {plant:.2f} s ({plant / bare:.1f}x), autopilot "
+          f"{autopilot:.2f} s ({autopilot / bare:.1f}x)", flush=True)
 
 
 def first_answer_wait(plant: Watched) -> float:
@@ -287,7 +313,8 @@ def run_pair(scenario: Path, duration: float, extra: list[str] | None = None,
     answered = flying + first_answer_wait(plant)
     return PairRun(sample, plant_startup, answered - autopilot.spawned,
                    (_rss_over_flight(plant, flying), _rss_over_flight(autopilot, flying)),
-                   answered - plant.spawned, bare)
+                   answered - plant.spawned, bare,
+                   ", ".join(sorted(set(KERNELS_LINE.findall(autopilot.text())))))
 
 
 def _rss_over_flight(process: Watched, flying: float) -> tuple[float, float, float]:
@@ -469,6 +496,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="runs per paper-table variant in the dask section (default 4)")
     args = p.parse_args(argv)
     compile_bytecode()
+    build_if_missing("benchmark")  # the kernels ahead of time, as a first `sitl run` builds them
     if args.only:
         return _standalone(set(args.only.split(",")), args)
     global PIN
@@ -587,6 +615,7 @@ def _run(args: argparse.Namespace) -> int:
     for s in summaries:
         print(s.row(floor if s.title.startswith("Pair") else None))
     print_startup(pair_runs)
+    print_jit_startup(scenario.path, args.runs)
     if "scale" not in skip:
         print("\n| pairs at once | aggregate steps/s | per pair |\n|---:|---:|---:|")
         for count in (1, 2, 4):
@@ -614,8 +643,9 @@ def _run(args: argparse.Namespace) -> int:
 IN_PROCESS_PROBE = """
 import json, sys, time
 started = time.perf_counter()
+import sitl_common.aot as aot
 import sitl_common.jit as jit
-if jit.ENABLED:
+if jit.ENABLED and not aot.built():
     import numba  # what the first kernel call imports (sitl_common/jit.py), timed here
 numba_import = time.perf_counter() - started
 from autopilot.build import build_stack, load_setup
@@ -635,7 +665,8 @@ steps = int(round(float(sys.argv[2]) * 1e6 / plant.dt_usec))
 loop_started = time.perf_counter()
 sim.run(steps * plant.dt_usec * 1e-6)
 wall = time.perf_counter() - loop_started
-print(json.dumps({"jit": jit.ENABLED, "numba_import": numba_import, "imported": imported,
+print(json.dumps({"kernels": jit.compiled_by(), "numba": "numba" in sys.modules,
+                  "numba_import": numba_import, "imported": imported,
                   "built": built, "first_step": first_step, "first_step_at": first_step_at,
                   "steps": steps, "wall": wall, "dt": plant.dt_usec * 1e-6}))
 """
@@ -651,37 +682,49 @@ def in_process_section(scenario: Path, runs: int, duration: float) -> None:
     empty kernel cache)."""
     import json
 
-    def probe(jit: str, cache: str | None = None) -> dict[str, float]:
-        env = dict(os.environ, SITL_JIT=jit)
+    def probe(jit: str, cache: str | None = None, aot: str = "1") -> dict[str, Any]:
+        env = dict(os.environ, SITL_JIT=jit, SITL_AOT=aot)
         if cache is not None:
             env["NUMBA_CACHE_DIR"] = cache
         started = time.time()
         done = subprocess.run([sys.executable, "-c", IN_PROCESS_PROBE, str(scenario),
                                repr(duration)], cwd=ROOT, env=env, capture_output=True,
                               text=True, check=True)
-        result: dict[str, float] = json.loads(done.stdout.strip().splitlines()[-1])
+        result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
         result["to_first_step"] = result["first_step_at"] - started  # the interpreter's start too
         return result
 
     probe("1")  # the kernels compiled and cached, if they are not yet
     print(f"\nin-process loop: {scenario.name}, {duration:g} s simulated per run, median of "
           f"{runs} processes\nmachine: {machine()}", flush=True)
-    print("| SITL_JIT | real time (median) | range | us/step | start to first step | numba "
+    print("| kernels | real time (median) | range | us/step | start to first step | numba "
           "import | building plant, stack and loop |\n|---|---:|---:|---:|---:|---:|---:|")
-    for jit in ("1", "0"):
-        results = [probe(jit) for _ in range(runs)]
+    for jit, aot in (("1", "1"), ("1", "0"), ("0", "1")):
+        results = [probe(jit, aot=aot) for _ in range(runs)]
         rtf = [r["steps"] * r["dt"] / r["wall"] for r in results]
         med = statistics.median
-        print(f"| {jit} | {med(rtf):.1f}x | {min(rtf):.1f}x-{max(rtf):.1f}x | "
+        said = "; ".join(sorted({r["kernels"] for r in results}))
+        imported = (f"{med(r['numba_import'] for r in results):.2f} s"
+                    if all(r["numba"] for r in results) else
+                    "not imported" if not any(r["numba"] for r in results) else "some runs")
+        switches = "SITL_JIT=1" + (", SITL_AOT=0" if aot == "0" else "") if jit == "1" else ""
+        print(f"| {said}{f' ({switches})' if switches else ''} | "
+              f"{med(rtf):.1f}x | {min(rtf):.1f}x-{max(rtf):.1f}x | "
               f"{1e6 * med(r['wall'] / r['steps'] for r in results):.1f} | "
-              f"{med(r['to_first_step'] for r in results):.2f} s | "
-              f"{med(r['numba_import'] for r in results):.2f} s | "
+              f"{med(r['to_first_step'] for r in results):.2f} s | {imported} | "
               f"{med(r['built'] - r['imported'] for r in results) * 1e3:.0f} ms |", flush=True)
     with tempfile.TemporaryDirectory(prefix="kernel-cache-") as empty:
-        fresh = probe("1", cache=empty)
+        fresh = probe("1", cache=empty)  # the module is built for another cache: the JIT
     print(f"first-ever compile (empty kernel cache): building plant, stack and loop takes "
           f"{fresh['built'] - fresh['imported']:.2f} s, process start to first step "
           f"{fresh['to_first_step']:.2f} s", flush=True)
+    with tempfile.TemporaryDirectory(prefix="kernel-cache-") as empty:
+        started = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "sitl.cli", "kernels"], cwd=ROOT, check=True,
+                       env=dict(os.environ, NUMBA_CACHE_DIR=empty), capture_output=True)
+        build = time.perf_counter() - started
+    print(f"first-ever ahead-of-time build (`sitl kernels` with an empty kernel cache: the "
+          f"JIT's compile, the exercise flights and numba.pycc's): {build:.1f} s", flush=True)
 
 
 # --- the compiled floor: the flight's kernels back to back, and the in-process loop beside it -
@@ -845,6 +888,7 @@ def startup_section(args: argparse.Namespace) -> None:
     print(f"start-up: {scenario.name}, {args.runs} pairs of {args.duration:g} s"
           f"\nmachine: {machine()}", flush=True)
     print_startup([run_pair(scenario.path, args.duration) for _ in range(args.runs)])
+    print_jit_startup(scenario.path, args.runs)
 
 
 def _cpu_seconds(run: Callable[[], object]) -> float:

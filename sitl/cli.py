@@ -44,6 +44,7 @@ from mavlink_link.transport import free_port
 from plant.build import build_plant, check_seed, plant_seed
 from sitl import __version__
 from sitl.simulate import fly_in_process
+from sitl_common.aot import build_if_missing
 from sitl_common.config import (
     SMALL_FILE_BYTES,
     ConfigError,
@@ -370,6 +371,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     chosen = {kind: _gains_for(scenario, kind, args.gains) for kind in controllers}
     setups = {kind: check_flight(args.scenario, kind.value, gains, flight=options)
               for kind, (gains, _) in chosen.items()}  # before the first flies
+    build_if_missing("sitl")  # the kernels ahead of time, once: the pair starts without numba
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = output_folder(args.out or Path("runs") / f"{scenario.name}-{stamp}", "--out")
     runs, metrics = {}, {}
@@ -494,6 +496,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     bad_speed = speed_error(args.speed, free_run)
     if bad_speed:
         raise ConfigError(bad_speed)
+    build_if_missing("sitl")
     rate = args.log_rate if args.log_rate is not None else LIVE_LOG_RATE_HZ  # a live flight
     kept = f"{rate:g} steps per simulated second" if rate else "every step"
     count = int(args.vehicles)
@@ -572,10 +575,31 @@ def _flown_as(metrics_json: Path) -> dict[str, dict[str, object]]:
             for label, m in old.items() if isinstance(m, dict)}
 
 
+def cmd_kernels(args: argparse.Namespace) -> int:
+    """Build the ahead-of-time kernel module (:mod:`sitl_common.aot`), or say whether it is
+    built."""
+    from sitl_common import aot, jit
+
+    if args.check:
+        done = aot.built()
+        print(f"sitl: kernels {'built' if done else 'not built'} for these sources: "
+              f"{aot.directory()}" + ("" if aot.ENABLED else " (SITL_AOT=0: not used)"))
+        return 0 if done else 1
+    if not jit.ENABLED:
+        raise ConfigError("SITL_JIT=0: the kernels run in CPython; nothing to build")
+    if args.force:
+        aot.remove()
+    elif aot.built():
+        print(f"sitl: kernels already built for these sources: {aot.directory()}")
+        return 0
+    return 0 if aot.try_build("sitl") else 1
+
+
 def cmd_paper_table(args: argparse.Namespace) -> int:
     """Fly the README's paper-table columns and print the table (or write it into a file)."""
     from sitl import paper_table
 
+    build_if_missing("sitl")
     table = paper_table.render(paper_table.fly_columns(duration=args.duration))
     if args.write:
         paper_table.write_into(args.write, table)
@@ -620,6 +644,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         kept = out / time.strftime("results-%Y%m%d-%H%M%S.jsonl")
         (out / "results.jsonl").rename(kept)
         print(f"sweep: earlier results kept as {kept}", file=sys.stderr)
+    if args.cluster is None:  # a cluster's workers build their own, or fly on the JIT's cache
+        build_if_missing("sitl")
     rows = sweeps.run_sweep(plan, out, args.workers, args.cluster, plots=not args.markdown,
                             keep_logs=args.keep_logs, batch=batch)
     table = sweeps.markdown(sweeps.summarize(plan, rows))
@@ -745,6 +771,12 @@ def build_parser() -> argparse.ArgumentParser:
                     "batch, sharing the scenario's and the autopilot's set-up (default 10; 1: "
                     "each run on its own); a batch's rows are written when it is done")
     sw.set_defaults(func=cmd_sweep)
+    kern = sub.add_parser("kernels", help="build the flight kernels ahead of time (once per "
+                          "change of their sources), so processes start without numba")
+    kern.add_argument("--check", action="store_true", help="only say whether they are built "
+                      "(exit 0) or not (exit 1)")
+    kern.add_argument("--force", action="store_true", help="build them again")
+    kern.set_defaults(func=cmd_kernels)
     rep = sub.add_parser("report", help="recompute metrics and plots of a run folder")
     rep.add_argument("run_dir", type=Path)
     rep.set_defaults(func=cmd_report)

@@ -24,12 +24,15 @@ numba is compiled with fastmath off, so the other operations (``+ - * /``, ``sqr
 ``atan2``, ``pow`` with a non-constant exponent, float ``%``) are the same IEEE operations in
 the same order as CPython's.
 
-numba is imported at the first call of a kernel, not at import: a process that never steps a
-vehicle (``sitl fly``'s parent, which only checks the files, ``sitl report``, the ground-station
-tools) does not pay for it. The HSMO controller (when built) and the simulation loop (when it
-starts, :class:`plant.loop.Simulation`; the plant process before it waits for the autopilot)
-call their kernels once, so that loading or compiling
-them happens before the first step, not while a free-running plant's clock runs.
+When the kernels are built ahead of time (:mod:`sitl_common.aot`: ``sitl kernels``, or a first
+``sitl run``), a kernel's call is answered by that module's compiled function for its
+arguments' types, and numba is not imported at all; only a call of types the module lacks
+starts it (:meth:`_Kernel.__call__`). Otherwise numba is imported at the first call of a
+kernel, not at import: a process that never steps a vehicle (``sitl fly``'s parent, which
+only checks the files, ``sitl report``, the ground-station tools) does not pay for it. The HSMO
+controller (when built) and the simulation loop (when it starts, :class:`plant.loop.Simulation`;
+the plant process before it waits for the autopilot) call their kernels once, so that loading
+or compiling them happens before the first step, not while a free-running plant's clock runs.
 
 What it costs at start-up, per process that flies, and what it buys: ``scripts/benchmark.py``'s
 in-process section measures the numba import, the time from the interpreter's start to the
@@ -59,6 +62,7 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, TypeVar, cast
 
+from sitl_common import aot
 from sitl_common.imports import without
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -88,7 +92,7 @@ def sources_fingerprint() -> str:
     return digest.hexdigest()[:16]
 
 
-def _cache_dir() -> Path:
+def cache_dir() -> Path:
     """This source's kernel cache: ``$NUMBA_CACHE_DIR/<hash>`` if the user set one, else
     ``sitl_common/__pycache__/kernels-<hash>`` (earlier sources' folders beyond KEPT_CACHES are
     removed)."""
@@ -168,7 +172,7 @@ def _start_numba() -> Any:
     from llvmlite import ir
     from numba.extending import intrinsic, overload
 
-    numba.config.CACHE_DIR = str(_cache_dir())  # type: ignore[attr-defined]
+    numba.config.CACHE_DIR = str(cache_dir())  # type: ignore[attr-defined]
 
     @intrinsic
     def _libm_pow(typingctx: Any, x: Any, y: Any) -> tuple[Any, Callable[..., Any]]:
@@ -206,6 +210,7 @@ class _Kernel:
 
     def __init__(self, function: Callable[..., Any]) -> None:
         self.py_func = function
+        self.name = aot.kernel_name(function)  # how the ahead-of-time module names it
         self.dispatcher: Any = None
         self.__name__ = function.__name__
         self.__doc__ = function.__doc__
@@ -219,12 +224,46 @@ class _Kernel:
 
     def __call__(self, *args: Any) -> Any:
         if _numba is None:
-            _start_numba()
-            _swap_in_dispatchers()
+            ahead = self.ahead_of_time(args)
+            if ahead is not None:
+                return ahead(*args)
+            start()
             _say_if_compiling(self)
             with _no_blas_check():  # numba sets up its targets at this first compile or load
                 return self.compiled()(*args)
         return self.compiled()(*args)
+
+    def ahead_of_time(self, args: tuple[Any, ...]) -> Callable[..., Any] | None:
+        """The ahead-of-time compiled specialization for ``args``' types
+        (:mod:`sitl_common.aot`), if the module is built and holds it; None before numba
+        has started is the only time it is asked."""
+        table = _ahead_of_time_table()
+        if not table:
+            return None
+        specializations = table.get(self.name)
+        return None if specializations is None else specializations.get(
+            aot.arguments_key(args))
+
+
+_aot_table: aot.Table | None = None
+_aot_loaded = False
+
+
+def _ahead_of_time_table() -> aot.Table | None:
+    """:func:`sitl_common.aot.load`, once a process."""
+    global _aot_table, _aot_loaded
+    if not _aot_loaded:
+        _aot_loaded = True
+        _aot_table = aot.load()
+    return _aot_table
+
+
+def start() -> None:
+    """Start numba now, and make every kernel a numba dispatcher (what the first call of a
+    kernel does when no ahead-of-time specialization answers it)."""
+    if _numba is None:
+        _start_numba()
+        _swap_in_dispatchers()
 
 
 _dispatchers: list[Any] = []  # every numba dispatcher made here (_njit), for compiled_any
@@ -243,6 +282,16 @@ def compiled_any() -> bool:
     """Whether this process compiled a kernel (found it missing from the cache: numba's cache
     misses), rather than only loading them; False with ``SITL_JIT=0`` or before numba starts."""
     return any(d.stats.cache_misses for d in _dispatchers)
+
+
+def compiled_by() -> str:
+    """Which code ran this process's kernels, for its closing line: the ahead-of-time module
+    (:mod:`sitl_common.aot`), numba's JIT (from its cache or compiled), or CPython."""
+    if not ENABLED:
+        return "CPython (SITL_JIT=0)"
+    if _numba is not None:
+        return "numba's JIT"
+    return "ahead of time" if _aot_table else "none called"
 
 
 def _lean_cache_loads(dispatcher: Any) -> None:
@@ -319,6 +368,8 @@ def entry_point(kernel: Callable[..., Any], *example: Any) -> Callable[..., Any]
     """The compiled specialization of ``kernel`` for arguments of ``example``'s types, called
     without type dispatch; ``kernel`` itself if it is not compiled (``SITL_JIT=0``) or has no
     specialization for them yet (:meth:`CompiledStep.warm_up` calls it first)."""
+    if _numba is None and isinstance(kernel, _Kernel):  # an ahead-of-time module answered
+        return kernel.ahead_of_time(example) or kernel
     dispatcher: Any = getattr(kernel, "dispatcher", None) or kernel  # a jit._Kernel stand-in
     overloads = getattr(dispatcher, "overloads", None)
     if not overloads:

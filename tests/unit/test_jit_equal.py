@@ -215,8 +215,8 @@ def test_the_other_disturbance_kernels_are_their_formulas() -> None:
     assert NoDisturbance().evaluate(1.0) == ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
-def _trace_in(jit: str) -> list[str]:
-    env = dict(os.environ, SITL_JIT=jit)
+def _trace_in(jit: str, ahead_of_time: str = "1") -> list[str]:
+    env = dict(os.environ, SITL_JIT=jit, SITL_AOT=ahead_of_time)
     done = subprocess.run(
         [sys.executable, "-c", "from tests.unit.test_jit_equal import trace; "
          "print('\\n'.join(trace()))"],
@@ -225,8 +225,11 @@ def _trace_in(jit: str) -> list[str]:
 
 
 @pytest.mark.io
-def test_compiled_kernels_equal_python_bit_for_bit() -> None:
-    compiled, python = _trace_in("1"), _trace_in("0")
+@pytest.mark.parametrize("ahead_of_time", ["1", "0"], ids=["ahead-of-time-if-built", "jit"])
+def test_compiled_kernels_equal_python_bit_for_bit(ahead_of_time: str) -> None:
+    """numba's JIT (SITL_AOT=0) and, where it is built, the ahead-of-time module
+    (sitl_common/aot.py) against CPython."""
+    compiled, python = _trace_in("1", ahead_of_time), _trace_in("0")
     assert len(compiled) == len(python) > 10_000
     first = next((i for i, (a, b) in enumerate(zip(compiled, python, strict=True)) if a != b),
                  None)
@@ -244,9 +247,10 @@ def test_the_two_modes_are_really_two() -> None:
              "_controller_trace(Gains(), True, random.Random(1)); "
              "print(type(hc.hsmo_step).__module__, 'numba' in sys.modules)")
     kinds = {}
-    for jit in ("1", "0"):
+    for jit, ahead_of_time in (("1", "0"), ("0", "1")):
         done = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, check=True,
-                              env=dict(os.environ, SITL_JIT=jit), capture_output=True, text=True)
+                              env=dict(os.environ, SITL_JIT=jit, SITL_AOT=ahead_of_time),
+                              capture_output=True, text=True)
         kinds[jit] = done.stdout.strip()
     assert kinds["1"].startswith("numba") and kinds["1"].endswith("True")
     assert kinds["0"] == "builtins False"

@@ -30,7 +30,7 @@ print("ok")
 @pytest.mark.skipif(not jit.ENABLED, reason="the JIT is off (SITL_JIT=0)")
 def test_the_first_kernel_call_imports_no_scipy_and_scipy_still_imports() -> None:
     result = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True,
-                            env={**os.environ, "SITL_JIT": "1"}, timeout=300)
+                            env={**os.environ, "SITL_JIT": "1", "SITL_AOT": "0"}, timeout=300)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "ok"
 
@@ -48,7 +48,7 @@ def test_the_first_compile_is_said_before_it_and_a_cached_start_says_nothing(
     """An empty kernel cache: the command says it compiles, on stderr, before its first kernel
     runs; the next start finds the kernels cached and is quiet. A library caller that announced
     nothing is quiet either way."""
-    env = {**os.environ, "SITL_JIT": "1", "NUMBA_CACHE_DIR": str(tmp_path)}
+    env = {**os.environ, "SITL_JIT": "1", "SITL_AOT": "0", "NUMBA_CACHE_DIR": str(tmp_path)}
 
     def run(script: str) -> subprocess.CompletedProcess[str]:
         done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
@@ -82,7 +82,7 @@ def test_a_cached_kernel_loads_without_numbas_refresh_and_a_compile_still_refres
     """A kernel in the cache is loaded without numba's target refresh (its typing and lowering
     rules, 0.06 s of the autopilot's start-up); a kernel compiled afterwards in the same process
     gets them, as numba's compiler refreshes first, and gives the same answer."""
-    env = {**os.environ, "SITL_JIT": "1", "NUMBA_CACHE_DIR": str(tmp_path)}
+    env = {**os.environ, "SITL_JIT": "1", "SITL_AOT": "0", "NUMBA_CACHE_DIR": str(tmp_path)}
     for script, out in (("from sitl_common.jit import hypot\nprint(hypot(3.0, 4.0))", "5.0"),
                         (LEAN, "ok")):
         done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
@@ -115,7 +115,8 @@ def test_a_process_that_finds_the_others_kernels_cached_still_says_it_compiles_i
     """The plant and the autopilot share one cache: the one that finds the other's first kernel
     there is told its own step kernel compiles, before it does; once cached, it is quiet."""
     (tmp_path / "kern.py").write_text(KERNEL)
-    env = {**os.environ, "SITL_JIT": "1", "NUMBA_CACHE_DIR": str(tmp_path / "cache"),
+    env = {**os.environ, "SITL_JIT": "1", "SITL_AOT": "0",
+           "NUMBA_CACHE_DIR": str(tmp_path / "cache"),
            "PYTHONPATH": os.pathsep.join(filter(None, [str(tmp_path),
                                                        os.environ.get("PYTHONPATH")]))}
 
@@ -143,7 +144,7 @@ print(jit.compiled_any())
 def test_compiled_any_tells_a_compile_from_a_cache_load(tmp_path: Path) -> None:
     """What the autopilot's start-up collection is decided on (``freeze_start_up``): a process
     that compiled its kernels (an empty cache) says so, one that loaded them does not."""
-    env = {**os.environ, "SITL_JIT": "1", "NUMBA_CACHE_DIR": str(tmp_path)}
+    env = {**os.environ, "SITL_JIT": "1", "SITL_AOT": "0", "NUMBA_CACHE_DIR": str(tmp_path)}
     said = [subprocess.run([sys.executable, "-c", COMPILED], capture_output=True, text=True,
                            env=env, timeout=300) for _ in range(2)]
     assert [done.returncode for done in said] == [0, 0], said[0].stderr + said[1].stderr
@@ -170,6 +171,7 @@ def test_numba_and_pymap3d_start_without_their_unused_optional_imports(
     if config:
         (tmp_path / jit.NUMBA_CONFIG).write_text("# no settings\n")
     done = subprocess.run([sys.executable, "-c", OPTIONAL], capture_output=True, text=True,
-                          env={**os.environ, "SITL_JIT": "1"}, timeout=300, cwd=tmp_path)
+                          env={**os.environ, "SITL_JIT": "1", "SITL_AOT": "0"}, timeout=300,
+                          cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split("\n")[:2] == [str(["yaml"] if config else []), "2"]
