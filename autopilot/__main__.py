@@ -207,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"autopilot: stopped after {autopilot.steps} steps "
           f"({autopilot.cache.repeats} repeated steps answered from cache, {backlog.dropped} "
           f"older steps dropped unanswered, largest backlog {backlog.largest_usec / 1000:.0f} "
-          f"ms, {autopilot.foreign} foreign datagrams ignored; kernels: {compiled_by()})",
+          f"ms, {autopilot.foreign} foreign datagrams ignored); kernels: {compiled_by()}",
           file=sys.stderr)
     if autopilot.gcs is not None:
         _say_stats(autopilot.gcs)

@@ -97,7 +97,7 @@ ESTIMATOR = "truth"  # the paper's experiment as the README table flies it (the 
 PIN = True  # --no-pin: the floor and the pair where the scheduler puts them
 # the plant's steps and wall time, and the part of it the first step took: the autopilot's first
 # answer, after its warm-up (start-up, measured apart; the pair's rate is the loop's after it)
-KERNELS_LINE = re.compile(r"kernels: ([^);]+)")  # a process's closing line: who ran them
+KERNELS_LINE = re.compile(r"; kernels: (.+)$", re.MULTILINE)  # a closing line: who ran them
 DONE_LINE = re.compile(r"plant: done, (\d+) steps in ([0-9.]+) s wall \(([0-9.]+) s of it to the "
                        r"first answer")
 
@@ -645,7 +645,7 @@ import json, sys, time
 started = time.perf_counter()
 import sitl_common.aot as aot
 import sitl_common.jit as jit
-if jit.ENABLED and not aot.built():
+if jit.ENABLED and not aot.built():  # built() is False with SITL_AOT=0
     import numba  # what the first kernel call imports (sitl_common/jit.py), timed here
 numba_import = time.perf_counter() - started
 from autopilot.build import build_stack, load_setup
@@ -720,11 +720,14 @@ def in_process_section(scenario: Path, runs: int, duration: float) -> None:
           f"{fresh['to_first_step']:.2f} s", flush=True)
     with tempfile.TemporaryDirectory(prefix="kernel-cache-") as empty:
         started = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "sitl.cli", "kernels"], cwd=ROOT, check=True,
-                       env=dict(os.environ, NUMBA_CACHE_DIR=empty), capture_output=True)
+        done = subprocess.run([sys.executable, "-m", "sitl.cli", "kernels"], cwd=ROOT,
+                              env=dict(os.environ, NUMBA_CACHE_DIR=empty), capture_output=True,
+                              text=True)
         build = time.perf_counter() - started
-    print(f"first-ever ahead-of-time build (`sitl kernels` with an empty kernel cache: the "
-          f"JIT's compile, the exercise flights and numba.pycc's): {build:.1f} s", flush=True)
+    print("first-ever ahead-of-time build (`sitl kernels` with an empty kernel cache: the "
+          "JIT's compile, the exercise flights and numba.pycc's): "
+          + (f"{build:.1f} s" if done.returncode == 0 else
+             f"failed ({done.stderr.strip().splitlines()[-1:]})"), flush=True)
 
 
 # --- the compiled floor: the flight's kernels back to back, and the in-process loop beside it -

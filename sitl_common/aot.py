@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 ENABLED = os.environ.get("SITL_AOT", "1").strip().lower() not in ("0", "false", "no", "off")
-MODULE = "flight_kernels"  # the extension module's name (its PyInit_ symbol)
+MODULE = "flight_kernels"  # the extension module's name (its PyInit_ symbol), and its build's
 INDEX = "index.marshal"  # export name -> (kernel name, arguments key), and numba's stamp
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "missions" / "scenarios"
@@ -59,31 +59,43 @@ Key = Any  # an arguments key: nested tuples of str, int, bool and numpy dtype d
 
 
 def directory() -> Path:
-    """Where this kernel source's module lives for this Python and this numba: ``aot/<Python's
-    extension tag>-<numba's stamp>`` in the JIT's cache folder (two virtual environments on
-    one checkout keep a module each, as numba's cache keeps their JIT's kernels apart)."""
+    """Where this kernel source's module lives for this Python, numba and numpy: ``aot/<Python's
+    extension tag>-<their installs' stamp>`` in the JIT's cache folder (two virtual
+    environments on one checkout keep a module each, as numba's cache keeps their JIT's kernels
+    apart)."""
     import hashlib
 
     from sitl_common.jit import cache_dir
 
     tag = importlib.machinery.EXTENSION_SUFFIXES[0].strip(".").removesuffix(".so")
-    stamp = hashlib.sha256(repr(_numba_stamp()).encode()).hexdigest()[:8]
+    stamp = hashlib.sha256(repr(_stamp()).encode()).hexdigest()[:8]
     return cache_dir() / "aot" / f"{tag}-{stamp}"
 
 
-def _numba_stamp() -> tuple[str, int, int] | None:
-    """The installed numba's ``__init__.py`` (path, size, mtime), without importing it: a
-    module built by another numba is not loaded (the JIT compiles with the installed one)."""
-    spec = importlib.util.find_spec("numba")
-    if spec is None or spec.origin is None:
-        return None
-    stat = os.stat(spec.origin)
-    return spec.origin, stat.st_size, stat.st_mtime_ns
+STAMPED = ("numba", "llvmlite", "numpy")  # the installs a module is built with and for
+
+
+def _stamp() -> tuple[tuple[str, int, int] | None, ...]:
+    """Each of :data:`STAMPED`'s installed ``__init__.py`` (path, size, mtime), found without
+    importing it: a module built with another numba (whose JIT the module must equal) or
+    against another numpy (whose C API it was compiled for) is not loaded."""
+    stamps: list[tuple[str, int, int] | None] = []
+    for name in STAMPED:
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.origin is None:
+            stamps.append(None)
+            continue
+        stat = os.stat(spec.origin)
+        stamps.append((spec.origin, stat.st_size, stat.st_mtime_ns))
+    return tuple(stamps)
 
 
 # ----- matching a call to an exported specialization, without numba -----
 
 _SCALARS: dict[type, str] = {float: "float64", bool: "bool", type(None): "none"}
+# Scalar types whose key is their type alone (an int's depends on its size): a call of these
+# alone is matched once per kernel and types (sitl_common.jit._Kernel.ahead_of_time).
+SCALARS_BY_TYPE: set[type] = {float, bool, type(None)}
 _NDARRAYS: tuple[type, ...] = ()  # numpy's array types numba types as its Array
 _dtype_keys: dict[int, tuple[Any, Key]] = {}  # id(dtype) -> (the dtype, kept alive; its key)
 
@@ -96,6 +108,7 @@ def _numpy_types() -> None:
 
     _SCALARS.update({np.float64: "float64", np.float32: "float32", np.bool_: "bool",
                      np.int64: "int64", np.int32: "int32"})
+    SCALARS_BY_TYPE.update({np.float64, np.float32, np.bool_, np.int64, np.int32})
     _NDARRAYS = (np.ndarray, np.recarray)
 
 
@@ -115,7 +128,10 @@ def _buffer_key(kind: str, dtype: Any, ndim: int, layout: str, mutable: bool,
                 aligned: bool) -> Key:
     known = _dtype_keys.get(id(dtype))
     if known is None or known[0] is not dtype:
-        known = (dtype, dtype_key(dtype))
+        try:
+            known = (dtype, dtype_key(dtype))
+        except (ValueError, TypeError):  # a dtype numpy cannot describe (overlapping fields)
+            return None
         _dtype_keys[id(dtype)] = known
     return ("buffer", kind, known[1], ndim, layout, mutable, aligned)
 
@@ -139,7 +155,11 @@ def value_key(value: Any) -> Key:
         return _buffer_key("Array", dtype, value.ndim, layout, bool(flags.writeable),
                            dtype.fields is None or dtype.isalignedstruct)
     if kind is array:
-        return _buffer_key("PyArray", _typecode_dtype(value.typecode), 1, "C", True, True)
+        try:
+            dtype = _typecode_dtype(value.typecode)
+        except TypeError:  # array("u"): no numpy dtype
+            return None
+        return _buffer_key("PyArray", dtype, 1, "C", True, True)
     if not _NDARRAYS:  # numpy's types not in the tables yet (no module loaded)
         _numpy_types()
         return value_key(value)
@@ -157,6 +177,8 @@ def type_key(numba_type: Any) -> Key:
     from numba.core import types
     from numba.np.numpy_support import as_dtype
 
+    if isinstance(numba_type, types.BaseNamedTuple):
+        return None  # value_key gives a tuple subclass none: such a call goes to numba
     if isinstance(numba_type, types.BaseTuple):
         keys = tuple(type_key(t) for t in numba_type.types)  # type: ignore[attr-defined]
         return None if None in keys else keys
@@ -177,50 +199,52 @@ def kernel_name(function: Callable[..., Any]) -> str:
     return f"{function.__module__}:{function.__qualname__}"
 
 
-def _module_path(here: Path) -> Path:
-    return here / (MODULE + importlib.machinery.EXTENSION_SUFFIXES[0])
-
-
 def _index(here: Path) -> dict[str, Any] | None:
-    """The module's index, if the module is built there by the installed numba."""
+    """The module's index, if the module is built there with the installs of :func:`_stamp`."""
     try:
         with open(here / INDEX, "rb") as f:
             index: dict[str, Any] = marshal.load(f)
     except (OSError, EOFError, ValueError, TypeError):
         return None
-    if index.get("numba") != _numba_stamp() or not _module_path(here).is_file():
+    if (not isinstance(index, dict) or index.get("stamp") != _stamp()
+            or not (here / (str(index.get("module", "")) + _SUFFIX)).is_file()):
         return None
     return index
 
 
+_SUFFIX = importlib.machinery.EXTENSION_SUFFIXES[0]  # this Python's extension file ending
+
+
 def load() -> Table | None:
     """The built module's functions by kernel and arguments key; None if it is not built for
-    these kernel sources and this numba (or ``SITL_AOT=0``)."""
+    these kernel sources and installs, or does not load (``SITL_AOT=0``: None)."""
     if not ENABLED:
         return None
     here = directory()
     index = _index(here)
     if index is None:
         return None
-    path = _module_path(here)
-    spec = importlib.util.spec_from_file_location(MODULE, path)
-    if spec is None or spec.loader is None:
-        return None
-    module = importlib.util.module_from_spec(spec)
+    name = index["module"]  # named by its build: an index never pairs with another build's file
     try:
+        spec = importlib.util.spec_from_file_location(name, here / (name + _SUFFIX))
+        if spec is None or spec.loader is None:
+            return None
+        module = importlib.util.module_from_spec(spec)  # an extension's init runs here
         spec.loader.exec_module(module)
-    except ImportError:
+        functions = {export: getattr(module, export) for export in index["exports"]}
+    except (ImportError, OSError, AttributeError):
         return None
     _numpy_types()
     table: Table = {}
-    for export, (name, key) in index["exports"].items():
-        table.setdefault(name, {})[key] = getattr(module, export)
+    for export, (kernel, key) in index["exports"].items():
+        table.setdefault(kernel, {})[key] = functions[export]
     return table
 
 
 def built() -> bool:
-    """Whether the module is built for these kernel sources and this numba."""
-    return _index(directory()) is not None
+    """Whether the module is built for these kernel sources and installs (and used: not
+    ``SITL_AOT=0``)."""
+    return ENABLED and _index(directory()) is not None
 
 
 # ----- building -----
@@ -231,13 +255,16 @@ def _exceptions_found_by_value() -> Iterator[None]:
     with ``PyExc_TypeError`` and its kind, which numba's JIT resolves to the exception objects
     themselves; in an ahead-of-time module the linker resolves those names to the C variables
     that hold them, and the wrapper raised the variable's address (a crash, not a TypeError).
-    While the module is compiled, the names are read through (loaded), as C code does."""
+    While the module is compiled, those names (``PyExc_*``, in ahead-of-time code only) are read
+    through (loaded), as C code does."""
     from llvmlite import ir
     from numba.core import pythonapi
 
-    original = pythonapi.PythonAPI.get_c_object
+    original: Any = pythonapi.PythonAPI.get_c_object
 
     def get_c_object(self: Any, name: str) -> Any:
+        if not (self.context.aot_mode and name.startswith("PyExc_")):
+            return original(self, name)  # _Py_NoneStruct is the object itself: as numba has it
         module = self.builder.function.module
         variable = module.globals.get(name)
         if variable is None:
@@ -254,8 +281,12 @@ def _exceptions_found_by_value() -> Iterator[None]:
 def _exercise(say: Callable[[str], None]) -> None:
     """Fly :data:`EXERCISES` in this process, so the JIT compiles (or loads) every
     specialization they call."""
+    from sitl.floor import fly_floor
     from sitl.simulate import fly_in_process
+    from sitl_common.scenario import load_scenario
 
+    say("flying the compiled floor (scripts/benchmark.py's yardstick) for 0.01 s")
+    fly_floor(load_scenario(SCENARIOS / EXERCISES[0][0]), 0.01)
     for scenario, controller, estimator, wind in EXERCISES:
         say(f"flying {scenario} ({controller}, {estimator}"
             f"{', wind ' + wind if wind else ''}) for {EXERCISE_SECONDS:g} s")
@@ -301,7 +332,8 @@ def build(say: Callable[[str], None] = lambda line: None) -> Path:
         jit.start()
         with _quiet_pycc():
             pycc: Any = importlib.import_module("numba.pycc")
-            compiler = pycc.CC(MODULE)  # checks the C compiler first: no flights if there is none
+            module = f"{MODULE}_{os.getpid()}_{time.time_ns()}"
+            compiler = pycc.CC(module)  # checks the C compiler first: no flights if there is none
         _exercise(say)
         exports = _exports()
         say(f"compiling {len(exports)} kernel specializations ahead of time")
@@ -313,9 +345,10 @@ def build(say: Callable[[str], None] = lambda line: None) -> Path:
             with _exceptions_found_by_value(), _quiet_pycc():
                 compiler.compile()
             with open(staging / INDEX, "wb") as f:
-                marshal.dump({"numba": _numba_stamp(),
+                marshal.dump({"stamp": _stamp(), "module": module,
                               "exports": {name: entry for name, (_, entry) in exports.items()}},
                              f)
+            os.chmod(staging, 0o755)  # mkdtemp's folder is its owner's alone
             shutil.rmtree(here, ignore_errors=True)
             os.replace(staging, here)
         finally:
@@ -337,10 +370,17 @@ def _quiet_pycc() -> Iterator[None]:
 
 
 def remove() -> None:
-    """Delete the built module (``sitl kernels --force`` builds it again)."""
+    """Delete the built module (``sitl kernels --force`` builds it again), under the build's
+    lock, so a build under way is not cut short."""
+    import fcntl
     import shutil
 
-    shutil.rmtree(directory(), ignore_errors=True)
+    here = directory()
+    if not here.parent.is_dir():
+        return
+    with open(here.parent / f"{here.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        shutil.rmtree(here, ignore_errors=True)
 
 
 def build_if_missing(program: str) -> None:

@@ -211,6 +211,7 @@ class _Kernel:
     def __init__(self, function: Callable[..., Any]) -> None:
         self.py_func = function
         self.name = aot.kernel_name(function)  # how the ahead-of-time module names it
+        self._by_types: dict[tuple[type, ...], Callable[..., Any]] = {}  # ahead_of_time's
         self.dispatcher: Any = None
         self.__name__ = function.__name__
         self.__doc__ = function.__doc__
@@ -235,14 +236,21 @@ class _Kernel:
 
     def ahead_of_time(self, args: tuple[Any, ...]) -> Callable[..., Any] | None:
         """The ahead-of-time compiled specialization for ``args``' types
-        (:mod:`sitl_common.aot`), if the module is built and holds it; None before numba
-        has started is the only time it is asked."""
+        (:mod:`sitl_common.aot`), if the module is built and holds it, else None (asked only
+        while numba has not started). A call of scalars alone is matched by their Python types
+        once that has been worked out (0.4 us a call instead of 1)."""
+        types = tuple(map(type, args))
+        known = self._by_types.get(types)
+        if known is not None:
+            return known
         table = _ahead_of_time_table()
-        if not table:
+        specializations = table.get(self.name) if table else None
+        if specializations is None:
             return None
-        specializations = table.get(self.name)
-        return None if specializations is None else specializations.get(
-            aot.arguments_key(args))
+        function = specializations.get(aot.arguments_key(args))
+        if function is not None and aot.SCALARS_BY_TYPE.issuperset(types):
+            self._by_types[types] = function
+        return function
 
 
 _aot_table: aot.Table | None = None
@@ -290,7 +298,8 @@ def compiled_by() -> str:
     if not ENABLED:
         return "CPython (SITL_JIT=0)"
     if _numba is not None:
-        return "numba's JIT"
+        return ("ahead of time, then numba's JIT (a call of types the module lacks)"
+                if _aot_table else "numba's JIT")
     return "ahead of time" if _aot_table else "none called"
 
 

@@ -1,6 +1,6 @@
 """The ahead-of-time kernel module (sitl_common/aot.py): built once, it flies the JIT's flights
 bit for bit, in both processes and in one, without importing numba; a call it was not built
-for falls back to numba; a module of other sources or another numba is not loaded."""
+for falls back to numba; a module of other installs, or one that does not load, is not used."""
 
 from __future__ import annotations
 
@@ -28,6 +28,8 @@ def built() -> Path:
     a module already built is kept, and CI builds it before the tests)."""
     done = subprocess.run([sys.executable, "-m", "sitl.cli", "kernels"], cwd=ROOT,
                           capture_output=True, text=True, timeout=900)
+    if done.returncode != 0 and "not built ahead of time" in done.stderr:
+        pytest.skip(f"no toolchain for numba.pycc here: {done.stderr.strip()[-300:]}")
     assert done.returncode == 0, done.stderr
     assert aot.built()
     return aot.directory()
@@ -130,29 +132,32 @@ def test_a_call_of_other_types_raises_as_the_jit_does_or_falls_back_to_numba(
     assert lines[6] == "(0.0, 0.0, 0.0) True"
 
 
-def test_a_module_of_another_numba_or_other_sources_is_not_loaded(
+def test_a_module_of_other_installs_or_one_that_does_not_load_is_not_used(
         built: Path, tmp_path: Path) -> None:
-    """The module copied where another kernel source's cache would be, and its index stamped
-    with another numba: neither is loaded (the JIT flies)."""
+    """The module copied into another kernel cache, where it loads; its index stamped with
+    other installs of numba, llvmlite and numpy, it is refused; a module file that is no
+    extension (a broken copy) is refused too, and a kernel call there flies on the JIT."""
     elsewhere = tmp_path / jit.sources_fingerprint() / "aot" / built.name
     shutil.copytree(built, elsewhere)
     env = {**_env(True), "NUMBA_CACHE_DIR": str(tmp_path)}
-    probe = "from sitl_common import aot; print(aot.load() is not None)"
+    probe = ("from sitl_common import aot, jit; print(aot.load() is not None); "
+             "print(jit.hypot(3.0, 4.0), jit.compiled_by())")
 
-    def loads() -> str:
+    def loads() -> list[str]:
         done = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True,
                               text=True, timeout=300, env=env)
         assert done.returncode == 0, done.stderr
-        return done.stdout.strip()
+        return done.stdout.strip().split("\n")
 
-    assert loads() == "True"  # the copy itself loads: the checks below are what refuse it
+    assert loads() == ["True", "5.0 ahead of time"]  # the copy loads: what follows refuses it
     index_path = elsewhere / aot.INDEX
     index = marshal.loads(index_path.read_bytes())
-    index_path.write_bytes(marshal.dumps({**index, "numba": ("elsewhere", 1, 2)}))
-    assert loads() == "False"
-    shutil.rmtree(elsewhere)
-    shutil.copytree(built, tmp_path / "0123456789abcdef" / "aot" / built.name)  # other sources
-    assert loads() == "False"
+    index_path.write_bytes(marshal.dumps({**index, "stamp": (("elsewhere", 1, 2),) * 3}))
+    assert loads() == ["False", "5.0 numba's JIT"]
+    index_path.write_bytes(marshal.dumps(index))
+    (module,) = elsewhere.glob(f"{aot.MODULE}*")
+    module.write_bytes(b"not an extension module")
+    assert loads() == ["False", "5.0 numba's JIT"]
 
 
 def test_without_a_c_compiler_the_build_is_refused_in_one_line(tmp_path: Path) -> None:

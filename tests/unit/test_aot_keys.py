@@ -5,7 +5,7 @@ kernels take; anything else has no key (the call goes to numba)."""
 from __future__ import annotations
 
 from array import array
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pytest
@@ -61,3 +61,19 @@ def test_keys_tell_apart_what_numba_compiles_apart() -> None:
                                        np.zeros(6)[::2], np.zeros(1, RECORD),
                                        np.zeros(1, MEMORY), _readonly)]
     assert len(set(keys)) == len(keys)
+
+
+class _Pair(NamedTuple):
+    a: float
+    b: float
+
+
+def test_named_tuples_are_left_to_numba_on_both_sides() -> None:
+    """numba types a named tuple as its class (a specialization apart from a plain tuple's):
+    neither its value nor its type has a key, so no export is filed under a plain tuple's."""
+    assert aot.value_key(_Pair(1.0, 2.0)) is None
+    assert aot.type_key(numba.typeof(_Pair(1.0, 2.0))) is None
+
+
+def test_a_buffer_numpy_cannot_describe_has_no_key() -> None:
+    assert aot.value_key(array("u", "ab")) is None

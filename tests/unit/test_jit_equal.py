@@ -30,6 +30,7 @@ from plant.disturbances import (
     SumDisturbance,
     Zhao2020Disturbance,
 )
+from sitl_common import aot
 from sitl_common.airframe import load_vehicle
 from sitl_common.jit import hypot
 from sitl_common.quaternions import (
@@ -215,13 +216,16 @@ def test_the_other_disturbance_kernels_are_their_formulas() -> None:
     assert NoDisturbance().evaluate(1.0) == ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
-def _trace_in(jit: str, ahead_of_time: str = "1") -> list[str]:
+def _trace_in(jit: str, ahead_of_time: str = "1") -> tuple[list[str], str]:
+    """The trace's values in a fresh process, and which code ran its kernels there."""
     env = dict(os.environ, SITL_JIT=jit, SITL_AOT=ahead_of_time)
     done = subprocess.run(
         [sys.executable, "-c", "from tests.unit.test_jit_equal import trace; "
-         "print('\\n'.join(trace()))"],
+         "from sitl_common.jit import compiled_by; "
+         "print('\\n'.join(trace())); print(compiled_by())"],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=600, check=True)
-    return done.stdout.split()
+    *values, said = done.stdout.strip().split("\n")
+    return values, said
 
 
 @pytest.mark.io
@@ -229,7 +233,9 @@ def _trace_in(jit: str, ahead_of_time: str = "1") -> list[str]:
 def test_compiled_kernels_equal_python_bit_for_bit(ahead_of_time: str) -> None:
     """numba's JIT (SITL_AOT=0) and, where it is built, the ahead-of-time module
     (sitl_common/aot.py) against CPython."""
-    compiled, python = _trace_in("1", ahead_of_time), _trace_in("0")
+    (compiled, said), (python, _) = _trace_in("1", ahead_of_time), _trace_in("0")
+    expected = ("ahead of time" if ahead_of_time == "1" and aot.built() else "numba's JIT")
+    assert said == expected  # no call of the ahead-of-time trace went to numba
     assert len(compiled) == len(python) > 10_000
     first = next((i for i, (a, b) in enumerate(zip(compiled, python, strict=True)) if a != b),
                  None)
