@@ -28,8 +28,8 @@ def built() -> Path:
     a module already built is kept, and CI builds it before the tests)."""
     done = subprocess.run([sys.executable, "-m", "sitl.cli", "kernels"], cwd=ROOT,
                           capture_output=True, text=True, timeout=900)
-    if done.returncode != 0 and "not built ahead of time" in done.stderr:
-        pytest.skip(f"no toolchain for numba.pycc here: {done.stderr.strip()[-300:]}")
+    if done.returncode != 0 and "without the compiler" in done.stderr:  # numba.pycc's words
+        pytest.skip(f"no C compiler for numba.pycc here: {done.stderr.strip()[-300:]}")
     assert done.returncode == 0, done.stderr
     assert aot.built()
     return aot.directory()
