@@ -7,20 +7,22 @@ compiles them once more, with numba's ahead-of-time compiler (``numba.pycc``), i
 extension module beside the JIT's cache (``<kernel cache>/aot/<tag>/``, so a change of any
 kernel source leaves it behind with the cache). A process then imports that module (under a
 millisecond) and calls its functions in place of numba's, importing numba only when a kernel is
-called with arguments of types the module was not built for (:func:`sitl_common.jit._Kernel`).
+called with arguments of types the module was not built for (:class:`sitl_common.jit._Kernel`).
 
-Which specializations are built: every one the JIT compiled while :func:`build` flew a set of
-short flights in this process (:data:`EXERCISES`: the controllers, estimators and airframes a
-flight can combine, with and without wind), the plant's and the autopilot's step kernels
-included, exported under their numba signatures. A call is matched to one by the types of its
+Which specializations are built: every one the JIT compiled while :func:`build` flew the
+compiled floor (``sitl/floor.py``, the benchmark's yardstick) and a set of short flights in this
+process (:data:`EXERCISES`: the controllers, estimators and airframes a flight can combine, with
+and without wind), the plant's and the autopilot's step kernels included, exported under their
+numba signatures. A call is matched to one by the types of its
 arguments (:func:`arguments_key`), as numba's dispatcher matches them, so an AOT call runs the
 specialization the JIT would have run. The code is numba's compile of the same source with the
 same options (fastmath off), for a generic x86-64 (the JIT compiles for the host CPU); the
 flights are the same bit for bit (``tests/flight/test_aot.py``).
 
-Who builds: ``sitl kernels`` (once; ``--check`` says whether it is built), and ``sitl run`` and
-``sitl fly`` before they start the pair, when it is missing (said on stderr). The plant and
-the autopilot only load it. ``SITL_AOT=0`` ignores it (the JIT's cache alone).
+Who builds: ``sitl kernels`` (once; ``--check`` says whether it is built, ``--force`` builds it
+again), and ``sitl run``, ``sitl fly``, ``sitl sweep`` and ``sitl paper-table`` before they fly,
+when it is missing (said on stderr; a build that fails is said in one line and the JIT flies).
+The plant and the autopilot only load it. ``SITL_AOT=0`` ignores it (the JIT's cache alone).
 """
 
 from __future__ import annotations
@@ -39,8 +41,8 @@ from pathlib import Path
 from typing import Any
 
 ENABLED = os.environ.get("SITL_AOT", "1").strip().lower() not in ("0", "false", "no", "off")
-MODULE = "flight_kernels"  # the extension module's name (its PyInit_ symbol), and its build's
-INDEX = "index.marshal"  # export name -> (kernel name, arguments key), and numba's stamp
+MODULE = "flight_kernels"  # each build's module is flight_kernels_<pid>_<ns> (its PyInit_ name)
+INDEX = "index.marshal"  # export name -> (kernel name, arguments key); the module; the stamp
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "missions" / "scenarios"
 # The short flights build() flies so that the JIT compiles every specialization a flight calls:
