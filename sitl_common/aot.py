@@ -94,10 +94,9 @@ def _stamp() -> tuple[tuple[str, int, int] | None, ...]:
 
 # ----- matching a call to an exported specialization, without numba -----
 
-_SCALARS: dict[type, str] = {float: "float64", bool: "bool", type(None): "none"}
-# Scalar types whose key is their type alone (an int's depends on its size): a call of these
-# alone is matched once per kernel and types (sitl_common.jit._Kernel.ahead_of_time).
-SCALARS_BY_TYPE: set[type] = {float, bool, type(None)}
+# Scalar types whose key is their type alone (a Python int's depends on its size, so it is not
+# here): a call of these alone is matched once per kernel and types (jit._Kernel.ahead_of_time).
+SCALARS: dict[type, str] = {float: "float64", bool: "bool", type(None): "none"}
 _NDARRAYS: tuple[type, ...] = ()  # numpy's array types numba types as its Array
 _dtype_keys: dict[int, tuple[Any, Key]] = {}  # id(dtype) -> (the dtype, kept alive; its key)
 
@@ -108,9 +107,8 @@ def _numpy_types() -> None:
     global _NDARRAYS
     import numpy as np
 
-    _SCALARS.update({np.float64: "float64", np.float32: "float32", np.bool_: "bool",
-                     np.int64: "int64", np.int32: "int32"})
-    SCALARS_BY_TYPE.update({np.float64, np.float32, np.bool_, np.int64, np.int32})
+    SCALARS.update({np.float64: "float64", np.float32: "float32", np.bool_: "bool",
+                    np.int64: "int64", np.int32: "int32"})
     _NDARRAYS = (np.ndarray, np.recarray)
 
 
@@ -143,7 +141,7 @@ def value_key(value: Any) -> Key:
     (floats, ints, bools, tuples of them, numpy arrays and records, ``array.array``); None for
     anything else (the call then goes to numba, which types it)."""
     kind = type(value)
-    scalar = _SCALARS.get(kind)
+    scalar = SCALARS.get(kind)
     if scalar is not None:
         return scalar
     if kind is int:
@@ -318,14 +316,12 @@ def build(say: Callable[[str], None] = lambda line: None) -> Path:
     """Compile the module for this kernel source (the module docstring) -> its folder. Under a
     file lock, so that processes started together build it once; a module already built for
     these sources is kept."""
-    import fcntl
     import shutil
     import tempfile
 
     here = directory()
     here.parent.mkdir(parents=True, exist_ok=True)
-    with open(here.parent / f"{here.name}.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+    with _locked(here):
         if built():
             return here
         started = time.perf_counter()
@@ -374,15 +370,24 @@ def _quiet_pycc() -> Iterator[None]:
 def remove() -> None:
     """Delete the built module (``sitl kernels --force`` builds it again), under the build's
     lock, so a build under way is not cut short."""
-    import fcntl
     import shutil
 
     here = directory()
     if not here.parent.is_dir():
         return
+    with _locked(here):
+        shutil.rmtree(here, ignore_errors=True)
+
+
+@contextmanager
+def _locked(here: Path) -> Iterator[None]:
+    """The build's lock of the module folder ``here`` (a file beside it): one build or removal
+    at a time, across processes."""
+    import fcntl
+
     with open(here.parent / f"{here.name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        shutil.rmtree(here, ignore_errors=True)
+        yield
 
 
 def build_if_missing(program: str) -> None:

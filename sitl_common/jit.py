@@ -248,7 +248,7 @@ class _Kernel:
         if specializations is None:
             return None
         function = specializations.get(aot.arguments_key(args))
-        if function is not None and aot.SCALARS_BY_TYPE.issuperset(types):
+        if function is not None and aot.SCALARS.keys() >= set(types):
             self._by_types[types] = function
         return function
 
